@@ -1,0 +1,87 @@
+cmake_minimum_required(VERSION 3.25)
+project(raysift VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(RAYSIFT_NATIVE "Compile for the building machine's ISA (-march=native); OFF gives a portable x86-64-v2 build" ON)
+option(RAYSIFT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(RAYSIFT_WITH_EMBREE "Build the embree reference backend when Embree 3 is found" ON)
+option(RAYSIFT_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(RAYSIFT_BUILD_BENCH "Build the Google Benchmark micro-kernels" ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(TBB REQUIRED)
+find_package(tinyobjloader REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json REQUIRED)
+if(RAYSIFT_WITH_EMBREE)
+  find_package(embree 3 QUIET)
+endif()
+
+add_library(raysift_options INTERFACE)
+target_compile_options(raysift_options INTERFACE -Wall -Wextra -Wno-unused-parameter)
+if(RAYSIFT_NATIVE)
+  target_compile_options(raysift_options INTERFACE -march=native)
+else()
+  target_compile_options(raysift_options INTERFACE -march=x86-64-v2)
+endif()
+if(RAYSIFT_SANITIZE)
+  target_compile_options(raysift_options INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                                   -fno-sanitize-recover=undefined)
+  target_link_options(raysift_options INTERFACE -fsanitize=address,undefined)
+endif()
+
+# The library: every .cpp under src/ (one folder per structure), the embree
+# backend only when Embree is found.
+file(GLOB_RECURSE RAYSIFT_SOURCES CONFIGURE_DEPENDS src/*.cpp)
+list(FILTER RAYSIFT_SOURCES EXCLUDE REGEX "src/accel/embree/")
+if(embree_FOUND)
+  file(GLOB RAYSIFT_EMBREE_SOURCES CONFIGURE_DEPENDS src/accel/embree/*.cpp)
+  list(APPEND RAYSIFT_SOURCES ${RAYSIFT_EMBREE_SOURCES})
+  message(STATUS "raysift: embree reference backend enabled (Embree ${embree_VERSION})")
+else()
+  message(STATUS "raysift: Embree 3 not found, the embree backend is left out")
+endif()
+
+include(cmake/EmbedData.cmake)
+raysift_embed_data(RAYSIFT_DATA_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/data)
+
+add_library(raysift STATIC ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
+add_library(raysift::raysift ALIAS raysift)
+target_include_directories(raysift PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                          $<INSTALL_INTERFACE:include>)
+target_link_libraries(raysift PUBLIC TBB::tbb PRIVATE $<BUILD_INTERFACE:raysift_options>
+                      tinyobjloader::tinyobjloader ZLIB::ZLIB PkgConfig::STB)
+if(embree_FOUND)
+  target_link_libraries(raysift PRIVATE embree)
+  target_compile_definitions(raysift PUBLIC RAYSIFT_HAVE_EMBREE=1)
+endif()
+set_target_properties(raysift PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# The command line.
+file(GLOB RAYSIFT_TOOL_SOURCES CONFIGURE_DEPENDS tools/*.cpp)
+add_executable(raysift_cli ${RAYSIFT_TOOL_SOURCES})
+set_target_properties(raysift_cli PROPERTIES OUTPUT_NAME raysift)
+target_link_libraries(raysift_cli PRIVATE raysift raysift_options CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+set(RAYSIFT_SCENES_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/scenes" CACHE PATH
+    "Folder of the shared benchmark scenes (optional; tests skip when absent)")
+
+if(RAYSIFT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(RAYSIFT_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+include(cmake/Install.cmake)

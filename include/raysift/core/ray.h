@@ -1,0 +1,49 @@
+// Ray and Hit: the records of shared/spec/ray-files.md, laid out exactly as
+// the .rays and .hits files store them (32 and 16 bytes), so a batch read
+// from a file is traced in place.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+
+#include "raysift/core/vec.h"
+
+namespace raysift {
+
+/// A ray finds hits with tmin <= t <= tmax; t is measured in units of dir
+/// (which need not be normalised).
+struct Ray {
+    Vec3 org;
+    float tmin = 0.0f;
+    Vec3 dir;
+    float tmax = std::numeric_limits<float>::infinity();
+
+    Vec3 at(float t) const { return org + dir * t; }
+};
+static_assert(sizeof(Ray) == 32, "Ray must match the .rays record");
+
+inline constexpr uint32_t kInvalidPrim = 0xFFFFFFFFu;
+
+/// A closest hit: distance t, triangle index prim, barycentrics u, v with
+/// p = (1-u-v) v0 + u v1 + v v2. A miss is t = +inf, prim = kInvalidPrim.
+struct Hit {
+    float t = std::numeric_limits<float>::infinity();
+    uint32_t prim = kInvalidPrim;
+    float u = 0.0f;
+    float v = 0.0f;
+
+    bool is_hit() const { return prim != kInvalidPrim; }
+    static Hit miss() { return {}; }
+};
+static_assert(sizeof(Hit) == 16, "Hit must match the .hits record");
+
+/// A ray that every structure answers with a miss without traversing:
+/// a non-finite origin or direction, a zero direction, or a NaN/empty
+/// [tmin, tmax] window. tmax may be +inf.
+inline bool is_traceable(const Ray& r) {
+    return is_finite(r.org) && is_finite(r.dir) && (r.dir.x != 0.0f || r.dir.y != 0.0f || r.dir.z != 0.0f) &&
+           std::isfinite(r.tmin) && !std::isnan(r.tmax) && r.tmin <= r.tmax;
+}
+
+}  // namespace raysift

@@ -1,0 +1,25 @@
+// Mesh loading: OBJ (tinyobjloader), PLY (ASCII and binary of either byte
+// order, any vertex/face property layout), each optionally gzip-compressed
+// (.obj.gz, .ply.gz), and the builtin:NAME scenes. Several inputs form one
+// scene, primitives numbered in the order given. Bad input throws
+// InputError naming the file (and line where there is one).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "raysift/geometry/scene.h"
+
+namespace raysift {
+
+/// Loads one mesh file; the format comes from the extension (.obj, .ply, optionally + .gz).
+Scene load_mesh_file(const std::string& path);
+/// Loads builtin:NAME or a mesh file.
+Scene load_scene(const std::string& spec);
+/// Loads each spec and appends them into one scene.
+Scene load_scene(const std::vector<std::string>& specs);
+
+/// Reads a whole file, gunzipping it when its name ends in .gz.
+std::string read_file_bytes(const std::string& path);
+
+}  // namespace raysift

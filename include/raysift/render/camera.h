@@ -1,0 +1,23 @@
+// Camera: a pinhole camera (eye, look-at, up, vertical fov, resolution) and
+// its primary rays through pixel centres, row-major from the top-left.
+#pragma once
+
+#include <vector>
+
+#include "raysift/core/ray.h"
+#include "raysift/geometry/scene.h"
+
+namespace raysift {
+
+struct Camera {
+    View view;
+    int width = 640, height = 480;
+};
+
+/// The scene's own view when it has one, otherwise one framed from outside
+/// (eye outside the bounds looking at the centre, the whole model in view).
+View default_view(const Scene& scene);
+/// Primary rays through pixel centres (tmin 0, tmax inf), one per pixel.
+std::vector<Ray> primary_rays(const Camera& camera);
+
+}  // namespace raysift

@@ -1,0 +1,28 @@
+// The three benchmark workloads of a scene and camera, deterministic for a
+// seed and for any thread count:
+//   primary  one ray per pixel centre
+//   shadow   from each primary hit (offset along the normal) to a point light
+//   diffuse  a cosine-weighted bounce from each primary hit
+// Shadow and diffuse rays start at primary hits found by `tracer`.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "raysift/render/camera.h"
+
+namespace raysift {
+
+struct Workloads {
+    std::vector<Ray> primary, shadow, diffuse;
+};
+
+/// A point light for shadow rays: above the centre of the scene, inside its bounds.
+Vec3 default_light(const Scene& scene, const View& view);
+/// Offset of a secondary ray origin along the normal, relative to the scene's extent.
+float ray_offset(const Scene& scene);
+
+Workloads make_workloads(const Scene& scene, const Accel& tracer, const Camera& camera, uint64_t seed = 1);
+
+}  // namespace raysift

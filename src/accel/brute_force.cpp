@@ -1,0 +1,54 @@
+// BruteForce: every ray against every triangle with the watertight test.
+#include "raysift/accel/brute_force.h"
+
+namespace raysift {
+
+BruteForce::BruteForce(const Scene& scene) : triangles_(scene.size()) {
+    for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
+}
+
+AccelStats BruteForce::stats() const {
+    return {build_ms(), memory_bytes(), {{"triangles", double(triangles_.size())}}};
+}
+
+template <bool kCount>
+Hit BruteForce::trace_ray(Query query, const Ray& ray, TraversalCounters* counters) const {
+    Hit hit;
+    if (!is_traceable(ray)) return hit;
+    const WatertightRay wray(ray);
+    float tmax = ray.tmax;
+    TriangleHit th;
+    for (size_t i = 0; i < triangles_.size(); ++i) {
+        if constexpr (kCount) ++counters->triangles;
+        if (intersect_triangle(wray, triangles_[i], ray.tmin, tmax, th)) {
+            // Strictly nearer hits win, so on ties the lowest primitive id is kept.
+            if (th.t < tmax || !hit.is_hit()) {
+                tmax = th.t;
+                hit = {th.t, static_cast<uint32_t>(i), th.u, th.v};
+            }
+            if (query == Query::any) break;
+        }
+    }
+    return hit;
+}
+
+void BruteForce::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
+                             TraversalCounters* counters) const {
+    for (size_t i = 0; i < rays.size(); ++i)
+        hits[i] = counters ? trace_ray<true>(query, rays[i], counters + i) : trace_ray<false>(query, rays[i], nullptr);
+}
+
+}  // namespace raysift
+
+namespace raysift {
+
+void register_brute_force(std::vector<AccelInfo>& registry) {
+    registry.push_back({"brute-force", "every ray against every triangle: the correctness reference",
+                        [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+                            config.require_known({}, "brute-force");
+                            return std::make_unique<BruteForce>(scene);
+                        },
+                        /*reference=*/true, /*watertight=*/true});
+}
+
+}  // namespace raysift
