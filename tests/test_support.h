@@ -1,0 +1,53 @@
+// Helpers shared by the test files: where the shared scenes are, how much
+// to sample (RAYSIFT_TEST_SCALE shrinks ray counts for the sanitizer build),
+// and random scenes and rays with a fixed seed.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "raysift/geometry/scene.h"
+
+namespace raysift::test {
+
+/// Multiplier for ray and triangle counts: 1 normally, less under sanitizers.
+inline double test_scale() {
+    const char* s = std::getenv("RAYSIFT_TEST_SCALE");
+    double v = s ? std::atof(s) : 1.0;
+    return v > 0 ? v : 1.0;
+}
+inline size_t scaled(size_t n) { return std::max<size_t>(1, size_t(double(n) * test_scale())); }
+
+/// The path of a file under the shared scenes folder (RAYSIFT_SCENES overrides
+/// the configured one), or "" when it is absent: callers GTEST_SKIP then.
+inline std::string shared_scene_path(const std::string& relative) {
+    const char* env = std::getenv("RAYSIFT_SCENES");
+    std::filesystem::path dir = env ? env : RAYSIFT_SCENES_DIR;
+    auto p = dir / relative;
+    return std::filesystem::exists(p) ? p.string() : std::string();
+}
+
+#define RAYSIFT_REQUIRE_SHARED_SCENE(var, relative)                                      \
+    const std::string var = ::raysift::test::shared_scene_path(relative);                \
+    if (var.empty()) GTEST_SKIP() << "shared scene " << (relative) << " is not present"
+
+/// n random triangles in [lo, hi]^3, each with edges up to `size`.
+inline Scene random_triangles(size_t n, uint32_t seed, float lo = -1, float hi = 1, float size = 0.3f) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> pos(lo, hi), off(-size, size);
+    Scene s;
+    s.name = "random";
+    for (size_t i = 0; i < n; ++i) {
+        Vec3 c{pos(rng), pos(rng), pos(rng)};
+        s.add_triangle(c + Vec3{off(rng), off(rng), off(rng)}, c + Vec3{off(rng), off(rng), off(rng)},
+                       c + Vec3{off(rng), off(rng), off(rng)});
+    }
+    return s;
+}
+
+}  // namespace raysift::test
