@@ -3,7 +3,8 @@
 //   primary  one ray per pixel centre
 //   shadow   from each primary hit (offset along the normal) to a point light
 //   diffuse  a cosine-weighted bounce from each primary hit
-// Shadow and diffuse rays start at primary hits found by `tracer`.
+// Shadow and diffuse rays start at primary hits found by `tracer`, one of
+// each per hit pixel in pixel order; missed pixels make none.
 #pragma once
 
 #include <cstdint>
@@ -18,9 +19,12 @@ struct Workloads {
     std::vector<Ray> primary, shadow, diffuse;
 };
 
-/// A point light for shadow rays: above the centre of the scene, inside its bounds.
+/// A point light for shadow rays, above the centre of the scene's bounds along
+/// view.up: inside the bounds, near the top, when the eye is inside them (an
+/// interior such as Sponza); one half-extent over the top of the bounds when
+/// the model is seen from outside. See docs/workloads.md.
 Vec3 default_light(const Scene& scene, const View& view);
-/// Offset of a secondary ray origin along the normal, relative to the scene's extent.
+/// Offset of a secondary ray origin along the normal: 1e-4 of the bounds' largest extent.
 float ray_offset(const Scene& scene);
 
 Workloads make_workloads(const Scene& scene, const Accel& tracer, const Camera& camera, uint64_t seed = 1);

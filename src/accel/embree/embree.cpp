@@ -1,4 +1,376 @@
+// EmbreeAccel: Intel Embree 3 behind Accel (Wald, Woop, Benthin, Johnson and
+// Ernst, "Embree: A Kernel Framework for Efficient CPU Ray Tracing", ACM TOG
+// 33(4), 2014). One triangle geometry over copies of the scene's vertex and
+// index arrays, so Embree's primID is raysift's primitive id. Each Accel has
+// its own device, so the device's memory monitor measures this structure
+// alone. See docs/embree.md for what each quality preset sets.
 #include "raysift/accel/embree.h"
+
+#include <embree3/rtcore.h>
+#include <xmmintrin.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
 namespace raysift {
-void register_embree(std::vector<AccelInfo>&) {}
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+RTCBuildQuality to_embree(Quality q) {
+    switch (q) {
+        case Quality::low:
+            return RTC_BUILD_QUALITY_LOW;
+        case Quality::medium:
+            return RTC_BUILD_QUALITY_MEDIUM;
+        case Quality::high:
+            return RTC_BUILD_QUALITY_HIGH;
+    }
+    return RTC_BUILD_QUALITY_MEDIUM;
+}
+
+const char* error_name(RTCError e) {
+    switch (e) {
+        case RTC_ERROR_NONE:
+            return "no error";
+        case RTC_ERROR_UNKNOWN:
+            return "unknown error";
+        case RTC_ERROR_INVALID_ARGUMENT:
+            return "invalid argument";
+        case RTC_ERROR_INVALID_OPERATION:
+            return "invalid operation";
+        case RTC_ERROR_OUT_OF_MEMORY:
+            return "out of memory";
+        case RTC_ERROR_UNSUPPORTED_CPU:
+            return "unsupported CPU";
+        case RTC_ERROR_CANCELLED:
+            return "cancelled";
+    }
+    return "error";
+}
+
+// The message of the last error Embree reported on this thread: the error
+// callback runs on the thread that made the failing call, so the check that
+// follows that call finds the text here.
+thread_local std::string t_last_error;
+
+void record_error(void*, RTCError, const char* message) {
+    t_last_error = message ? message : "";
+}
+
+/// Throws std::runtime_error when `device` (or device creation, for nullptr) has an error pending.
+void check(RTCDevice device, const char* what) {
+    const RTCError e = rtcGetDeviceError(device);
+    if (e == RTC_ERROR_NONE) return;
+    std::string msg = std::string("embree: ") + what + ": " + error_name(e);
+    if (!t_last_error.empty()) msg += " (" + t_last_error + ")";
+    t_last_error.clear();
+    throw std::runtime_error(msg);
+}
+
+/// Embree wants the MXCSR flush-to-zero and denormals-are-zero modes while it
+/// traces; they are set for one chunk and the caller's mode is put back after.
+class FlushDenormals {
+public:
+    FlushDenormals() : saved_(_mm_getcsr()) { _mm_setcsr(saved_ | (1u << 15) | (1u << 6)); }
+    ~FlushDenormals() { _mm_setcsr(saved_); }
+    FlushDenormals(const FlushDenormals&) = delete;
+    FlushDenormals& operator=(const FlushDenormals&) = delete;
+
+private:
+    unsigned saved_;
+};
+
+/// A raysift ray as Embree takes it. Embree requires tnear >= 0, so a ray
+/// with a negative tmin starts at org + tmin * dir instead, and `shift`
+/// (= tmin) is added back to the hit distance.
+struct EmbreeRay {
+    Vec3 org, dir;
+    float tnear, tfar, shift;
+
+    explicit EmbreeRay(const Ray& r) : org(r.org), dir(r.dir), tnear(r.tmin), tfar(r.tmax), shift(0) {
+        if (r.tmin < 0.0f) {
+            org = r.at(r.tmin);
+            tnear = 0.0f;
+            tfar = r.tmax - r.tmin;
+            shift = r.tmin;
+        }
+    }
+};
+
+/// Occluded rays have no known occluder: any valid prim will do (spec), so prim 0 at the ray's tmin.
+Hit occluded_hit(const Ray& r) {
+    return {r.tmin, 0, 0.0f, 0.0f};
+}
+
+// The packet types of each width, so one templated kernel serves 8 and 16.
+template <int W>
+struct Packet;
+template <>
+struct Packet<8> {
+    using RayHit = RTCRayHit8;
+    using Ray = RTCRay8;
+    static void intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* rh) {
+        rtcIntersect8(valid, s, c, rh);
+    }
+    static void occluded(const int* valid, RTCScene s, RTCIntersectContext* c, Ray* r) { rtcOccluded8(valid, s, c, r); }
+};
+template <>
+struct Packet<16> {
+    using RayHit = RTCRayHit16;
+    using Ray = RTCRay16;
+    static void intersect(const int* valid, RTCScene s, RTCIntersectContext* c, RayHit* rh) {
+        rtcIntersect16(valid, s, c, rh);
+    }
+    static void occluded(const int* valid, RTCScene s, RTCIntersectContext* c, Ray* r) {
+        rtcOccluded16(valid, s, c, r);
+    }
+};
+
+template <class PacketRay>
+void set_lane(PacketRay& p, int lane, const EmbreeRay& r) {
+    p.org_x[lane] = r.org.x;
+    p.org_y[lane] = r.org.y;
+    p.org_z[lane] = r.org.z;
+    p.tnear[lane] = r.tnear;
+    p.dir_x[lane] = r.dir.x;
+    p.dir_y[lane] = r.dir.y;
+    p.dir_z[lane] = r.dir.z;
+    p.time[lane] = 0.0f;
+    p.tfar[lane] = r.tfar;
+    p.mask[lane] = 0xFFFFFFFFu;
+    p.id[lane] = static_cast<unsigned>(lane);
+    p.flags[lane] = 0;
+}
+
+class EmbreeAccel final : public Accel {
+public:
+    EmbreeAccel(const Scene& scene, const AccelConfig& config);
+    ~EmbreeAccel() override;
+    EmbreeAccel(const EmbreeAccel&) = delete;
+    EmbreeAccel& operator=(const EmbreeAccel&) = delete;
+
+    bool counts_traversal() const override { return false; }
+    bool has_packets() const override { return true; }
+    uint64_t memory_bytes() const override { return static_cast<uint64_t>(std::max<int64_t>(0, live_bytes_.load())); }
+    AccelStats stats() const override;
+
+protected:
+    void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                     TraversalCounters* counters) const override;
+
+private:
+    static bool monitor(void* self, ssize_t bytes, bool post);
+    void build(const Scene& scene);
+    void trace_single(Query query, std::span<const Ray> rays, std::span<Hit> hits) const;
+    template <int W>
+    void trace_packets(Query query, std::span<const Ray> rays, std::span<Hit> hits) const;
+    template <int W>
+    void trace_packet(Query query, std::span<const Ray> rays, std::span<Hit> hits) const;
+
+    RTCDevice device_ = nullptr;
+    RTCScene scene_ = nullptr;
+    Quality quality_;
+    size_t triangles_ = 0;
+    int packet_width_ = 8;
+    std::vector<float> vertices_;    // x y z per vertex, plus the padding float Embree reads past the end
+    std::vector<uint32_t> indices_;  // three per triangle
+    std::atomic<int64_t> live_bytes_{0};
+    std::atomic<int64_t> peak_bytes_{0};
+};
+
+bool EmbreeAccel::monitor(void* self, ssize_t bytes, bool) {
+    auto* accel = static_cast<EmbreeAccel*>(self);
+    const int64_t now = accel->live_bytes_.fetch_add(bytes) + bytes;
+    int64_t peak = accel->peak_bytes_.load();
+    while (now > peak && !accel->peak_bytes_.compare_exchange_weak(peak, now)) {
+    }
+    return true;  // never refuse: raysift does not cap Embree's memory
+}
+
+EmbreeAccel::EmbreeAccel(const Scene& scene, const AccelConfig& config)
+    : quality_(config.quality), triangles_(scene.size()) {
+    // No "threads=N" in the config: Embree's TBB build runs in the caller's
+    // task arena, so raysift::with_threads already caps it, while threads=N
+    // would install a process-wide TBB limit for the device's lifetime.
+    device_ = rtcNewDevice("verbose=0");
+    if (!device_) {
+        check(nullptr, "creating the device");
+        throw std::runtime_error("embree: creating the device failed");
+    }
+    try {
+        rtcSetDeviceErrorFunction(device_, record_error, nullptr);
+        rtcSetDeviceMemoryMonitorFunction(device_, monitor, this);
+        packet_width_ = rtcGetDeviceProperty(device_, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED) ? 16 : 8;
+        build(scene);
+    } catch (...) {
+        if (scene_) rtcReleaseScene(scene_);
+        rtcReleaseDevice(device_);
+        throw;
+    }
+}
+
+EmbreeAccel::~EmbreeAccel() {
+    if (scene_) rtcReleaseScene(scene_);
+    rtcReleaseDevice(device_);
+}
+
+void EmbreeAccel::build(const Scene& scene) {
+    scene_ = rtcNewScene(device_);
+    check(device_, "creating the scene");
+    rtcSetSceneBuildQuality(scene_, to_embree(quality_));
+    if (!scene.empty()) {
+        vertices_.resize(scene.positions.size() * 3 + 1, 0.0f);
+        for (size_t i = 0; i < scene.positions.size(); ++i) {
+            vertices_[3 * i + 0] = scene.positions[i].x;
+            vertices_[3 * i + 1] = scene.positions[i].y;
+            vertices_[3 * i + 2] = scene.positions[i].z;
+        }
+        indices_.resize(scene.size() * 3);
+        for (size_t i = 0; i < scene.size(); ++i) {
+            for (int k = 0; k < 3; ++k) {
+                // Embree does not check indices; one past the vertices would be read out of bounds.
+                if (scene.indices[i][k] >= scene.positions.size())
+                    throw std::invalid_argument("embree: triangle " + std::to_string(i) + " uses vertex " +
+                                                std::to_string(scene.indices[i][k]) + " of " +
+                                                std::to_string(scene.positions.size()));
+                indices_[3 * i + k] = scene.indices[i][k];
+            }
+        }
+
+        RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+        check(device_, "creating the triangle geometry");
+        // The geometry's quality picks the per-mesh builder that the low
+        // preset's two-level (dynamic) scene build uses; see docs/embree.md.
+        rtcSetGeometryBuildQuality(geom, to_embree(quality_));
+        rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices_.data(), 0,
+                                   3 * sizeof(float), scene.positions.size());
+        rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices_.data(), 0,
+                                   3 * sizeof(uint32_t), scene.size());
+        rtcCommitGeometry(geom);
+        rtcAttachGeometryByID(scene_, geom, 0);
+        rtcReleaseGeometry(geom);
+        check(device_, "setting up the triangle geometry");
+    }
+    rtcCommitScene(scene_);
+    check(device_, "building the scene");
+}
+
+AccelStats EmbreeAccel::stats() const {
+    const double bytes = double(memory_bytes());
+    return {build_ms(),
+            memory_bytes(),
+            {{"triangles", double(triangles_)},
+             {"bytes_per_triangle", triangles_ ? bytes / double(triangles_) : 0.0},
+             {"quality", double(static_cast<int>(quality_))},
+             {"peak_build_bytes", double(peak_bytes_.load())},
+             {"geometry_buffer_bytes", double(vertices_.size() * sizeof(float) + indices_.size() * sizeof(uint32_t))},
+             {"packet_width", double(packet_width_)}}};
+}
+
+void EmbreeAccel::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                              TraversalCounters*) const {
+    FlushDenormals ftz;
+    if (mode == TraceMode::single)
+        trace_single(query, rays, hits);
+    else if (packet_width_ == 16)
+        trace_packets<16>(query, rays, hits);
+    else
+        trace_packets<8>(query, rays, hits);
+    check(device_, "tracing");
+}
+
+void EmbreeAccel::trace_single(Query query, std::span<const Ray> rays, std::span<Hit> hits) const {
+    RTCIntersectContext context;
+    rtcInitIntersectContext(&context);
+    for (size_t i = 0; i < rays.size(); ++i) {
+        const Ray& r = rays[i];
+        if (!is_traceable(r)) {
+            hits[i] = Hit::miss();
+            continue;
+        }
+        const EmbreeRay er(r);
+        RTCRayHit rh;
+        rh.ray = {er.org.x, er.org.y, er.org.z, er.tnear,    er.dir.x, er.dir.y,
+                  er.dir.z, 0.0f,     er.tfar,  0xFFFFFFFFu, 0,        0};
+        if (query == Query::any) {
+            rtcOccluded1(scene_, &context, &rh.ray);
+            hits[i] = rh.ray.tfar == -kInf ? occluded_hit(r) : Hit::miss();
+        } else {
+            rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+            rtcIntersect1(scene_, &context, &rh);
+            hits[i] = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID
+                          ? Hit::miss()
+                          : Hit{rh.ray.tfar + er.shift, rh.hit.primID, rh.hit.u, rh.hit.v};
+        }
+    }
+}
+
+template <int W>
+void EmbreeAccel::trace_packets(Query query, std::span<const Ray> rays, std::span<Hit> hits) const {
+    for (size_t lo = 0; lo < rays.size(); lo += W) {
+        const size_t n = std::min<size_t>(W, rays.size() - lo);
+        trace_packet<W>(query, rays.subspan(lo, n), hits.subspan(lo, n));
+    }
+}
+
+/// Up to W rays as one packet; lanes past the end and untraceable rays are masked off.
+template <int W>
+void EmbreeAccel::trace_packet(Query query, std::span<const Ray> rays, std::span<Hit> hits) const {
+    using P = Packet<W>;
+    RTCIntersectContext context;
+    rtcInitIntersectContext(&context);
+    context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;  // packets are for coherent rays
+    alignas(64) int valid[W];
+    alignas(64) typename P::RayHit rh;
+    float shift[W];
+    bool any_valid = false;
+    for (int lane = 0; lane < W; ++lane) {
+        const bool ok = size_t(lane) < rays.size() && is_traceable(rays[lane]);
+        valid[lane] = ok ? -1 : 0;
+        any_valid |= ok;
+        // Masked lanes still get a harmless ray: Embree may read every lane.
+        const EmbreeRay er(ok ? rays[lane] : Ray{{0, 0, 0}, 0, {0, 0, 1}, 0});
+        shift[lane] = er.shift;
+        set_lane(rh.ray, lane, er);
+        rh.hit.geomID[lane] = RTC_INVALID_GEOMETRY_ID;
+        rh.hit.primID[lane] = RTC_INVALID_GEOMETRY_ID;
+    }
+    if (any_valid) {
+        if (query == Query::any)
+            P::occluded(valid, scene_, &context, &rh.ray);
+        else
+            P::intersect(valid, scene_, &context, &rh);
+    }
+    for (size_t lane = 0; lane < rays.size(); ++lane) {
+        if (!valid[lane]) {
+            hits[lane] = Hit::miss();
+        } else if (query == Query::any) {
+            hits[lane] = rh.ray.tfar[lane] == -kInf ? occluded_hit(rays[lane]) : Hit::miss();
+        } else {
+            hits[lane] =
+                rh.hit.geomID[lane] == RTC_INVALID_GEOMETRY_ID
+                    ? Hit::miss()
+                    : Hit{rh.ray.tfar[lane] + shift[lane], rh.hit.primID[lane], rh.hit.u[lane], rh.hit.v[lane]};
+        }
+    }
+}
+
+}  // namespace
+
+void register_embree(std::vector<AccelInfo>& registry) {
+    registry.push_back({"embree", "Intel Embree 3 BVH: the speed reference (not watertight)",
+                        [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+                            config.require_known({}, "embree");
+                            return std::make_unique<EmbreeAccel>(scene, config);
+                        },
+                        /*reference=*/true, /*watertight=*/false});
+}
+
 }  // namespace raysift
