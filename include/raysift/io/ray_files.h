@@ -1,6 +1,8 @@
 // .rays and .hits files, exactly as shared/spec/ray-files.md (version 1):
 // little-endian, a 16-byte header (magic, version, count) then packed
-// 32-byte Ray or 16-byte Hit records. Bad files throw InputError.
+// 32-byte Ray or 16-byte Hit records, copied bit for bit. Bad files (wrong
+// magic or version, a count that does not match the size) throw InputError;
+// rays with NaN components load, and are traced as misses (docs/formats.md).
 #pragma once
 
 #include <span>

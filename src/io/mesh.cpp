@@ -1,0 +1,105 @@
+// Scene loading: file bytes (gunzipped for .gz), the format by extension,
+// builtin:NAME, several inputs appended in order, and the cameras of the
+// shared benchmark scenes that are looked at from inside.
+#include "raysift/io/mesh.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+
+#include "formats.h"
+#include "raysift/core/error.h"
+#include "raysift/io/builtin.h"
+
+namespace raysift {
+namespace {
+
+constexpr std::string_view kBuiltinPrefix = "builtin:";
+
+bool ends_with(std::string_view s, std::string_view suffix) {
+    if (s.size() < suffix.size()) return false;
+    return std::equal(suffix.begin(), suffix.end(), s.end() - suffix.size(),
+                      [](char a, char b) { return std::tolower(static_cast<unsigned char>(a)) == b; });
+}
+
+std::string without_gz(const std::string& path) {
+    return ends_with(path, ".gz") ? path.substr(0, path.size() - 3) : path;
+}
+
+/// The name a file gives its scene: its stem without .gz and the format's extension.
+std::string file_stem(const std::string& path) {
+    return std::filesystem::path(without_gz(path)).stem().string();
+}
+
+std::string read_raw(const std::string& path) {
+    std::error_code ec;
+    if (std::filesystem::is_directory(path, ec)) throw InputError::at(path, "is a directory, not a file");
+    std::unique_ptr<FILE, int (*)(FILE*)> f(std::fopen(path.c_str(), "rb"), &std::fclose);
+    if (!f) throw InputError::at(path, std::string("cannot open (") + std::strerror(errno) + ")");
+    // One read into a buffer of the file's size; a pipe or a file that
+    // grows as it is read still works, in chunks.
+    std::string bytes;
+    std::error_code size_ec;
+    auto size = std::filesystem::file_size(path, size_ec);
+    bytes.resize(size_ec ? 0 : size_t(size));
+    size_t got = bytes.empty() ? 0 : std::fread(bytes.data(), 1, bytes.size(), f.get());
+    bytes.resize(got);
+    char chunk[1 << 16];
+    for (size_t n; (n = std::fread(chunk, 1, sizeof(chunk), f.get())) > 0;) bytes.append(chunk, n);
+    if (std::ferror(f.get())) throw InputError::at(path, "read error");
+    return bytes;
+}
+
+/// The cameras of shared/scenes/SCENES.md for the scenes seen from inside,
+/// matched by file stem; the others are framed from outside (render/camera.h).
+std::optional<View> known_view(const std::string& stem) {
+    if (stem == "crytek-sponza") return View{{-30, 8, 0}, {30, 14, 0}, {0, 1, 0}, 70.0f};
+    if (stem == "dabrovic-sponza") return View{{-14, 0, 3}, {10, 0, 5}, {0, 0, 1}, 70.0f};
+    return std::nullopt;
+}
+
+}  // namespace
+
+std::string read_file_bytes(const std::string& path) {
+    std::string bytes = read_raw(path);
+    return ends_with(path, ".gz") ? io::gunzip(bytes, path) : bytes;
+}
+
+Scene load_mesh_file(const std::string& path) {
+    std::string format = without_gz(path);
+    bool obj = ends_with(format, ".obj"), ply = ends_with(format, ".ply");
+    if (!obj && !ply) throw InputError::at(path, "unknown mesh format (expected .obj, .ply, .obj.gz or .ply.gz)");
+    std::string bytes = read_file_bytes(path);
+    if (bytes.empty()) throw InputError::at(path, "empty file");
+    Scene scene = obj ? io::parse_obj(bytes, path) : io::parse_ply(bytes, path);
+    scene.name = file_stem(path);
+    scene.view = known_view(scene.name);
+    return scene;
+}
+
+Scene load_scene(const std::string& spec) {
+    if (spec.rfind(kBuiltinPrefix, 0) == 0) {
+        Scene scene = builtin_scene(spec.substr(kBuiltinPrefix.size()));
+        scene.name = spec;
+        return scene;
+    }
+    if (spec.empty()) throw InputError("no scene given (a mesh file or builtin:NAME)");
+    return load_mesh_file(spec);
+}
+
+Scene load_scene(const std::vector<std::string>& specs) {
+    if (specs.empty()) throw InputError("no scene given (a mesh file or builtin:NAME)");
+    Scene scene = load_scene(specs.front());
+    for (size_t i = 1; i < specs.size(); ++i) {
+        Scene next = load_scene(specs[i]);
+        scene.append(next);
+        scene.name += "+" + next.name;
+    }
+    return scene;
+}
+
+}  // namespace raysift

@@ -1,0 +1,250 @@
+// Wavefront OBJ loading, positions only. tinyobjloader parses the file (with
+// triangulate=false); a line scan of our own runs first, because
+// tinyobjloader reads a malformed number as 0, drops faces of fewer than
+// three vertices and reports index errors without their line. The scan finds
+// each such fault with its line and records every face's vertex count, so
+// that polygons are fan-triangulated here in file order, (a,b,c,d,...) ->
+// (a,b,c),(a,c,d),..., the primitive numbering of shared/spec/ray-files.md.
+#include <tiny_obj_loader.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <istream>
+#include <streambuf>
+#include <vector>
+
+#include "formats.h"
+#include "raysift/core/error.h"
+#include "text.h"
+
+namespace raysift::io {
+namespace {
+
+// Statements of the OBJ specification (and tinyobjloader's extensions) that
+// carry no triangles; anything else on a line is not OBJ.
+constexpr std::string_view kOtherStatements[] = {
+    "vt",     "vn",     "vp",     "vw",         "l",         "p",     "g",     "o",     "s",        "t",
+    "usemtl", "mtllib", "cstype", "deg",        "bmat",      "step",  "curv",  "curv2", "surf",     "parm",
+    "trim",   "hole",   "scrv",   "sp",         "end",       "con",   "mg",    "bevel", "c_interp", "d_interp",
+    "lod",    "maplib", "usemap", "shadow_obj", "trace_obj", "ctech", "stech", "call",  "csh"};
+
+/// What the scan learnt: the vertex count and each face's size, in file order.
+struct ObjOutline {
+    size_t positions = 0;
+    std::vector<uint32_t> face_sizes;
+};
+
+/// The validating line scan (see the file comment).
+class ObjScanner {
+public:
+    ObjScanner(std::string_view text, const std::string& path) : text_(text), path_(path) {}
+
+    ObjOutline run() {
+        reject_binary();
+        size_t line = 0;
+        for (size_t pos = 0; pos < text_.size();) {
+            size_t eol = text_.find('\n', pos);
+            if (eol == std::string_view::npos) eol = text_.size();
+            statement(text_.substr(pos, eol - pos), ++line);
+            pos = eol + 1;
+        }
+        check_forward_references();
+        return std::move(outline_);
+    }
+
+private:
+    /// A later index that refers past the vertices read so far (OBJ allows
+    /// them); checked against the final count.
+    struct ForwardReference {
+        int64_t index = 0;
+        size_t line = 0;
+    };
+
+    [[noreturn]] void fail(size_t line, const std::string& what) const { throw InputError::at(path_, what, line); }
+
+    void reject_binary() const {
+        size_t nul = text_.find('\0');
+        if (nul == std::string_view::npos) return;
+        fail(size_t(std::count(text_.begin(), text_.begin() + nul, '\n')) + 1, "binary data, not an OBJ text file");
+    }
+
+    void statement(std::string_view line_text, size_t line) {
+        TokenReader tokens(line_text);
+        std::string_view keyword = tokens.next();
+        if (keyword.empty() || keyword[0] == '#') return;
+        if (keyword == "v") return vertex(tokens, line);
+        if (keyword == "f") return face(tokens, line);
+        if (keyword == "l" || keyword == "p") return element_corners(tokens, line);
+        if (keyword == "vt")
+            ++texcoords_;
+        else if (keyword == "vn")
+            ++normals_;
+        else if (std::find(std::begin(kOtherStatements), std::end(kOtherStatements), keyword) ==
+                 std::end(kOtherStatements))
+            fail(line, "unknown OBJ statement " + quoted(keyword));
+    }
+
+    void vertex(TokenReader& tokens, size_t line) {
+        int count = 0;
+        for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next(), ++count) {
+            float value;
+            if (!parse_real(t, value)) fail(line, "bad number " + quoted(t) + " in a vertex");
+            if (count < 3 && !std::isfinite(value)) fail(line, "non-finite vertex coordinate " + quoted(t));
+        }
+        if (count < 3) fail(line, "a vertex needs three coordinates, got " + std::to_string(count));
+        ++outline_.positions;
+    }
+
+    void face(TokenReader& tokens, size_t line) {
+        uint32_t corners = 0;
+        for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next(), ++corners) corner(t, line);
+        if (corners < 3) fail(line, "a face needs at least three vertices, got " + std::to_string(corners));
+        outline_.face_sizes.push_back(corners);
+    }
+
+    /// The corners of a line or point element: no triangles, but
+    /// tinyobjloader reads them, so their indices must be valid too.
+    void element_corners(TokenReader& tokens, size_t line) {
+        for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next()) corner(t, line);
+    }
+
+    /// One face corner "v", "v/vt", "v//vn" or "v/vt/vn".
+    void corner(std::string_view token, size_t line) {
+        static constexpr const char* kWhat[] = {"vertex", "texture coordinate", "normal"};
+        const size_t counts[] = {outline_.positions, texcoords_, normals_};
+        for (int part = 0; part < 3; ++part) {
+            size_t slash = token.find('/');
+            std::string_view field = token.substr(0, slash);
+            if (!field.empty() || part == 0) reference(field, counts[part], kWhat[part], forward_[part], line);
+            if (slash == std::string_view::npos) return;
+            token.remove_prefix(slash + 1);
+        }
+        fail(line, "a face corner has more than three indices");
+    }
+
+    void reference(std::string_view field, size_t so_far, const char* what, ForwardReference& forward, size_t line) {
+        int64_t index;
+        if (!parse_integer(field, index)) fail(line, std::string("bad ") + what + " index " + quoted(field));
+        if (index == 0) fail(line, std::string(what) + " index 0 (OBJ indices start at 1)");
+        if (index < 0 && int64_t(so_far) + index < 0)
+            fail(line, std::string("relative ") + what + " index " + std::to_string(index) + " out of range (" +
+                           std::to_string(so_far) + " defined before it)");
+        if (index > forward.index) forward = {index, line};
+    }
+
+    void check_forward_references() const {
+        static constexpr const char* kWhat[] = {"vertex", "texture coordinate", "normal"};
+        static constexpr const char* kPlural[] = {"vertices", "texture coordinates", "normals"};
+        const size_t counts[] = {outline_.positions, texcoords_, normals_};
+        for (int part = 0; part < 3; ++part)
+            if (forward_[part].index > int64_t(counts[part]))
+                fail(forward_[part].line, std::string(kWhat[part]) + " index " + std::to_string(forward_[part].index) +
+                                              " out of range (the file has " + std::to_string(counts[part]) + " " +
+                                              kPlural[part] + ")");
+    }
+
+    std::string_view text_;
+    const std::string& path_;
+    ObjOutline outline_;
+    size_t texcoords_ = 0, normals_ = 0;
+    ForwardReference forward_[3];
+};
+
+/// An input stream over bytes in memory, without copying them.
+class MemoryBuffer : public std::streambuf {
+public:
+    explicit MemoryBuffer(std::string_view bytes) {
+        char* b = const_cast<char*>(bytes.data());  // read only: no put area is set
+        setg(b, b, b + bytes.size());
+    }
+};
+
+/// Materials are not loaded (positions only), so mtllib opens no file.
+class NoMaterials : public tinyobj::MaterialReader {
+public:
+    bool operator()(const std::string&, std::vector<tinyobj::material_t>*, std::map<std::string, int>*, std::string*,
+                    std::string*) override {
+        return true;
+    }
+};
+
+/// tinyobjloader's first message as an InputError, its "line N" moved to
+/// "path:N:". Its complaints about materials are dropped: none are loaded.
+void raise_tinyobj_messages(const std::string& messages, const std::string& path) {
+    size_t pos = 0;
+    while (pos < messages.size()) {
+        size_t eol = messages.find('\n', pos);
+        if (eol == std::string::npos) eol = messages.size();
+        std::string msg = messages.substr(pos, eol - pos);
+        pos = eol + 1;
+        if (msg.empty() || msg == "." || msg.rfind("material [", 0) == 0) continue;
+        size_t line = 0;
+        size_t at = msg.find("line ");
+        if (at != std::string::npos) {
+            line = size_t(std::strtoull(msg.c_str() + at + 5, nullptr, 10));
+            msg.erase(at);
+            while (!msg.empty() && (msg.back() == ' ' || msg.back() == '(')) msg.pop_back();
+        }
+        throw InputError::at(path, msg, line);
+    }
+}
+
+/// Fan-triangulates tinyobjloader's faces (shapes in file order, faces in
+/// file order) with the face sizes of the scan.
+void add_faces(const std::vector<tinyobj::shape_t>& shapes, const ObjOutline& outline, Scene& scene,
+               const std::string& path) {
+    size_t triangles = 0;
+    for (uint32_t n : outline.face_sizes) triangles += n - 2;
+    scene.indices.reserve(triangles);
+    size_t face = 0;
+    const auto vertex_count = int64_t(scene.positions.size());
+    for (const auto& shape : shapes) {
+        const auto& idx = shape.mesh.indices;
+        size_t corner = 0;
+        for (size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f, ++face) {
+            if (face >= outline.face_sizes.size() || corner + outline.face_sizes[face] > idx.size())
+                throw InputError::at(path, "faces could not be matched to their lines");
+            const uint32_t n = outline.face_sizes[face];
+            for (uint32_t k = 0; k < n; ++k)
+                if (idx[corner + k].vertex_index < 0 || idx[corner + k].vertex_index >= vertex_count)
+                    throw InputError::at(path, "face " + std::to_string(face) + ": vertex index out of range");
+            auto at = [&](uint32_t k) { return uint32_t(idx[corner + k].vertex_index); };
+            for (uint32_t k = 1; k + 1 < n; ++k) scene.indices.push_back({at(0), at(k), at(k + 1)});
+            corner += n;
+        }
+    }
+    if (face != outline.face_sizes.size()) throw InputError::at(path, "faces could not be matched to their lines");
+}
+
+}  // namespace
+
+Scene parse_obj(std::string_view text, const std::string& path) {
+    if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);  // a UTF-8 byte order mark
+    if (text.find_first_not_of(" \t\r\n") == std::string_view::npos) throw InputError::at(path, "empty file");
+    ObjOutline outline = ObjScanner(text, path).run();
+    if (outline.face_sizes.empty()) throw InputError::at(path, "no faces (an OBJ file without triangles)");
+
+    MemoryBuffer buffer(text);
+    std::istream stream(&buffer);
+    NoMaterials no_materials;
+    tinyobj::attrib_t attrib;
+    std::vector<tinyobj::shape_t> shapes;
+    std::vector<tinyobj::material_t> materials;
+    std::string warn, err;
+    bool ok = tinyobj::LoadObj(&attrib, &shapes, &materials, &warn, &err, &stream, &no_materials,
+                               /*triangulate=*/false, /*default_vcols_fallback=*/false);
+    raise_tinyobj_messages(err + warn, path);
+    if (!ok) throw InputError::at(path, "not a readable OBJ file");
+    if (attrib.vertices.size() != 3 * outline.positions)
+        throw InputError::at(path, "vertices could not be matched to their lines");
+
+    Scene scene;
+    scene.positions.resize(outline.positions);
+    for (size_t i = 0; i < outline.positions; ++i)
+        scene.positions[i] = {attrib.vertices[3 * i], attrib.vertices[3 * i + 1], attrib.vertices[3 * i + 2]};
+    add_faces(shapes, outline, scene, path);
+    return scene;
+}
+
+}  // namespace raysift::io

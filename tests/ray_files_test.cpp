@@ -1,0 +1,180 @@
+// The .rays and .hits files as a specification (shared/spec/ray-files.md):
+// the exact byte layout, bit-exact round trips (NaN, infinities, signed
+// zeros included), and messages for every kind of bad file.
+#include "raysift/io/ray_files.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "raysift/core/error.h"
+
+namespace raysift {
+namespace {
+
+namespace fs = std::filesystem;
+
+class TempDir {
+public:
+    TempDir() {
+        static std::atomic<int> counter{0};
+        dir_ = fs::temp_directory_path() /
+               ("raysift-rays-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+        fs::create_directories(dir_);
+    }
+    ~TempDir() {
+        std::error_code ec;
+        fs::remove_all(dir_, ec);
+    }
+    std::string path(const std::string& name) const { return (dir_ / name).string(); }
+    std::string write(const std::string& name, const std::string& bytes) const {
+        std::ofstream(path(name), std::ios::binary) << bytes;
+        return path(name);
+    }
+
+private:
+    fs::path dir_;
+};
+
+std::string slurp(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), {}};
+}
+
+template <typename Fn>
+std::string error_of(Fn&& fn) {
+    try {
+        fn();
+    } catch (const InputError& e) {
+        return e.what();
+    }
+    return "";
+}
+
+/// A 16-byte header as the spec writes it, little-endian.
+std::string header(const char* magic, uint32_t version, uint64_t count) {
+    std::string h(magic, 4);
+    for (int i = 0; i < 4; ++i) h += char((version >> (8 * i)) & 0xff);
+    for (int i = 0; i < 8; ++i) h += char((count >> (8 * i)) & 0xff);
+    return h;
+}
+
+std::vector<Ray> awkward_rays(size_t n) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> d(-10, 10);
+    std::vector<Ray> rays(n);
+    for (auto& r : rays) r = Ray{{d(rng), d(rng), d(rng)}, std::abs(d(rng)), {d(rng), d(rng), d(rng)}, 1e30f};
+    const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+    rays[0].tmax = inf;
+    rays[1].org.x = nan;
+    rays[2].dir = {-0.0f, 0.0f, std::numeric_limits<float>::denorm_min()};
+    rays[3].tmin = -inf;
+    std::memcpy(&rays[4].dir.y, "\x01\x00\xc0\x7f", 4);  // a NaN with a payload
+    return rays;
+}
+
+TEST(RayFiles, RaysRoundTripBitExactly) {
+    TempDir tmp;
+    std::vector<Ray> rays = awkward_rays(1000);
+    write_rays(tmp.path("a.rays"), rays);
+    std::vector<Ray> back = read_rays(tmp.path("a.rays"));
+    ASSERT_EQ(back.size(), rays.size());
+    EXPECT_EQ(std::memcmp(back.data(), rays.data(), rays.size() * sizeof(Ray)), 0);
+}
+
+TEST(RayFiles, HitsRoundTripBitExactlyMissesIncluded) {
+    TempDir tmp;
+    std::vector<Hit> hits(500);
+    for (size_t i = 0; i < hits.size(); i += 2) hits[i] = Hit{float(i) * 0.5f, uint32_t(i * 7), 0.25f, 0.5f};
+    write_hits(tmp.path("a.hits"), hits);
+    std::vector<Hit> back = read_hits(tmp.path("a.hits"));
+    ASSERT_EQ(back.size(), hits.size());
+    EXPECT_EQ(std::memcmp(back.data(), hits.data(), hits.size() * sizeof(Hit)), 0);
+    EXPECT_FALSE(back[1].is_hit());
+    EXPECT_TRUE(std::isinf(back[1].t));
+}
+
+TEST(RayFiles, LayoutIsTheSpecsHeaderThenLittleEndianRecords) {
+    TempDir tmp;
+    Ray r{{1, 2, 3}, 0.5f, {0, 0, -1}, 100};
+    write_rays(tmp.path("one.rays"), std::span<const Ray>(&r, 1));
+    std::string bytes = slurp(tmp.path("one.rays"));
+    ASSERT_EQ(bytes.size(), 16u + 32u);
+    EXPECT_EQ(bytes.substr(0, 16), header("RAYS", 1, 1));
+    // org.x = 1.0f = 0x3f800000, little-endian; tmin (the fourth float) = 0.5f = 0x3f000000.
+    EXPECT_EQ(bytes.substr(16, 4), std::string("\x00\x00\x80\x3f", 4));
+    EXPECT_EQ(bytes.substr(28, 4), std::string("\x00\x00\x00\x3f", 4));
+
+    Hit h{2.0f, 0x01020304u, 0, 0};
+    write_hits(tmp.path("one.hits"), std::span<const Hit>(&h, 1));
+    bytes = slurp(tmp.path("one.hits"));
+    ASSERT_EQ(bytes.size(), 16u + 16u);
+    EXPECT_EQ(bytes.substr(0, 16), header("HITS", 1, 1));
+    EXPECT_EQ(bytes.substr(20, 4), std::string("\x04\x03\x02\x01", 4));
+}
+
+TEST(RayFiles, EmptyBatchesRoundTrip) {
+    TempDir tmp;
+    write_rays(tmp.path("none.rays"), {});
+    EXPECT_TRUE(read_rays(tmp.path("none.rays")).empty());
+    EXPECT_EQ(slurp(tmp.path("none.rays")).size(), 16u);
+}
+
+TEST(RayFiles, RaysWithNaNLoad) {
+    TempDir tmp;
+    std::vector<Ray> rays(3);
+    rays[1].org = Vec3(std::numeric_limits<float>::quiet_NaN());
+    write_rays(tmp.path("nan.rays"), rays);
+    auto back = read_rays(tmp.path("nan.rays"));
+    ASSERT_EQ(back.size(), 3u);
+    EXPECT_TRUE(std::isnan(back[1].org.y));
+    EXPECT_FALSE(is_traceable(back[1]));  // traced as a miss
+}
+
+TEST(RayFiles, BadFilesFailWithTheFileAndTheReason) {
+    TempDir tmp;
+    const std::string record(32, '\0');
+    struct Case {
+        std::string bytes, fragment;
+    };
+    const Case cases[] = {
+        {"", "empty file"},
+        {"RAY", "not a .rays file"},
+        {header("HITS", 1, 0), "not a .rays file"},
+        {"RAYS\x01", "truncated header"},
+        {header("RAYS", 2, 1) + record, "unsupported version 2"},
+        {header("RAYS", 1, 2) + record, "announces 2 records of 32 bytes but 32 bytes follow (truncated)"},
+        {header("RAYS", 1, 1) + record + "x", "announces 1 records of 32 bytes but 33 bytes follow (trailing bytes)"},
+        {header("RAYS", 1, 1) + record.substr(1), "(truncated)"},
+        {header("RAYS", 1, ~uint64_t(0)) + record, "(truncated)"},
+    };
+    for (const auto& c : cases) {
+        std::string path = tmp.write("bad.rays", c.bytes);
+        std::string msg = error_of([&] { read_rays(path); });
+        EXPECT_EQ(msg.rfind(path + ": ", 0), 0u) << msg;
+        EXPECT_NE(msg.find(c.fragment), std::string::npos) << msg;
+    }
+    std::string path = tmp.write("bad.hits", header("RAYS", 1, 0));
+    EXPECT_NE(error_of([&] { read_hits(path); }).find("not a .hits file"), std::string::npos);
+    path = tmp.write("short.hits", header("HITS", 1, 1) + std::string(17, '\0'));
+    EXPECT_NE(error_of([&] { read_hits(path); }).find("(trailing bytes)"), std::string::npos);
+}
+
+TEST(RayFiles, MissingAndUnwritableFilesAreInputErrors) {
+    std::string msg = error_of([] { read_rays("/nonexistent/raysift/x.rays"); });
+    EXPECT_NE(msg.find("/nonexistent/raysift/x.rays: cannot open"), std::string::npos) << msg;
+    msg = error_of([] { write_hits("/nonexistent/raysift/x.hits", {}); });
+    EXPECT_NE(msg.find("/nonexistent/raysift/x.hits: cannot open"), std::string::npos) << msg;
+}
+
+}  // namespace
+}  // namespace raysift
