@@ -13,7 +13,10 @@ public:
     using std::runtime_error::runtime_error;
     /// "path: what" or "path:line: what".
     static InputError at(const std::string& path, const std::string& what, size_t line = 0) {
-        return InputError(path + (line ? ":" + std::to_string(line) : std::string()) + ": " + what);
+        std::string message = path;
+        if (line) message.append(":").append(std::to_string(line));
+        message.append(": ").append(what);
+        return InputError(message);
     }
 };
 
