@@ -49,6 +49,16 @@ struct TriangleHit {
     float t, u, v;
 };
 
+/// Whether the triangle has zero area (collinear or repeated vertices). In
+/// double the edge vectors and their cross product are exact for all but
+/// extreme coordinate ranges, so truly collinear vertices always count, even
+/// where the ray's shear has rounded them apart in float.
+inline bool is_degenerate(const Vec3& v0, const Vec3& v1, const Vec3& v2) {
+    const double ax = double(v1.x) - v0.x, ay = double(v1.y) - v0.y, az = double(v1.z) - v0.z;
+    const double bx = double(v2.x) - v0.x, by = double(v2.y) - v0.y, bz = double(v2.z) - v0.z;
+    return ay * bz - az * by == 0 && az * bx - ax * bz == 0 && ax * by - ay * bx == 0;
+}
+
 /// Tests the triangle; on a hit with tmin <= t <= tmax writes `out` and returns true.
 inline bool intersect_triangle(const WatertightRay& ray, const Vec3& v0, const Vec3& v1, const Vec3& v2,
                                float tmin, float tmax, TriangleHit& out) {
@@ -72,6 +82,9 @@ inline bool intersect_triangle(const WatertightRay& ray, const Vec3& v0, const V
     const float inv_det = 1.0f / det;
     const float t = (u * az + v * bz + w * cz) * inv_det;
     if (!(t >= tmin && t <= tmax)) return false;
+    // Checked last, so it costs only accepted hits: collinear vertices can pass
+    // the float edge tests once the shear has rounded them off their line.
+    if (is_degenerate(v0, v1, v2)) return false;
     out = {t, v * inv_det, w * inv_det};
     return true;
 }

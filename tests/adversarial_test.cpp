@@ -1,0 +1,260 @@
+// Adversarial conformance: every structure in the registry against the exact
+// reference (tests/exact_reference.h) on the scenes of adversarial_scenes.h.
+// A structure whose AccelInfo says it is watertight must agree on every ray
+// (agreement as shared/spec/ray-files.md defines it); one that is not (embree)
+// has its shortfall measured and printed instead.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <sstream>
+
+#include "adversarial_scenes.h"
+#include "exact_reference.h"
+#include "raysift/accel/accel.h"
+#include "raysift/accel/agreement.h"
+#include "test_support.h"
+
+using namespace raysift;
+using namespace raysift::test;
+
+namespace {
+
+struct PreparedCase {
+    AdversarialCase c;
+    std::vector<Hit> exact;
+};
+
+/// The cases and their exact answers, computed once for every structure.
+const std::vector<PreparedCase>& prepared_cases() {
+    static const std::vector<PreparedCase> cases = [] {
+        std::vector<PreparedCase> out;
+        for (auto& c : adversarial_cases()) {
+            auto exact = exact_trace(c.scene, c.rays);
+            out.push_back({std::move(c), std::move(exact)});
+        }
+        return out;
+    }();
+    return cases;
+}
+
+std::string describe(const Ray& r) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "org (%.9g, %.9g, %.9g) dir (%.9g, %.9g, %.9g) window [%.9g, %.9g]", r.org.x,
+                  r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax);
+    return buf;
+}
+
+std::string describe(const Hit& h) {
+    if (!h.is_hit()) return "miss";
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "prim %u at t = %.9g (u %.6g, v %.6g)", h.prim, h.t, h.u, h.v);
+    return buf;
+}
+
+/// A ray whose exact answer stays the same (by the agreement rule) when its
+/// origin moves across the ray by up to a few times float resolution. A float
+/// tracer may answer an ill-posed ray (one grazing an open edge, or a sliver
+/// seen edge-on) either way. Moves shrink from 2^-20 of the hit distance by
+/// halves, so that thin geometry is not jumped over.
+bool well_posed(const Scene& scene, const Ray& ray, const Hit& exact, const Hit& got) {
+    float dist = 0;
+    for (const Hit* h : {&exact, &got})
+        if (h->is_hit())
+            dist = std::max(dist, h->t * std::max({std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)}));
+    const int major = max_abs_axis(ray.dir), a1 = (major + 1) % 3, a2 = (major + 2) % 3;
+    const float steps[8][2] = {{1, 0},       {-1, 0},       {0, 1},        {0, -1},
+                               {0.7f, 0.7f}, {-0.7f, 0.7f}, {0.7f, -0.7f}, {-0.7f, -0.7f}};
+    for (int k = 0; k < 10; ++k) {
+        const float delta = std::ldexp(dist, -20 - k);
+        for (const auto& step : steps) {
+            Ray moved = ray;
+            for (int i = 0; i < 2; ++i) {
+                float& c = moved.org[i == 0 ? a1 : a2];
+                const float target = c + step[i] * delta;
+                if (step[i] != 0) c = target != c ? target : std::nextafter(c, step[i] * INFINITY);
+            }
+            if (!hits_agree(exact_closest_hit(scene, moved), exact, Query::closest)) return false;
+        }
+    }
+    return true;
+}
+
+struct Verdict {
+    size_t failures = 0, excused = 0, agree = 0;
+    std::string first_failures;
+};
+
+/// Judges one batch of answers against the exact reference.
+Verdict judge(const PreparedCase& pc, std::span<const Hit> got, Query query, const std::string& accel) {
+    Verdict v;
+    for (size_t i = 0; i < got.size(); ++i) {
+        const Hit& exact = pc.exact[i];
+        if (hits_agree(exact, got[i], query)) {
+            ++v.agree;
+            continue;
+        }
+        // Past a hundred disagreements the verdict is clear: skip the costly well-posedness probe.
+        const bool probe = !pc.c.float_exact[i] && v.failures + v.excused < 100;
+        if (probe && !well_posed(pc.c.scene, pc.c.rays[i], exact, got[i])) {
+            ++v.excused;
+            continue;
+        }
+        if (++v.failures <= 5)
+            v.first_failures += "\n  ray " + std::to_string(i) + ": " + describe(pc.c.rays[i]) +
+                                "\n    exact reference: " + describe(exact) + "\n    " + accel + ": " +
+                                describe(got[i]);
+    }
+    return v;
+}
+
+std::vector<std::string> registry_names() {
+    std::vector<std::string> names;
+    for (const auto& info : accel_registry()) names.push_back(info.name);
+    return names;
+}
+
+std::string param_name(const ::testing::TestParamInfo<std::string>& info) {
+    std::string s = info.param;
+    for (char& ch : s)
+        if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+    return s;
+}
+
+class Adversarial : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(Adversarial, AgreesWithExactReferenceOnEveryRay) {
+    const AccelInfo& info = find_accel(GetParam());
+    for (const auto& pc : prepared_cases()) {
+        SCOPED_TRACE(pc.c.name + ": " + pc.c.what);
+        auto accel = build_accel(info.name, pc.c.scene);
+        std::vector<Hit> hits(pc.c.rays.size());
+        for (Query query : {Query::closest, Query::any})
+            for (TraceMode mode : {TraceMode::single, TraceMode::packet}) {
+                if (mode == TraceMode::packet && !accel->has_packets()) continue;
+                accel->trace(query, pc.c.rays, hits, {}, mode);
+                const Verdict v = judge(pc, hits, query, info.name);
+                const std::string what = pc.c.name + (query == Query::closest ? " closest" : " occlusion") +
+                                         (mode == TraceMode::packet ? " packet" : "");
+                const double fraction = double(v.agree) / double(hits.size());
+                if (info.watertight) {
+                    EXPECT_EQ(v.failures, 0u) << info.name << " disagrees with the exact reference on " << v.failures
+                                              << " of " << hits.size() << " rays (" << what << "):" << v.first_failures;
+                    // Ill-posed rays are excused, but they must stay rare or the excuse hides a defect.
+                    EXPECT_LE(v.excused, std::max<size_t>(3, hits.size() / 1000)) << what;
+                } else {
+                    std::cout << "[ measured ] " << info.name << " " << what << ": agrees on " << fraction * 100
+                              << " % of " << hits.size() << " rays (" << v.failures << " well-posed misses)\n";
+                    RecordProperty(info.name + "." + what, std::to_string(fraction));
+                    EXPECT_GT(v.agree, 0u) << what;
+                }
+            }
+    }
+}
+
+INSTANTIATE_TEST_SUITE_P(Registry, Adversarial, ::testing::ValuesIn(registry_names()), param_name);
+
+// The cases themselves: they must probe geometry, not empty space.
+TEST(AdversarialScenes, EveryCaseHasRaysThatHit) {
+    for (const auto& pc : prepared_cases()) {
+        ASSERT_EQ(pc.c.rays.size(), pc.c.float_exact.size()) << pc.c.name;
+        ASSERT_FALSE(pc.c.scene.empty()) << pc.c.name;
+        size_t hits = 0;
+        for (const Hit& h : pc.exact) hits += h.is_hit();
+        EXPECT_GT(double(hits), 0.3 * double(pc.c.rays.size())) << pc.c.name << " has too few hitting rays";
+    }
+}
+
+TEST(AdversarialScenes, FarCaseLiesFarFromTheOrigin) {
+    for (const auto& pc : prepared_cases())
+        if (pc.c.name == "far-from-origin") {
+            const BBox b = pc.c.scene.bounds();
+            EXPECT_GT(std::min({std::fabs(b.lo.x), std::fabs(b.lo.y), std::fabs(b.lo.z)}), 4e4f);
+            return;
+        }
+    FAIL() << "no far-from-origin case";
+}
+
+TEST(AdversarialScenes, SizeDecadesSpanSevenDecades) {
+    for (const auto& pc : prepared_cases())
+        if (pc.c.name == "size-decades") {
+            float lo = INFINITY, hi = 0;
+            for (size_t i = 0; i < pc.c.scene.size(); ++i) {
+                const float e = length(pc.c.scene.triangle(i).bbox().diagonal());
+                lo = std::min(lo, e), hi = std::max(hi, e);
+            }
+            EXPECT_LT(lo, 1e-3f);
+            EXPECT_GT(hi, 1e2f);
+            return;
+        }
+    FAIL() << "no size-decades case";
+}
+
+// The exact reference itself.
+TEST(ExactReference, RayThroughSharedEdgeTouchesBothNeighbours) {
+    const Triangle a{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, b{{1, 0, 0}, {1, 1, 0}, {0, 1, 0}};
+    const Ray r{{0.5f, 0.5f, -1}, 0, {0, 0, 1}};
+    EXPECT_EQ(exact_intersect(r, a).contact, Contact::boundary);
+    EXPECT_EQ(exact_intersect(r, b).contact, Contact::boundary);
+    EXPECT_DOUBLE_EQ(exact_intersect(r, a).t, 1.0);
+    const Ray off{{0.5f, std::nextafter(0.5f, 0.0f), -1}, 0, {0, 0, 1}};
+    EXPECT_EQ(exact_intersect(off, a).contact, Contact::interior);
+    EXPECT_EQ(exact_intersect(off, b).contact, Contact::miss);
+}
+
+TEST(ExactReference, RayThroughFanVertexTouchesEveryFanTriangle) {
+    const Scene ico = icosphere(2, {0.1f, 0.2f, 0.3f}, 1);
+    for (uint32_t vertex = 0; vertex < 12; ++vertex) {
+        const Ray r = axis_ray_through(ico.positions[vertex], 2, false, 5);
+        size_t fan = 0, touched = 0;
+        for (size_t f = 0; f < ico.size(); ++f) {
+            const auto& idx = ico.indices[f];
+            const bool in_fan = idx[0] == vertex || idx[1] == vertex || idx[2] == vertex;
+            const Contact c = exact_intersect(r, ico.triangle(f)).contact;
+            fan += in_fan;
+            if (in_fan && c != Contact::miss) ++touched;
+            if (in_fan) {
+                EXPECT_NE(c, Contact::interior);
+            }
+        }
+        EXPECT_EQ(fan, 5u);  // the icosahedron's own vertices have five neighbours
+        EXPECT_GE(touched, 1u);
+    }
+}
+
+TEST(ExactReference, DegenerateTrianglesAndRaysInThePlaneNeverHit) {
+    const Ray r{{0.25f, 0.25f, -1}, 0, {0, 0, 1}};
+    EXPECT_EQ(exact_intersect(r, {{0, 0, 0}, {1, 1, 0}, {2, 2, 0}}).contact, Contact::miss);
+    EXPECT_EQ(exact_intersect(r, {{0.25f, 0.25f, 0}, {0.25f, 0.25f, 0}, {0.25f, 0.25f, 0}}).contact, Contact::miss);
+    EXPECT_EQ(exact_intersect({{-1, 0.25f, 0}, 0, {1, 0, 0}}, {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}).contact,
+              Contact::miss);
+}
+
+TEST(ExactReference, MatchesTheFloatTestAwayFromEdges) {
+    const Scene s = random_triangles(200, 5);
+    std::mt19937 rng(6);
+    std::uniform_real_distribution<float> u(-1, 1);
+    size_t compared = 0;
+    for (int i = 0; i < 2000; ++i) {
+        const Vec3 org{u(rng) * 3, u(rng) * 3, u(rng) * 3};
+        const Ray r{org, 0, point_on(s.triangle(size_t(i) % s.size()), rng) - org};
+        for (size_t p = 0; p < s.size(); ++p) {
+            TriangleHit fh;
+            const bool fhit = intersect_triangle(WatertightRay(r), s.triangle(p), 0, INFINITY, fh);
+            const ExactTriangleHit e = exact_intersect(r, s.triangle(p));
+            const bool ehit = e.contact != Contact::miss && e.t >= 0;
+            const bool clear = ehit && std::min({e.u, e.v, 1 - e.u - e.v}) > 1e-4;
+            if (clear) {
+                ++compared;
+                ASSERT_TRUE(fhit) << describe(r) << " prim " << p;
+                EXPECT_NEAR(fh.t, e.t, 1e-5 * std::max(1.0, std::fabs(e.t)));
+                EXPECT_NEAR(fh.u, e.u, 2e-3);  // float barycentrics of random, sometimes grazing, hits
+                EXPECT_NEAR(fh.v, e.v, 2e-3);
+            }
+        }
+    }
+    EXPECT_GT(compared, 1000u);
+}
+
+}  // namespace
