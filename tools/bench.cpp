@@ -1,0 +1,196 @@
+// raysift bench: every structure on the three workloads of each scene
+// (primary, shadow as occlusion, diffuse; render/workloads.h), with build
+// time, memory and Mrays/s (the median of R runs after one warm-up), and
+// each figure as a ratio to embree, the speed bar, when it is in the run.
+#include <iostream>
+#include <map>
+
+#include "cli.h"
+#include "raysift/core/parallel.h"
+#include "raysift/render/workloads.h"
+
+namespace raysift::cli {
+
+namespace {
+
+/// Brute force joins the default set only where it finishes in reasonable time.
+constexpr size_t kBruteForceMaxTriangles = 10000;
+
+struct BenchFlags {
+    std::vector<std::string> scenes;
+    std::string accels;
+    unsigned threads = 0;
+    std::string res = "320x240";
+    int repeat = 3;
+    std::string mode = "single";
+    std::string quality = "medium";
+    uint64_t seed = 1;
+    OutputChoice output;
+};
+
+struct Workload {
+    const char* name;
+    Query query;
+    const std::vector<Ray>* rays;
+};
+
+struct Result {
+    std::string accel;
+    double build_ms = 0, memory_bytes = 0, bytes_per_triangle = 0;
+    std::map<std::string, double> mrays;  // per workload
+    std::map<std::string, double> ms;
+};
+
+std::vector<std::string> default_accels(const Scene& scene) {
+    std::vector<std::string> names;
+    for (const auto& info : accel_registry()) {
+        bool small = scene.size() < kBruteForceMaxTriangles;
+        if (!info.reference || info.name == "embree" || (info.name == "brute-force" && small))
+            names.push_back(info.name);
+    }
+    return names;
+}
+
+Result bench_one(const std::string& name, const Scene& scene, const AccelConfig& config,
+                 const std::vector<Workload>& workloads, const BenchFlags& flags, TraceMode mode, Progress& progress) {
+    const std::string label = scene.name + " " + name + ": ";
+    progress.set(label + "building");
+    auto accel = build_accel(name, scene, config);
+    Result r{name,
+             accel->build_ms(),
+             double(accel->memory_bytes()),
+             double(accel->memory_bytes()) / double(std::max<size_t>(1, scene.size())),
+             {},
+             {}};
+    for (const Workload& w : workloads) {
+        std::vector<Hit> hits(w.rays->size());
+        progress.set(label + "warming up " + w.name);
+        accel->trace(w.query, *w.rays, hits, {}, mode);
+        std::vector<double> times;
+        for (int i = 0; i < flags.repeat; ++i) {
+            progress.set(label + "tracing " + w.name + " " + std::to_string(i + 1) + "/" +
+                         std::to_string(flags.repeat));
+            times.push_back(time_ms([&] { accel->trace(w.query, *w.rays, hits, {}, mode); }));
+        }
+        double ms = median(times);
+        r.ms[w.name] = ms;
+        r.mrays[w.name] = ms > 0 ? double(w.rays->size()) / (ms * 1e3) : 0.0;
+    }
+    return r;
+}
+
+/// "12.3 (0.85x)" when there is a ratio, "12.3" otherwise.
+std::string cell(double value, int digits, const Json& ratio) {
+    std::string s = fixed(value, digits);
+    if (ratio.is_number()) s += " (" + fixed(ratio.get<double>(), 2) + "x)";
+    return s;
+}
+
+void report_scene(const Scene& scene, const Camera& camera, const std::vector<Result>& results,
+                  const std::vector<Workload>& workloads, const BenchFlags& flags, const Machine& machine) {
+    const Result* embree = nullptr;
+    for (const auto& r : results)
+        if (r.accel == "embree") embree = &r;
+    auto ratio = [&](const Result& r, double value, double reference) -> Json {
+        if (!embree || &r == embree || !(reference > 0)) return nullptr;
+        return rounded(value / reference, 3);
+    };
+    std::vector<Json> records;
+    for (const Result& r : results) {
+        Json j{{"scene", scene.name},     {"triangles", scene.size()}, {"accel", r.accel},   {"width", camera.width},
+               {"height", camera.height}, {"repeat", flags.repeat},    {"mode", flags.mode}, {"quality", flags.quality},
+               {"cpu", machine.cpu},      {"threads", machine.threads}};
+        j["build_ms"] = rounded(r.build_ms, 3);
+        j["memory_bytes"] = uint64_t(r.memory_bytes);
+        j["memory_mb"] = rounded(r.memory_bytes / 1e6, 3);
+        j["bytes_per_triangle"] = rounded(r.bytes_per_triangle, 2);
+        for (const Workload& w : workloads) {
+            std::string n = w.name;
+            j[n + "_rays"] = w.rays->size();
+            j[n + "_ms"] = rounded(r.ms.at(n), 3);
+            j[n + "_mrays_s"] = rounded(r.mrays.at(n), 3);
+        }
+        j["build_ms_vs_embree"] = embree ? ratio(r, r.build_ms, embree->build_ms) : Json(nullptr);
+        j["memory_vs_embree"] = embree ? ratio(r, r.memory_bytes, embree->memory_bytes) : Json(nullptr);
+        for (const Workload& w : workloads)
+            j[std::string(w.name) + "_vs_embree"] =
+                embree ? ratio(r, r.mrays.at(w.name), embree->mrays.at(w.name)) : Json(nullptr);
+        records.push_back(std::move(j));
+    }
+    if (!flags.output.table()) {
+        for (const auto& j : records) print_json_line(j);
+        return;
+    }
+    std::cout << scene.name << ": " << scene.size() << " triangles, " << camera.width << "x" << camera.height
+              << ", median of " << flags.repeat << " (Mrays/s; ratios to embree)\n";
+    Table table({"accel", "build ms", "memory MB", "B/tri", "primary", "shadow", "diffuse"});
+    for (const auto& j : records)
+        table.add({j["accel"], cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
+                   cell(j["memory_mb"], 2, j["memory_vs_embree"]), fixed(j["bytes_per_triangle"], 1),
+                   cell(j["primary_mrays_s"], 2, j["primary_vs_embree"]),
+                   cell(j["shadow_mrays_s"], 2, j["shadow_vs_embree"]),
+                   cell(j["diffuse_mrays_s"], 2, j["diffuse_vs_embree"])});
+    table.print();
+    std::cout << '\n' << std::flush;
+}
+
+int run_bench(const BenchFlags& flags) {
+    const TraceMode mode = parse_trace_mode(flags.mode);
+    AccelConfig config;
+    config.quality = parse_quality(flags.quality);
+    std::vector<std::string> named;
+    if (!flags.accels.empty()) named = parse_accel_list(flags.accels);
+    parse_resolution(flags.res);  // a bad --res fails before any loading
+    with_threads(flags.threads, [&] {
+        const Machine machine = this_machine();
+        if (flags.output.table()) std::cout << "machine: " << machine.cpu << ", " << machine.threads << " threads\n\n";
+        for (const auto& spec : flags.scenes) {
+            Progress progress("bench");
+            Scene scene = load_scenes({spec}, &progress);
+            CameraFlags camera_flags;
+            camera_flags.res = flags.res;
+            const Camera camera = camera_flags.make(scene);
+            const std::string tracer_name = best_tracer_name();
+            progress.set(scene.name + ": making the workloads with " + tracer_name);
+            Workloads w;
+            {
+                auto tracer = build_accel(tracer_name, scene);
+                w = make_workloads(scene, *tracer, camera, flags.seed);
+            }
+            const std::vector<Workload> workloads{{"primary", Query::closest, &w.primary},
+                                                  {"shadow", Query::any, &w.shadow},
+                                                  {"diffuse", Query::closest, &w.diffuse}};
+            std::vector<Result> results;
+            for (const auto& name : named.empty() ? default_accels(scene) : named)
+                results.push_back(bench_one(name, scene, config, workloads, flags, mode, progress));
+            progress.clear();
+            report_scene(scene, camera, results, workloads, flags, machine);
+        }
+    });
+    return 0;
+}
+
+}  // namespace
+
+void add_bench_command(CLI::App& app, Runner& run) {
+    auto* cmd = app.add_subcommand("bench", "Benchmark structures on each scene's primary, shadow and diffuse rays");
+    auto flags = std::make_shared<BenchFlags>();
+    cmd->add_option("scenes", flags->scenes, "scenes, each benchmarked on its own (mesh files or builtin:NAME)")
+        ->required();
+    cmd->add_option("--accel", flags->accels,
+                    "comma-separated structures (default: every raysift structure, embree, and brute-force on scenes "
+                    "under 10k triangles)");
+    add_threads_flag(*cmd, flags->threads);
+    cmd->add_option("--res", flags->res, "camera resolution WxH of the workloads")->capture_default_str();
+    cmd->add_option("--repeat", flags->repeat, "timed runs per workload (after one warm-up); the median is reported")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1000));
+    cmd->add_option("--mode", flags->mode, "single or packet")->capture_default_str();
+    cmd->add_option("--quality", flags->quality, "build quality: low, medium or high")->capture_default_str();
+    cmd->add_option("--seed", flags->seed, "seed of the diffuse bounces")->capture_default_str();
+    cmd->add_flag("--json", flags->output.force_json, "JSON lines even on a terminal");
+    cmd->add_flag("--table", flags->output.force_table, "a table even when not on a terminal");
+    cmd->callback([&run, flags] { run = [flags] { return run_bench(*flags); }; });
+}
+
+}  // namespace raysift::cli

@@ -1,0 +1,181 @@
+// Flag parsing and small utilities shared by the subcommands.
+#include "cli.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+
+#include "raysift/core/error.h"
+#include "raysift/io/mesh.h"
+
+namespace raysift::cli {
+
+namespace {
+
+/// A finite float from the whole of `text`; throws std::invalid_argument naming `what`.
+float parse_float(const std::string& text, const std::string& what) {
+    const char* s = text.c_str();
+    char* end = nullptr;
+    float v = std::strtof(s, &end);
+    if (end == s || *end != '\0' || !std::isfinite(v))
+        throw std::invalid_argument(what + ": '" + text + "' is not a finite number");
+    return v;
+}
+
+std::vector<std::string> split(const std::string& text, char sep) {
+    std::vector<std::string> parts;
+    size_t start = 0;
+    for (;;) {
+        size_t end = text.find(sep, start);
+        parts.push_back(text.substr(start, end == std::string::npos ? std::string::npos : end - start));
+        if (end == std::string::npos) return parts;
+        start = end + 1;
+    }
+}
+
+Vec3 parse_vec3(const std::string& text, const std::string& flag) {
+    auto parts = split(text, ',');
+    if (parts.size() != 3) throw std::invalid_argument(flag + ": '" + text + "' is not x,y,z");
+    return {parse_float(parts[0], flag), parse_float(parts[1], flag), parse_float(parts[2], flag)};
+}
+
+}  // namespace
+
+std::pair<int, int> parse_resolution(const std::string& text) {
+    auto parts = split(text, 'x');
+    auto bad = [&] {
+        return std::invalid_argument("--res: '" + text + "' is not WxH with 1 <= W, H <= 16384 (e.g. 640x480)");
+    };
+    if (parts.size() != 2) throw bad();
+    int wh[2];
+    for (int i = 0; i < 2; ++i) {
+        const std::string& p = parts[i];
+        if (p.empty() || p.size() > 5 || !std::all_of(p.begin(), p.end(), [](char c) { return c >= '0' && c <= '9'; }))
+            throw bad();
+        wh[i] = std::stoi(p);
+        if (wh[i] < 1 || wh[i] > 16384) throw bad();
+    }
+    return {wh[0], wh[1]};
+}
+
+void CameraFlags::add_to(CLI::App& cmd, const std::string& default_res) {
+    res = default_res;
+    cmd.add_option("--res", res, "image resolution WxH")->capture_default_str();
+    cmd.add_option("--camera", camera, "the whole camera as EYE/LOOKAT/UP/FOV, e.g. 0,1,5/0,1,0/0,1,0/60");
+    cmd.add_option("--eye", eye, "camera position x,y,z (overrides the scene's view)");
+    cmd.add_option("--look-at", look_at, "point the camera looks at, x,y,z");
+    cmd.add_option("--up", up, "camera up direction x,y,z");
+    cmd.add_option("--fov", fov, "vertical field of view in degrees");
+}
+
+Camera CameraFlags::make(const Scene& scene) const {
+    Camera cam;
+    std::tie(cam.width, cam.height) = parse_resolution(res);
+    cam.view = default_view(scene);
+    if (!camera.empty()) {
+        auto parts = split(camera, '/');
+        if (parts.size() != 4) throw std::invalid_argument("--camera: '" + camera + "' is not EYE/LOOKAT/UP/FOV");
+        cam.view.eye = parse_vec3(parts[0], "--camera eye");
+        cam.view.look_at = parse_vec3(parts[1], "--camera look-at");
+        cam.view.up = parse_vec3(parts[2], "--camera up");
+        cam.view.fov_deg = parse_float(parts[3], "--camera fov");
+    }
+    if (!eye.empty()) cam.view.eye = parse_vec3(eye, "--eye");
+    if (!look_at.empty()) cam.view.look_at = parse_vec3(look_at, "--look-at");
+    if (!up.empty()) cam.view.up = parse_vec3(up, "--up");
+    if (fov != 0) cam.view.fov_deg = fov;
+    if (!(cam.view.fov_deg > 0 && cam.view.fov_deg < 180))
+        throw std::invalid_argument("--fov: " + fixed(cam.view.fov_deg, 1) + " is not between 0 and 180 degrees");
+    Vec3 forward = cam.view.look_at - cam.view.eye;
+    if (dot(forward, forward) == 0) throw std::invalid_argument("the camera's eye and look-at point are the same");
+    Vec3 side = cross(forward, cam.view.up);
+    if (dot(side, side) == 0)
+        throw std::invalid_argument("the camera's up direction is parallel to its view direction");
+    return cam;
+}
+
+void BuildFlags::add_to(CLI::App& cmd) {
+    cmd.add_option("--quality", quality, "build quality: low, medium or high")->capture_default_str();
+    cmd.add_option("--param", params, "a structure parameter key=value (repeatable)")
+        ->expected(1)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+}
+
+AccelConfig BuildFlags::config() const {
+    AccelConfig config;
+    config.quality = parse_quality(quality);
+    for (const auto& p : params) {
+        auto eq = p.find('=');
+        if (eq == std::string::npos || eq == 0) throw std::invalid_argument("--param: '" + p + "' is not key=value");
+        config.params[p.substr(0, eq)] = p.substr(eq + 1);
+    }
+    return config;
+}
+
+std::vector<std::string> parse_accel_list(const std::string& text) {
+    std::vector<std::string> names;
+    for (const auto& name : split(text, ',')) {
+        if (name.empty()) continue;
+        find_accel(name);  // throws, listing the known names
+        if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+    }
+    if (names.empty()) throw std::invalid_argument("--accel: no accelerator named");
+    return names;
+}
+
+TraceMode parse_trace_mode(const std::string& s) {
+    if (s == "single") return TraceMode::single;
+    if (s == "packet") return TraceMode::packet;
+    throw std::invalid_argument("--mode: unknown trace mode '" + s + "' (expected single or packet)");
+}
+
+const char* to_string(TraceMode mode) {
+    return mode == TraceMode::packet ? "packet" : "single";
+}
+
+Scene load_scenes(const std::vector<std::string>& specs, Progress* progress) {
+    if (progress) {
+        std::string list;
+        for (const auto& s : specs) list += (list.empty() ? "" : " ") + s;
+        progress->set("loading " + list);
+    }
+    Scene scene = load_scene(specs);
+    if (scene.empty()) {
+        std::string list;
+        for (const auto& s : specs) list += (list.empty() ? "" : " ") + s;
+        throw InputError(list + ": the scene has no triangles");
+    }
+    if (scene.name.empty()) scene.name = specs.front();
+    return scene;
+}
+
+std::string best_tracer_name() {
+    const auto& registry = accel_registry();
+    for (const auto& info : registry)
+        if (info.name == "embree") return info.name;
+    for (const auto& info : registry)
+        if (!info.reference) return info.name;
+    return "brute-force";
+}
+
+double time_ms(const std::function<void()>& fn) {
+    auto start = std::chrono::steady_clock::now();
+    fn();
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+double median(std::vector<double> v) {
+    if (v.empty()) return 0;
+    std::sort(v.begin(), v.end());
+    size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+void add_threads_flag(CLI::App& cmd, unsigned& threads) {
+    cmd.add_option("--threads", threads, "worker threads (0 = every core)")
+        ->capture_default_str()
+        ->check(CLI::Range(0u, 4096u));
+}
+
+}  // namespace raysift::cli

@@ -1,0 +1,70 @@
+// The pieces every raysift subcommand shares: how it registers with the
+// parser, and the parsing of scene lists, resolutions, cameras, parameters
+// and thread counts, so that each flag means the same in every command.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "output.h"
+#include "raysift/accel/accel.h"
+#include "raysift/render/camera.h"
+
+namespace raysift::cli {
+
+/// A subcommand's entry point, run after the whole command line parsed; returns the exit code.
+using Runner = std::function<int()>;
+
+void add_list_command(CLI::App& app, Runner& run);
+void add_rays_command(CLI::App& app, Runner& run);
+void add_trace_command(CLI::App& app, Runner& run);
+void add_compare_command(CLI::App& app, Runner& run);
+void add_bench_command(CLI::App& app, Runner& run);
+void add_render_command(CLI::App& app, Runner& run);
+void add_stats_command(CLI::App& app, Runner& run);
+
+/// Width and height from "WxH" (e.g. 640x480); throws std::invalid_argument.
+std::pair<int, int> parse_resolution(const std::string& text);
+
+/// The flags that place a camera (--camera, --eye, --look-at, --up, --fov) and
+/// the resolution, over a scene's default view.
+struct CameraFlags {
+    std::string camera, eye, look_at, up, res;
+    float fov = 0;
+    void add_to(CLI::App& cmd, const std::string& default_res);
+    Camera make(const Scene& scene) const;
+};
+
+/// --accel, --quality and --param k=v, turned into an AccelConfig.
+struct BuildFlags {
+    std::string quality = "medium";
+    std::vector<std::string> params;
+    void add_to(CLI::App& cmd);
+    AccelConfig config() const;
+};
+
+/// Accelerator names from "a,b,c" (each checked against the registry).
+std::vector<std::string> parse_accel_list(const std::string& text);
+
+TraceMode parse_trace_mode(const std::string& s);
+const char* to_string(TraceMode mode);
+
+/// Loads the scene specs as one scene; an empty scene is an error.
+Scene load_scenes(const std::vector<std::string>& specs, Progress* progress = nullptr);
+
+/// The tracer that generates secondary rays: embree when registered, else the
+/// first raysift structure, else brute force.
+std::string best_tracer_name();
+
+/// Milliseconds of fn().
+double time_ms(const std::function<void()>& fn);
+/// The median of the values (the mean of the middle two for an even count).
+double median(std::vector<double> v);
+
+/// "--threads N" with its check (0 = all cores).
+void add_threads_flag(CLI::App& cmd, unsigned& threads);
+
+}  // namespace raysift::cli

@@ -1,0 +1,68 @@
+// raysift rays: writes the three benchmark workloads of a scene (primary,
+// shadow, diffuse; render/workloads.h) as .rays files, so that any tracer
+// can be run on exactly the same rays.
+#include <filesystem>
+
+#include "cli.h"
+#include "raysift/core/error.h"
+#include "raysift/core/parallel.h"
+#include "raysift/io/ray_files.h"
+#include "raysift/render/workloads.h"
+
+namespace raysift::cli {
+
+namespace {
+
+struct RaysFlags {
+    std::vector<std::string> scenes;
+    CameraFlags camera;
+    uint64_t seed = 1;
+    unsigned threads = 0;
+    std::string out_dir;
+};
+
+int run_rays(const RaysFlags& flags) {
+    Progress progress("rays");
+    Scene scene = load_scenes(flags.scenes, &progress);
+    Camera camera = flags.camera.make(scene);
+    std::error_code ec;
+    std::filesystem::create_directories(flags.out_dir, ec);
+    if (ec || !std::filesystem::is_directory(flags.out_dir))
+        throw InputError::at(flags.out_dir, "cannot create the output folder" + (ec ? ": " + ec.message() : ""));
+    const std::string tracer_name = best_tracer_name();
+    Json record;
+    with_threads(flags.threads, [&] {
+        progress.set(scene.name + ": building " + tracer_name);
+        auto tracer = build_accel(tracer_name, scene);
+        progress.set(scene.name + ": tracing primary rays with " + tracer_name);
+        Workloads w = make_workloads(scene, *tracer, camera, flags.seed);
+        namespace fs = std::filesystem;
+        const fs::path dir(flags.out_dir);
+        progress.set(scene.name + ": writing " + flags.out_dir);
+        write_rays((dir / "primary.rays").string(), w.primary);
+        write_rays((dir / "shadow.rays").string(), w.shadow);
+        write_rays((dir / "diffuse.rays").string(), w.diffuse);
+        record = {{"scene", scene.name},        {"triangles", scene.size()},   {"tracer", tracer_name},
+                  {"width", camera.width},      {"height", camera.height},     {"seed", flags.seed},
+                  {"dir", flags.out_dir},       {"primary", w.primary.size()}, {"shadow", w.shadow.size()},
+                  {"diffuse", w.diffuse.size()}};
+    });
+    print_json_line(record);
+    return 0;
+}
+
+}  // namespace
+
+void add_rays_command(CLI::App& app, Runner& run) {
+    auto* cmd = app.add_subcommand("rays", "Write a scene's primary, shadow and diffuse rays as .rays files");
+    auto flags = std::make_shared<RaysFlags>();
+    cmd->add_option("scenes", flags->scenes, "scene specs: mesh files (.obj, .ply, optionally .gz) or builtin:NAME")
+        ->required();
+    flags->camera.add_to(*cmd, "640x480");
+    cmd->add_option("--seed", flags->seed, "seed of the diffuse bounces")->capture_default_str();
+    add_threads_flag(*cmd, flags->threads);
+    cmd->add_option("-o,--output", flags->out_dir, "folder for primary.rays, shadow.rays and diffuse.rays")->required();
+    cmd->callback([&run, flags] { run = [flags] { return run_rays(*flags); }; });
+}
+
+}  // namespace raysift::cli
