@@ -13,9 +13,6 @@ namespace raysift::cli {
 
 namespace {
 
-/// Brute force joins the default set only where it finishes in reasonable time.
-constexpr size_t kBruteForceMaxTriangles = 10000;
-
 struct BenchFlags {
     std::vector<std::string> scenes;
     std::string accels;
@@ -41,11 +38,10 @@ struct Result {
     std::map<std::string, double> ms;
 };
 
-std::vector<std::string> default_accels(const Scene& scene) {
+std::vector<std::string> default_accels() {
     std::vector<std::string> names;
     for (const auto& info : accel_registry()) {
-        bool small = scene.size() < kBruteForceMaxTriangles;
-        if (!info.reference || info.name == "embree" || (info.name == "brute-force" && small))
+        if (!info.reference || info.name == "embree")
             names.push_back(info.name);
     }
     return names;
@@ -161,7 +157,7 @@ int run_bench(const BenchFlags& flags) {
                                                   {"shadow", Query::any, &w.shadow},
                                                   {"diffuse", Query::closest, &w.diffuse}};
             std::vector<Result> results;
-            for (const auto& name : named.empty() ? default_accels(scene) : named)
+            for (const auto& name : named.empty() ? default_accels() : named)
                 results.push_back(bench_one(name, scene, config, workloads, flags, mode, progress));
             progress.clear();
             report_scene(scene, camera, results, workloads, flags, machine);
@@ -178,8 +174,8 @@ void add_bench_command(CLI::App& app, Runner& run) {
     cmd->add_option("scenes", flags->scenes, "scenes, each benchmarked on its own (mesh files or builtin:NAME)")
         ->required();
     cmd->add_option("--accel", flags->accels,
-                    "comma-separated structures (default: every raysift structure, embree, and brute-force on scenes "
-                    "under 10k triangles)");
+                    "comma-separated structures (default: every raysift structure and embree; brute-force only when "
+                    "named)");
     add_threads_flag(*cmd, flags->threads);
     cmd->add_option("--res", flags->res, "camera resolution WxH of the workloads")->capture_default_str();
     cmd->add_option("--repeat", flags->repeat, "timed runs per workload (after one warm-up); the median is reported")

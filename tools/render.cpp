@@ -33,33 +33,12 @@ HeatmapMetric parse_metric(const std::string& s) {
     throw std::invalid_argument("--metric: unknown metric '" + s + "' (expected cost or cycles)");
 }
 
-/// The raysift structure that traces a small primary batch fastest, built
-/// and ready; embree, then brute force, when there is none.
-std::unique_ptr<Accel> fastest_structure(const Scene& scene, const Camera& camera, const AccelConfig& config,
-                                         std::string& chosen, Progress& progress) {
-    Camera probe = camera;
-    probe.width = std::max(1, camera.width / 4);
-    probe.height = std::max(1, camera.height / 4);
-    const std::vector<Ray> rays = primary_rays(probe);
-    std::vector<Hit> hits(rays.size());
-    std::unique_ptr<Accel> best;
-    double best_ms = std::numeric_limits<double>::infinity();
-    for (const auto& info : accel_registry()) {
-        if (info.reference) continue;
-        progress.set(scene.name + ": trying " + info.name);
-        auto accel = build_accel(info.name, scene, config);
-        accel->trace(Query::closest, rays, hits);  // warm-up
-        double ms = time_ms([&] { accel->trace(Query::closest, rays, hits); });
-        if (ms < best_ms) {
-            best_ms = ms;
-            best = std::move(accel);
-            chosen = info.name;
-        }
-    }
-    if (best) return best;
-    chosen = best_tracer_name();
-    progress.set(scene.name + ": building " + chosen);
-    return build_accel(chosen, scene, config);
+/// The structure pictures are made with when none is named: the 8-wide BVH
+/// when it is built in, else the best available tracer.
+std::string default_render_accel() {
+    for (const auto& info : accel_registry())
+        if (info.name == "bvh8") return info.name;
+    return best_tracer_name();
 }
 
 int run_render(const RenderFlags& flags) {
@@ -81,14 +60,9 @@ int run_render(const RenderFlags& flags) {
     const Camera camera = flags.camera.make(scene);
     Json record;
     with_threads(flags.threads, [&] {
-        std::string name = flags.accel;
-        std::unique_ptr<Accel> accel;
-        if (name.empty()) {
-            accel = fastest_structure(scene, camera, config, name, progress);
-        } else {
-            progress.set(scene.name + ": building " + name);
-            accel = build_accel(name, scene, config);
-        }
+        const std::string name = flags.accel.empty() ? default_render_accel() : flags.accel;
+        progress.set(scene.name + ": building " + name);
+        std::unique_ptr<Accel> accel = build_accel(name, scene, config);
         progress.set(scene.name + " " + name + ": rendering " + flags.mode);
         RenderResult result = render(scene, *accel, camera, options);
         progress.set("writing " + flags.out);
@@ -113,7 +87,7 @@ void add_render_command(CLI::App& app, Runner& run) {
     auto flags = std::make_shared<RenderFlags>();
     cmd->add_option("scenes", flags->scenes, "scene specs: mesh files or builtin:NAME, traced as one scene")
         ->required();
-    cmd->add_option("--accel", flags->accel, "the structure (default: the fastest raysift structure, else embree)");
+    cmd->add_option("--accel", flags->accel, "the structure (default: bvh8)");
     flags->build.add_to(*cmd);
     cmd->add_option("--mode", flags->mode, "eyelight, normals, ao or heatmap")->capture_default_str();
     cmd->add_option("--metric", flags->metric,
