@@ -1,0 +1,93 @@
+// 3D-DDA over a GridFrame, after Amanatides and Woo, "A Fast Voxel Traversal
+// Algorithm for Ray Tracing", Eurographics 1987: from the entry cell, step
+// along the axis whose next cell plane the ray crosses first. O(cells
+// crossed) per ray.
+//
+// Never skips a cell through rounding: each step moves one cell along one
+// axis, so consecutive cells always share a face, and each plane crossing
+// is computed afresh from the cell index (lo - org + k * cell) / dir rather
+// than accumulated, so its error does not grow along the ray. Axes with a
+// zero direction component never step. The visitor is told the t at which
+// the ray leaves the cell and, for the last cell (the next step leaves the
+// grid, or the ray ends), the caller's outer limit instead: a hit is
+// accepted in a cell only up to that t.
+#pragma once
+
+#include <algorithm>
+#include <limits>
+
+#include "raysift/accel/grid/grid_frame.h"
+#include "raysift/core/ray.h"
+
+namespace raysift {
+
+/// A ray as the grid traversals see it: origin, direction and its reciprocal.
+struct DdaRay {
+    Vec3 org, dir, inv_dir;
+    float tmin, tmax;
+
+    explicit DdaRay(const Ray& r)
+        : org(r.org), dir(r.dir), inv_dir(1.0f / r.dir.x, 1.0f / r.dir.y, 1.0f / r.dir.z), tmin(r.tmin), tmax(r.tmax) {}
+};
+
+/// Clips [tmin, tmax] to the box; false when the ray misses it. Zero
+/// direction components are handled without 0 * inf.
+inline bool clip_to_box(const DdaRay& r, const Vec3& lo, const Vec3& hi, float& t0, float& t1) {
+    t0 = r.tmin;
+    t1 = r.tmax;
+    for (int a = 0; a < 3; ++a) {
+        if (r.dir[a] == 0.0f) {
+            if (r.org[a] < lo[a] || r.org[a] > hi[a]) return false;
+            continue;
+        }
+        float ta = (lo[a] - r.org[a]) * r.inv_dir[a], tb = (hi[a] - r.org[a]) * r.inv_dir[a];
+        if (ta > tb) std::swap(ta, tb);
+        t0 = std::max(t0, ta);
+        t1 = std::min(t1, tb);
+    }
+    return t0 <= t1;
+}
+
+/// Walks the cells of `g` from the ray's point at t_start. Calls
+/// visit(const int idx[3], float t_enter, float t_exit, float t_accept) -> bool
+/// per cell; a true return stops the walk and is returned. t_accept is the
+/// cell's exit, or `t_last` for the last cell. Returns false when the ray
+/// left the grid or ended without the visitor stopping it.
+template <class Visit>
+inline bool walk_grid(const GridFrame& g, const DdaRay& r, float t_start, float t_last, Visit&& visit) {
+    constexpr float kInf = std::numeric_limits<float>::infinity();
+    const Vec3 p = r.org + r.dir * t_start;
+    int idx[3], step[3], stop[3];
+    float t_next[3], base[3];
+    for (int a = 0; a < 3; ++a) {
+        idx[a] = g.clamp_index(a, p[a]);
+        base[a] = g.lo[a] - r.org[a];
+        if (r.dir[a] > 0.0f) {
+            step[a] = 1;
+            stop[a] = g.res[a];
+            t_next[a] = (base[a] + float(idx[a] + 1) * g.cell[a]) * r.inv_dir[a];
+        } else if (r.dir[a] < 0.0f) {
+            step[a] = -1;
+            stop[a] = -1;
+            t_next[a] = (base[a] + float(idx[a]) * g.cell[a]) * r.inv_dir[a];
+        } else {
+            step[a] = 0;
+            stop[a] = -2;  // never reached
+            t_next[a] = kInf;
+        }
+    }
+    float t_enter = t_start;
+    while (true) {
+        const int a = t_next[0] < t_next[1] ? (t_next[0] < t_next[2] ? 0 : 2) : (t_next[1] < t_next[2] ? 1 : 2);
+        const float t_exit = t_next[a];
+        const int next = idx[a] + step[a];
+        const bool last = next == stop[a] || t_exit >= r.tmax;
+        if (visit(idx, t_enter, t_exit, last ? t_last : t_exit)) return true;
+        if (last) return false;
+        idx[a] = next;
+        t_next[a] = (base[a] + float(next + (step[a] > 0)) * g.cell[a]) * r.inv_dir[a];
+        t_enter = t_exit;
+    }
+}
+
+}  // namespace raysift

@@ -1,0 +1,76 @@
+// TwoLevelGrid: a coarse uniform top grid whose every cell is a uniform
+// grid of its own, sized by how many triangles the cell holds, after
+// Kalojanov, Billeter and Slusallek, "Two-Level Grids for Ray Tracing on
+// GPUs", Eurographics 2011. Dense regions get fine cells and empty space
+// stays coarse, which is what the teapot in a stadium needs.
+//
+// Build: the top grid by the density rule with top_lambda, triangles
+// inserted by the SAT test and counting-sorted into (top cell, triangle)
+// pairs; then, in parallel over top cells, each cell's grid by the density
+// rule with leaf_lambda over the cell's own triangles (laid over the part of
+// the cell those triangles occupy, a refinement of the paper that keeps a
+// small object in a big top cell finely divided), and its (leaf cell,
+// triangle) pairs sorted the same way; leaf cells and references are laid
+// out top cell after top cell. O(n + references + cells); deterministic for
+// any thread count. Traversal: 3D-DDA over the top grid, and inside each
+// non-empty top cell a 3D-DDA over its leaf grid from the point where the
+// ray entered it.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "raysift/accel/grid/grid_frame.h"
+
+namespace raysift {
+
+class TwoLevelGrid final : public Accel {
+public:
+    struct Config {
+        /// Top cells per triangle: coarse, so that empty space is crossed in few steps (docs/grids.md).
+        double top_lambda = 1.0 / 8.0;
+        /// Leaf cells per triangle inside each top cell.
+        double leaf_lambda = 2.0;
+        bool mailbox = true;
+    };
+
+    /// A top cell: its leaf grid and where its leaf cells start.
+    struct TopCell {
+        GridFrame frame;          ///< the leaf grid over this top cell
+        uint32_t leaf_begin = 0;  ///< index of its first leaf cell in leaf_offsets
+        uint32_t empty = 1;       ///< no triangle overlaps it
+    };
+
+    TwoLevelGrid(const Scene& scene, const Config& config);
+
+    uint64_t memory_bytes() const override;
+    AccelStats stats() const override;
+
+    const GridFrame& top_frame() const { return top_; }
+    const std::vector<TopCell>& top_cells() const { return top_cells_; }
+    const std::vector<uint32_t>& leaf_offsets() const { return leaf_offsets_; }
+    const std::vector<uint32_t>& refs() const { return refs_; }
+
+protected:
+    void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                     TraversalCounters* counters) const override;
+
+private:
+    template <Query kQuery, bool kCount, class Box>
+    Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
+    template <Query kQuery, bool kCount>
+    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
+
+    Config config_;
+    GridFrame top_;
+    std::vector<Triangle> triangles_;
+    std::vector<TopCell> top_cells_;
+    std::vector<uint32_t> leaf_offsets_;  ///< leaf cell l is refs[leaf_offsets[l], leaf_offsets[l + 1])
+    std::vector<uint32_t> refs_;
+};
+
+/// Registers "grid2".
+void register_two_level_grid(std::vector<AccelInfo>& registry);
+
+}  // namespace raysift

@@ -1,0 +1,62 @@
+// UniformGrid: one regular grid of cells over the scene, each cell listing
+// the triangles that overlap it; traversed by 3D-DDA (Amanatides and Woo
+// 1987) with per-ray mailboxing.
+//
+// Build: resolution by the density rule (grid_frame.h), each triangle
+// inserted into the cells it really overlaps (Akenine-Möller's SAT test, not
+// its bounding box), cells stored compactly by a counting sort: one
+// reference array, one offset per cell. O(n + references + cells) time,
+// parallel over triangles, deterministic for any thread count (fixed chunks
+// concatenated in order). Traversal: O(cells crossed + triangles in them).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "raysift/accel/grid/grid_frame.h"
+
+namespace raysift {
+
+class UniformGrid final : public Accel {
+public:
+    struct Config {
+        /// Cells per triangle. Measured on the shared scenes (docs/grids.md):
+        /// primary-ray speed is flat between 2 and 8, and build time and memory grow with it.
+        double lambda = 4.0;
+        /// Per-ray mailboxing; off only to measure what it saves.
+        bool mailbox = true;
+    };
+
+    UniformGrid(const Scene& scene, const Config& config);
+
+    uint64_t memory_bytes() const override;
+    AccelStats stats() const override;
+
+    const GridFrame& frame() const { return frame_; }
+    /// offsets()[c] .. offsets()[c + 1] index refs() for cell c.
+    const std::vector<uint32_t>& offsets() const { return offsets_; }
+    const std::vector<uint32_t>& refs() const { return refs_; }
+
+protected:
+    void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                     TraversalCounters* counters) const override;
+
+private:
+    template <Query kQuery, bool kCount, class Box>
+    Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
+    template <Query kQuery, bool kCount>
+    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
+
+    Config config_;
+    GridFrame frame_;
+    std::vector<Triangle> triangles_;
+    std::vector<uint32_t> offsets_;
+    std::vector<uint32_t> refs_;
+};
+
+/// Registers "grid".
+void register_uniform_grid(std::vector<AccelInfo>& registry);
+
+}  // namespace raysift

@@ -1,0 +1,69 @@
+// GridFrame construction and the density rule for grid resolutions.
+#include "raysift/accel/grid/grid_frame.h"
+
+#include <algorithm>
+
+namespace raysift {
+
+namespace {
+float max_abs_coordinate(const BBox& b) {
+    Vec3 m = max(abs(b.lo), abs(b.hi));
+    return std::max({m.x, m.y, m.z});
+}
+}  // namespace
+
+GridFrame GridFrame::over(const BBox& box, std::array<int, 3> res) {
+    GridFrame f;
+    f.lo = box.lo;
+    f.res = res;
+    const Vec3 d = box.diagonal();
+    for (int a = 0; a < 3; ++a) {
+        f.cell[a] = d[a] / float(res[a]);
+        f.inv_cell[a] = 1.0f / f.cell[a];
+    }
+    // A margin well above the rounding of the traversal's plane crossings
+    // (a few ulps of the coordinates) and well below a cell, so that a ray
+    // cutting a cell corner in float still finds what the corner holds.
+    f.margin = 1e-5f * std::max({f.cell.x, f.cell.y, f.cell.z}) + 4e-7f * max_abs_coordinate(box);
+    return f;
+}
+
+BBox grid_bounds(const BBox& scene_bounds) {
+    if (scene_bounds.is_empty()) return {Vec3(-1), Vec3(1)};
+    const Vec3 d = scene_bounds.diagonal();
+    const float extent = std::max({d.x, d.y, d.z});
+    float pad = 1e-4f * extent + 1e-6f * max_abs_coordinate(scene_bounds);
+    if (!(pad > 0)) pad = 1e-3f;
+    // Each axis gets at least `pad` of room, so a flat scene gets a thin but real slab.
+    return {scene_bounds.lo - Vec3(pad), scene_bounds.hi + Vec3(pad)};
+}
+
+std::array<int, 3> grid_resolution(const BBox& box, double n, double lambda, int max_per_axis, size_t max_cells) {
+    const Vec3 d = box.diagonal();
+    const double extent = std::max({d.x, d.y, d.z});
+    // Axes thinner than this are treated as flat: one cell, and the density
+    // rule in the other dimensions (area instead of volume for a wall).
+    const double flat = 1e-3 * extent;
+    double measure = 1;
+    int dims = 0;
+    for (int a = 0; a < 3; ++a)
+        if (d[a] > flat) {
+            measure *= d[a];
+            ++dims;
+        }
+    std::array<int, 3> res{1, 1, 1};
+    if (dims == 0 || n <= 0) return res;
+    const double k = std::pow(lambda * n / measure, 1.0 / dims);
+    for (int a = 0; a < 3; ++a) {
+        if (d[a] <= flat) continue;
+        res[a] = int(std::clamp(std::round(d[a] * k), 1.0, double(max_per_axis)));
+    }
+    double cells = double(res[0]) * res[1] * res[2];
+    if (cells > double(max_cells)) {
+        const double s = std::pow(double(max_cells) / cells, 1.0 / 3.0);
+        for (int& r : res) r = std::max(1, int(std::floor(r * s)));
+    }
+    return res;
+}
+
+}  // namespace raysift

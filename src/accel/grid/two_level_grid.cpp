@@ -1,0 +1,175 @@
+// TwoLevelGrid: build top grid, then every top cell's leaf grid in parallel;
+// trace by nested 3D-DDA.
+#include "raysift/accel/grid/two_level_grid.h"
+
+#include "raysift/accel/grid/cell_lists.h"
+#include "raysift/accel/grid/cell_triangles.h"
+#include "raysift/accel/grid/dda.h"
+#include "raysift/accel/grid/grid_params.h"
+#include "raysift/accel/grid/mailbox.h"
+#include "raysift/core/parallel.h"
+
+namespace raysift {
+
+namespace {
+
+// The part of a top cell its triangles occupy (their bounds clipped to the
+// cell, padded by the cell's overlap margin): the leaf grid spans only this,
+// so a small dense object in a big top cell still gets fine leaf cells.
+BBox leaf_grid_bounds(const BBox& cell, std::span<const Triangle> triangles, std::span<const uint32_t> ids) {
+    if (ids.empty()) return cell;
+    BBox occupied;
+    for (uint32_t id : ids) occupied.extend(triangles[id].bbox());
+    const float margin = GridFrame::over(cell, {1, 1, 1}).margin;
+    BBox b = intersection(cell, {occupied.lo - Vec3(margin), occupied.hi + Vec3(margin)});
+    // A flat occupied part (a wall in the cell) keeps a real thickness.
+    const Vec3 d = cell.diagonal();
+    const float thin = 1e-3f * std::max({d.x, d.y, d.z});
+    for (int a = 0; a < 3; ++a)
+        if (b.hi[a] - b.lo[a] < thin) {
+            const float m = 0.5f * (b.lo[a] + b.hi[a]);
+            b.lo[a] = std::max(cell.lo[a], m - thin);
+            b.hi[a] = std::min(cell.hi[a], m + thin);
+        }
+    return b;
+}
+
+}  // namespace
+
+TwoLevelGrid::TwoLevelGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
+    for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
+    const BBox box = grid_bounds(scene.bounds());
+    top_ = GridFrame::over(box, grid_resolution(box, double(scene.size()), config.top_lambda));
+    const CellLists top = insert_triangles(top_, triangles_);
+
+    // Each top cell's leaf grid, built on its own (fixed chunks of cells, so
+    // the result does not depend on the thread count).
+    const size_t cells = top_.cells();
+    top_cells_.resize(cells);
+    std::vector<CellLists> leaves(cells);
+    parallel_for(cells, 64, [&](size_t lo, size_t hi) {
+        for (size_t c = lo; c < hi; ++c) {
+            const uint32_t begin = top.offsets[c], count = top.offsets[c + 1] - begin;
+            const int x = int(c % size_t(top_.res[0])), y = int(c / size_t(top_.res[0]) % size_t(top_.res[1])),
+                      z = int(c / (size_t(top_.res[0]) * size_t(top_.res[1])));
+            const auto ids = std::span(top.refs).subspan(begin, count);
+            const BBox cell = leaf_grid_bounds(top_.cell_box(x, y, z), triangles_, ids);
+            TopCell& tc = top_cells_[c];
+            tc.empty = count == 0;
+            tc.frame = GridFrame::over(cell, count ? grid_resolution(cell, count, config.leaf_lambda, 64, 1 << 18)
+                                                   : std::array<int, 3>{1, 1, 1});
+            leaves[c] = count ? insert_triangles(tc.frame, triangles_, ids) : CellLists{{0, 0}, {}};
+        }
+    });
+
+    // Lay the leaf cells and references out top cell after top cell.
+    std::vector<size_t> ref_base(cells + 1, 0);
+    size_t leaf_count = 0;
+    for (size_t c = 0; c < cells; ++c) {
+        top_cells_[c].leaf_begin = uint32_t(leaf_count);
+        leaf_count += leaves[c].offsets.size() - 1;
+        ref_base[c + 1] = ref_base[c] + leaves[c].refs.size();
+    }
+    leaf_offsets_.resize(leaf_count + 1);
+    refs_.resize(ref_base[cells]);
+    parallel_for(cells, 256, [&](size_t lo, size_t hi) {
+        for (size_t c = lo; c < hi; ++c) {
+            const CellLists& l = leaves[c];
+            for (size_t j = 0; j + 1 < l.offsets.size(); ++j)
+                leaf_offsets_[top_cells_[c].leaf_begin + j] = uint32_t(ref_base[c] + l.offsets[j]);
+            std::copy(l.refs.begin(), l.refs.end(), refs_.begin() + ptrdiff_t(ref_base[c]));
+        }
+    });
+    leaf_offsets_[leaf_count] = uint32_t(refs_.size());
+}
+
+uint64_t TwoLevelGrid::memory_bytes() const {
+    return triangles_.size() * sizeof(Triangle) + top_cells_.size() * sizeof(TopCell) +
+           leaf_offsets_.size() * sizeof(uint32_t) + refs_.size() * sizeof(uint32_t);
+}
+
+AccelStats TwoLevelGrid::stats() const {
+    size_t empty_top = 0, empty_leaves = 0;
+    for (const TopCell& tc : top_cells_) empty_top += tc.empty;
+    for (size_t l = 0; l + 1 < leaf_offsets_.size(); ++l) empty_leaves += leaf_offsets_[l] == leaf_offsets_[l + 1];
+    const double n = std::max<double>(1, double(triangles_.size()));
+    return {build_ms(),
+            memory_bytes(),
+            {{"top resolution x", top_.res[0]},
+             {"top resolution y", top_.res[1]},
+             {"top resolution z", top_.res[2]},
+             {"top cells", double(top_cells_.size())},
+             {"empty top cells", double(empty_top)},
+             {"leaf cells", double(leaf_offsets_.size() - 1)},
+             {"empty leaf cells", double(empty_leaves)},
+             {"references per triangle", double(refs_.size()) / n},
+             {"bytes per triangle", double(memory_bytes()) / n},
+             {"build Mtris/s", build_ms() > 0 ? double(triangles_.size()) / (build_ms() * 1e3) : 0.0}}};
+}
+
+template <Query kQuery, bool kCount, class Box>
+Hit TwoLevelGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
+    if (!is_traceable(ray) || triangles_.empty()) return Hit::miss();
+    const DdaRay dray(ray);
+    float t0, t1;
+    if (!clip_to_box(dray, top_.lo, top_.hi(), t0, t1)) return Hit::miss();
+    CellRayState<Box> s(ray);
+    const CounterSink<kCount> sink{counters};
+    const uint32_t* offsets = leaf_offsets_.data();
+    const uint32_t* refs = refs_.data();
+    walk_grid(top_, dray, t0, ray.tmax, [&](const int* idx, float t_enter, float t_exit, float t_accept_top) {
+        sink.node();
+        const TopCell& tc = top_cells_[top_.index(idx[0], idx[1], idx[2])];
+        if (tc.empty) return false;
+        // The leaf grid covers only the occupied part of the top cell.
+        float l0, l1;
+        if (!clip_to_box(dray, tc.frame.lo, tc.frame.hi(), l0, l1) || l1 < t_enter || l0 > t_exit)
+            return s.best.is_hit() && s.best.t <= t_accept_top;
+        // The leaf grid's last cell accepts what the top cell accepts.
+        const bool stopped = walk_grid(
+            tc.frame, dray, std::max(l0, t_enter), t_accept_top, [&](const int* l, float, float, float t_accept) {
+                sink.node();
+                const size_t leaf = tc.leaf_begin + tc.frame.index(l[0], l[1], l[2]);
+                const uint32_t begin = offsets[leaf], end = offsets[leaf + 1];
+                if (test_cell_triangles<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink))
+                    return true;
+                return s.best.is_hit() && s.best.t <= t_accept;
+            });
+        return stopped || (s.best.is_hit() && s.best.t <= t_accept_top);
+    });
+    return s.best.is_hit() ? s.best : Hit::miss();
+}
+
+template <Query kQuery, bool kCount>
+void TwoLevelGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
+    for (size_t i = 0; i < rays.size(); ++i) {
+        TraversalCounters* c = kCount ? counters + i : nullptr;
+        hits[i] = config_.mailbox ? trace_ray<kQuery, kCount, Mailbox>(rays[i], c)
+                                  : trace_ray<kQuery, kCount, NoMailbox>(rays[i], c);
+    }
+}
+
+void TwoLevelGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
+                               TraversalCounters* counters) const {
+    if (query == Query::closest)
+        counters ? trace_rays<Query::closest, true>(rays, hits, counters)
+                 : trace_rays<Query::closest, false>(rays, hits, nullptr);
+    else
+        counters ? trace_rays<Query::any, true>(rays, hits, counters)
+                 : trace_rays<Query::any, false>(rays, hits, nullptr);
+}
+
+void register_two_level_grid(std::vector<AccelInfo>& registry) {
+    registry.push_back({"grid2", "two-level grid (Kalojanov et al. 2011): a coarse grid of per-cell grids",
+                        [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+                            config.require_known({"top_lambda", "leaf_lambda", "mailbox"}, "grid2");
+                            TwoLevelGrid::Config c;
+                            c.top_lambda = positive_param(config, "top_lambda", c.top_lambda, 1e-4, 1e3, "grid2");
+                            c.leaf_lambda = positive_param(config, "leaf_lambda", c.leaf_lambda, 1e-3, 1e3, "grid2");
+                            c.mailbox = flag_param(config, "mailbox", c.mailbox, "grid2");
+                            return std::make_unique<TwoLevelGrid>(scene, c);
+                        },
+                        /*reference=*/false, /*watertight=*/true});
+}
+
+}  // namespace raysift

@@ -1,0 +1,94 @@
+// UniformGrid: build by counting sort, trace by 3D-DDA with mailboxing.
+#include "raysift/accel/grid/uniform_grid.h"
+
+#include <stdexcept>
+
+#include "raysift/accel/grid/cell_lists.h"
+#include "raysift/accel/grid/cell_triangles.h"
+#include "raysift/accel/grid/dda.h"
+#include "raysift/accel/grid/grid_params.h"
+#include "raysift/accel/grid/mailbox.h"
+
+namespace raysift {
+
+UniformGrid::UniformGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
+    for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
+    const BBox box = grid_bounds(scene.bounds());
+    frame_ = GridFrame::over(box, grid_resolution(box, double(scene.size()), config.lambda));
+    CellLists lists = insert_triangles(frame_, triangles_);
+    offsets_ = std::move(lists.offsets);
+    refs_ = std::move(lists.refs);
+}
+
+uint64_t UniformGrid::memory_bytes() const {
+    return triangles_.size() * sizeof(Triangle) + offsets_.size() * sizeof(uint32_t) + refs_.size() * sizeof(uint32_t);
+}
+
+AccelStats UniformGrid::stats() const {
+    size_t empty = 0;
+    for (size_t c = 0; c + 1 < offsets_.size(); ++c) empty += offsets_[c] == offsets_[c + 1];
+    const double n = std::max<double>(1, double(triangles_.size()));
+    return {build_ms(),
+            memory_bytes(),
+            {{"resolution x", frame_.res[0]},
+             {"resolution y", frame_.res[1]},
+             {"resolution z", frame_.res[2]},
+             {"cells", double(frame_.cells())},
+             {"empty cells", double(empty)},
+             {"references per triangle", double(refs_.size()) / n},
+             {"bytes per triangle", double(memory_bytes()) / n},
+             {"build Mtris/s", build_ms() > 0 ? double(triangles_.size()) / (build_ms() * 1e3) : 0.0}}};
+}
+
+template <Query kQuery, bool kCount, class Box>
+Hit UniformGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
+    if (!is_traceable(ray) || triangles_.empty()) return Hit::miss();
+    const DdaRay dray(ray);
+    float t0, t1;
+    if (!clip_to_box(dray, frame_.lo, frame_.hi(), t0, t1)) return Hit::miss();
+    CellRayState<Box> s(ray);
+    const CounterSink<kCount> sink{counters};
+    const uint32_t* offsets = offsets_.data();
+    const uint32_t* refs = refs_.data();
+    walk_grid(frame_, dray, t0, ray.tmax, [&](const int* idx, float, float, float t_accept) {
+        sink.node();
+        const size_t c = frame_.index(idx[0], idx[1], idx[2]);
+        const uint32_t begin = offsets[c], end = offsets[c + 1];
+        if (test_cell_triangles<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink)) return true;
+        return s.best.is_hit() && s.best.t <= t_accept;
+    });
+    return s.best.is_hit() ? s.best : Hit::miss();
+}
+
+template <Query kQuery, bool kCount>
+void UniformGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
+    for (size_t i = 0; i < rays.size(); ++i) {
+        TraversalCounters* c = kCount ? counters + i : nullptr;
+        hits[i] = config_.mailbox ? trace_ray<kQuery, kCount, Mailbox>(rays[i], c)
+                                  : trace_ray<kQuery, kCount, NoMailbox>(rays[i], c);
+    }
+}
+
+void UniformGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
+                              TraversalCounters* counters) const {
+    if (query == Query::closest)
+        counters ? trace_rays<Query::closest, true>(rays, hits, counters)
+                 : trace_rays<Query::closest, false>(rays, hits, nullptr);
+    else
+        counters ? trace_rays<Query::any, true>(rays, hits, counters)
+                 : trace_rays<Query::any, false>(rays, hits, nullptr);
+}
+
+void register_uniform_grid(std::vector<AccelInfo>& registry) {
+    registry.push_back({"grid", "uniform grid, SAT insertion, 3D-DDA with mailboxing",
+                        [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+                            config.require_known({"lambda", "mailbox"}, "grid");
+                            UniformGrid::Config c;
+                            c.lambda = positive_param(config, "lambda", c.lambda, 1e-3, 1e3, "grid");
+                            c.mailbox = flag_param(config, "mailbox", c.mailbox, "grid");
+                            return std::make_unique<UniformGrid>(scene, c);
+                        },
+                        /*reference=*/false, /*watertight=*/true});
+}
+
+}  // namespace raysift
