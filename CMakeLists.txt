@@ -29,6 +29,10 @@ endif()
 
 add_library(raysift_options INTERFACE)
 target_compile_options(raysift_options INTERFACE -Wall -Wextra -Wno-unused-parameter)
+# No fused multiply-add contraction: the watertight triangle test relies on a*b - c*d being exactly
+# antisymmetric under swapping its operands (GCC contracts by default even in ISO mode), and SIMD
+# transcriptions of it must round the same way.
+target_compile_options(raysift_options INTERFACE -ffp-contract=off)
 if(RAYSIFT_NATIVE)
   target_compile_options(raysift_options INTERFACE -march=native)
 else()

@@ -1,0 +1,43 @@
+// The BVH family in the registry: bvh2 (binary, 32-byte nodes), bvh4 and
+// bvh8 (collapsed from it, SIMD node and triangle tests). Each takes
+// --quality (low: Morton / LBVH, medium: binned SAH, high: full sweep SAH)
+// and these --param keys:
+//   builder=morton|binned|sweep  overrides the preset's builder
+//   max_leaf=N                   largest leaf (1..32)
+//   bins=N                       bins of the binned builder (2..256)
+//   kernel=simd|scalar           the SIMD kernels or the plain scalar path (bvh4/bvh8)
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "raysift/accel/bvh/binary_bvh.h"
+
+namespace raysift::bvh {
+
+enum class BuilderKind { morton, binned, sweep };
+const char* to_string(BuilderKind b);
+
+struct BvhOptions {
+    BuilderKind builder = BuilderKind::binned;
+    uint32_t max_leaf = 8;
+    uint32_t bins = 32;
+    uint32_t leaf_block = 1;  ///< primitives a leaf tests at once (SIMD width of the leaf test)
+    bool simd = true;
+};
+
+/// The options of `accel` from a config; throws std::invalid_argument on an unknown key or bad value.
+BvhOptions parse_options(const AccelConfig& config, const std::string& accel, const BvhOptions& defaults);
+
+/// Builds the binary tree over the scene's triangles with the chosen builder.
+BinaryBvh build_binary(const Scene& scene, const BvhOptions& options);
+
+}  // namespace raysift::bvh
+
+namespace raysift {
+
+/// Adds bvh2, bvh4 and bvh8 to the registry.
+void register_bvh(std::vector<AccelInfo>& registry);
+
+}  // namespace raysift

@@ -1,0 +1,28 @@
+// MortonBuilder: a linear BVH (Lauterbach et al., "Fast BVH construction on
+// GPUs", 2009; Karras, "Maximizing parallelism in the construction of BVHs,
+// octrees and k-d trees", HPG 2012). Centres are quantised to a 30-bit
+// Morton code, sorted (in parallel), and each node splits at the highest
+// bit where its first and last codes differ. O(n log n) for the sort and
+// O(n) per level, with no cost evaluation beyond the leaf decision: the
+// fastest build, trees ~10-30% worse by SAH than binning.
+#pragma once
+
+#include "raysift/accel/bvh/binary_bvh.h"
+
+namespace raysift::bvh {
+
+class MortonBuilder {
+public:
+    struct Config {
+        uint32_t max_leaf = 8;    ///< leaves larger than this are always split
+        uint32_t leaf_block = 1;  ///< leaves are costed in blocks of this many primitives
+        SahCosts costs;
+    };
+
+    static BinaryBvh build(const BuildInput& input, const Config& config);
+};
+
+/// The 30-bit Morton code of a point with coordinates in [0, 1]^3 (10 bits per axis).
+uint32_t morton_code(const Vec3& unit);
+
+}  // namespace raysift::bvh

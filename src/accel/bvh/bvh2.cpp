@@ -1,0 +1,108 @@
+// Bvh2: ordered single-ray traversal of the binary BVH (closest and any hit).
+#include "raysift/accel/bvh/bvh2.h"
+
+#include "raysift/accel/bvh/ray_box.h"
+
+namespace raysift::bvh {
+
+Bvh2::Bvh2(const Scene& scene, const BvhOptions& options) : options_(options), bvh_(build_binary(scene, options)) {
+    triangles_.resize(bvh_.prims.size());
+    for (size_t i = 0; i < bvh_.prims.size(); ++i) triangles_[i] = scene.triangle(bvh_.prims[i]);
+}
+
+uint64_t Bvh2::memory_bytes() const {
+    return bvh_.nodes.size() * sizeof(Bvh2Node) + bvh_.prims.size() * sizeof(uint32_t) +
+           triangles_.size() * sizeof(Triangle);
+}
+
+AccelStats Bvh2::stats() const {
+    const size_t leaves = bvh_.leaf_count(), tris = triangles_.size();
+    AccelStats s{build_ms(), memory_bytes(), {}};
+    s.figures = {{"inner_nodes", double(bvh_.nodes.size() - leaves)},
+                 {"leaves", double(leaves)},
+                 {"depth", double(bvh_.depth())},
+                 {"tris_per_leaf", leaves ? double(tris) / double(leaves) : 0.0},
+                 {"bytes_per_tri", tris ? double(memory_bytes()) / double(tris) : 0.0},
+                 {"build_mtris_per_s", build_ms() > 0 ? double(tris) / (build_ms() * 1e3) : 0.0},
+                 {"sah_cost", bvh_.sah_cost()}};
+    return s;
+}
+
+namespace {
+/// Deeper than any tree the builders make (they split at the median beyond depth 48).
+constexpr int kStackSize = 128;
+struct StackEntry {
+    uint32_t node;
+    float tnear;
+};
+}  // namespace
+
+template <Query kQuery, bool kCount>
+Hit Bvh2::trace_ray(const Ray& ray, TraversalCounters* counters) const {
+    Hit hit;
+    if (!is_traceable(ray) || bvh_.empty()) return hit;
+    const CounterSink<kCount> sink{counters};
+    const BoxRay box_ray(ray);
+    const WatertightRay tri_ray(ray);
+    float tmax = ray.tmax, tnear;
+    const Bvh2Node* nodes = bvh_.nodes.data();
+    if (!intersect_box(box_ray, nodes[0].lo, nodes[0].hi, tmax, tnear)) return hit;
+    StackEntry stack[kStackSize];
+    int sp = 0;
+    uint32_t cur = 0;
+    while (true) {
+        const Bvh2Node& node = nodes[cur];
+        sink.node();
+        if (node.is_leaf()) {
+            TriangleHit th{};
+            for (uint32_t i = node.index, end = node.index + node.count; i < end; ++i) {
+                sink.triangle();
+                if (intersect_triangle(tri_ray, triangles_[i], ray.tmin, tmax, th)) {
+                    tmax = th.t;
+                    hit = {th.t, bvh_.prims[i], th.u, th.v};
+                    if constexpr (kQuery == Query::any) return hit;
+                }
+            }
+        } else {
+            const Bvh2Node& left = nodes[node.index];
+            const Bvh2Node& right = nodes[node.index + 1];
+            float tl, tr;
+            const bool hl = intersect_box(box_ray, left.lo, left.hi, tmax, tl);
+            const bool hr = intersect_box(box_ray, right.lo, right.hi, tmax, tr);
+            if (hl && hr) {
+                const bool left_first = tl <= tr;
+                cur = left_first ? node.index : node.index + 1;
+                stack[sp++] = {left_first ? node.index + 1 : node.index, left_first ? tr : tl};
+                continue;
+            }
+            if (hl || hr) {
+                cur = hl ? node.index : node.index + 1;
+                continue;
+            }
+        }
+        // Pop the next subtree that may still hold a nearer hit.
+        while (sp > 0 && stack[sp - 1].tnear > tmax) --sp;
+        if (sp == 0) break;
+        cur = stack[--sp].node;
+    }
+    return hit;
+}
+
+template <Query kQuery, bool kCount>
+void Bvh2::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
+    for (size_t i = 0; i < rays.size(); ++i)
+        hits[i] = trace_ray<kQuery, kCount>(rays[i], kCount ? counters + i : nullptr);
+}
+
+void Bvh2::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
+                       TraversalCounters* counters) const {
+    if (query == Query::closest) {
+        counters ? trace_rays<Query::closest, true>(rays, hits, counters)
+                 : trace_rays<Query::closest, false>(rays, hits, nullptr);
+    } else {
+        counters ? trace_rays<Query::any, true>(rays, hits, counters)
+                 : trace_rays<Query::any, false>(rays, hits, nullptr);
+    }
+}
+
+}  // namespace raysift::bvh

@@ -1,0 +1,171 @@
+// The skeleton shared by raysift's top-down BVH builders (binned SAH, sweep
+// SAH, Morton): primitive references, deterministic parallel recursion and
+// the final depth-first node order. A builder supplies only its split rule.
+//
+// Determinism for any thread count: a subtree over n primitives owns the
+// node slots a tree over n primitives can use at most (2n - 1, reserved
+// before its children are built), and its primitive range; parallel subtrees
+// therefore never share a write, and the tree does not depend on which
+// worker built which part. A final pass packs the used slots depth-first.
+#pragma once
+
+#include <tbb/parallel_invoke.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <new>
+#include <span>
+#include <vector>
+
+#include "raysift/accel/bvh/binary_bvh.h"
+#include "raysift/core/parallel.h"
+
+namespace raysift::bvh::detail {
+
+/// A primitive as a builder sees it: box, centre and id (40 bytes, partitioned in place).
+struct PrimRef {
+    BBox box;
+    Vec3 center;
+    uint32_t id;
+};
+
+/// What a split rule returns: the left part is refs[0, mid); mid == 0 makes a leaf.
+struct Split {
+    size_t mid = 0;
+    BBox left, right;      ///< boxes of the two parts
+    BBox left_c, right_c;  ///< boxes of their centres
+};
+
+/// The boxes of refs[0, mid) and refs[mid, n), for split rules that do not know them.
+inline Split measure_split(std::span<const PrimRef> refs, size_t mid) {
+    Split s;
+    s.mid = mid;
+    for (size_t i = 0; i < refs.size(); ++i) {
+        if (i < mid) {
+            s.left.extend(refs[i].box), s.left_c.extend(refs[i].center);
+        } else {
+            s.right.extend(refs[i].box), s.right_c.extend(refs[i].center);
+        }
+    }
+    return s;
+}
+
+/// Splits at the median centre along the widest centre axis: depth log2(n)
+/// whatever the input, the fallback that bounds every tree's depth.
+inline Split median_split(std::span<PrimRef> refs, const BBox& cbox) {
+    const int axis = cbox.largest_axis();
+    const size_t mid = refs.size() / 2;
+    std::nth_element(refs.begin(), refs.begin() + mid, refs.end(), [axis](const PrimRef& a, const PrimRef& b) {
+        return a.center[axis] < b.center[axis] || (a.center[axis] == b.center[axis] && a.id < b.id);
+    });
+    return measure_split(refs, mid);
+}
+
+/// Beyond this depth every builder splits at the median, so traversal stacks stay small.
+inline constexpr int kMedianDepth = 48;
+/// Subtrees larger than this are built as parallel tasks.
+inline constexpr size_t kParallelSubtree = 2048;
+
+/// Leaf cost in units of intersection cost: primitives are tested `block` at a time.
+inline float leaf_blocks(size_t n, uint32_t block) {
+    return float((n + block - 1) / block);
+}
+
+template <class SplitRule>
+class TopDownBuilder {
+public:
+    TopDownBuilder(const BuildInput& input, SplitRule& rule) : rule_(rule) {
+        refs_.resize(input.size());
+        parallel_for(input.size(), 16384, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i) refs_[i] = {input.boxes[i], input.centers[i], static_cast<uint32_t>(i)};
+        });
+    }
+
+    /// The references in input order, for a builder that orders them before the build (Morton).
+    std::vector<PrimRef>& refs() { return refs_; }
+
+    BinaryBvh build() {
+        BinaryBvh out;
+        const size_t n = refs_.size();
+        if (n == 0) return out;
+        // Uninitialised: only the slots the tree uses are ever written (and touched).
+        slots_ = std::make_unique_for_overwrite<RawNode[]>(2 * n - 1);
+        BBox box, cbox;
+        for (const PrimRef& r : refs_) box.extend(r.box), cbox.extend(r.center);
+        build_node(0, 1, 0, n, box, cbox, 0);
+        out.prims.resize(n);
+        for (size_t i = 0; i < n; ++i) out.prims[i] = refs_[i].id;
+        pack(out);
+        return out;
+    }
+
+private:
+    void build_node(size_t slot, size_t children, size_t begin, size_t end, const BBox& box, const BBox& cbox,
+                    int depth) {
+        Bvh2Node& node = *new (slots_[slot].bytes) Bvh2Node;
+        node.set_bbox(box);
+        const size_t n = end - begin;
+        std::span<PrimRef> refs(refs_.data() + begin, n);
+        Split s;
+        if (n > 1) s = depth >= kMedianDepth ? median_split(refs, cbox) : rule_.split(refs, box, cbox);
+        if (s.mid == 0 || s.mid >= n) {
+            node.index = static_cast<uint32_t>(begin);
+            node.count = static_cast<uint32_t>(n);
+            leaves_.fetch_add(1, std::memory_order_relaxed);
+            return;
+        }
+        node.index = static_cast<uint32_t>(children);
+        node.count = 0;
+        const size_t left_children = children + 2, right_children = children + 2 * s.mid;
+        auto left = [&] { build_node(children, left_children, begin, begin + s.mid, s.left, s.left_c, depth + 1); };
+        auto right = [&] {
+            build_node(children + 1, right_children, begin + s.mid, end, s.right, s.right_c, depth + 1);
+        };
+        if (n > kParallelSubtree) {
+            tbb::parallel_invoke(left, right);
+        } else {
+            left();
+            right();
+        }
+    }
+
+    /// Copies the reachable slots depth-first, each sibling pair adjacent.
+    void pack(BinaryBvh& out) const {
+        out.nodes.clear();
+        out.nodes.reserve(2 * leaves_.load() - 1);  // a binary tree with L leaves has 2L - 1 nodes
+        out.nodes.push_back(slots_[0].get());
+        struct Item {
+            uint32_t old_index, new_index;
+        };
+        std::vector<Item> stack{{0, 0}};
+        while (!stack.empty()) {
+            Item it = stack.back();
+            stack.pop_back();
+            const Bvh2Node& old = slots_[it.old_index].get();
+            if (old.is_leaf()) continue;
+            const auto first = static_cast<uint32_t>(out.nodes.size());
+            out.nodes.push_back(slots_[old.index].get());
+            out.nodes.push_back(slots_[old.index + 1].get());
+            out.nodes[it.new_index].index = first;
+            // Right first onto the stack, so the left subtree follows its pair directly.
+            stack.push_back({old.index + 1, first + 1});
+            stack.push_back({old.index, first});
+        }
+    }
+
+    /// A node's bytes without its default initialisers, so a slot array can be left unwritten.
+    struct RawNode {
+        alignas(Bvh2Node) unsigned char bytes[sizeof(Bvh2Node)];
+        Bvh2Node& get() { return *std::launder(reinterpret_cast<Bvh2Node*>(bytes)); }
+        const Bvh2Node& get() const { return *std::launder(reinterpret_cast<const Bvh2Node*>(bytes)); }
+    };
+
+    SplitRule& rule_;
+    std::vector<PrimRef> refs_;
+    std::unique_ptr<RawNode[]> slots_;
+    std::atomic<size_t> leaves_{0};
+};
+
+}  // namespace raysift::bvh::detail

@@ -1,0 +1,338 @@
+// The BVH family: tree invariants of each builder, determinism across thread
+// counts, SAH ranking of the builders, robustness of the traversal on rays
+// that graze boxes and meshes, agreement with brute force, stats and params.
+#include "raysift/accel/bvh/bvh.h"
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <random>
+#include <set>
+
+#include "raysift/accel/agreement.h"
+#include "raysift/accel/brute_force.h"
+#include "raysift/accel/bvh/binned_sah_builder.h"
+#include "raysift/accel/bvh/bvh2.h"
+#include "raysift/accel/bvh/morton_builder.h"
+#include "raysift/accel/bvh/sweep_sah_builder.h"
+#include "raysift/accel/bvh/wide_bvh.h"
+#include "raysift/core/parallel.h"
+#include "test_support.h"
+
+using namespace raysift;
+using namespace raysift::bvh;
+
+static_assert(sizeof(Bvh2Node) == 32);
+static_assert(sizeof(WideNode<8>) == 256 && alignof(WideNode<8>) == 64);
+static_assert(sizeof(WideNode<4>) == 112 && alignof(WideNode<4>) == 16);
+
+namespace {
+
+struct Inputs {
+    std::vector<BBox> boxes;
+    std::vector<Vec3> centers;
+    BuildInput view() const { return {boxes, centers}; }
+};
+Inputs inputs_of(const Scene& s) {
+    return {s.triangle_bounds(), s.triangle_centroids()};
+}
+
+BinaryBvh build_with(BuilderKind kind, const BuildInput& in, uint32_t max_leaf = 8) {
+    switch (kind) {
+        case BuilderKind::morton:
+            return MortonBuilder::build(in, {max_leaf, 1, {}});
+        case BuilderKind::binned:
+            return BinnedSahBuilder::build(in, {32, max_leaf, 1, {}});
+        case BuilderKind::sweep:
+            return SweepSahBuilder::build(in, {max_leaf, 1, {}});
+    }
+    return {};
+}
+
+bool contains(const BBox& outer, const BBox& inner) {
+    return outer.contains(inner.lo) && outer.contains(inner.hi);
+}
+
+/// Every primitive in exactly one leaf, every box enclosing its children and its primitives.
+void expect_valid_tree(const BinaryBvh& t, const BuildInput& in, uint32_t max_leaf) {
+    ASSERT_FALSE(t.empty());
+    std::vector<int> seen(in.size(), 0);
+    std::vector<uint32_t> stack{0};
+    while (!stack.empty()) {
+        const Bvh2Node& n = t.nodes[stack.back()];
+        stack.pop_back();
+        if (n.is_leaf()) {
+            EXPECT_LE(n.count, max_leaf);
+            for (uint32_t i = n.index; i < n.index + n.count; ++i) {
+                ++seen[t.prims[i]];
+                EXPECT_TRUE(contains(n.bbox(), in.boxes[t.prims[i]]));
+            }
+        } else {
+            ASSERT_LT(n.index + 1, t.nodes.size());
+            EXPECT_TRUE(contains(n.bbox(), t.nodes[n.index].bbox()));
+            EXPECT_TRUE(contains(n.bbox(), t.nodes[n.index + 1].bbox()));
+            stack.push_back(n.index);
+            stack.push_back(n.index + 1);
+        }
+    }
+    for (size_t i = 0; i < seen.size(); ++i) ASSERT_EQ(seen[i], 1) << "primitive " << i;
+}
+
+std::vector<Ray> random_rays(size_t n, uint32_t seed, float tmax = std::numeric_limits<float>::infinity()) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> pos(-1.5f, 1.5f), dir(-1, 1);
+    std::vector<Ray> rays(n);
+    for (auto& r : rays) r = {{pos(rng), pos(rng), pos(rng)}, 0, {dir(rng), dir(rng), dir(rng)}, tmax};
+    return rays;
+}
+
+/// A closed square of (2k)^2 triangles in the plane z = 0, corners (+-1, +-1).
+Scene grid_mesh(int k) {
+    Scene s;
+    const float h = 1.0f / float(k);
+    for (int i = -k; i < k; ++i)
+        for (int j = -k; j < k; ++j) {
+            const Vec3 a{i * h, j * h, 0}, b{(i + 1) * h, j * h, 0}, c{(i + 1) * h, (j + 1) * h, 0},
+                d{i * h, (j + 1) * h, 0};
+            s.add_triangle(a, b, c);
+            s.add_triangle(a, c, d);
+        }
+    return s;
+}
+
+const char* kBvhNames[] = {"bvh2", "bvh4", "bvh8"};
+
+AccelConfig config_of(Quality q, const char* kernel = "simd") {
+    AccelConfig c;
+    c.quality = q;
+    c.params["kernel"] = kernel;
+    return c;
+}
+
+void expect_agrees_with_brute_force(const Accel& accel, const Scene& scene, std::span<const Ray> rays,
+                                    const std::string& what) {
+    BruteForce reference(scene);
+    for (Query q : {Query::closest, Query::any}) {
+        std::vector<Hit> want(rays.size()), got(rays.size());
+        reference.trace(q, rays, want);
+        accel.trace(q, rays, got);
+        const Agreement a = compare_hits(got, want, q);
+        EXPECT_EQ(a.agree, a.rays) << what << (q == Query::closest ? " closest" : " any") << ": only ours "
+                                   << a.only_a_hits << ", only brute force " << a.only_b_hits << ", t differs "
+                                   << a.t_differs;
+    }
+}
+
+}  // namespace
+
+TEST(BvhBuilders, EveryBuilderMakesAValidTree) {
+    const Scene scene = test::random_triangles(test::scaled(3000), 7);
+    const Inputs in = inputs_of(scene);
+    for (BuilderKind k : {BuilderKind::morton, BuilderKind::binned, BuilderKind::sweep})
+        for (uint32_t max_leaf : {1u, 4u, 8u}) {
+            SCOPED_TRACE(std::string(to_string(k)) + " max_leaf " + std::to_string(max_leaf));
+            expect_valid_tree(build_with(k, in.view(), max_leaf), in.view(), max_leaf);
+        }
+}
+
+TEST(BvhBuilders, SameTreeForOneAndTwoThreads) {
+    const Scene scene = test::random_triangles(test::scaled(150000), 11);
+    const Inputs in = inputs_of(scene);
+    for (BuilderKind k : {BuilderKind::morton, BuilderKind::binned, BuilderKind::sweep}) {
+        BinaryBvh one, two;
+        with_threads(1, [&] { one = build_with(k, in.view()); });
+        with_threads(2, [&] { two = build_with(k, in.view()); });
+        ASSERT_EQ(one.nodes.size(), two.nodes.size()) << to_string(k);
+        EXPECT_EQ(0, std::memcmp(one.nodes.data(), two.nodes.data(), one.nodes.size() * sizeof(Bvh2Node)))
+            << to_string(k);
+        EXPECT_EQ(one.prims, two.prims) << to_string(k);
+    }
+}
+
+TEST(BvhBuilders, SahCostRanksSweepThenBinnedThenMorton) {
+    const Scene scene = test::random_triangles(test::scaled(20000), 3, -1, 1, 0.05f);
+    const Inputs in = inputs_of(scene);
+    const double morton = build_with(BuilderKind::morton, in.view()).sah_cost();
+    const double binned = build_with(BuilderKind::binned, in.view()).sah_cost();
+    const double sweep = build_with(BuilderKind::sweep, in.view()).sah_cost();
+    EXPECT_LT(binned, morton);
+    EXPECT_LE(sweep, binned * 1.01);  // binning approximates the sweep closely
+    EXPECT_GT(sweep, 1.0);            // at least one traversal step per ray that reaches the root
+}
+
+TEST(BvhBuilders, CoincidentCentresStillSplitToMaxLeaf) {
+    Scene scene;
+    for (int i = 0; i < 100; ++i) scene.add_triangle({-1, -1, float(i)}, {1, -1, float(-i)}, {0, 2, 0});
+    const Inputs in = inputs_of(scene);  // every centroid is (0, 0, 0)
+    for (BuilderKind k : {BuilderKind::morton, BuilderKind::binned, BuilderKind::sweep})
+        expect_valid_tree(build_with(k, in.view(), 4), in.view(), 4);
+}
+
+TEST(BvhBuilders, DepthStaysBoundedOnExponentialSpacing) {
+    Scene scene;  // each triangle twice as far as the last: a SAH builder peels one off per level
+    for (int i = 0; i < 120; ++i) {
+        const float x = std::ldexp(1.0f, i - 60);
+        scene.add_triangle({x, 0, 0}, {x * 1.1f, 0, 0}, {x, x * 0.1f, 0});
+    }
+    const Inputs in = inputs_of(scene);
+    const BinaryBvh t = build_with(BuilderKind::binned, in.view(), 1);
+    expect_valid_tree(t, in.view(), 1);
+    EXPECT_LE(t.depth(), 48u + 8u);
+}
+
+TEST(WideBvh, CollapsedTreeHoldsEveryTriangleOnce) {
+    const Scene scene = test::random_triangles(test::scaled(5000), 5);
+    const Inputs in = inputs_of(scene);
+    const BinaryBvh binary = build_with(BuilderKind::binned, in.view());
+    const auto wide = WideBvh<8>::collapse(binary, scene);
+    std::multiset<uint32_t> prims;
+    for (const TriangleBlock& b : wide.blocks)
+        for (uint32_t p : b.prim)
+            if (p != kInvalidPrim) prims.insert(p);
+    ASSERT_EQ(prims.size(), scene.size());
+    for (uint32_t i = 0; i < scene.size(); ++i) EXPECT_EQ(prims.count(i), 1u);
+    EXPECT_EQ(wide.leaves, binary.leaf_count());
+    EXPECT_LT(wide.nodes.size(), (binary.nodes.size() - binary.leaf_count()) / 3);  // ~7 binary nodes per 8-wide node
+    EXPECT_LT(wide.sah_cost, binary.sah_cost());  // fewer, wider nodes cost less to traverse
+}
+
+TEST(Bvh, AgreesWithBruteForceForEveryQualityAndKernel) {
+    const Scene scene = test::random_triangles(test::scaled(2000), 21);
+    const std::vector<Ray> rays = random_rays(test::scaled(3000), 22);
+    for (const char* name : kBvhNames)
+        for (Quality q : {Quality::low, Quality::medium, Quality::high})
+            for (const char* kernel : {"simd", "scalar"}) {
+                auto accel = build_accel(name, scene, config_of(q, kernel));
+                expect_agrees_with_brute_force(*accel, scene, rays,
+                                               std::string(name) + " " + to_string(q) + " " + kernel);
+            }
+}
+
+TEST(Bvh, AgreesWithBruteForceOnShortRaysAndSmallLeaves) {
+    const Scene scene = test::random_triangles(test::scaled(1500), 31, -1, 1, 0.5f);
+    const std::vector<Ray> rays = random_rays(test::scaled(3000), 32, 0.7f);
+    for (const char* name : kBvhNames)
+        for (const char* leaf : {"1", "3", "17"}) {
+            AccelConfig c;
+            c.params["max_leaf"] = leaf;
+            expect_agrees_with_brute_force(*build_accel(name, scene, c), scene, rays,
+                                           std::string(name) + " max_leaf " + leaf);
+        }
+}
+
+TEST(Bvh, RaysThroughMeshVerticesAndEdgesNeverFallThrough) {
+    const Scene mesh = grid_mesh(8);
+    std::vector<Ray> rays;
+    for (int i = -8; i <= 8; ++i)  // every vertex, and the middle of every edge, from above, straight and slanted
+        for (int j = -8; j <= 8; ++j)
+            for (float di : {0.0f, 0.5f})
+                for (Vec3 d : {Vec3{0, 0, -1}, Vec3{0.3f, -0.2f, -1}}) {
+                    const Vec3 target{(i + di) / 8.0f, j / 8.0f, 0};
+                    if (std::fabs(target.x) >= 1 || std::fabs(target.y) >= 1) continue;
+                    rays.push_back({target - d * 2.0f, 0, d, 10});
+                }
+    for (const char* name : kBvhNames)
+        for (const char* kernel : {"simd", "scalar"}) {
+            auto accel = build_accel(name, mesh, config_of(Quality::medium, kernel));
+            std::vector<Hit> hits(rays.size());
+            accel->intersect(rays, hits);
+            for (size_t r = 0; r < rays.size(); ++r)
+                EXPECT_TRUE(hits[r].is_hit()) << name << " " << kernel << " ray " << r;
+        }
+}
+
+TEST(Bvh, AxisParallelRayInABoxFacePlaneFindsItsHit) {
+    // A wall at x = 1 over y, z in [0, 1]; rays along +x with y (or z) exactly on
+    // the wall's box faces: dir.y = 0 and org.y = lo.y makes 0 * inf in the slab test.
+    Scene wall;
+    wall.add_triangle({1, 0, 0}, {1, 1, 0}, {1, 1, 1});
+    wall.add_triangle({1, 0, 0}, {1, 1, 1}, {1, 0, 1});
+    for (int i = 0; i < 50; ++i) wall.add_triangle({5, 5, 5.0f + i}, {6, 5, 5.0f + i}, {5, 6, 5.0f + i});  // clutter
+    const std::vector<Ray> rays = {{{0, 0, 0.5f}, 0, {1, 0, 0}, 10},          {{0, 1, 0.5f}, 0, {1, 0, 0}, 10},
+                                   {{0, 0.5f, 0}, 0, {1, 0, 0}, 10},          {{0, 0.5f, 1}, 0, {1, 0, 0}, 10},
+                                   {{2, 0.5f, 1}, 0, {-1, -0.0f, -0.0f}, 10}, {{0, 0, 0}, 0, {1, 0, 0}, 10}};
+    for (const char* name : kBvhNames)
+        for (const char* kernel : {"simd", "scalar"}) {
+            auto accel = build_accel(name, wall, config_of(Quality::medium, kernel));
+            std::vector<Hit> hits(rays.size());
+            accel->intersect(rays, hits);
+            for (size_t r = 0; r < rays.size(); ++r) {
+                EXPECT_TRUE(hits[r].is_hit()) << name << " " << kernel << " ray " << r;
+                EXPECT_FLOAT_EQ(hits[r].t, 1.0f) << name << " " << kernel << " ray " << r;
+            }
+        }
+}
+
+TEST(Bvh, UntraceableRaysMissAndCountersDoNotChangeHits) {
+    const Scene scene = test::random_triangles(test::scaled(1000), 41);
+    std::vector<Ray> rays = random_rays(test::scaled(1000), 42);
+    rays[0].dir = {0, 0, 0};
+    rays[1].org.x = std::numeric_limits<float>::quiet_NaN();
+    rays[2].tmin = 5, rays[2].tmax = 1;
+    for (const char* name : kBvhNames) {
+        auto accel = build_accel(name, scene);
+        ASSERT_TRUE(accel->counts_traversal());
+        std::vector<Hit> plain(rays.size()), counted(rays.size());
+        std::vector<TraversalCounters> counters(rays.size());
+        accel->trace(Query::closest, rays, plain);
+        accel->trace(Query::closest, rays, counted, counters);
+        for (int i = 0; i < 3; ++i) EXPECT_FALSE(plain[i].is_hit()) << name;
+        for (size_t i = 0; i < rays.size(); ++i) {
+            EXPECT_EQ(std::memcmp(&plain[i], &counted[i], sizeof(Hit)), 0) << name << " ray " << i;
+            if (plain[i].is_hit()) {
+                EXPECT_GT(counters[i].nodes, 0u);
+                EXPECT_GT(counters[i].triangles, 0u);
+            }
+        }
+    }
+}
+
+TEST(Bvh, EmptyAndSingleTriangleScenes) {
+    Scene empty, one;
+    one.add_triangle({0, 0, 1}, {1, 0, 1}, {0, 1, 1});
+    const std::vector<Ray> rays = {{{0.2f, 0.2f, 0}, 0, {0, 0, 1}, 5}};
+    for (const char* name : kBvhNames) {
+        std::vector<Hit> hits(1);
+        build_accel(name, empty)->intersect(rays, hits);
+        EXPECT_FALSE(hits[0].is_hit()) << name;
+        build_accel(name, one)->intersect(rays, hits);
+        EXPECT_TRUE(hits[0].is_hit()) << name;
+        EXPECT_EQ(hits[0].prim, 0u) << name;
+    }
+}
+
+TEST(Bvh, StatsDescribeTheTree) {
+    const Scene scene = test::random_triangles(test::scaled(4000), 51);
+    for (const char* name : kBvhNames) {
+        auto accel = build_accel(name, scene);
+        const AccelStats s = accel->stats();
+        std::map<std::string, double> f(s.figures.begin(), s.figures.end());
+        for (const char* key :
+             {"inner_nodes", "leaves", "depth", "tris_per_leaf", "bytes_per_tri", "build_mtris_per_s", "sah_cost"})
+            ASSERT_TRUE(f.count(key)) << name << " lacks " << key;
+        EXPECT_GT(s.memory_bytes, scene.size() * 36) << name;  // at least the triangles themselves
+        EXPECT_NEAR(f["bytes_per_tri"], double(s.memory_bytes) / double(scene.size()), 1e-6) << name;
+        EXPECT_GE(f["tris_per_leaf"], 1.0) << name;
+        EXPECT_LE(f["tris_per_leaf"], 8.0) << name;
+        EXPECT_NEAR(f["leaves"] * f["tris_per_leaf"], double(scene.size()), 1e-3) << name;
+        EXPECT_GT(f["sah_cost"], 1.0) << name;
+        EXPECT_GE(f["depth"], std::log2(f["leaves"]) / std::log2(std::string(name) == "bvh2" ? 2 : 8)) << name;
+    }
+}
+
+TEST(Bvh, RejectsUnknownParametersAndBadValues) {
+    const Scene scene = test::random_triangles(10, 1);
+    for (const char* name : kBvhNames) {
+        for (auto [key, value] : {std::pair{"max_leef", "4"},
+                                  {"max_leaf", "0"},
+                                  {"max_leaf", "2.5"},
+                                  {"max_leaf", "x"},
+                                  {"bins", "1"},
+                                  {"builder", "octree"},
+                                  {"kernel", "avx9"}}) {
+            AccelConfig c;
+            c.params[key] = value;
+            EXPECT_THROW(build_accel(name, scene, c), std::invalid_argument) << name << " " << key << "=" << value;
+        }
+    }
+}
