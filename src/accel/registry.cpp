@@ -3,6 +3,10 @@
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
 #include "raysift/accel/embree.h"
+#include "raysift/accel/grid/grids.h"
+#include "raysift/accel/octree/octree.h"
+#include "raysift/accel/bvh/bvh.h"
+#include "raysift/accel/kdtree/kdtree.h"
 
 namespace raysift {
 
@@ -13,6 +17,10 @@ const std::vector<AccelInfo>& accel_registry() {
 #ifdef RAYSIFT_HAVE_EMBREE
         register_embree(r);
 #endif
+        register_grids(r);
+        register_octree(r);
+        register_bvh(r);
+        register_kdtree(r);
         return r;
     }();
     return registry;

@@ -1,0 +1,45 @@
+// SIMD packet traversal of the kd-tree for coherent rays, after Wald,
+// Slusallek, Benthin and Wagner, "Interactive Rendering with Coherent Ray
+// Tracing", Eurographics 2001: eight rays with the same direction signs walk
+// the tree together, one AVX lane each; a node is descended for the whole
+// packet, near child first, and its far child is pushed only when some
+// active ray needs it. Leaves test each triangle against the eight rays at
+// once with an exact lane-wise transcription of the watertight test of
+// geometry/triangle.h (the same float operations in the same order; lanes
+// where an edge function is zero, or whose rays permute their axes
+// differently from the packet's, fall back to the scalar test itself), so a
+// packet finds exactly the hits the single-ray kernel finds.
+//
+// A packet whose rays disagree in direction signs is reported back, and the
+// caller traces its rays one by one. Present when compiled for AVX2.
+#pragma once
+
+#include <cstdint>
+
+#include "raysift/accel/accel.h"
+#include "raysift/accel/kdtree/node.h"
+#include "raysift/geometry/triangle.h"
+
+namespace raysift::kdtree {
+
+#ifdef __AVX2__
+inline constexpr bool kHavePackets = true;
+#else
+inline constexpr bool kHavePackets = false;
+#endif
+inline constexpr int kPacketWidth = 8;
+
+/// What the packet kernel reads of a tree.
+struct PacketTree {
+    const KdNode* nodes;
+    const Triangle* triangles;  ///< per reference
+    const uint32_t* prims;      ///< per reference
+    BBox bounds;
+};
+
+/// Traces kPacketWidth rays together; false (and nothing written) when their
+/// direction signs differ, so they are not a packet this kernel can take.
+template <Query kQuery>
+bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits);
+
+}  // namespace raysift::kdtree

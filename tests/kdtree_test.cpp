@@ -1,0 +1,340 @@
+// The kd-tree family: node layout, builders and traversal, checked against
+// brute force on the cases a kd-tree gets wrong when it is careless (rays in
+// split planes, zero direction components, triangles on split planes, rays
+// starting inside the scene), plus the properties of the built trees.
+#include "raysift/accel/kdtree/kdtree.h"
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <random>
+
+#include "raysift/accel/agreement.h"
+#include "raysift/accel/brute_force.h"
+#include "raysift/accel/kdtree/clip.h"
+#include "raysift/accel/kdtree/sah_builder.h"
+#include "raysift/accel/kdtree/simple_builder.h"
+#include "raysift/accel/kdtree/traversal.h"
+#include "raysift/core/parallel.h"
+#include "test_support.h"
+
+namespace raysift {
+namespace {
+
+using kdtree::KdNode;
+using kdtree::KdTree;
+
+const char* const kKinds[] = {"kdtree-sah", "kdtree-median", "kdtree-middle"};
+
+std::vector<Ray> random_rays(size_t n, uint32_t seed, float extent) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> pos(-extent, extent), dir(-1, 1);
+    std::vector<Ray> rays(n);
+    for (auto& r : rays) r = {{pos(rng), pos(rng), pos(rng)}, 0.0f, {dir(rng), dir(rng), dir(rng)}};
+    return rays;
+}
+
+/// Traces with every kd-tree and brute force, both queries, and expects full agreement.
+void expect_agrees_with_brute_force(const Scene& scene, const std::vector<Ray>& rays,
+                                    std::initializer_list<const char*> kinds = {"kdtree-sah", "kdtree-median",
+                                                                                "kdtree-middle"}) {
+    BruteForce reference(scene);
+    for (Query q : {Query::closest, Query::any}) {
+        std::vector<Hit> expected(rays.size());
+        reference.trace(q, rays, expected);
+        for (const char* kind : kinds) {
+            auto tree = build_accel(kind, scene);
+            std::vector<Hit> got(rays.size());
+            tree->trace(q, rays, got);
+            const Agreement ag = compare_hits(got, expected, q);
+            EXPECT_EQ(ag.agree, ag.rays) << kind << (q == Query::closest ? " closest" : " any") << ": "
+                                         << ag.only_a_hits << " only-tree hits, " << ag.only_b_hits
+                                         << " only-reference hits, " << ag.t_differs << " t differs";
+        }
+    }
+}
+
+/// The split planes of the tree's top levels, as (axis, position).
+std::vector<std::pair<int, float>> top_splits(const KdTree& tree, size_t limit) {
+    std::vector<std::pair<int, float>> splits;
+    for (const KdNode& n : tree.nodes()) {
+        if (!n.is_leaf()) splits.push_back({n.axis(), n.split()});
+        if (splits.size() == limit) break;
+    }
+    return splits;
+}
+
+TEST(KdTree, NodeIsEightBytesAndRoundTrips) {
+    static_assert(sizeof(KdNode) == 8);
+    const KdNode inner = KdNode::inner(2, -1.25f, 12345);
+    EXPECT_FALSE(inner.is_leaf());
+    EXPECT_EQ(inner.axis(), 2);
+    EXPECT_EQ(inner.split(), -1.25f);
+    EXPECT_EQ(inner.left_child(), 12345u);
+    const KdNode leaf = KdNode::leaf(KdNode::kMaxIndex, 77);
+    EXPECT_TRUE(leaf.is_leaf());
+    EXPECT_EQ(leaf.first_ref(), KdNode::kMaxIndex);
+    EXPECT_EQ(leaf.ref_count(), 77u);
+}
+
+TEST(KdTree, RandomRaysAgreeWithBruteForce) {
+    const Scene scene = test::random_triangles(test::scaled(3000), 7);
+    const auto rays = random_rays(test::scaled(4000), 11, 1.5f);
+    expect_agrees_with_brute_force(scene, rays);
+}
+
+TEST(KdTree, RaysStartingInsideTheSceneAgree) {
+    const Scene scene = test::random_triangles(test::scaled(2000), 3, -1, 1, 0.1f);
+    auto rays = random_rays(test::scaled(3000), 5, 0.9f);
+    for (size_t i = 0; i < rays.size(); i += 3) rays[i].tmin = -0.5f;  // and ones reaching backwards
+    for (size_t i = 1; i < rays.size(); i += 3) rays[i].tmax = 0.7f;
+    expect_agrees_with_brute_force(scene, rays);
+}
+
+TEST(KdTree, AxisAlignedRaysWithZeroComponentsAgree) {
+    const Scene scene = test::random_triangles(test::scaled(2000), 9);
+    std::mt19937 rng(2);
+    std::uniform_real_distribution<float> pos(-1.2f, 1.2f);
+    std::vector<Ray> rays;
+    for (size_t i = 0; i < test::scaled(3000); ++i) {
+        Vec3 d{0, 0, 0};
+        d[int(i % 3)] = (i / 3) % 2 ? 1.0f : -1.0f;
+        if (i % 5 == 0) d[int((i + 1) % 3)] = -0.0f;  // negative zero must behave like zero
+        if (i % 7 == 0) d[int((i + 2) % 3)] = 0.5f;   // two non-zero components
+        rays.push_back({{pos(rng), pos(rng), pos(rng)}, 0, d});
+    }
+    expect_agrees_with_brute_force(scene, rays);
+}
+
+TEST(KdTree, RayInSplitPlaneFindsHit) {
+    // Rays lying exactly in the tree's own split planes, towards triangles on both sides.
+    const Scene scene = test::random_triangles(test::scaled(1500), 21);
+    for (const char* kind : kKinds) {
+        auto accel = build_accel(kind, scene);
+        const auto& tree = dynamic_cast<const KdTree&>(*accel);
+        std::mt19937 rng(4);
+        std::uniform_real_distribution<float> pos(-1.2f, 1.2f), dir(-1, 1);
+        std::vector<Ray> rays;
+        for (auto [axis, split] : top_splits(tree, 64)) {
+            for (int i = 0; i < 40; ++i) {
+                Ray r{{pos(rng), pos(rng), pos(rng)}, 0, {dir(rng), dir(rng), dir(rng)}};
+                r.org[axis] = split;
+                r.dir[axis] = i % 2 ? 0.0f : -0.0f;
+                rays.push_back(r);
+            }
+        }
+        ASSERT_FALSE(rays.empty());
+        expect_agrees_with_brute_force(scene, rays, {kind});
+    }
+}
+
+TEST(KdTree, CoplanarAndDuplicatedTrianglesOnSplitPlanes) {
+    // A slab of triangles lying in x = 0, each twice, plus triangles lying in
+    // y = 0.25 crossing it, and a cloud around: planar events at the planes
+    // the SAH sweep is most tempted by.
+    Scene scene = test::random_triangles(test::scaled(800), 13, -1, 1, 0.2f);
+    std::mt19937 rng(6);
+    std::uniform_real_distribution<float> u(-1, 1);
+    for (int i = 0; i < 300; ++i) {
+        const Vec3 c{0, u(rng), u(rng)};
+        const Vec3 a = c + Vec3{0, 0.1f, 0}, b = c + Vec3{0, 0, 0.1f};
+        scene.add_triangle(c, a, b);
+        scene.add_triangle(c, a, b);
+        scene.add_triangle({u(rng), 0.25f, u(rng)}, {u(rng), 0.25f, u(rng)}, {u(rng), 0.25f, u(rng)});
+    }
+    std::vector<Ray> rays = random_rays(test::scaled(3000), 8, 1.5f);
+    std::uniform_real_distribution<float> dir(-1, 1);
+    for (int i = 0; i < 1000; ++i) {  // rays in the planes themselves and through them
+        Ray r{{u(rng), u(rng), u(rng)}, 0, {dir(rng), dir(rng), dir(rng)}};
+        if (i % 2)
+            r.org.x = 0, r.dir.x = 0;
+        else
+            r.org.y = 0.25f, r.dir.y = 0;
+        rays.push_back(r);
+    }
+    expect_agrees_with_brute_force(scene, rays);
+}
+
+TEST(KdTree, RaysThroughSharedEdgesOfAGridAreNeverLost) {
+    // A 32x32 grid of quads: rays aimed at the vertices and edge midpoints,
+    // which split planes of the tree pass through.
+    Scene scene;
+    const int n = 32;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            const Vec3 p00{float(i), float(j), 0}, p10{float(i + 1), float(j), 0}, p01{float(i), float(j + 1), 0},
+                p11{float(i + 1), float(j + 1), 0};
+            scene.add_triangle(p00, p10, p11);
+            scene.add_triangle(p00, p11, p01);
+        }
+    std::vector<Ray> rays;
+    for (int i = 1; i < n; ++i)
+        for (int j = 1; j < n; ++j)
+            for (float h : {0.0f, 0.5f}) {
+                const Vec3 target{float(i) + h, float(j), 0};
+                rays.push_back({{float(i) + h, float(j), 5}, 0, {0, 0, -1}});
+                rays.push_back({target + Vec3{0.3f, 0.2f, 3}, 0, Vec3{-0.3f, -0.2f, -3}});
+            }
+    for (const char* kind : kKinds) {
+        auto tree = build_accel(kind, scene);
+        std::vector<Hit> hits(rays.size());
+        tree->intersect(rays, hits);
+        size_t missed = 0;
+        for (const Hit& h : hits) missed += !h.is_hit();
+        EXPECT_EQ(missed, 0u) << kind;
+        expect_agrees_with_brute_force(scene, rays, {kind});
+    }
+}
+
+TEST(KdTree, SameTreeForOneAndTwoThreads) {
+    const Scene scene = test::random_triangles(test::scaled(30000), 17, -1, 1, 0.05f);
+    for (const char* kind : kKinds) {
+        std::unique_ptr<Accel> one, two;
+        with_threads(1, [&] { one = build_accel(kind, scene); });
+        with_threads(2, [&] { two = build_accel(kind, scene); });
+        const auto& a = dynamic_cast<const KdTree&>(*one);
+        const auto& b = dynamic_cast<const KdTree&>(*two);
+        ASSERT_EQ(a.nodes().size(), b.nodes().size()) << kind;
+        EXPECT_EQ(0, std::memcmp(a.nodes().data(), b.nodes().data(), a.nodes().size() * sizeof(KdNode))) << kind;
+        EXPECT_EQ(a.prims(), b.prims()) << kind;
+    }
+}
+
+TEST(KdTree, StatsDescribeTheTree) {
+    const Scene scene = test::random_triangles(test::scaled(5000), 19, -1, 1, 0.05f);
+    for (const char* kind : kKinds) {
+        auto accel = build_accel(kind, scene);
+        const auto& tree = dynamic_cast<const KdTree&>(*accel);
+        const kdtree::TreeShape s = tree.shape();
+        EXPECT_EQ(s.leaves, s.inner_nodes + 1) << kind;
+        EXPECT_EQ(s.inner_nodes + s.leaves, tree.nodes().size()) << kind;  // no unreachable nodes
+        EXPECT_LE(s.max_depth, kdtree::kMaxDepth) << kind;
+        EXPECT_GE(double(s.references), double(scene.size())) << kind;  // every triangle is in some leaf
+        EXPECT_GT(s.average_leaf_depth, 1.0) << kind;
+        const AccelStats st = accel->stats();
+        EXPECT_EQ(st.memory_bytes, accel->memory_bytes());
+        bool has_sah = false;
+        for (auto& [name, value] : st.figures) has_sah |= name == "SAH cost" && value > 0;
+        EXPECT_TRUE(has_sah) << kind;
+    }
+}
+
+TEST(KdTree, EveryTriangleIsReferenced) {
+    const Scene scene = test::random_triangles(test::scaled(4000), 23, -1, 1, 0.1f);
+    for (const char* kind : kKinds) {
+        auto accel = build_accel(kind, scene);
+        std::vector<bool> seen(scene.size());
+        for (uint32_t p : dynamic_cast<const KdTree&>(*accel).prims()) seen[p] = true;
+        EXPECT_EQ(std::count(seen.begin(), seen.end(), false), 0) << kind;
+    }
+}
+
+TEST(KdTree, SahTreeIsCheaperThanMedianTreeOnAClusteredScene) {
+    // A dense cluster in a large sparse room, the case the cost model is for.
+    Scene scene = test::random_triangles(test::scaled(4000), 29, -0.05f, 0.05f, 0.01f);
+    scene.append(test::random_triangles(200, 31, -10, 10, 2.0f));
+    auto sah = build_accel("kdtree-sah", scene);
+    auto median = build_accel("kdtree-median", scene);
+    const double c_sah = dynamic_cast<const KdTree&>(*sah).sah_cost();
+    const double c_median = dynamic_cast<const KdTree&>(*median).sah_cost();
+    EXPECT_LT(c_sah, c_median);
+}
+
+TEST(KdTree, SahBuildOnlyCutsWhenItPays) {
+    // One triangle: no split beats a leaf, so the tree is a single leaf.
+    Scene scene;
+    scene.add_triangle({0, 0, 0}, {1, 0, 0}, {0, 1, 0.5f});
+    kdtree::SahBuildConfig c;
+    c.max_bad_refines = 0;
+    c.empty_bonus = 0;
+    const kdtree::KdLayout layout = kdtree::build_sah(scene, c);
+    EXPECT_EQ(layout.nodes.size(), 1u);
+    EXPECT_EQ(layout.refs.size(), 1u);
+}
+
+TEST(KdTree, ClippedBoundsContainTheTriangleInsideTheCell) {
+    std::mt19937 rng(37);
+    std::uniform_real_distribution<float> u(-1, 1), w(0, 1);
+    const BBox cell{{-0.3f, -0.2f, -0.5f}, {0.4f, 0.6f, 0.1f}};
+    for (int i = 0; i < 500; ++i) {
+        const Triangle tri{{u(rng), u(rng), u(rng)}, {u(rng), u(rng), u(rng)}, {u(rng), u(rng), u(rng)}};
+        const auto clipped = kdtree::clip_triangle_to_box(tri, cell);
+        for (int s = 0; s < 200; ++s) {
+            float a = w(rng), b = w(rng);
+            if (a + b > 1) a = 1 - a, b = 1 - b;
+            const Vec3 p = tri.v0 + (tri.v1 - tri.v0) * a + (tri.v2 - tri.v0) * b;
+            if (!cell.contains(p)) continue;
+            ASSERT_TRUE(clipped.has_value()) << "a point of the triangle is in the cell";
+            EXPECT_TRUE(clipped->contains(p));
+        }
+        if (clipped) {
+            EXPECT_GE(clipped->lo.x, cell.lo.x);
+            EXPECT_LE(clipped->hi.z, cell.hi.z);
+        }
+    }
+}
+
+TEST(KdTree, ClippingShrinksAStraddlingTriangle) {
+    // A long thin diagonal triangle: its part in a corner cell is far smaller than its box.
+    const Triangle tri{{0, 0, 0}, {1, 1, 0}, {1, 1.01f, 0}};
+    const auto b = kdtree::clip_triangle_to_box(tri, BBox{{0, 0, 0}, {0.5f, 1, 1}});
+    ASSERT_TRUE(b.has_value());
+    EXPECT_LE(b->hi.y, 0.51f);
+    EXPECT_FALSE(kdtree::clip_triangle_to_box(tri, BBox{{0.6f, 0, 0}, {1, 0.3f, 1}}).has_value());
+}
+
+TEST(KdTree, RejectsUnknownAndInvalidParameters) {
+    const Scene scene = test::random_triangles(10, 1);
+    AccelConfig typo;
+    typo.params["max_detph"] = "10";
+    EXPECT_THROW(build_accel("kdtree-sah", scene, typo), std::invalid_argument);
+    EXPECT_THROW(build_accel("kdtree-median", scene, typo), std::invalid_argument);
+    AccelConfig bad_bonus;
+    bad_bonus.params["empty_bonus"] = "1.5";
+    EXPECT_THROW(build_accel("kdtree-sah", scene, bad_bonus), std::invalid_argument);
+    AccelConfig bad_depth;
+    bad_depth.params["max_depth"] = "200";
+    EXPECT_THROW(build_accel("kdtree-middle", scene, bad_depth), std::invalid_argument);
+    AccelConfig bad_axis;
+    bad_axis.params["axis"] = "diagonal";
+    EXPECT_THROW(build_accel("kdtree-median", scene, bad_axis), std::invalid_argument);
+    AccelConfig good;
+    good.params["leaf_size"] = "2";
+    good.params["axis"] = "round-robin";
+    EXPECT_NO_THROW(build_accel("kdtree-median", scene, good));
+}
+
+TEST(KdTree, EmptySceneMissesEverything) {
+    const Scene scene;
+    const auto rays = random_rays(100, 3, 1);
+    for (const char* kind : kKinds) {
+        auto tree = build_accel(kind, scene);
+        std::vector<Hit> hits(rays.size());
+        tree->intersect(rays, hits);
+        for (const Hit& h : hits) EXPECT_FALSE(h.is_hit());
+    }
+}
+
+TEST(KdTree, CountersCountNodesAndTriangles) {
+    const Scene scene = test::random_triangles(2000, 41);
+    const auto rays = random_rays(500, 43, 1.5f);
+    for (const char* kind : kKinds) {
+        auto tree = build_accel(kind, scene);
+        std::vector<Hit> fast(rays.size()), counted(rays.size());
+        std::vector<TraversalCounters> counters(rays.size());
+        tree->intersect(rays, fast);
+        tree->trace(Query::closest, rays, counted, counters);
+        uint64_t nodes = 0, tests = 0;
+        for (size_t i = 0; i < rays.size(); ++i) {
+            EXPECT_EQ(fast[i].prim, counted[i].prim);  // counting never changes the answer
+            nodes += counters[i].nodes;
+            tests += counters[i].triangles;
+        }
+        EXPECT_GT(nodes, rays.size());
+        EXPECT_GT(tests, 0u);
+        EXPECT_LT(tests, rays.size() * scene.size() / 4) << kind << " tests far fewer than brute force";
+    }
+}
+
+}  // namespace
+}  // namespace raysift
