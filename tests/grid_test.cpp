@@ -12,7 +12,7 @@
 #include "raysift/accel/agreement.h"
 #include "raysift/accel/brute_force.h"
 #include "raysift/accel/grid/grid_frame.h"
-#include "raysift/accel/grid/triangle_box_overlap.h"
+#include "raysift/geometry/triangle_box_overlap.h"
 #include "raysift/accel/grid/uniform_grid.h"
 #include "raysift/core/parallel.h"
 #include "test_support.h"

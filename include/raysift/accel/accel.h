@@ -88,6 +88,21 @@ private:
     double build_ms_ = 0;
 };
 
+/// Turns a chunk's runtime query and "were counters asked for" into one
+/// kernel instantiation: calls kernel.template operator()<kQuery, kCount>().
+/// Structures call it once per chunk from trace_chunk, e.g.
+///   dispatch_kernel(query, counters, [&]<Query kQ, bool kC>() { trace_rays<kQ, kC>(rays, hits, counters); });
+template <class Kernel>
+void dispatch_kernel(Query query, const TraversalCounters* counters, Kernel&& kernel) {
+    if (query == Query::closest) {
+        if (counters) kernel.template operator()<Query::closest, true>();
+        else kernel.template operator()<Query::closest, false>();
+    } else {
+        if (counters) kernel.template operator()<Query::any, true>();
+        else kernel.template operator()<Query::any, false>();
+    }
+}
+
 using AccelFactory = std::function<std::unique_ptr<Accel>(const Scene&, const AccelConfig&)>;
 
 struct AccelInfo {

@@ -96,13 +96,9 @@ void Bvh2::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalC
 
 void Bvh2::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
                        TraversalCounters* counters) const {
-    if (query == Query::closest) {
-        counters ? trace_rays<Query::closest, true>(rays, hits, counters)
-                 : trace_rays<Query::closest, false>(rays, hits, nullptr);
-    } else {
-        counters ? trace_rays<Query::any, true>(rays, hits, counters)
-                 : trace_rays<Query::any, false>(rays, hits, nullptr);
-    }
+    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
+        trace_rays<kQuery, kCount>(rays, hits, kCount ? counters : nullptr);
+    });
 }
 
 }  // namespace raysift::bvh

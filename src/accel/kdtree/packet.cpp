@@ -14,7 +14,7 @@ struct PacketRays {
     __m256 org[3], inv[3];
     __m256 sx, sy, sz, tmin, eps;
     uint32_t near_offset[3];
-    int kx, ky, kz;               ///< the packet's axis permutation, when uniform
+    int kx = 0, ky = 1, kz = 2;             ///< the packet's axis permutation, when uniform
     int uniform_permutation = 0;  ///< lanes (bits) whose permutation is the packet's
 };
 

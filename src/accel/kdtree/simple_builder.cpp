@@ -83,8 +83,11 @@ private:
             if (boxes_[t].lo[axis] <= split) left.push_back(t);
             if (boxes_[t].hi[axis] >= split) right.push_back(t);
         }
-        if (left.size() == tris.size() && right.size() == tris.size()) {
-            out.set_leaf(slot, tris.data(), tris.size());  // no split separates anything
+        // A split that leaves nine in ten triangles on both sides separates
+        // almost nothing and only duplicates references: large triangles
+        // spanning the cell would otherwise double the tree at every level.
+        if (left.size() + right.size() > tris.size() + tris.size() * 9 / 10) {
+            out.set_leaf(slot, tris.data(), tris.size());
             return;
         }
         const size_t n = tris.size();

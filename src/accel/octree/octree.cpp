@@ -9,7 +9,7 @@
 #include "raysift/accel/grid/grid_frame.h"
 #include "raysift/accel/grid/grid_params.h"
 #include "raysift/accel/grid/mailbox.h"
-#include "raysift/accel/grid/triangle_box_overlap.h"
+#include "raysift/geometry/triangle_box_overlap.h"
 
 namespace raysift {
 
@@ -229,12 +229,9 @@ void Octree::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, Traversa
 
 void Octree::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
                          TraversalCounters* counters) const {
-    if (query == Query::closest)
-        counters ? trace_rays<Query::closest, true>(rays, hits, counters)
-                 : trace_rays<Query::closest, false>(rays, hits, nullptr);
-    else
-        counters ? trace_rays<Query::any, true>(rays, hits, counters)
-                 : trace_rays<Query::any, false>(rays, hits, nullptr);
+    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
+        trace_rays<kQuery, kCount>(rays, hits, kCount ? counters : nullptr);
+    });
 }
 
 void register_octree(std::vector<AccelInfo>& registry) {

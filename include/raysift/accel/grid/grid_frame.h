@@ -14,7 +14,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "raysift/accel/grid/triangle_box_overlap.h"
+#include "raysift/geometry/triangle_box_overlap.h"
 #include "raysift/core/bbox.h"
 
 namespace raysift {

@@ -7,7 +7,7 @@
 // children it crosses are visited front to back by a small state machine.
 //
 // Build: O(references x depth), triangles inserted by the SAT test of
-// grid/triangle_box_overlap.h with a margin, depth-first (deterministic).
+// geometry/triangle_box_overlap.h with a margin, depth-first (deterministic).
 // Traversal: O(nodes crossed + triangles in the leaves), stopping at the
 // first leaf that holds the closest hit.
 #pragma once
