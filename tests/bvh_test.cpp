@@ -181,7 +181,9 @@ TEST(BvhBuilders, DepthStaysBoundedOnExponentialSpacing) {
 }
 
 TEST(WideBvh, CollapsedTreeHoldsEveryTriangleOnce) {
-    const Scene scene = test::random_triangles(test::scaled(5000), 5);
+    // A fixed size (building is cheap): the node-count ratio below holds for
+    // trees deep enough to collapse fully, not for every small sample.
+    const Scene scene = test::random_triangles(5000, 5);
     const Inputs in = inputs_of(scene);
     const BinaryBvh binary = build_with(BuilderKind::binned, in.view());
     const auto wide = WideBvh<8>::collapse(binary, scene);
