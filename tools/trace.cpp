@@ -63,7 +63,7 @@ int run_trace(const TraceFlags& flags) {
                   {"threads", current_threads()},
                   {"build_ms", rounded(accel->build_ms(), 3)},
                   {"trace_ms", rounded(trace_ms, 3)},
-                  {"mrays_s", rounded(trace_ms > 0 ? double(rays.size()) / (trace_ms * 1e3) : 0.0, 3)},
+                  {"mrays_s", rounded(trace_ms > 0 ? double(rays.size()) / (trace_ms * 1e3) : 0.0, 6)},
                   {"memory_bytes", accel->memory_bytes()},
                   {"query", flags.occluded ? "any" : "closest"},
                   {"mode", to_string(mode)},
