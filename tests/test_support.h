@@ -5,8 +5,12 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <atomic>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -35,6 +39,33 @@ inline std::string shared_scene_path(const std::string& relative) {
 #define RAYSIFT_REQUIRE_SHARED_SCENE(var, relative)                                      \
     const std::string var = ::raysift::test::shared_scene_path(relative);                \
     if (var.empty()) GTEST_SKIP() << "shared scene " << (relative) << " is not present"
+
+/// A fresh folder per test under the system's temporary folder, removed afterwards.
+class TempDir {
+public:
+    TempDir() {
+        static std::atomic<int> counter{0};
+        dir_ = std::filesystem::temp_directory_path() /
+               ("raysift-test-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+        std::filesystem::create_directories(dir_);
+    }
+    ~TempDir() {
+        std::error_code ec;
+        std::filesystem::remove_all(dir_, ec);
+    }
+    TempDir(const TempDir&) = delete;
+    TempDir& operator=(const TempDir&) = delete;
+
+    std::string path(const std::string& name) const { return (dir_ / name).string(); }
+    /// Writes `bytes` to the file `name` in the folder; returns its path.
+    std::string write(const std::string& name, const std::string& bytes) const {
+        std::ofstream(path(name), std::ios::binary) << bytes;
+        return path(name);
+    }
+
+private:
+    std::filesystem::path dir_;
+};
 
 /// n random triangles in [lo, hi]^3, each with edges up to `size`.
 inline Scene random_triangles(size_t n, uint32_t seed, float lo = -1, float hi = 1, float size = 0.3f) {
