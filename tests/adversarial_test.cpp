@@ -109,19 +109,6 @@ Verdict judge(const PreparedCase& pc, std::span<const Hit> got, Query query, con
     return v;
 }
 
-std::vector<std::string> registry_names() {
-    std::vector<std::string> names;
-    for (const auto& info : accel_registry()) names.push_back(info.name);
-    return names;
-}
-
-std::string param_name(const ::testing::TestParamInfo<std::string>& info) {
-    std::string s = info.param;
-    for (char& ch : s)
-        if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
-    return s;
-}
-
 class Adversarial : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(Adversarial, AgreesWithExactReferenceOnEveryRay) {
@@ -153,7 +140,7 @@ TEST_P(Adversarial, AgreesWithExactReferenceOnEveryRay) {
     }
 }
 
-INSTANTIATE_TEST_SUITE_P(Registry, Adversarial, ::testing::ValuesIn(registry_names()), param_name);
+INSTANTIATE_TEST_SUITE_P(Registry, Adversarial, ::testing::ValuesIn(test::registered_accel_names()), test::accel_param_name);
 
 // The cases themselves: they must probe geometry, not empty space.
 TEST(AdversarialScenes, EveryCaseHasRaysThatHit) {

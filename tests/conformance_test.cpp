@@ -434,19 +434,6 @@ std::vector<Hit> trace(const Accel& accel, Query q, std::span<const Ray> rays, T
 
 // -------------------------------------------------------------- suite --
 
-std::vector<std::string> registry_names() {
-    std::vector<std::string> names;
-    for (const auto& info : accel_registry()) names.push_back(info.name);
-    return names;
-}
-
-std::string param_name(const ::testing::TestParamInfo<std::string>& info) {
-    std::string s = info.param;
-    for (char& ch : s)
-        if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
-    return s;
-}
-
 class Conformance : public ::testing::TestWithParam<std::string> {
 protected:
     const AccelInfo& info() const { return find_accel(GetParam()); }
@@ -628,7 +615,7 @@ TEST_P(Conformance, LowAndHighQualityBuildsAgree) {
             expect_workload(name, q);
 }
 
-INSTANTIATE_TEST_SUITE_P(Registry, Conformance, ::testing::ValuesIn(registry_names()), param_name);
+INSTANTIATE_TEST_SUITE_P(Registry, Conformance, ::testing::ValuesIn(test::registered_accel_names()), test::accel_param_name);
 
 // The suite's own premises.
 TEST(ConformanceWorkloads, ProbeGeometryAndEdgeCases) {

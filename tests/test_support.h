@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cctype>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -15,9 +16,25 @@
 #include <string>
 #include <vector>
 
+#include "raysift/accel/accel.h"
 #include "raysift/geometry/scene.h"
 
 namespace raysift::test {
+
+/// Every registered structure's name: the parameters of the suites that cover them all.
+inline std::vector<std::string> registered_accel_names() {
+    std::vector<std::string> names;
+    for (const auto& info : accel_registry()) names.push_back(info.name);
+    return names;
+}
+
+/// A registry name as a GoogleTest parameter name ("grid-irregular" -> "grid_irregular").
+inline std::string accel_param_name(const ::testing::TestParamInfo<std::string>& info) {
+    std::string s = info.param;
+    for (char& ch : s)
+        if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+    return s;
+}
 
 /// Multiplier for ray and triangle counts: 1 normally, less under sanitizers.
 inline double test_scale() {
