@@ -75,17 +75,23 @@ std::vector<Hit> trace_primary(const Accel& accel, const std::vector<Ray>& rays)
     return hits;
 }
 
-void shade_eyelight(Image& img, const Scene& scene, const std::vector<Ray>& rays, const std::vector<Hit>& hits) {
-    parallel_for(rays.size(), kGrain, [&](size_t lo, size_t hi) {
+/// Paints every pixel: the background where the primary ray missed, else
+/// shade(i) for the pixel of ray i (row-major, as primary_rays makes them).
+template <class Shade>
+void paint_hits(Image& img, const std::vector<Hit>& hits, Shade&& shade) {
+    parallel_for(hits.size(), kGrain, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) {
             int x = int(i % size_t(img.width)), y = int(i / size_t(img.width));
-            if (!hits[i].is_hit()) {
-                img.set(x, y, kBackground);
-                continue;
-            }
-            float c = std::fabs(dot(facing_normal(scene, rays[i], hits[i]), normalize(rays[i].dir)));
-            img.set(x, y, Vec3(0.08f + 0.92f * c));  // a floor, so grazing faces stay apart from the background
+            if (hits[i].is_hit()) shade(x, y, i);
+            else img.set(x, y, kBackground);
         }
+    });
+}
+
+void shade_eyelight(Image& img, const Scene& scene, const std::vector<Ray>& rays, const std::vector<Hit>& hits) {
+    paint_hits(img, hits, [&](int x, int y, size_t i) {
+        float c = std::fabs(dot(facing_normal(scene, rays[i], hits[i]), normalize(rays[i].dir)));
+        img.set(x, y, Vec3(0.08f + 0.92f * c));  // a floor, so grazing faces stay apart from the background
     });
 }
 
@@ -93,16 +99,9 @@ void shade_normals(Image& img, const Scene& scene, const std::vector<Ray>& rays,
     auto byte = [](float c) {
         return static_cast<uint8_t>(std::lround(std::clamp(c * 0.5f + 0.5f, 0.0f, 1.0f) * 255));
     };
-    parallel_for(rays.size(), kGrain, [&](size_t lo, size_t hi) {
-        for (size_t i = lo; i < hi; ++i) {
-            int x = int(i % size_t(img.width)), y = int(i / size_t(img.width));
-            if (!hits[i].is_hit()) {
-                img.set(x, y, kBackground);
-                continue;
-            }
-            Vec3 n = facing_normal(scene, rays[i], hits[i]);
-            img.set_srgb(x, y, byte(n.x), byte(n.y), byte(n.z));  // the usual normal-map encoding, no gamma
-        }
+    paint_hits(img, hits, [&](int x, int y, size_t i) {
+        Vec3 n = facing_normal(scene, rays[i], hits[i]);
+        img.set_srgb(x, y, byte(n.x), byte(n.y), byte(n.z));  // the usual normal-map encoding, no gamma
     });
 }
 
@@ -125,17 +124,10 @@ void shade_ao(Image& img, const Scene& scene, const Accel& accel, const std::vec
     });
     std::vector<Hit> occluded(ao_rays.size());
     accel.trace(Query::any, ao_rays, occluded);
-    parallel_for(rays.size(), kGrain, [&](size_t lo, size_t hi) {
-        for (size_t i = lo; i < hi; ++i) {
-            int x = int(i % size_t(img.width)), y = int(i / size_t(img.width));
-            if (!hits[i].is_hit()) {
-                img.set(x, y, kBackground);
-                continue;
-            }
-            size_t open = 0;
-            for (size_t s = 0; s < samples; ++s) open += !occluded[i * samples + s].is_hit();
-            img.set(x, y, Vec3(float(open) / float(samples)));
-        }
+    paint_hits(img, hits, [&](int x, int y, size_t i) {
+        size_t open = 0;
+        for (size_t s = 0; s < samples; ++s) open += !occluded[i * samples + s].is_hit();
+        img.set(x, y, Vec3(float(open) / float(samples)));
     });
 }
 
