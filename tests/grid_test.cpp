@@ -4,6 +4,8 @@
 // structure's own properties (determinism, stats, mailboxing, params).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <bit>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -11,7 +13,10 @@
 
 #include "raysift/accel/agreement.h"
 #include "raysift/accel/brute_force.h"
+#include "raysift/accel/grid/cell_triangles.h"
 #include "raysift/accel/grid/grid_frame.h"
+#include "raysift/accel/grid/irregular_grid.h"
+#include "raysift/accel/grid/two_level_grid.h"
 #include "raysift/geometry/triangle_box_overlap.h"
 #include "raysift/accel/grid/uniform_grid.h"
 #include "raysift/core/parallel.h"
@@ -286,6 +291,123 @@ TEST(UniformGrid, EmptySceneMissesEverything) {
     std::vector<Hit> hits(rays.size());
     grid->intersect(rays, hits);
     for (auto& h : hits) EXPECT_FALSE(h.is_hit());
+}
+
+namespace {
+
+/// Triangles that stress the lane test: shared edges and vertices, exact
+/// duplicates (equal t), collinear (degenerate) ones, and rays through them.
+Scene lane_stress_scene() {
+    Scene s = height_field(6);
+    const size_t n = s.size();
+    for (size_t i = 0; i < n; i += 3) {
+        const Triangle t = s.triangle(i);
+        s.add_triangle(t.v0, t.v1, t.v2);                           // a duplicate: the same t
+        s.add_triangle(t.v0, (t.v0 + t.v1) * 0.5f, t.v1);            // collinear: never hit
+        s.add_triangle(t.v0, t.v0, t.v2);                           // repeated vertex: never hit
+    }
+    return s;
+}
+
+template <Query kQuery, class Box>
+Hit cell_hit(const std::vector<uint32_t>& refs, const Scene& scene, const std::vector<Triangle>& tris, const Ray& r,
+             bool lanes, TraversalCounters& c) {
+    CellRayState<Box> s(r);
+    const CounterSink<true> sink{&c};
+    // Two runs, as from two cells: the second sees the first's mailbox and closest hit.
+    const size_t half = refs.size() / 2;
+    for (auto [first, count] : {std::pair{size_t(0), half}, std::pair{half, refs.size() - half}}) {
+        const bool stop = lanes ? test_cell_triangles<kQuery, true>(refs.data() + first, uint32_t(count),
+                                                                     tris.data(), s, sink)
+                                : test_cell_triangles_scalar<kQuery, true>(refs.data() + first, uint32_t(count),
+                                                                           tris.data(), s, sink);
+        if (stop) break;
+    }
+    return s.best;
+}
+
+}  // namespace
+
+TEST(CellTriangles, LanesGiveTheScalarLoopsHitsBitForBit) {
+    const Scene scene = lane_stress_scene();
+    std::vector<Triangle> tris(scene.size());
+    for (size_t i = 0; i < scene.size(); ++i) tris[i] = scene.triangle(i);
+    std::mt19937 rng(41);
+    auto rays = vertex_rays(scene, test::scaled(3000), 42);
+    const auto more = random_rays(test::scaled(2000), 43, 1.2f);
+    rays.insert(rays.end(), more.begin(), more.end());
+    for (const Ray& r : rays) {
+        // A random run of references, with repeats for the mailbox to skip.
+        std::vector<uint32_t> refs(3 + rng() % 30);
+        for (uint32_t& id : refs) id = uint32_t(rng() % scene.size());
+        std::sort(refs.begin(), refs.begin() + refs.size() / 2);
+        for (int variant = 0; variant < 4; ++variant) {
+            TraversalCounters ca, cb;
+            Hit a, b;
+            if (variant == 0) {
+                a = cell_hit<Query::closest, Mailbox>(refs, scene, tris, r, true, ca);
+                b = cell_hit<Query::closest, Mailbox>(refs, scene, tris, r, false, cb);
+            } else if (variant == 1) {
+                a = cell_hit<Query::closest, NoMailbox>(refs, scene, tris, r, true, ca);
+                b = cell_hit<Query::closest, NoMailbox>(refs, scene, tris, r, false, cb);
+            } else if (variant == 2) {
+                a = cell_hit<Query::any, Mailbox>(refs, scene, tris, r, true, ca);
+                b = cell_hit<Query::any, Mailbox>(refs, scene, tris, r, false, cb);
+            } else {
+                a = cell_hit<Query::any, NoMailbox>(refs, scene, tris, r, true, ca);
+                b = cell_hit<Query::any, NoMailbox>(refs, scene, tris, r, false, cb);
+            }
+            ASSERT_EQ(a.prim, b.prim) << "variant " << variant;
+            ASSERT_EQ(std::bit_cast<uint32_t>(a.t), std::bit_cast<uint32_t>(b.t));
+            ASSERT_EQ(std::bit_cast<uint32_t>(a.u), std::bit_cast<uint32_t>(b.u));
+            ASSERT_EQ(std::bit_cast<uint32_t>(a.v), std::bit_cast<uint32_t>(b.v));
+            if (variant < 2) {
+                ASSERT_EQ(ca.triangles, cb.triangles);  // an any query may stop in another batch
+            }
+        }
+    }
+}
+
+TEST(TwoLevelGrid, SameStructureForOneAndTwoThreads) {
+    Scene scene = test::random_triangles(test::scaled(20000), 12);
+    std::unique_ptr<TwoLevelGrid> one, two;
+    with_threads(1, [&] { one = std::make_unique<TwoLevelGrid>(scene, TwoLevelGrid::Config{}); });
+    with_threads(2, [&] { two = std::make_unique<TwoLevelGrid>(scene, TwoLevelGrid::Config{}); });
+    EXPECT_EQ(one->leaf_offsets(), two->leaf_offsets());
+    EXPECT_EQ(one->refs(), two->refs());
+}
+
+TEST(IrregularGrid, SameStructureForOneAndTwoThreads) {
+    Scene scene = test::random_triangles(test::scaled(20000), 13);
+    std::unique_ptr<IrregularGrid> one, two;
+    with_threads(1, [&] { one = std::make_unique<IrregularGrid>(scene, IrregularGrid::Config{}); });
+    with_threads(2, [&] { two = std::make_unique<IrregularGrid>(scene, IrregularGrid::Config{}); });
+    ASSERT_EQ(one->cells().size(), two->cells().size());
+    for (size_t i = 0; i < one->cells().size(); ++i) {
+        const auto &a = one->cells()[i], &b = two->cells()[i];
+        EXPECT_TRUE(a.lo == b.lo && a.hi == b.hi && a.begin == b.begin && a.end == b.end) << "cell " << i;
+    }
+}
+
+TEST(IrregularGrid, EveryVoxelLiesInTheGrownBoxOfItsCellAndHoldsNoOtherTriangle) {
+    // The expansion's invariant: a cell's grown box covers only voxels whose
+    // own cell's triangles are a subset of the cell's.
+    Scene scene = test::random_triangles(test::scaled(5000), 14, -1, 1, 0.1f);
+    IrregularGrid grid(scene, {});
+    const auto& refs = grid.refs();
+    std::mt19937 rng(15);
+    for (size_t i = 0; i < grid.cells().size(); i += 1 + rng() % 7) {
+        const auto& cell = grid.cells()[i];
+        const std::vector<uint32_t> own(refs.begin() + cell.begin, refs.begin() + cell.end);
+        for (int k = 0; k < 4; ++k) {
+            std::array<int32_t, 3> v;
+            for (int a = 0; a < 3; ++a) v[a] = cell.lo[a] + int32_t(rng() % uint32_t(cell.hi[a] - cell.lo[a]));
+            const auto& at = grid.cells()[grid.lookup(v)];
+            for (int a = 0; a < 3; ++a) ASSERT_TRUE(at.lo[a] <= v[a] && v[a] < at.hi[a]);
+            ASSERT_TRUE(std::includes(own.begin(), own.end(), refs.begin() + at.begin, refs.begin() + at.end))
+                << "cell " << i;
+        }
+    }
 }
 
 // Agreement with brute force, for every member of the family.

@@ -47,6 +47,60 @@ CellLists insert_triangles(const GridFrame& frame, std::span<const Triangle> tri
     return sort_pairs(frame.cells(), chunks);
 }
 
+// Each fixed chunk of coarse cells collects its (cell, triangle) pairs and
+// counts them per cell; a prefix over the chunks places each chunk's
+// references, and each chunk then sorts its own pairs into place. Triangles
+// stay in ascending id order within a cell (the coarse lists are).
+CellLists insert_into_sub_grids(const CellLists& coarse, std::span<const GridFrame> frames,
+                                std::span<const uint32_t> first_cell, uint32_t total_cells,
+                                std::span<const Triangle> triangles) {
+    constexpr size_t kCoarseCellsPerChunk = 64;
+    const size_t cells = frames.size(), chunks = (cells + kCoarseCellsPerChunk - 1) / kCoarseCellsPerChunk;
+    CellLists out;
+    out.offsets.assign(size_t(total_cells) + 1, 0);
+    uint32_t* counts = out.offsets.data();
+    std::vector<std::vector<Pair>> pairs(chunks);
+    parallel_for(cells, kCoarseCellsPerChunk, [&](size_t lo, size_t hi) {
+        std::vector<Pair>& chunk = pairs[lo / kCoarseCellsPerChunk];
+        chunk.reserve(4 * size_t(coarse.offsets[hi] - coarse.offsets[lo]));
+        for (size_t c = lo; c < hi; ++c) {
+            const GridFrame& f = frames[c];
+            for (uint32_t r = coarse.offsets[c]; r < coarse.offsets[c + 1]; ++r) {
+                const uint32_t id = coarse.refs[r];
+                const Triangle& t = triangles[id];
+                for_each_overlapped_cell(f, t.v0, t.v1, t.v2, [&](int x, int y, int z) {
+                    const uint32_t cell = first_cell[c] + uint32_t(f.index(x, y, z));
+                    ++counts[cell];
+                    chunk.push_back({cell, id});
+                });
+            }
+        }
+    });
+    std::vector<size_t> chunk_base(chunks + 1, 0);
+    for (size_t k = 0; k < chunks; ++k) chunk_base[k + 1] = chunk_base[k] + pairs[k].size();
+    out.refs.resize(chunk_base[chunks]);
+    parallel_for(chunks, 1, [&](size_t lo, size_t hi) {
+        for (size_t k = lo; k < hi; ++k) {
+            const uint32_t first = first_cell[k * kCoarseCellsPerChunk];
+            const uint32_t last = k + 1 < chunks ? first_cell[(k + 1) * kCoarseCellsPerChunk] : total_cells;
+            // Counts to starts, advanced while scattering (each becomes its cell's end), then shifted back.
+            const uint32_t base = uint32_t(chunk_base[k]);
+            uint32_t start = base;
+            for (uint32_t l = first; l < last; ++l) {
+                const uint32_t n = counts[l];
+                counts[l] = start;
+                start += n;
+            }
+            for (const Pair& p : pairs[k]) out.refs[counts[p.first]++] = p.second;
+            for (uint32_t l = last; l > first + 1; --l) counts[l - 1] = counts[l - 2];
+            if (last > first) counts[first] = base;
+            std::vector<Pair>().swap(pairs[k]);
+        }
+    });
+    out.offsets[total_cells] = uint32_t(out.refs.size());
+    return out;
+}
+
 CellLists insert_triangles(const GridFrame& frame, std::span<const Triangle> triangles, std::span<const uint32_t> ids) {
     std::vector<Pair> pairs;
     pairs.reserve(2 * ids.size());

@@ -1,11 +1,14 @@
-// IrregularGrid: base cells by octree-like subdivision of top cells, merged
+// IrregularGrid: base cells from a two-level grid, merged in parallel rounds
 // by cost, expanded over subset neighbours; traversal by voxel lookup and
 // exit-point stepping.
 #include "raysift/accel/grid/irregular_grid.h"
 
 #include <algorithm>
+#ifdef __SSE4_1__
+#include <immintrin.h>
+#endif
+#include <cmath>
 #include <limits>
-#include <numeric>
 
 #include "raysift/accel/grid/cell_lists.h"
 #include "raysift/accel/grid/cell_triangles.h"
@@ -18,119 +21,225 @@ namespace raysift {
 
 using Voxel = std::array<int32_t, 3>;
 
-/// A cell during the build: its box in voxels and its sorted triangle ids.
-struct BaseCell {
+namespace {
+
+constexpr uint32_t kNone = ~0u;
+constexpr uint32_t kEdge = ~0u - 1;  ///< a failed merge: the cell lies on the grid's upper face
+
+/// A cell during the build: its box in voxels and its sorted triangle ids
+/// (a run of the base references, or its own list once it has merged).
+struct MergeCell {
     Voxel lo, hi;
-    std::vector<uint32_t> tris;
+    const uint32_t* tris;
+    uint32_t count;
+    std::vector<uint32_t> own;
+
+    std::span<const uint32_t> triangles() const { return {tris, count}; }
 };
 
-/// The octree-like subdivision of one top cell: map entries (index 0 is the
-/// root) and leaves, numbered locally.
-struct LocalTree {
-    std::vector<uint32_t> entries;
-    std::vector<BaseCell> leaves;
-};
+double merge_cost(const Voxel& lo, const Voxel& hi, size_t triangles) {
+    const double dx = hi[0] - lo[0], dy = hi[1] - lo[1], dz = hi[2] - lo[2];
+    return (dx * dy + dy * dz + dz * dx) * (1.0 + double(triangles));
+}
+
+/// |a ∪ b| of two sorted lists.
+size_t union_size(std::span<const uint32_t> a, std::span<const uint32_t> b) {
+    size_t i = 0, j = 0, shared = 0;
+    while (i < a.size() && j < b.size()) {
+        if (a[i] < b[j])
+            ++i;
+        else if (b[j] < a[i])
+            ++j;
+        else
+            ++shared, ++i, ++j;
+    }
+    return a.size() + b.size() - shared;
+}
+
+}  // namespace
 
 struct IrregularGrid::Build {
+    Build(const IrregularGrid& grid, CellLists base_lists) : g(grid), base(std::move(base_lists)) {}
+
     const IrregularGrid& g;
-    std::vector<BaseCell> cells;
-    std::vector<uint32_t> parent;  // union-find over cells: merged cells point to the one that absorbed them
+    CellLists base;                // base cells' triangles
+    std::vector<MergeCell> cells;  // one per base cell; merged ones die
+    std::vector<uint32_t> owner;   // per base cell: the cell holding it (or one that merged on, see into)
+    std::vector<uint32_t> into;    // per cell: the cell that absorbed it, kNone while it lives
+    std::vector<uint32_t> live;    // the live cells, ascending
 
-    BBox voxel_box(const Voxel& lo, const Voxel& hi) const {
-        BBox b;
-        for (int a = 0; a < 3; ++a) {
-            b.lo[a] = g.top_.lo[a] + float(lo[a]) * g.voxel_[a];
-            b.hi[a] = g.top_.lo[a] + float(hi[a]) * g.voxel_[a];
-        }
-        return b;
-    }
+    /// A merge test that failed, remembered per axis: it fails again until c or n changes.
+    struct FailedMerge {
+        uint32_t neighbour = kNone, own_version = 0, neighbour_version = 0;
+    };
+    std::vector<uint32_t> version;                   // per cell: how many cells it has absorbed
+    std::array<std::vector<FailedMerge>, 3> failed;  // per axis, per cell
 
-    void subdivide(LocalTree& t, uint32_t entry, const Voxel& lo, int32_t size, std::vector<uint32_t> ids,
-                   int level) const {
-        if (ids.size() <= size_t(g.config_.split) || level == g.depth_) {
-            t.entries[entry] = kLeafBit | uint32_t(t.leaves.size());
-            t.leaves.push_back({lo, {lo[0] + size, lo[1] + size, lo[2] + size}, std::move(ids)});
-            return;
-        }
-        const int32_t half = size / 2;
-        const uint32_t first = uint32_t(t.entries.size());
-        t.entries.resize(first + 8);
-        t.entries[entry] = first;
-        for (unsigned s = 0; s < 8; ++s) {
-            const Voxel clo{lo[0] + (s & 4 ? half : 0), lo[1] + (s & 2 ? half : 0), lo[2] + (s & 1 ? half : 0)};
-            const BBox b = voxel_box(clo, {clo[0] + half, clo[1] + half, clo[2] + half});
-            // The relative part of the margin shrinks with the cell, the part for
-            // float rounding at the scene's coordinates does not.
-            const Vec3 m = max(abs(b.lo), abs(b.hi));
-            const double margin = 1e-5 * double(std::max({b.hi.x - b.lo.x, b.hi.y - b.lo.y, b.hi.z - b.lo.z})) +
-                                  4e-7 * double(std::max({m.x, m.y, m.z}));
-            const DVec3 centre{0.5 * (double(b.lo.x) + b.hi.x), 0.5 * (double(b.lo.y) + b.hi.y),
-                               0.5 * (double(b.lo.z) + b.hi.z)};
-            const DVec3 half_size{0.5 * (double(b.hi.x) - b.lo.x) + margin, 0.5 * (double(b.hi.y) - b.lo.y) + margin,
-                                  0.5 * (double(b.hi.z) - b.lo.z) + margin};
-            std::vector<uint32_t> child;
-            for (uint32_t id : ids) {
-                const Triangle& tri = g.triangles_[id];
-                if (triangle_overlaps_box(tri.v0, tri.v1, tri.v2, centre, half_size)) child.push_back(id);
-            }
-            subdivide(t, first + s, clo, half, std::move(child), level + 1);
-        }
-    }
-
-    uint32_t find(uint32_t c) {
-        while (parent[c] != c) c = parent[c] = parent[parent[c]];
+    uint32_t live_cell(uint32_t c) const {
+        while (into[c] != kNone) c = into[c];
         return c;
     }
+    /// The live cell holding voxel v.
+    uint32_t cell_at(const Voxel& v) const { return live_cell(owner[g.base_cell(v)]); }
 
-    static double cost(const Voxel& lo, const Voxel& hi, size_t triangles) {
-        const double dx = hi[0] - lo[0], dy = hi[1] - lo[1], dz = hi[2] - lo[2];
-        return (dx * dy + dy * dz + dz * dx) * (1.0 + double(triangles));
-    }
-
-    /// Merges c with its neighbour across its upper face on `axis` when their
-    /// union is a box and it costs less. Returns whether it merged.
-    bool try_merge(uint32_t c, int axis) {
-        BaseCell& a = cells[c];
-        if (a.hi[axis] >= g.vres_[axis]) return false;
+    /// The neighbour c may absorb across its upper face on `axis`, or kNone.
+    uint32_t wanted_neighbour(uint32_t c, int axis) {
+        // Neither c nor the neighbour it could not absorb has changed: the neighbour is the same and still
+        // fails. Checked first, from small arrays: most cells of a late round end here.
+        FailedMerge& last = failed[axis][c];
+        if (last.own_version == version[c] &&
+            (last.neighbour == kEdge || (last.neighbour != kNone && into[last.neighbour] == kNone &&
+                                         last.neighbour_version == version[last.neighbour])))
+            return kNone;
+        const MergeCell& a = cells[c];
+        if (a.hi[axis] >= g.vres_[axis]) {
+            last = {kEdge, version[c], 0};
+            return kNone;
+        }
         Voxel v = a.lo;
         v[axis] = a.hi[axis];
-        const uint32_t n = find(g.lookup(v));
-        BaseCell& b = cells[n];
+        const uint32_t n = cell_at(v);
+        if (!can_absorb(a, cells[n], axis)) {
+            last = {n, version[c], version[n]};
+            return kNone;
+        }
+        return n;
+    }
+
+    /// Whether the union of a and its upper neighbour b on `axis` is a box that costs no more than the two.
+    static bool can_absorb(const MergeCell& a, const MergeCell& b, int axis) {
         for (int k = 0; k < 3; ++k)
             if (k != axis && (b.lo[k] != a.lo[k] || b.hi[k] != a.hi[k])) return false;
         if (b.lo[axis] != a.hi[axis]) return false;
-        std::vector<uint32_t> both;
-        both.reserve(a.tris.size() + b.tris.size());
-        std::set_union(a.tris.begin(), a.tris.end(), b.tris.begin(), b.tris.end(), std::back_inserter(both));
         Voxel hi = a.hi;
         hi[axis] = b.hi[axis];
-        if (cost(a.lo, hi, both.size()) > cost(a.lo, a.hi, a.tris.size()) + cost(b.lo, b.hi, b.tris.size()))
-            return false;
-        a.hi = hi;
-        a.tris = std::move(both);
-        b.tris = {};
-        parent[n] = c;
+        const size_t both = union_size(a.triangles(), b.triangles());
+        return merge_cost(a.lo, hi, both) <= merge_cost(a.lo, a.hi, a.count) + merge_cost(b.lo, b.hi, b.count);
+    }
+
+    /// One parallel merge pass along `axis`. Returns whether any cell merged.
+    bool merge_pass(int axis, std::vector<uint32_t>& want, std::vector<uint32_t>& asked_by) {
+        parallel_for(live.size(), 1024, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i) {
+                asked_by[live[i]] = kNone;
+                want[live[i]] = wanted_neighbour(live[i], axis);
+            }
+        });
+        // Only c can ask for n: n's lower face is c's upper face.
+        bool any = false;
+        for (uint32_t c : live)
+            if (want[c] != kNone) asked_by[want[c]] = c, any = true;
+        if (!any) return false;
+        decide_absorbers(want, asked_by);
+        parallel_for(live.size(), 256, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i)
+                if (acts[live[i]] == kActs) absorb(live[i], want[live[i]], axis);
+        });
+        live.erase(std::remove_if(live.begin(), live.end(), [&](uint32_t c) { return into[c] != kNone; }), live.end());
         return true;
     }
 
-    /// Rounds of merging along x, y, z; each round can double a run of empty cells.
+    enum : uint8_t { kUndecided, kActs, kWaits };
+    std::vector<uint8_t> acts;  // per cell, this pass
+    std::vector<uint32_t> chain;
+
+    /// The asks form chains along the axis (c asks for n, n for the next...).
+    /// A cell absorbs when it asks and the cell asking for it does not absorb:
+    /// every other link of a chain, from its head, so no cell is in two
+    /// merges. Depends only on the asks, not on the order of evaluation.
+    void decide_absorbers(const std::vector<uint32_t>& want, const std::vector<uint32_t>& asked_by) {
+        for (uint32_t c : live) acts[c] = kUndecided;
+        for (uint32_t start : live) {
+            chain.clear();
+            uint32_t c = start;
+            bool asker_acts = false;
+            while (acts[c] == kUndecided) {
+                chain.push_back(c);
+                if (asked_by[c] == kNone) break;
+                c = asked_by[c];
+            }
+            if (acts[c] != kUndecided) asker_acts = acts[c] == kActs;
+            for (size_t i = chain.size(); i-- > 0;) {
+                const bool absorbs = want[chain[i]] != kNone && !asker_acts;
+                acts[chain[i]] = absorbs ? kActs : kWaits;
+                asker_acts = absorbs;
+            }
+        }
+    }
+
+    void absorb(uint32_t c, uint32_t n, int axis) {
+        MergeCell& a = cells[c];
+        MergeCell& b = cells[n];
+        std::vector<uint32_t> both;
+        both.reserve(a.count + b.count);
+        std::set_union(a.tris, a.tris + a.count, b.tris, b.tris + b.count, std::back_inserter(both));
+        a.own = std::move(both);
+        a.tris = a.own.data();
+        a.count = uint32_t(a.own.size());
+        a.hi[axis] = b.hi[axis];
+        ++version[c];
+        into[n] = c;
+        b.own = {};
+        b.count = 0;
+    }
+
+    /// Rounds of merging along x, y, z; each round can double a run of cells.
     static constexpr int kMergeRounds = 16;
 
     void merge() {
+        into.assign(cells.size(), kNone);
+        version.assign(cells.size(), 0);
+        for (auto& f : failed) f.assign(cells.size(), {});
+        acts.assign(cells.size(), kUndecided);
+        std::vector<uint32_t> want(cells.size(), kNone), asked_by(cells.size(), kNone);
         for (int round = 0; round < kMergeRounds; ++round) {
             bool changed = false;
-            for (int axis = 0; axis < 3; ++axis)
-                for (uint32_t c = 0; c < cells.size(); ++c)
-                    if (parent[c] == c) changed |= try_merge(c, axis);
+            for (int axis = 0; axis < 3; ++axis) changed |= merge_pass(axis, want, asked_by);
             if (!changed) break;
+            // Shorten the chains of absorbed cells: every base cell names its live cell again.
+            parallel_for(owner.size(), 4096, [&](size_t lo, size_t hi) {
+                for (size_t b = lo; b < hi; ++b) owner[b] = live_cell(owner[b]);
+            });
         }
+        parallel_for(owner.size(), 4096, [&](size_t lo, size_t hi) {
+            for (size_t b = lo; b < hi; ++b) owner[b] = live_cell(owner[b]);
+        });
+    }
+
+    /// One cell per base cell, in the order of the voxel map, each its own owner.
+    void lay_out_base_cells() {
+        const size_t n = base.offsets.size() - 1;
+        cells.resize(n);
+        owner.resize(n);
+        live.resize(n);
+        const int depth = g.depth_;
+        parallel_for(g.top_map_.size(), 64, [&](size_t lo, size_t hi) {
+            for (size_t t = lo; t < hi; ++t) {
+                const TopEntry e = g.top_map_[t];
+                const int32_t side = 1 << e.level, size = 1 << (depth - int32_t(e.level));
+                const Voxel corner{int32_t(t % size_t(g.top_.res[0])) << depth,
+                                   int32_t(t / size_t(g.top_.res[0]) % size_t(g.top_.res[1])) << depth,
+                                   int32_t(t / (size_t(g.top_.res[0]) * size_t(g.top_.res[1]))) << depth};
+                for (int32_t z = 0; z < side; ++z)
+                    for (int32_t y = 0; y < side; ++y)
+                        for (int32_t x = 0; x < side; ++x) {
+                            const uint32_t id = e.first + uint32_t((z * side + y) * side + x);
+                            MergeCell& m = cells[id];
+                            m.lo = {corner[0] + x * size, corner[1] + y * size, corner[2] + z * size};
+                            m.hi = {m.lo[0] + size, m.lo[1] + size, m.lo[2] + size};
+                            m.tris = base.refs.data() + base.offsets[id];
+                            m.count = base.offsets[id + 1] - base.offsets[id];
+                            owner[id] = live[id] = id;
+                        }
+            }
+        });
     }
 
     /// Grows cell c's box face by face over neighbours whose triangles it holds
     /// (at most kGrowSteps times per face: the first steps give most of the gain).
     std::pair<Voxel, Voxel> expand(uint32_t c) const {
         constexpr int kGrowSteps = 8;
-        const BaseCell& cell = cells[c];
+        const MergeCell& cell = cells[c];
         Voxel lo = cell.lo, hi = cell.hi;
         for (int axis = 0; axis < 3; ++axis)
             for (int side = 0; side < 2; ++side)
@@ -148,10 +257,11 @@ struct IrregularGrid::Build {
     /// triangles of `cell`; `reach` gets how far the nearest of them extends.
     /// The face is swept cell by cell: along d by each cell's extent, along b
     /// by the shortest extent in the row (the rows up to it meet the same cells).
-    bool face_is_subset(const BaseCell& cell, int axis, int side, int32_t layer, const Voxel& lo, const Voxel& hi,
+    bool face_is_subset(const MergeCell& cell, int axis, int side, int32_t layer, const Voxel& lo, const Voxel& hi,
                         int32_t& reach) const {
         const int b = (axis + 1) % 3, d = (axis + 2) % 3;
         reach = side ? std::numeric_limits<int32_t>::max() : std::numeric_limits<int32_t>::min();
+        const auto own = cell.triangles();
         for (int32_t vb = lo[b]; vb < hi[b];) {
             int32_t row_end = std::numeric_limits<int32_t>::max();
             for (int32_t vd = lo[d]; vd < hi[d];) {
@@ -159,8 +269,9 @@ struct IrregularGrid::Build {
                 v[axis] = layer;
                 v[b] = vb;
                 v[d] = vd;
-                const BaseCell& n = cells[root_of(g.lookup(v))];
-                if (!std::includes(cell.tris.begin(), cell.tris.end(), n.tris.begin(), n.tris.end())) return false;
+                const MergeCell& n = cells[cell_at(v)];
+                const auto theirs = n.triangles();
+                if (!std::includes(own.begin(), own.end(), theirs.begin(), theirs.end())) return false;
                 reach = side ? std::min(reach, n.hi[axis]) : std::max(reach, n.lo[axis]);
                 row_end = std::min(row_end, n.hi[b]);
                 vd = n.hi[d];
@@ -169,15 +280,12 @@ struct IrregularGrid::Build {
         }
         return true;
     }
-
-    uint32_t root_of(uint32_t c) const {
-        while (parent[c] != c) c = parent[c];
-        return c;
-    }
 };
 
 IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
-    for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
+    parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
+    });
     const BBox box = grid_bounds(scene.bounds());
     top_ = GridFrame::over(box, grid_resolution(box, double(scene.size()), config.top_lambda, 256, 1 << 20));
     depth_ = config.max_depth;
@@ -186,77 +294,109 @@ IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_
         voxel_[a] = top_.cell[a] / float(1 << depth_);  // a power of two: voxel planes fall on the top cells' planes
         inv_voxel_[a] = 1.0f / voxel_[a];
     }
-    const CellLists top = insert_triangles(top_, triangles_);
-
-    // 1. Base cells: each top cell subdivided on its own, then laid out in order.
-    Build b{*this, {}, {}};
-    const size_t tops = top_.cells();
-    std::vector<LocalTree> trees(tops);
-    parallel_for(tops, 16, [&](size_t lo, size_t hi) {
-        for (size_t c = lo; c < hi; ++c) {
-            const int32_t x = int32_t(c % size_t(top_.res[0])),
-                          y = int32_t(c / size_t(top_.res[0]) % size_t(top_.res[1])),
-                          z = int32_t(c / (size_t(top_.res[0]) * size_t(top_.res[1])));
-            std::vector<uint32_t> ids(top.refs.begin() + top.offsets[c], top.refs.begin() + top.offsets[c + 1]);
-            trees[c].entries.resize(1);
-            b.subdivide(trees[c], 0, {x << depth_, y << depth_, z << depth_}, 1 << depth_, std::move(ids), 0);
-        }
-    });
-    map_.resize(tops);
-    for (size_t c = 0; c < tops; ++c) {
-        const uint32_t entry_base = uint32_t(map_.size()) - 1, leaf_base = uint32_t(b.cells.size());
-        auto relocate = [&](uint32_t e) {
-            return e & kLeafBit ? kLeafBit | (leaf_base + (e & ~kLeafBit)) : entry_base + e;
-        };
-        map_[c] = relocate(trees[c].entries[0]);
-        for (size_t i = 1; i < trees[c].entries.size(); ++i) map_.push_back(relocate(trees[c].entries[i]));
-        for (auto& leaf : trees[c].leaves) b.cells.push_back(std::move(leaf));
-        trees[c] = {};
-    }
-    base_cells_ = b.cells.size();
-    b.parent.resize(b.cells.size());
-    std::iota(b.parent.begin(), b.parent.end(), 0u);
-
-    // 2. Merging, 3. expansion (each cell on its own: parallel and deterministic).
+    Build b(*this, base_cells(insert_triangles(top_, triangles_)));
+    base_cells_ = b.base.offsets.size() - 1;
+    b.lay_out_base_cells();
     b.merge();
-    std::vector<uint32_t> final_id(b.cells.size(), 0);
-    std::vector<uint32_t> roots;
-    for (uint32_t c = 0; c < b.cells.size(); ++c)
-        if (b.parent[c] == c) {
-            final_id[c] = uint32_t(roots.size());
-            roots.push_back(c);
-        }
-    cells_.resize(roots.size());
-    parallel_for(roots.size(), 256, [&](size_t lo, size_t hi) {
-        for (size_t i = lo; i < hi; ++i) {
-            auto [elo, ehi] = b.expand(roots[i]);
-            cells_[i] = {elo, ehi, 0, uint32_t(b.cells[roots[i]].tris.size())};
-        }
-    });
-    // 4. References and the voxel map's leaves, now naming merged cells.
-    uint32_t offset = 0;
-    for (size_t i = 0; i < roots.size(); ++i) {
-        cells_[i].begin = offset;
-        offset += cells_[i].end;
-        cells_[i].end = offset;
-    }
-    refs_.resize(offset);
-    for (size_t i = 0; i < roots.size(); ++i)
-        std::copy(b.cells[roots[i]].tris.begin(), b.cells[roots[i]].tris.end(), refs_.begin() + cells_[i].begin);
-    for (uint32_t& e : map_)
-        if (e & kLeafBit) e = kLeafBit | final_id[b.root_of(e & ~kLeafBit)];
+    build_cells(b);
 }
 
-uint32_t IrregularGrid::lookup(const Voxel& v) const {
-    uint32_t e = map_[top_.index(v[0] >> depth_, v[1] >> depth_, v[2] >> depth_)];
-    for (int shift = depth_ - 1; !(e & kLeafBit); --shift)
-        e = map_[e + ((((v[0] >> shift) & 1) << 2) | (((v[1] >> shift) & 1) << 1) | ((v[2] >> shift) & 1))];
-    return e & ~kLeafBit;
+// How much finer than the density rule a top cell's base cells must be so
+// that the part its small triangles occupy (their bounds clipped to the
+// cell; triangles spanning half the cell or more, such as a floor, left out)
+// gets the rule's resolution: the ratio of the cell's largest extent to that
+// part's, at most kMaxOccupancyZoom (one level more). A small dense object
+// inside a big top cell (the teapot in the stadium) would otherwise get only
+// a few base cells across. On builtin:teapot-stadium this takes the mean
+// heatmap cost from 38 to 16 per ray; up to 4 would reach 11 but cost 25 %
+// more build time and 12 % more memory on Crytek Sponza, where 2 costs nothing.
+constexpr double kMaxOccupancyZoom = 2.0;
+
+double IrregularGrid::occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const {
+    const BBox cell = top_.cell_box(x, y, z);
+    const Vec3 c = cell.diagonal();
+    const float cell_extent = std::max({c.x, c.y, c.z});
+    BBox occupied;
+    for (uint32_t k = top.offsets[t]; k < top.offsets[t + 1]; ++k) {
+        const BBox b = intersection(triangles_[top.refs[k]].bbox(), cell);
+        const Vec3 d = b.diagonal();
+        if (std::max({d.x, d.y, d.z}) < 0.5f * cell_extent) occupied.extend(b);
+    }
+    const Vec3 o = occupied.diagonal();
+    const float occupied_extent = std::max({o.x, o.y, o.z});
+    return occupied_extent > 0 ? std::clamp(double(cell_extent) / double(occupied_extent), 1.0, kMaxOccupancyZoom) : 1.0;
+}
+
+// Step 1: each top cell split into 2^level cells per axis, level from its
+// triangle count by the density rule (cbrt(leaf_lambda x n) cells per axis
+// over the part of the cell its triangles occupy, rounded to a power of
+// two), and the triangles inserted into them.
+CellLists IrregularGrid::base_cells(const CellLists& top) {
+    const size_t tops = top_.cells();
+    top_map_.resize(tops);
+    std::vector<GridFrame> frames(tops);
+    parallel_for(tops, 256, [&](size_t lo, size_t hi) {
+        for (size_t t = lo; t < hi; ++t) {
+            const uint32_t n = top.offsets[t + 1] - top.offsets[t];
+            const int x = int(t % size_t(top_.res[0])), y = int(t / size_t(top_.res[0]) % size_t(top_.res[1])),
+                      z = int(t / (size_t(top_.res[0]) * size_t(top_.res[1])));
+            const double per_axis = std::cbrt(config_.leaf_lambda * double(n)) * occupancy_zoom(top, t, x, y, z);
+            const int level = n == 0 ? 0 : std::clamp(int(std::lround(std::log2(std::max(1.0, per_axis)))), 0, depth_);
+            top_map_[t].level = uint32_t(level);
+            GridFrame& f = frames[t];
+            f = GridFrame::over(top_.cell_box(x, y, z), {1 << level, 1 << level, 1 << level});
+            // Exactly the voxel planes the traversal steps on.
+            const int32_t size = 1 << (depth_ - level);
+            for (int a = 0; a < 3; ++a) {
+                f.lo[a] = top_.lo[a] + float((a == 0 ? x : a == 1 ? y : z) << depth_) * voxel_[a];
+                f.cell[a] = voxel_[a] * float(size);
+                f.inv_cell[a] = 1.0f / f.cell[a];
+            }
+        }
+    });
+    std::vector<uint32_t> first(tops);
+    uint32_t count = 0;
+    for (size_t t = 0; t < tops; ++t) {
+        first[t] = top_map_[t].first = count;
+        count += uint32_t(frames[t].cells());
+    }
+    return insert_into_sub_grids(top, frames, first, count, triangles_);
+}
+
+// Steps 3 and 4: every live cell expanded and numbered in order, its
+// references copied into place, and the voxel map pointed at the merged cells.
+void IrregularGrid::build_cells(Build& b) {
+    std::vector<uint32_t> final_id(b.cells.size(), 0);
+    for (size_t i = 0; i < b.live.size(); ++i) final_id[b.live[i]] = uint32_t(i);
+    cells_.resize(b.live.size());
+    parallel_for(b.live.size(), 256, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) {
+            auto [elo, ehi] = b.expand(b.live[i]);
+            cells_[i] = {elo, ehi, 0, b.cells[b.live[i]].count};
+        }
+    });
+    uint32_t offset = 0;
+    for (Cell& c : cells_) {
+        c.begin = offset;
+        offset += c.end;
+        c.end = offset;
+    }
+    refs_.resize(offset);
+    parallel_for(b.live.size(), 1024, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) {
+            const auto tris = b.cells[b.live[i]].triangles();
+            std::copy(tris.begin(), tris.end(), refs_.begin() + cells_[i].begin);
+        }
+    });
+    base_to_cell_.resize(b.owner.size());
+    parallel_for(b.owner.size(), 4096, [&](size_t lo, size_t hi) {
+        for (size_t c = lo; c < hi; ++c) base_to_cell_[c] = final_id[b.owner[c]];
+    });
 }
 
 uint64_t IrregularGrid::memory_bytes() const {
-    return triangles_.size() * sizeof(Triangle) + map_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) +
-           refs_.size() * sizeof(uint32_t);
+    return triangles_.size() * sizeof(Triangle) + top_map_.size() * sizeof(TopEntry) +
+           base_to_cell_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) + refs_.size() * sizeof(uint32_t);
 }
 
 AccelStats IrregularGrid::stats() const {
@@ -279,6 +419,100 @@ AccelStats IrregularGrid::stats() const {
              {"build Mtris/s", build_ms() > 0 ? double(triangles_.size()) / (build_ms() * 1e3) : 0.0}}};
 }
 
+namespace {
+
+/// Where a ray leaves a cell's grown box, and the voxel it enters there: the
+/// three axes at once in SSE lanes, with the scalar code's operations, so
+/// both give the same steps.
+class CellExit {
+public:
+    CellExit(const DdaRay& r, const Vec3& grid_lo, const Vec3& voxel, const Vec3& inv_voxel) {
+        for (int a = 0; a < 3; ++a) {
+            base_[a] = grid_lo[a] - r.org[a];
+            lo_[a] = grid_lo[a];
+            voxel_[a] = voxel[a];
+            inv_voxel_[a] = inv_voxel[a];
+            org_[a] = r.org[a];
+            dir_[a] = r.dir[a];
+            inv_dir_[a] = r.inv_dir[a];
+            positive_[a] = r.dir[a] > 0.0f ? -1 : 0;
+            moving_[a] = r.dir[a] != 0.0f ? -1 : 0;
+        }
+        base_[3] = lo_[3] = voxel_[3] = inv_voxel_[3] = org_[3] = dir_[3] = inv_dir_[3] = 0.0f;
+        positive_[3] = moving_[3] = 0;
+    }
+
+    /// The t at which the ray leaves the box, and the axis of the face it leaves by (the first of equal ones).
+    float leave(const IrregularGrid::Cell& cell, int& axis) const {
+        alignas(16) float t[4];
+#ifdef __SSE4_1__
+        const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.lo.data()));
+        const __m128i hi = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.hi.data()));
+        const __m128i plane = _mm_blendv_epi8(lo, hi, load_mask(positive_));
+        const __m128 tp =
+            _mm_mul_ps(_mm_add_ps(_mm_load_ps(base_), _mm_mul_ps(_mm_cvtepi32_ps(plane), _mm_load_ps(voxel_))),
+                       _mm_load_ps(inv_dir_));
+        _mm_store_ps(t, _mm_blendv_ps(_mm_set1_ps(kInf), tp, _mm_castsi128_ps(load_mask(moving_))));
+#else
+        for (int a = 0; a < 3; ++a) {
+            const int32_t plane = positive_[a] ? cell.hi[a] : cell.lo[a];
+            t[a] = moving_[a] ? (base_[a] + float(plane) * voxel_[a]) * inv_dir_[a] : kInf;
+        }
+#endif
+        float t_exit = kInf;
+        axis = 0;
+        for (int a = 0; a < 3; ++a)
+            if (t[a] < t_exit) {
+                t_exit = t[a];
+                axis = a;
+            }
+        return t_exit;
+    }
+
+    /// The voxel beyond the exit face: across it on the exit axis (next), and
+    /// on the others where the exit point lies, kept on the face and never
+    /// behind the current voxel (rounding may not move the ray backwards, so
+    /// every voxel coordinate only advances and the walk ends).
+    void step(const IrregularGrid::Cell& cell, float t_exit, int axis, int32_t next, Voxel& v) const {
+#ifdef __SSE4_1__
+        const __m128 p = _mm_add_ps(_mm_load_ps(org_), _mm_mul_ps(_mm_load_ps(dir_), _mm_set1_ps(t_exit)));
+        __m128 f = _mm_floor_ps(_mm_mul_ps(_mm_sub_ps(p, _mm_load_ps(lo_)), _mm_load_ps(inv_voxel_)));
+        const __m128i vi = _mm_setr_epi32(v[0], v[1], v[2], 0);
+        const __m128 vf = _mm_cvtepi32_ps(vi);
+        f = _mm_blendv_ps(_mm_min_ps(f, vf), _mm_max_ps(f, vf), _mm_castsi128_ps(load_mask(positive_)));
+        const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.lo.data()));
+        const __m128i hi = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.hi.data()));
+        f = _mm_min_ps(_mm_max_ps(f, _mm_cvtepi32_ps(lo)), _mm_cvtepi32_ps(_mm_sub_epi32(hi, _mm_set1_epi32(1))));
+        const __m128i moved = _mm_blendv_epi8(vi, _mm_cvttps_epi32(f), load_mask(moving_));
+        alignas(16) int32_t out[4];
+        _mm_store_si128(reinterpret_cast<__m128i*>(out), moved);
+        v = {out[0], out[1], out[2]};
+#else
+        for (int a = 0; a < 3; ++a) {
+            if (!moving_[a]) continue;
+            const float p = org_[a] + dir_[a] * t_exit;
+            float f = std::floor((p - lo_[a]) * inv_voxel_[a]);
+            f = positive_[a] ? std::max(f, float(v[a])) : std::min(f, float(v[a]));
+            v[a] = int32_t(std::min(std::max(f, float(cell.lo[a])), float(cell.hi[a] - 1)));
+        }
+#endif
+        v[axis] = next;
+    }
+
+private:
+    static constexpr float kInf = std::numeric_limits<float>::infinity();
+#ifdef __SSE4_1__
+    static __m128i load_mask(const int32_t* m) {
+        return _mm_load_si128(reinterpret_cast<const __m128i*>(m));
+    }
+#endif
+
+    alignas(16) float base_[4], lo_[4], voxel_[4], inv_voxel_[4], org_[4], dir_[4], inv_dir_[4];
+    alignas(16) int32_t positive_[4], moving_[4];  ///< all ones where dir > 0, where dir != 0
+};
+
+}  // namespace
+
 template <Query kQuery, bool kCount, class Box>
 Hit IrregularGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     if (!is_traceable(ray) || triangles_.empty()) return Hit::miss();
@@ -287,81 +521,52 @@ Hit IrregularGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const 
     if (!clip_to_box(r, top_.lo, top_.hi(), t0, t1)) return Hit::miss();
     CellRayState<Box> s(ray);
     const CounterSink<kCount> sink{counters};
-    float base[3];
     Voxel v;
     const Vec3 p0 = r.org + r.dir * t0;
     for (int a = 0; a < 3; ++a) {
-        base[a] = top_.lo[a] - r.org[a];
         const float f = std::floor((p0[a] - top_.lo[a]) * inv_voxel_[a]);
         v[a] = int32_t(std::min(std::max(f, 0.0f), float(vres_[a] - 1)));
     }
     // Every step advances the voxel on the exit axis and never moves one back,
     // so a ray takes at most vres x + vres y + vres z steps.
+    const CellExit exit(r, top_.lo, voxel_, inv_voxel_);
     while (true) {
         const Cell& cell = cells_[lookup(v)];
         sink.node();
         if (test_cell_triangles<kQuery, kCount>(refs_.data() + cell.begin, cell.end - cell.begin, triangles_.data(), s,
                                                 sink))
             break;
-        float t_exit = std::numeric_limits<float>::infinity();
-        int axis = 0;
-        for (int a = 0; a < 3; ++a) {
-            if (r.dir[a] == 0.0f) continue;
-            const int32_t plane = r.dir[a] > 0.0f ? cell.hi[a] : cell.lo[a];
-            const float t = (base[a] + float(plane) * voxel_[a]) * r.inv_dir[a];
-            if (t < t_exit) {
-                t_exit = t;
-                axis = a;
-            }
-        }
+        int axis;
+        const float t_exit = exit.leave(cell, axis);
         const int32_t next = r.dir[axis] > 0.0f ? cell.hi[axis] : cell.lo[axis] - 1;
         const bool last = next < 0 || next >= vres_[axis] || t_exit >= r.tmax;
         if (last || (s.best.is_hit() && s.best.t <= t_exit)) break;
-        // The voxel beyond the exit face: across it on the exit axis, and on the
-        // others where the exit point lies, kept on the face and never behind
-        // the current voxel (rounding may not move the ray backwards, so every
-        // voxel coordinate only advances and the walk ends).
-        const Vec3 p = r.org + r.dir * t_exit;
-        for (int a = 0; a < 3; ++a) {
-            if (a == axis || r.dir[a] == 0.0f) continue;
-            float f = std::floor((p[a] - top_.lo[a]) * inv_voxel_[a]);
-            f = r.dir[a] > 0.0f ? std::max(f, float(v[a])) : std::min(f, float(v[a]));
-            v[a] = int32_t(std::min(std::max(f, float(cell.lo[a])), float(cell.hi[a] - 1)));
-        }
-        v[axis] = next;
+        exit.step(cell, t_exit, axis, next, v);
     }
     return s.best.is_hit() ? s.best : Hit::miss();
 }
 
-template <Query kQuery, bool kCount>
-void IrregularGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
-    for (size_t i = 0; i < rays.size(); ++i) {
-        TraversalCounters* c = kCount ? counters + i : nullptr;
-        hits[i] = config_.mailbox ? trace_ray<kQuery, kCount, Mailbox>(rays[i], c)
-                                  : trace_ray<kQuery, kCount, NoMailbox>(rays[i], c);
-    }
-}
-
 void IrregularGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
                                 TraversalCounters* counters) const {
-    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
-        trace_rays<kQuery, kCount>(rays, hits, kCount ? counters : nullptr);
-    });
+    trace_cells_chunk(query, config_.mailbox, rays, hits, counters,
+                      [this]<Query kQuery, bool kCount, class Box>(const Ray& ray, TraversalCounters* c) {
+                          return trace_ray<kQuery, kCount, Box>(ray, c);
+                      });
 }
 
 void register_irregular_grid(std::vector<AccelInfo>& registry) {
-    registry.push_back({"grid-irregular", "irregular grid (Pérard-Gayot et al. 2017): merged and expanded cells",
-                        [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
-                            config.require_known({"top_lambda", "split", "max_depth", "mailbox"}, "grid-irregular");
-                            IrregularGrid::Config c;
-                            c.top_lambda =
-                                positive_param(config, "top_lambda", c.top_lambda, 1e-4, 1e2, "grid-irregular");
-                            c.split = int_param(config, "split", c.split, 1, 1 << 20, "grid-irregular");
-                            c.max_depth = int_param(config, "max_depth", c.max_depth, 0, 10, "grid-irregular");
-                            c.mailbox = flag_param(config, "mailbox", c.mailbox, "grid-irregular");
-                            return std::make_unique<IrregularGrid>(scene, c);
-                        },
-                        /*reference=*/false, /*watertight=*/true});
+    registry.push_back(
+        {"grid-irregular", "irregular grid (Pérard-Gayot et al. 2017): merged and expanded cells",
+         [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+             config.require_known({"top_lambda", "leaf_lambda", "max_depth", "mailbox"}, "grid-irregular");
+             IrregularGrid::Config c;
+             c.top_lambda = positive_param(config, "top_lambda", c.top_lambda, 1e-4, 1e2, "grid-irregular");
+             c.leaf_lambda = positive_param(config, "leaf_lambda", c.leaf_lambda, 1e-3, 1e3, "grid-irregular");
+             c.max_depth = int_param(config, "max_depth", c.max_depth, 0, 10, "grid-irregular");
+             c.mailbox = flag_param(config, "mailbox", c.mailbox, "grid-irregular");
+             return std::make_unique<IrregularGrid>(scene, c);
+         },
+         /*reference=*/false, /*watertight=*/true});
 }
 
 }  // namespace raysift

@@ -37,50 +37,52 @@ BBox leaf_grid_bounds(const BBox& cell, std::span<const Triangle> triangles, std
 }  // namespace
 
 TwoLevelGrid::TwoLevelGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
-    for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
+    parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
+    });
     const BBox box = grid_bounds(scene.bounds());
     top_ = GridFrame::over(box, grid_resolution(box, double(scene.size()), config.top_lambda));
     const CellLists top = insert_triangles(top_, triangles_);
+    insert_into_leaf_grids(top, lay_out_leaf_grids(top));
+}
 
-    // Each top cell's leaf grid, built on its own (fixed chunks of cells, so
-    // the result does not depend on the thread count).
+uint32_t TwoLevelGrid::lay_out_leaf_grids(const CellLists& top) {
     const size_t cells = top_.cells();
     top_cells_.resize(cells);
-    std::vector<CellLists> leaves(cells);
-    parallel_for(cells, 64, [&](size_t lo, size_t hi) {
-        for (size_t c = lo; c < hi; ++c) {
-            const uint32_t begin = top.offsets[c], count = top.offsets[c + 1] - begin;
-            const int x = int(c % size_t(top_.res[0])), y = int(c / size_t(top_.res[0]) % size_t(top_.res[1])),
-                      z = int(c / (size_t(top_.res[0]) * size_t(top_.res[1])));
-            const auto ids = std::span(top.refs).subspan(begin, count);
-            const BBox cell = leaf_grid_bounds(top_.cell_box(x, y, z), triangles_, ids);
-            TopCell& tc = top_cells_[c];
-            tc.empty = count == 0;
-            tc.frame = GridFrame::over(cell, count ? grid_resolution(cell, count, config.leaf_lambda, 64, 1 << 18)
-                                                   : std::array<int, 3>{1, 1, 1});
-            leaves[c] = count ? insert_triangles(tc.frame, triangles_, ids) : CellLists{{0, 0}, {}};
-        }
-    });
-
-    // Lay the leaf cells and references out top cell after top cell.
-    std::vector<size_t> ref_base(cells + 1, 0);
-    size_t leaf_count = 0;
-    for (size_t c = 0; c < cells; ++c) {
-        top_cells_[c].leaf_begin = uint32_t(leaf_count);
-        leaf_count += leaves[c].offsets.size() - 1;
-        ref_base[c + 1] = ref_base[c] + leaves[c].refs.size();
-    }
-    leaf_offsets_.resize(leaf_count + 1);
-    refs_.resize(ref_base[cells]);
     parallel_for(cells, 256, [&](size_t lo, size_t hi) {
         for (size_t c = lo; c < hi; ++c) {
-            const CellLists& l = leaves[c];
-            for (size_t j = 0; j + 1 < l.offsets.size(); ++j)
-                leaf_offsets_[top_cells_[c].leaf_begin + j] = uint32_t(ref_base[c] + l.offsets[j]);
-            std::copy(l.refs.begin(), l.refs.end(), refs_.begin() + ptrdiff_t(ref_base[c]));
+            const uint32_t begin = top.offsets[c], count = top.offsets[c + 1] - begin;
+            TopCell& tc = top_cells_[c];
+            const int x = int(c % size_t(top_.res[0])), y = int(c / size_t(top_.res[0]) % size_t(top_.res[1])),
+                      z = int(c / (size_t(top_.res[0]) * size_t(top_.res[1])));
+            tc.empty = count == 0;
+            if (count == 0) {
+                tc.frame = GridFrame::over(top_.cell_box(x, y, z), {1, 1, 1});  // one empty leaf cell
+                continue;
+            }
+            const BBox cell =
+                leaf_grid_bounds(top_.cell_box(x, y, z), triangles_, std::span(top.refs).subspan(begin, count));
+            tc.frame = GridFrame::over(cell, grid_resolution(cell, count, config_.leaf_lambda, 64, 1 << 18));
         }
     });
-    leaf_offsets_[leaf_count] = uint32_t(refs_.size());
+    uint32_t leaf_count = 0;
+    for (TopCell& tc : top_cells_) {
+        tc.leaf_begin = leaf_count;
+        leaf_count += uint32_t(tc.frame.cells());
+    }
+    return leaf_count;
+}
+
+void TwoLevelGrid::insert_into_leaf_grids(const CellLists& top, uint32_t leaf_count) {
+    std::vector<GridFrame> frames(top_cells_.size());
+    std::vector<uint32_t> first(top_cells_.size());
+    for (size_t c = 0; c < top_cells_.size(); ++c) {
+        frames[c] = top_cells_[c].frame;
+        first[c] = top_cells_[c].leaf_begin;
+    }
+    CellLists leaves = insert_into_sub_grids(top, frames, first, leaf_count, triangles_);
+    leaf_offsets_ = std::move(leaves.offsets);
+    refs_ = std::move(leaves.refs);
 }
 
 uint64_t TwoLevelGrid::memory_bytes() const {
@@ -121,9 +123,13 @@ Hit TwoLevelGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
         sink.node();
         const TopCell& tc = top_cells_[top_.index(idx[0], idx[1], idx[2])];
         if (tc.empty) return false;
-        // The leaf grid covers only the occupied part of the top cell.
+        // The leaf grid covers only the occupied part of the top cell. A ray in
+        // the plane of the top cell's face is in the top cell, by the DDA's
+        // rounding, and stays in the leaf grid's outer cells (clamped) even
+        // where it lies an ulp outside the leaf grid's box.
         float l0, l1;
-        if (!clip_to_box(dray, tc.frame.lo, tc.frame.hi(), l0, l1) || l1 < t_enter || l0 > t_exit)
+        if (!clip_to_box(dray, tc.frame.lo, tc.frame.hi(), l0, l1, /*parallel_axes_reject=*/false) || l1 < t_enter ||
+            l0 > t_exit)
             return s.best.is_hit() && s.best.t <= t_accept_top;
         // The leaf grid's last cell accepts what the top cell accepts.
         const bool stopped = walk_grid(
@@ -140,20 +146,12 @@ Hit TwoLevelGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     return s.best.is_hit() ? s.best : Hit::miss();
 }
 
-template <Query kQuery, bool kCount>
-void TwoLevelGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
-    for (size_t i = 0; i < rays.size(); ++i) {
-        TraversalCounters* c = kCount ? counters + i : nullptr;
-        hits[i] = config_.mailbox ? trace_ray<kQuery, kCount, Mailbox>(rays[i], c)
-                                  : trace_ray<kQuery, kCount, NoMailbox>(rays[i], c);
-    }
-}
-
 void TwoLevelGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
                                TraversalCounters* counters) const {
-    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
-        trace_rays<kQuery, kCount>(rays, hits, kCount ? counters : nullptr);
-    });
+    trace_cells_chunk(query, config_.mailbox, rays, hits, counters,
+                      [this]<Query kQuery, bool kCount, class Box>(const Ray& ray, TraversalCounters* c) {
+                          return trace_ray<kQuery, kCount, Box>(ray, c);
+                      });
 }
 
 void register_two_level_grid(std::vector<AccelInfo>& registry) {

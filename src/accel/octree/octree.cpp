@@ -218,20 +218,12 @@ Hit Octree::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     return s.best.is_hit() ? s.best : Hit::miss();
 }
 
-template <Query kQuery, bool kCount>
-void Octree::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
-    for (size_t i = 0; i < rays.size(); ++i) {
-        TraversalCounters* c = kCount ? counters + i : nullptr;
-        hits[i] = config_.mailbox ? trace_ray<kQuery, kCount, Mailbox>(rays[i], c)
-                                  : trace_ray<kQuery, kCount, NoMailbox>(rays[i], c);
-    }
-}
-
 void Octree::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
-                         TraversalCounters* counters) const {
-    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
-        trace_rays<kQuery, kCount>(rays, hits, kCount ? counters : nullptr);
-    });
+                      TraversalCounters* counters) const {
+    trace_cells_chunk(query, config_.mailbox, rays, hits, counters,
+                      [this]<Query kQuery, bool kCount, class Box>(const Ray& ray, TraversalCounters* c) {
+                          return trace_ray<kQuery, kCount, Box>(ray, c);
+                      });
 }
 
 void register_octree(std::vector<AccelInfo>& registry) {

@@ -1,12 +1,19 @@
 // The per-cell triangle loop every grid and the octree share: the
 // watertight test (geometry/triangle.h) over a run of triangle references,
 // skipping the ones the ray's mailbox has seen, keeping the closest hit so
-// far (closest query) or stopping at the first (any query).
+// far (closest query) or stopping at the first (any query). With AVX2 the
+// references left after the mailbox are tested eight at a time by an exact
+// lane-parallel transcription of the scalar test (cell_lanes.h), so the
+// result is the scalar loop's, bit for bit. Also the per-chunk loop that
+// picks the mailbox or none once per chunk.
 #pragma once
 
 #include <cstdint>
+#include <span>
 
 #include "raysift/accel/accel.h"
+#include "raysift/accel/grid/cell_lanes.h"
+#include "raysift/accel/grid/mailbox.h"
 #include "raysift/core/counters.h"
 #include "raysift/geometry/triangle.h"
 
@@ -23,10 +30,10 @@ struct CellRayState {
     explicit CellRayState(const Ray& r) : wray(r), tmin(r.tmin) { best.t = r.tmax; }
 };
 
-/// Tests refs[0, count) of `tris`. Returns true when an any-hit query found one.
+/// The scalar loop: refs[0, count) of `tris`, in order. Returns true when an any-hit query found one.
 template <Query kQuery, bool kCount, class Box>
-inline bool test_cell_triangles(const uint32_t* refs, uint32_t count, const Triangle* tris, CellRayState<Box>& s,
-                                CounterSink<kCount> sink) {
+inline bool test_cell_triangles_scalar(const uint32_t* refs, uint32_t count, const Triangle* tris, CellRayState<Box>& s,
+                                       CounterSink<kCount> sink) {
     for (uint32_t i = 0; i < count; ++i) {
         const uint32_t prim = refs[i];
         if (s.mailbox.seen(prim)) continue;
@@ -39,6 +46,56 @@ inline bool test_cell_triangles(const uint32_t* refs, uint32_t count, const Tria
         }
     }
     return false;
+}
+
+/// Tests refs[0, count) of `tris`. Returns true when an any-hit query found one.
+/// Runs of several triangles go through the lanes, which find the scalar
+/// loop's hit: the nearest (the last of equal ones), or for an any query the
+/// first in list order.
+template <Query kQuery, bool kCount, class Box>
+inline bool test_cell_triangles(const uint32_t* refs, uint32_t count, const Triangle* tris, CellRayState<Box>& s,
+                                CounterSink<kCount> sink) {
+    if constexpr (kCellLanes) {
+        if (count >= kCellLanesMin) {
+            constexpr bool kFirst = kQuery == Query::any;
+            uint32_t batch[kCellLaneWidth];
+            unsigned n = 0;
+            for (uint32_t i = 0; i < count; ++i) {
+                const uint32_t prim = refs[i];
+                if (s.mailbox.seen(prim)) continue;
+                batch[n++] = prim;
+                if (n == kCellLaneWidth) {
+                    sink.triangle(n);
+                    if (intersect_cell_lanes<kFirst>(batch, n, tris, s.wray, s.tmin, s.best) && kFirst) return true;
+                    n = 0;
+                }
+            }
+            if (n) {
+                sink.triangle(n);
+                if (intersect_cell_lanes<kFirst>(batch, n, tris, s.wray, s.tmin, s.best) && kFirst) return true;
+            }
+            return false;
+        }
+    }
+    return test_cell_triangles_scalar<kQuery, kCount>(refs, count, tris, s, sink);
+}
+
+/// The per-chunk loop of the grids and the octree: one kernel instantiation
+/// per chunk, with the mailbox or without it. `kernel` is
+/// []<Query kQuery, bool kCount, class Box>(const Ray&, TraversalCounters*) -> Hit.
+template <class Kernel>
+inline void trace_cells_chunk(Query query, bool mailbox, std::span<const Ray> rays, std::span<Hit> hits,
+                              TraversalCounters* counters, Kernel&& kernel) {
+    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
+        auto each = [&]<class Box>() {
+            for (size_t i = 0; i < rays.size(); ++i)
+                hits[i] = kernel.template operator()<kQuery, kCount, Box>(rays[i], kCount ? counters + i : nullptr);
+        };
+        if (mailbox)
+            each.template operator()<Mailbox>();
+        else
+            each.template operator()<NoMailbox>();
+    });
 }
 
 }  // namespace raysift

@@ -31,13 +31,17 @@ struct DdaRay {
 };
 
 /// Clips [tmin, tmax] to the box; false when the ray misses it. Zero
-/// direction components are handled without 0 * inf.
-inline bool clip_to_box(const DdaRay& r, const Vec3& lo, const Vec3& hi, float& t0, float& t1) {
+/// direction components are handled without 0 * inf. With
+/// parallel_axes_reject false, an axis the ray runs parallel to never rejects
+/// it: for a box inside a cell the DDA has already put the ray in, where a
+/// ray lying in the cell's face plane may be an ulp outside the box.
+inline bool clip_to_box(const DdaRay& r, const Vec3& lo, const Vec3& hi, float& t0, float& t1,
+                        bool parallel_axes_reject = true) {
     t0 = r.tmin;
     t1 = r.tmax;
     for (int a = 0; a < 3; ++a) {
         if (r.dir[a] == 0.0f) {
-            if (r.org[a] < lo[a] || r.org[a] > hi[a]) return false;
+            if (parallel_axes_reject && (r.org[a] < lo[a] || r.org[a] > hi[a])) return false;
             continue;
         }
         float ta = (lo[a] - r.org[a]) * r.inv_dir[a], tb = (hi[a] - r.org[a]) * r.inv_dir[a];

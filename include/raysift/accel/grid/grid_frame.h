@@ -69,8 +69,12 @@ inline void for_each_overlapped_cell(const GridFrame& frame, const Vec3& a, cons
         hi[k] = std::min(last[k], frame.clamp_index(k, tb.hi[k] + frame.margin));
         if (lo[k] > hi[k]) return;
     }
-    if (lo[0] == hi[0] && lo[1] == hi[1] && lo[2] == hi[2]) {
-        fn(lo[0], lo[1], lo[2]);  // the bounds lie in one cell: the triangle meets it
+    if (int(lo[0] != hi[0]) + int(lo[1] != hi[1]) + int(lo[2] != hi[2]) <= 1) {
+        // The bounds lie in one cell, or in a run of cells along one axis: the
+        // triangle is connected and spans the run, so it meets every cell of it.
+        for (int z = lo[2]; z <= hi[2]; ++z)
+            for (int y = lo[1]; y <= hi[1]; ++y)
+                for (int x = lo[0]; x <= hi[0]; ++x) fn(x, y, z);
         return;
     }
     const DVec3 half{0.5 * double(frame.cell.x) + frame.margin, 0.5 * double(frame.cell.y) + frame.margin,

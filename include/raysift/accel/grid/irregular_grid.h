@@ -2,22 +2,25 @@
 // virtual grid, after Pérard-Gayot, Kalojanov and Slusallek, "GPU Ray
 // Tracing using Irregular Grids", Eurographics 2017, here on the CPU.
 //
-// Build, in four steps:
-//  1. a coarse top grid (density rule, top_lambda), each non-empty top cell
-//     subdivided octree-like while it holds more than `split` triangles, down
-//     to a common finest level: the leaves are cells aligned to a virtual
-//     grid of top resolution x 2^depth voxels per axis;
-//  2. merging: neighbouring cells whose union is a box are merged, axis by
-//     axis, in rounds, while the SAH-like cost area x (1 + triangles) of the
-//     union is below the sum of the two (empty space merges always);
+// Build, in four steps, each parallel and deterministic for any thread count:
+//  1. base cells: a two-level grid (Kalojanov et al. 2011) whose every top
+//     cell (density rule, top_lambda) is split into 2^d cells per axis, d from
+//     the cell's triangle count (leaf_lambda) and at most max_depth, so every
+//     base cell is aligned to a virtual grid of top resolution x 2^max_depth
+//     voxels per axis; triangles inserted by the SAT test, counting-sorted;
+//  2. merging, axis by axis in rounds: every cell whose neighbour across its
+//     upper face has the same face and whose union costs less (SAH-like,
+//     area x (1 + triangles); empty space always merges) asks to absorb it; a
+//     cell that is itself asked for does not absorb in that round, so no two
+//     merges touch the same cell and every round runs in parallel;
 //  3. expansion: each cell's box is grown, face by face, over neighbouring
 //     cells whose triangles are a subset of its own, so a ray leaving the
 //     grown box has met no triangle the cell did not test, and steps further;
-//  4. the voxel map: the octree-like hierarchy of step 1 with each leaf
-//     naming its merged cell.
-// Traversal: look the current voxel up, test the cell's triangles, accept a
-// hit up to where the ray leaves the cell's grown box, and step to the voxel
-// beyond that exit point. O(cells crossed x depth) per ray.
+//  4. the voxel map: per top cell its level d and first base cell, and per
+//     base cell its merged cell: a lookup is two loads.
+// O(n + references + base cells x rounds). Traversal: look the current voxel
+// up, test the cell's triangles, accept a hit up to where the ray leaves the
+// cell's grown box, and step to the voxel beyond that exit point.
 #pragma once
 
 #include <array>
@@ -25,6 +28,7 @@
 #include <vector>
 
 #include "raysift/accel/accel.h"
+#include "raysift/accel/grid/cell_lists.h"
 #include "raysift/accel/grid/grid_frame.h"
 
 namespace raysift {
@@ -34,8 +38,9 @@ public:
     struct Config {
         /// Top cells per triangle (docs/grids.md).
         double top_lambda = 1.0 / 8.0;
-        /// A base cell with more triangles is split in eight, down to max_depth.
-        int split = 4;
+        /// Base cells per triangle inside a top cell, before merging. 1 builds twice as fast and
+        /// traces Sponza as fast, but leaves the teapot in the stadium coarse (docs/grids.md).
+        double leaf_lambda = 2.0;
         /// Finest level below a top cell: voxels are 2^-max_depth of a top cell per axis.
         int max_depth = 6;
         bool mailbox = true;
@@ -53,8 +58,10 @@ public:
     AccelStats stats() const override;
 
     const std::vector<Cell>& cells() const { return cells_; }
+    /// Cell c's triangles are refs()[c.begin, c.end), ascending.
+    const std::vector<uint32_t>& refs() const { return refs_; }
     /// The cell holding voxel v.
-    uint32_t lookup(const std::array<int32_t, 3>& v) const;
+    uint32_t lookup(const std::array<int32_t, 3>& v) const { return base_to_cell_[base_cell(v)]; }
 
 protected:
     void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
@@ -62,12 +69,23 @@ protected:
 
 private:
     struct Build;
+    /// A top cell in the voxel map: base cells first .. first + 8^level, 2^level per axis.
+    struct TopEntry {
+        uint32_t first;
+        uint32_t level;
+    };
+    uint32_t base_cell(const std::array<int32_t, 3>& v) const {
+        const TopEntry e = top_map_[top_.index(v[0] >> depth_, v[1] >> depth_, v[2] >> depth_)];
+        const int32_t mask = (1 << depth_) - 1, shift = depth_ - int32_t(e.level);
+        const uint32_t x = uint32_t((v[0] & mask) >> shift), y = uint32_t((v[1] & mask) >> shift),
+                       z = uint32_t((v[2] & mask) >> shift);
+        return e.first + (((z << e.level) + y) << e.level) + x;
+    }
+    CellLists base_cells(const CellLists& top);
+    double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
+    void build_cells(Build& b);
     template <Query kQuery, bool kCount, class Box>
     Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
-    template <Query kQuery, bool kCount>
-    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
-
-    static constexpr uint32_t kLeafBit = 0x80000000u;
 
     Config config_;
     GridFrame top_;
@@ -75,7 +93,8 @@ private:
     std::array<int32_t, 3> vres_{};  ///< voxels per axis
     Vec3 voxel_, inv_voxel_;         ///< voxel size and its reciprocal
     std::vector<Triangle> triangles_;
-    std::vector<uint32_t> map_;  ///< voxel map: per top cell its root, then inner nodes' children
+    std::vector<TopEntry> top_map_;       ///< voxel map, first level: per top cell
+    std::vector<uint32_t> base_to_cell_;  ///< voxel map, second level: per base cell its merged cell
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
     size_t base_cells_ = 0;  ///< cells before merging

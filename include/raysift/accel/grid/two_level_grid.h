@@ -9,9 +9,10 @@
 // pairs; then, in parallel over top cells, each cell's grid by the density
 // rule with leaf_lambda over the cell's own triangles (laid over the part of
 // the cell those triangles occupy, a refinement of the paper that keeps a
-// small object in a big top cell finely divided), and its (leaf cell,
-// triangle) pairs sorted the same way; leaf cells and references are laid
-// out top cell after top cell. O(n + references + cells); deterministic for
+// small object in a big top cell finely divided); leaf cells are numbered
+// top cell after top cell, and one counting sort of all (leaf cell,
+// triangle) pairs, done per fixed chunk of top cells, writes the references
+// straight into place. O(n + references + cells); deterministic for
 // any thread count. Traversal: 3D-DDA over the top grid, and inside each
 // non-empty top cell a 3D-DDA over its leaf grid from the point where the
 // ray entered it.
@@ -21,6 +22,7 @@
 #include <vector>
 
 #include "raysift/accel/accel.h"
+#include "raysift/accel/grid/cell_lists.h"
 #include "raysift/accel/grid/grid_frame.h"
 
 namespace raysift {
@@ -29,9 +31,10 @@ class TwoLevelGrid final : public Accel {
 public:
     struct Config {
         /// Top cells per triangle: coarse, so that empty space is crossed in few steps (docs/grids.md).
-        double top_lambda = 1.0 / 8.0;
-        /// Leaf cells per triangle inside each top cell.
-        double leaf_lambda = 2.0;
+        double top_lambda = 1.0 / 16.0;
+        /// Leaf cells per triangle inside each top cell: 2 tests fewer triangles per ray but, with
+        /// the triangle lanes, traces no faster and builds twice as slowly (docs/grids.md).
+        double leaf_lambda = 1.0;
         bool mailbox = true;
     };
 
@@ -57,10 +60,11 @@ protected:
                      TraversalCounters* counters) const override;
 
 private:
+    /// Each top cell's leaf grid and the number of its first leaf cell; returns the leaf cell count.
+    uint32_t lay_out_leaf_grids(const CellLists& top);
+    void insert_into_leaf_grids(const CellLists& top, uint32_t leaf_count);
     template <Query kQuery, bool kCount, class Box>
     Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
-    template <Query kQuery, bool kCount>
-    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     Config config_;
     GridFrame top_;

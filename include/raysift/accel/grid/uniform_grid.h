@@ -46,8 +46,6 @@ protected:
 private:
     template <Query kQuery, bool kCount, class Box>
     Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
-    template <Query kQuery, bool kCount>
-    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     Config config_;
     GridFrame frame_;

@@ -57,8 +57,6 @@ protected:
 private:
     template <Query kQuery, bool kCount, class Box>
     Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
-    template <Query kQuery, bool kCount>
-    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
     void build(uint32_t node, const BBox& box, std::vector<uint32_t> ids, int depth);
 
     Config config_;
