@@ -336,5 +336,49 @@ TEST(KdTree, CountersCountNodesAndTriangles) {
     }
 }
 
+TEST(KdTree, SimdLeavesReturnTheScalarLeavesHitsBitForBit) {
+    // Small leaves and large ones (a high intersection cost makes leaves of
+    // many blocks), rays from inside the scene; every field of every hit must agree.
+    const Scene scene = test::random_triangles(test::scaled(3000), 47, -1, 1, 0.2f);
+    const auto rays = random_rays(test::scaled(4000), 53, 1.2f);
+    for (const char* cost : {"20", "400"}) {
+        AccelConfig simd, scalar;
+        simd.params["intersection_cost"] = scalar.params["intersection_cost"] = cost;
+        scalar.params["kernel"] = "scalar";
+        auto a = build_accel("kdtree-sah", scene, simd), b = build_accel("kdtree-sah", scene, scalar);
+        for (Query q : {Query::closest, Query::any}) {
+            std::vector<Hit> ha(rays.size()), hb(rays.size());
+            a->trace(q, rays, ha);
+            b->trace(q, rays, hb);
+            for (size_t i = 0; i < rays.size(); ++i) {
+                if (q == Query::any) {
+                    EXPECT_EQ(ha[i].is_hit(), hb[i].is_hit()) << "ray " << i;
+                    continue;
+                }
+                EXPECT_EQ(0, std::memcmp(&ha[i], &hb[i], sizeof(Hit))) << "cost " << cost << ", ray " << i;
+            }
+        }
+    }
+    AccelConfig bad;
+    bad.params["kernel"] = "sse";
+    EXPECT_THROW(build_accel("kdtree-sah", scene, bad), std::invalid_argument);
+}
+
+TEST(KdTree, ScalarLeafKernelAgreesWithBruteForce) {
+    const Scene scene = test::random_triangles(test::scaled(2000), 59);
+    const auto rays = random_rays(test::scaled(3000), 61, 1.5f);
+    BruteForce reference(scene);
+    AccelConfig scalar;
+    scalar.params["kernel"] = "scalar";
+    auto tree = build_accel("kdtree-sah", scene, scalar);
+    for (Query q : {Query::closest, Query::any}) {
+        std::vector<Hit> expected(rays.size()), got(rays.size());
+        reference.trace(q, rays, expected);
+        tree->trace(q, rays, got);
+        const Agreement ag = compare_hits(expected, got, q);
+        EXPECT_EQ(ag.agree, ag.rays);
+    }
+}
+
 }  // namespace
 }  // namespace raysift

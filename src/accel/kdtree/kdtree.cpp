@@ -1,8 +1,9 @@
-// KdTree: leaf triangles in reference order, the single-ray kernels, stats.
+// KdTree: leaf triangles in SIMD blocks in leaf order, the single-ray kernels, stats.
 #include "raysift/accel/kdtree/kdtree.h"
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 #include <utility>
 
 #include "raysift/accel/kdtree/packet.h"
@@ -10,25 +11,49 @@
 
 namespace raysift::kdtree {
 
-KdTree::KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_traversal, float k_intersect)
+KdTree::KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_traversal, float k_intersect,
+               bool simd_leaves)
     : bounds_(layout.bounds),
       nodes_(std::move(layout.nodes)),
-      prims_(std::move(layout.refs)),
+      references_(layout.refs.size()),
+      simd_leaves_(simd_leaves),
       kind_(std::move(kind)),
       k_traversal_(k_traversal),
       k_intersect_(k_intersect),
       scene_triangles_(scene.size()) {
-    triangles_.resize(prims_.size());
-    for (size_t i = 0; i < prims_.size(); ++i) triangles_[i] = scene.triangle(prims_[i]);
+    // Leaves in node order, so the blocks follow the depth-first node layout.
+    size_t blocks = 0;
+    for (const KdNode& n : nodes_)
+        if (n.is_leaf()) blocks += leaf_blocks(n.ref_count());
+    if (blocks * LeafBlock::kWidth > KdNode::kMaxIndex) throw std::length_error("kd-tree: too many references");
+    blocks_.assign(blocks, LeafBlock::empty());
+    uint32_t next = 0;
+    for (KdNode& n : nodes_) {
+        if (!n.is_leaf()) continue;
+        const uint32_t* refs = layout.refs.data() + n.first_ref();
+        for (uint32_t i = 0; i < n.ref_count(); ++i)
+            blocks_[next + i / LeafBlock::kWidth].set(int(i % LeafBlock::kWidth), scene.triangle(refs[i]), refs[i]);
+        n = KdNode::leaf(next * LeafBlock::kWidth, n.ref_count());
+        next += leaf_blocks(n.ref_count());
+    }
 }
 
 uint64_t KdTree::memory_bytes() const {
-    return nodes_.size() * sizeof(KdNode) + prims_.size() * sizeof(uint32_t) + triangles_.size() * sizeof(Triangle);
+    return nodes_.size() * sizeof(KdNode) + blocks_.size() * sizeof(LeafBlock);
+}
+
+std::vector<uint32_t> KdTree::prims() const {
+    std::vector<uint32_t> out;
+    out.reserve(references_);
+    for (const LeafBlock& b : blocks_)
+        for (uint32_t p : b.prim)
+            if (p != kInvalidPrim) out.push_back(p);
+    return out;
 }
 
 TreeShape KdTree::shape() const {
     TreeShape s;
-    s.references = prims_.size();
+    s.references = references_;
     double depth_sum = 0;
     std::vector<std::pair<uint32_t, int>> stack{{0, 0}};
     while (!stack.empty()) {
@@ -56,7 +81,7 @@ TreeShape KdTree::shape() const {
 
 double KdTree::sah_cost() const {
     const double root_area = bounds_.area();
-    if (!(root_area > 0)) return k_intersect_ * double(prims_.size());
+    if (!(root_area > 0)) return k_intersect_ * double(references_);
     double cost = 0;
     std::vector<std::pair<uint32_t, BBox>> stack{{0, bounds_}};
     while (!stack.empty()) {
@@ -99,35 +124,36 @@ bool KdTree::has_packets() const {
     return kHavePackets;
 }
 
-template <Query kQuery, bool kCount>
+template <Query kQuery, bool kCount, bool kSimd>
 Hit KdTree::trace_ray(const Ray& ray, CounterSink<kCount> sink) const {
     Hit hit;
     if (!is_traceable(ray)) return hit;
     TraversalRay tr;
     if (!tr.setup(ray, bounds_)) return hit;
-    const WatertightRay wray(ray);
+    const LeafRay lray(ray);
+    const LeafBlock* blocks = blocks_.data();
     float tmax = ray.tmax;
     traverse(nodes_.data(), tr, sink, [&](KdNode leaf, float, float) {
-        const uint32_t first = leaf.first_ref(), end = first + leaf.ref_count();
         sink.triangle(leaf.ref_count());
+        const LeafBlock* b = blocks + leaf.first_ref() / LeafBlock::kWidth;
         TriangleHit th;
-        for (uint32_t i = first; i < end; ++i) {
-            if (!intersect_triangle(wray, triangles_[i], ray.tmin, tmax, th)) continue;
-            hit = {th.t, prims_[i], th.u, th.v};
-            if constexpr (kQuery == Query::any) return -INFINITY;
-            tmax = th.t;
-        }
-        return tmax;  // cells starting beyond the nearest hit cannot hold a nearer one
+        const int lane =
+            intersect_leaf<kSimd, kQuery == Query::any>(b, leaf_blocks(leaf.ref_count()), lray, ray.tmin, tmax, th);
+        if (lane < 0) return tmax;  // cells starting beyond the nearest hit cannot hold a nearer one
+        hit = {th.t, b[lane / LeafBlock::kWidth].prim[lane % LeafBlock::kWidth], th.u, th.v};
+        if constexpr (kQuery == Query::any) return -INFINITY;
+        tmax = th.t;
+        return tmax;
     });
     return hit;
 }
 
-template <Query kQuery, bool kCount>
+template <Query kQuery, bool kCount, bool kSimd>
 void KdTree::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
     for (size_t i = 0; i < rays.size(); ++i) {
         CounterSink<kCount> sink;
         if constexpr (kCount) sink.c = counters + i;
-        hits[i] = trace_ray<kQuery, kCount>(rays[i], sink);
+        hits[i] = trace_ray<kQuery, kCount, kSimd>(rays[i], sink);
     }
 }
 
@@ -135,27 +161,24 @@ template <Query kQuery>
 void KdTree::trace_packets(std::span<const Ray> rays, std::span<Hit> hits) const {
     size_t i = 0;
     if constexpr (kHavePackets) {
-        const PacketTree tree{nodes_.data(), triangles_.data(), prims_.data(), bounds_};
+        const PacketTree tree{nodes_.data(), blocks_.data(), bounds_};
         for (; i + kPacketWidth <= rays.size(); i += kPacketWidth) {
             if (trace_packet<kQuery>(tree, rays.data() + i, hits.data() + i)) continue;
-            for (int k = 0; k < kPacketWidth; ++k) hits[i + k] = trace_ray<kQuery, false>(rays[i + k], {});
+            for (int k = 0; k < kPacketWidth; ++k) hits[i + k] = trace_ray<kQuery, false, true>(rays[i + k], {});
         }
     }
-    for (; i < rays.size(); ++i) hits[i] = trace_ray<kQuery, false>(rays[i], {});
+    for (; i < rays.size(); ++i) hits[i] = trace_ray<kQuery, false, true>(rays[i], {});
 }
 
 void KdTree::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
                          TraversalCounters* counters) const {
-    const bool closest = query == Query::closest;
-    if (counters) {
-        closest ? trace_rays<Query::closest, true>(rays, hits, counters)
-                : trace_rays<Query::any, true>(rays, hits, counters);
-    } else if (mode == TraceMode::packet) {
-        closest ? trace_packets<Query::closest>(rays, hits) : trace_packets<Query::any>(rays, hits);
-    } else {
-        closest ? trace_rays<Query::closest, false>(rays, hits, nullptr)
-                : trace_rays<Query::any, false>(rays, hits, nullptr);
+    if (mode == TraceMode::packet && !counters) {
+        query == Query::closest ? trace_packets<Query::closest>(rays, hits) : trace_packets<Query::any>(rays, hits);
+        return;
     }
+    dispatch_kernel(query, counters, [&]<Query kQ, bool kC>() {
+        simd_leaves_ ? trace_rays<kQ, kC, true>(rays, hits, counters) : trace_rays<kQ, kC, false>(rays, hits, counters);
+    });
 }
 
 }  // namespace raysift::kdtree

@@ -14,7 +14,7 @@ struct PacketRays {
     __m256 org[3], inv[3];
     __m256 sx, sy, sz, tmin, eps;
     uint32_t near_offset[3];
-    int kx = 0, ky = 1, kz = 2;             ///< the packet's axis permutation, when uniform
+    int kx = 0, ky = 1, kz = 2;   ///< the packet's axis permutation, when uniform
     int uniform_permutation = 0;  ///< lanes (bits) whose permutation is the packet's
 };
 
@@ -184,7 +184,10 @@ bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits) {
         // Leaf: every triangle against the active lanes.
         const uint32_t first = n.first_ref(), end = first + n.ref_count();
         for (uint32_t r = first; r < end && active; ++r) {
-            const Triangle& tri = tree.triangles[r];
+            const LeafBlock& block = tree.blocks[r / LeafBlock::kWidth];
+            const int slot = int(r % LeafBlock::kWidth);
+            const uint32_t prim = block.prim[slot];
+            const Triangle tri{block.vertex(0, slot), block.vertex(1, slot), block.vertex(2, slot)};
             __m256 t, u, v;
             int zero_lanes = 0;
             const int simd_lanes = active & p.uniform_permutation;
@@ -197,8 +200,8 @@ bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits) {
                 thit = _mm256_blendv_ps(thit, t, m);
                 hu = _mm256_blendv_ps(hu, u, m);
                 hv = _mm256_blendv_ps(hv, v, m);
-                hprim = _mm256_castps_si256(_mm256_blendv_ps(
-                    _mm256_castsi256_ps(hprim), _mm256_castsi256_ps(_mm256_set1_epi32(int(tree.prims[r]))), m));
+                hprim = _mm256_castps_si256(
+                    _mm256_blendv_ps(_mm256_castsi256_ps(hprim), _mm256_castsi256_ps(_mm256_set1_epi32(int(prim))), m));
                 found |= hit;
             }
             if (scalar_lanes) {
@@ -212,7 +215,7 @@ bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits) {
                     const int i = __builtin_ctz(s);
                     TriangleHit h;
                     if (!intersect_triangle(wrays[i], tri, rays[i].tmin, th[i], h)) continue;
-                    th[i] = h.t, hu_l[i] = h.u, hv_l[i] = h.v, hp[i] = tree.prims[r];
+                    th[i] = h.t, hu_l[i] = h.u, hv_l[i] = h.v, hp[i] = prim;
                     hit |= 1 << i;
                     found |= 1 << i;
                 }

@@ -32,16 +32,26 @@ float real_param(const AccelConfig& config, const char* key, float fallback, dou
     return float(v);
 }
 
+/// The leaf test of single rays: kernel=simd (default) or kernel=scalar.
+bool simd_leaves(const AccelConfig& config, const std::string& accel) {
+    const auto it = config.params.find("kernel");
+    if (it == config.params.end() || it->second == "simd") return true;
+    if (it->second == "scalar") return false;
+    throw std::invalid_argument(accel + ": kernel must be simd or scalar, not '" + it->second + "'");
+}
+
 std::unique_ptr<Accel> make_sah(const Scene& scene, const AccelConfig& config) {
     const std::string name = "kdtree-sah";
-    config.require_known({"traversal_cost", "intersection_cost", "empty_bonus", "bad_refines", "max_depth"}, name);
+    config.require_known({"traversal_cost", "intersection_cost", "empty_bonus", "bad_refines", "max_depth", "kernel"},
+                         name);
     kdtree::SahBuildConfig c;
     c.k_traversal = real_param(config, "traversal_cost", c.k_traversal, 1e-3, 1e6, name);
     c.k_intersect = real_param(config, "intersection_cost", c.k_intersect, 1e-3, 1e6, name);
     c.empty_bonus = real_param(config, "empty_bonus", c.empty_bonus, 0.0, 1.0, name);
     c.max_bad_refines = integer_param(config, "bad_refines", c.max_bad_refines, 0, 16, name);
     c.max_depth = integer_param(config, "max_depth", c.max_depth, 0, kdtree::kMaxDepth, name);
-    return std::make_unique<KdTree>(scene, kdtree::build_sah(scene, c), name, c.k_traversal, c.k_intersect);
+    return std::make_unique<KdTree>(scene, kdtree::build_sah(scene, c), name, c.k_traversal, c.k_intersect,
+                                    simd_leaves(config, name));
 }
 
 std::unique_ptr<Accel> make_simple(const Scene& scene, const AccelConfig& config,

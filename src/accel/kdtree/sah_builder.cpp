@@ -4,6 +4,7 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_sort.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <array>
@@ -100,38 +101,54 @@ private:
         return (n_left == 0 || n_right == 0) ? c * (1.0f - config_.empty_bonus) : c;
     }
 
-    /// Sweeps the three sorted lists (Wald & Havran, algorithm 4.2).
-    Split find_split(const NodeInput& node) const {
+    /// Sweeps one axis's sorted list (Wald & Havran, algorithm 4.2).
+    Split find_split_on_axis(const NodeInput& node, int k, float inv_area) const {
         Split best;
         const Vec3 d = node.cell.diagonal();
-        const float area = 2.0f * (d.x * d.y + d.y * d.z + d.z * d.x);
-        if (!(area > 0)) return best;
-        const float inv_area = 1.0f / area;
-        for (int k = 0; k < 3; ++k) {
-            const float lo = node.cell.lo[k], hi = node.cell.hi[k];
-            if (!(hi > lo)) continue;
-            const int a1 = (k + 1) % 3, a2 = (k + 2) % 3;
-            const float cross = d[a1] * d[a2], perimeter = d[a1] + d[a2];
-            const auto& events = node.events[k];
-            uint32_t n_left = 0, n_right = node.count;
-            for (size_t i = 0; i < events.size();) {
-                const float p = events[i].pos;
-                uint32_t ending = 0, planar = 0, starting = 0;
-                for (; i < events.size() && events[i].pos == p && events[i].type() == kEnd; ++i) ++ending;
-                for (; i < events.size() && events[i].pos == p && events[i].type() == kPlanar; ++i) ++planar;
-                for (; i < events.size() && events[i].pos == p && events[i].type() == kStart; ++i) ++starting;
-                n_right -= planar + ending;
-                if (p > lo && p < hi) {
-                    const float p_left = 2.0f * (cross + (p - lo) * perimeter) * inv_area;
-                    const float p_right = 2.0f * (cross + (hi - p) * perimeter) * inv_area;
-                    const float c_left = cost(p_left, p_right, n_left + planar, n_right);
-                    const float c_right = cost(p_left, p_right, n_left, n_right + planar);
-                    const float c = std::min(c_left, c_right);
-                    if (c < best.cost) best = {k, p, c_left <= c_right, c};
-                }
-                n_left += starting + planar;
+        const float lo = node.cell.lo[k], hi = node.cell.hi[k];
+        if (!(hi > lo)) return best;
+        const int a1 = (k + 1) % 3, a2 = (k + 2) % 3;
+        const float cross = d[a1] * d[a2], perimeter = d[a1] + d[a2];
+        const auto& events = node.events[k];
+        uint32_t n_left = 0, n_right = node.count;
+        for (size_t i = 0; i < events.size();) {
+            const float p = events[i].pos;
+            uint32_t ending = 0, planar = 0, starting = 0;
+            for (; i < events.size() && events[i].pos == p && events[i].type() == kEnd; ++i) ++ending;
+            for (; i < events.size() && events[i].pos == p && events[i].type() == kPlanar; ++i) ++planar;
+            for (; i < events.size() && events[i].pos == p && events[i].type() == kStart; ++i) ++starting;
+            n_right -= planar + ending;
+            if (p > lo && p < hi) {
+                const float p_left = 2.0f * (cross + (p - lo) * perimeter) * inv_area;
+                const float p_right = 2.0f * (cross + (hi - p) * perimeter) * inv_area;
+                const float c_left = cost(p_left, p_right, n_left + planar, n_right);
+                const float c_right = cost(p_left, p_right, n_left, n_right + planar);
+                const float c = std::min(c_left, c_right);
+                if (c < best.cost) best = {k, p, c_left <= c_right, c};
             }
+            n_left += starting + planar;
         }
+        return best;
+    }
+
+    /// The cheapest plane of the three axes; the axes of a large node are
+    /// swept in parallel and compared in axis order, as a sequential sweep would.
+    Split find_split(const NodeInput& node) const {
+        const Vec3 d = node.cell.diagonal();
+        const float area = 2.0f * (d.x * d.y + d.y * d.z + d.z * d.x);
+        if (!(area > 0)) return {};
+        const float inv_area = 1.0f / area;
+        Split per_axis[3];
+        auto sweep = [&](int k) { per_axis[k] = find_split_on_axis(node, k, inv_area); };
+        if (node.count > kParallelTriangles) {
+            tbb::this_task_arena::isolate(
+                [&] { tbb::parallel_invoke([&] { sweep(0); }, [&] { sweep(1); }, [&] { sweep(2); }); });
+        } else {
+            for (int k = 0; k < 3; ++k) sweep(k);
+        }
+        Split best = per_axis[0];
+        for (int k = 1; k < 3; ++k)
+            if (per_axis[k].cost < best.cost) best = per_axis[k];
         return best;
     }
 
@@ -178,7 +195,7 @@ private:
             if (auto b = clip_triangle_to_box(triangles_[t], left.cell)) add_events(new_left, t, *b), ++left.count;
             if (auto b = clip_triangle_to_box(triangles_[t], right.cell)) add_events(new_right, t, *b), ++right.count;
         }
-        for (int k = 0; k < 3; ++k) {
+        auto split_axis = [&](int k) {
             std::vector<Event> only_left, only_right;
             only_left.reserve(node.events[k].size());
             only_right.reserve(node.events[k].size());
@@ -194,6 +211,14 @@ private:
             node.events[k] = {};
             merge_into(left.events[k], only_left, new_left[k]);
             merge_into(right.events[k], only_right, new_right[k]);
+        };
+        if (node.count > kParallelTriangles) {
+            // Isolated: while it waits, this thread must not pick up another
+            // node's split, which would overwrite its `side` marks.
+            tbb::this_task_arena::isolate(
+                [&] { tbb::parallel_invoke([&] { split_axis(0); }, [&] { split_axis(1); }, [&] { split_axis(2); }); });
+        } else {
+            for (int k = 0; k < 3; ++k) split_axis(k);
         }
     }
 

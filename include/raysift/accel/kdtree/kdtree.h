@@ -1,9 +1,9 @@
 // KdTree: a kd-tree over a scene's triangles, in the 8-byte node layout of
 // kdtree/node.h, traversed front to back (kdtree/traversal.h). The builders
 // (kdtree/simple_builder.h: median and middle splits; kdtree/sah_builder.h:
-// Wald & Havran's O(N log N) SAH) produce a KdLayout; the tree adds the
-// leaves' triangles in reference order, so a leaf's triangles are one
-// contiguous run of memory.
+// Wald & Havran's O(N log N) SAH) produce a KdLayout; the tree copies the
+// leaves' triangles in leaf order into blocks of four (kdtree/leaf_blocks.h),
+// so a leaf's triangles are one contiguous run of memory tested in SIMD.
 //
 // Registered as kdtree-sah, kdtree-median and kdtree-middle.
 #pragma once
@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "raysift/accel/accel.h"
+#include "raysift/accel/kdtree/leaf_blocks.h"
 #include "raysift/accel/kdtree/node.h"
 
 namespace raysift::kdtree {
@@ -29,15 +30,18 @@ struct TreeShape {
 class KdTree final : public Accel {
 public:
     /// `kind` names the builder in stats; k_traversal and k_intersect are the
-    /// constants the SAH cost figure is reported with.
-    KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_traversal, float k_intersect);
+    /// constants the SAH cost figure is reported with; `simd_leaves` picks the
+    /// SIMD or the scalar leaf test of single rays.
+    KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_traversal, float k_intersect,
+           bool simd_leaves = true);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;
     bool has_packets() const override;
 
     const std::vector<KdNode>& nodes() const { return nodes_; }
-    const std::vector<uint32_t>& prims() const { return prims_; }
+    /// The scene triangle of each reference, leaf by leaf.
+    std::vector<uint32_t> prims() const;
     const BBox& bounds() const { return bounds_; }
     TreeShape shape() const;
     /// Expected cost of a random ray through the scene box: K_T per inner node
@@ -49,17 +53,18 @@ protected:
                      TraversalCounters* counters) const override;
 
 private:
-    template <Query kQuery, bool kCount>
+    template <Query kQuery, bool kCount, bool kSimd>
     Hit trace_ray(const Ray& ray, CounterSink<kCount> sink) const;
-    template <Query kQuery, bool kCount>
+    template <Query kQuery, bool kCount, bool kSimd>
     void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
     template <Query kQuery>
     void trace_packets(std::span<const Ray> rays, std::span<Hit> hits) const;
 
     BBox bounds_;
-    std::vector<KdNode> nodes_;
-    std::vector<uint32_t> prims_;      ///< scene primitive id of each reference
-    std::vector<Triangle> triangles_;  ///< the triangle of each reference
+    std::vector<KdNode> nodes_;      ///< a leaf's first reference is its first block times 4
+    std::vector<LeafBlock> blocks_;  ///< the leaves' triangles, each leaf from a block boundary
+    size_t references_ = 0;
+    bool simd_leaves_ = true;
     std::string kind_;
     float k_traversal_, k_intersect_;
     size_t scene_triangles_;

@@ -17,6 +17,7 @@
 #include <cstdint>
 
 #include "raysift/accel/accel.h"
+#include "raysift/accel/kdtree/leaf_blocks.h"
 #include "raysift/accel/kdtree/node.h"
 #include "raysift/geometry/triangle.h"
 
@@ -32,8 +33,7 @@ inline constexpr int kPacketWidth = 8;
 /// What the packet kernel reads of a tree.
 struct PacketTree {
     const KdNode* nodes;
-    const Triangle* triangles;  ///< per reference
-    const uint32_t* prims;      ///< per reference
+    const LeafBlock* blocks;  ///< a leaf's reference r is lane r % 4 of block r / 4
     BBox bounds;
 };
 

@@ -18,7 +18,9 @@
 // take `max_bad_refines` such splits to escape a local minimum (Havran's
 // thesis, section 4.5), or at the depth limit or a tiny cell. Large
 // subtrees are built as parallel TBB tasks and stitched together in a fixed
-// order, so the tree is the same for any number of threads.
+// order, and the three axes of a large node are swept and split as parallel
+// tasks whose results are combined in axis order, so the tree is the same
+// for any number of threads.
 #pragma once
 
 #include "raysift/accel/kdtree/node.h"
@@ -28,18 +30,21 @@ namespace raysift::kdtree {
 
 struct SahBuildConfig {
     /// Cost of one traversal step and of one ray/triangle test. Wald & Havran
-    /// used 15 : 20; measured here (docs/kdtree.md) 25 : 20 gives smaller
-    /// trees that trace faster on both Sponza and the dragon, since a leaf
-    /// test of this kernel (36 contiguous bytes) is cheap next to a step.
-    float k_traversal = 25.0f;
+    /// used 15 : 20; the leaf test here runs four or eight triangles in SIMD
+    /// lanes (kdtree/leaf_blocks.h), so a leaf of a few triangles costs about
+    /// one test, and measured on the four shared scenes (docs/kdtree.md)
+    /// 60 : 20 traces as fast as 25 : 20 or 40 : 20 on the Sponzas and faster
+    /// on the Bunny and the dragon, with a third to a half of the memory.
+    float k_traversal = 60.0f;
     float k_intersect = 20.0f;
     /// Fraction of the cost taken off a split that cuts off empty space
     /// (Wald & Havran: lambda = 0.8).
     float empty_bonus = 0.2f;
-    /// Splits costlier than a leaf allowed on one path before giving up: one
-    /// escapes the local minima; more (Havran suggests 2-3) doubled the
-    /// references per triangle on the dragon and slowed tracing (docs/kdtree.md).
-    int max_bad_refines = 1;
+    /// Splits costlier than a leaf allowed on one path before giving up.
+    /// Havran suggests 2-3 to escape local minima; measured here, 3 doubled
+    /// the references per triangle on the dragon, and 0 against 1 gave
+    /// smaller trees (by a third) that traced no slower (docs/kdtree.md).
+    int max_bad_refines = 0;
     /// 0: 8 + 1.3 log2(N), capped at kMaxDepth.
     int max_depth = 0;
     /// Cells whose every extent is below this fraction of the scene's largest
