@@ -1,14 +1,15 @@
 // Binned SAH construction (Wald 2007): bin centres, sweep the bin borders,
 // partition in place. Bin bounds are unions (min/max), exact in any order,
 // so the parallel binning of large nodes is deterministic. Boxes are handled
-// as SSE registers (one min and one max per extension), and small nodes use
+// as SSE registers (one min and one max per extension), the three axes are
+// binned in one pass and swept together (lane = axis), and small nodes use
 // fewer bins, which costs them nothing in quality: with n >= bins centres the
 // borders already separate nearly every pair.
 #include "raysift/accel/bvh/binned_sah_builder.h"
 
 #include <immintrin.h>
 
-#include <array>
+#include <bit>
 #include <limits>
 #include <stdexcept>
 #include <vector>
@@ -66,42 +67,83 @@ struct BinMapper {
     }
 };
 
+/// Per bin and axis: the bounds of the references whose centre falls in it,
+/// as min/max registers (lanes 0-2), and their number. A bin's three axes
+/// are kept together: with one array per axis the updates of one reference
+/// land 4 KB apart, and each load then waits on the store before it (4K aliasing).
 struct Bins {
-    __m128 lo[3][kMaxBins], hi[3][kMaxBins];
-    uint32_t count[3][kMaxBins];
+    struct Bin {
+        __m128 lo[3], hi[3];
+        uint32_t count[4];
+    };
+    Bin bin[kMaxBins];
 
     explicit Bins(uint32_t n) {
         const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+        const __m128 ninf = _mm_sub_ps(_mm_setzero_ps(), inf);
         for (int a = 0; a < 3; ++a)
-            for (uint32_t i = 0; i < n; ++i)
-                lo[a][i] = inf, hi[a][i] = _mm_sub_ps(_mm_setzero_ps(), inf), count[a][i] = 0;
+            for (uint32_t i = 0; i < n; ++i) bin[i].lo[a] = inf, bin[i].hi[a] = ninf, bin[i].count[a] = 0;
     }
     void add(const BinMapper& m, const PrimRef& r) {
-        alignas(16) int b[4];
-        _mm_store_si128(reinterpret_cast<__m128i*>(b), m.bins_of(load_center(r)));
+        const __m128i b = m.bins_of(load_center(r));
         const __m128 rlo = load_lo(r), rhi = load_hi(r);
-        for (int a = 0; a < 3; ++a) {
-            lo[a][b[a]] = _mm_min_ps(lo[a][b[a]], rlo);
-            hi[a][b[a]] = _mm_max_ps(hi[a][b[a]], rhi);
-            ++count[a][b[a]];
-        }
+        add_to(0, _mm_cvtsi128_si32(b), rlo, rhi);
+        add_to(1, _mm_extract_epi32(b, 1), rlo, rhi);
+        add_to(2, _mm_extract_epi32(b, 2), rlo, rhi);
+    }
+    void add_to(int axis, int bin, __m128 rlo, __m128 rhi) {
+        Bin& b = this->bin[bin];
+        b.lo[axis] = _mm_min_ps(b.lo[axis], rlo);
+        b.hi[axis] = _mm_max_ps(b.hi[axis], rhi);
+        ++b.count[axis];
     }
     void merge(const Bins& o, uint32_t n) {
         for (int a = 0; a < 3; ++a)
             for (uint32_t i = 0; i < n; ++i) {
-                lo[a][i] = _mm_min_ps(lo[a][i], o.lo[a][i]);
-                hi[a][i] = _mm_max_ps(hi[a][i], o.hi[a][i]);
-                count[a][i] += o.count[a][i];
+                bin[i].lo[a] = _mm_min_ps(bin[i].lo[a], o.bin[i].lo[a]);
+                bin[i].hi[a] = _mm_max_ps(bin[i].hi[a], o.bin[i].hi[a]);
+                bin[i].count[a] += o.bin[i].count[a];
             }
+    }
+};
+
+/// The growing boxes of one sweep, one per axis, and their surface areas as
+/// one register (lane = axis).
+struct SweepBoxes {
+    __m128 lo[3], hi[3];
+    SweepBoxes() {
+        const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+        for (int a = 0; a < 3; ++a) lo[a] = inf, hi[a] = _mm_sub_ps(_mm_setzero_ps(), inf);
+    }
+    void extend(const Bins& bins, uint32_t bin) {
+        for (int a = 0; a < 3; ++a)
+            lo[a] = _mm_min_ps(lo[a], bins.bin[bin].lo[a]), hi[a] = _mm_max_ps(hi[a], bins.bin[bin].hi[a]);
+    }
+    /// 2 (dx dy + dy dz + dz dx) per axis, in the order of the scalar area(); 0 for an empty box.
+    __m128 areas() const {
+        __m128 dx = _mm_sub_ps(hi[0], lo[0]), dy = _mm_sub_ps(hi[1], lo[1]), dz = _mm_sub_ps(hi[2], lo[2]);
+        __m128 dw = _mm_setzero_ps();
+        _MM_TRANSPOSE4_PS(dx, dy, dz, dw);  // now dx = the x extents of the three boxes, ...
+        const __m128 zero = _mm_setzero_ps();
+        const __m128 valid =
+            _mm_and_ps(_mm_and_ps(_mm_cmpge_ps(dx, zero), _mm_cmpge_ps(dy, zero)), _mm_cmpge_ps(dz, zero));
+        const __m128 sum = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dy), _mm_mul_ps(dy, dz)), _mm_mul_ps(dz, dx));
+        return _mm_and_ps(valid, _mm_mul_ps(_mm_set1_ps(2.0f), sum));
     }
 };
 
 class BinnedSplitRule {
 public:
-    explicit BinnedSplitRule(const BinnedSahBuilder::Config& c) : config_(c) {}
+    explicit BinnedSplitRule(const BinnedSahBuilder::Config& c) : config_(c) {
+        block_shift_ = std::has_single_bit(c.leaf_block) ? std::countr_zero(c.leaf_block) : -1;
+    }
 
     Split split(std::span<PrimRef> refs, const BBox& box, const BBox& cbox) const {
         const size_t n = refs.size();
+        // A leaf of at most one block costs one test; no split can cost less
+        // when a traversal step costs at least a test (the same answer the sweep would give).
+        if (n <= config_.leaf_block && n <= config_.max_leaf && config_.costs.traversal >= config_.costs.intersection)
+            return {};
         if (cbox.diagonal() == Vec3(0.0f))  // every centre in one point: no plane separates them
             return n > config_.max_leaf ? detail::median_split(refs, cbox) : Split{};
         const uint32_t nbins = std::min<uint32_t>(config_.bins, std::max<uint32_t>(8, uint32_t(n)));
@@ -111,8 +153,7 @@ public:
         int best_axis = -1;
         uint32_t best_bin = 0;
         float best_cost = std::numeric_limits<float>::infinity();
-        for (int a = 0; a < 3; ++a)
-            if (mapper.scale_of[a] != 0.0f) sweep(bins, a, nbins, best_axis, best_bin, best_cost);
+        sweep(bins, mapper, best_axis, best_bin, best_cost);
         if (best_axis < 0) return n > config_.max_leaf ? detail::median_split(refs, cbox) : Split{};
         // Both costs in units of the node's area: split = traversal + children, leaf = its blocks.
         const float leaf_cost = config_.costs.intersection * detail::leaf_blocks(n, config_.leaf_block);
@@ -124,7 +165,7 @@ public:
 private:
     static void bin(std::span<const PrimRef> refs, const BinMapper& m, Bins& bins) {
         if (refs.size() < kParallelBinning) {
-            for (const PrimRef& r : refs) bins.add(m, r);
+            bin_sequential(refs, m, bins);
             return;
         }
         // Fixed chunks, each binned on its own, then merged in chunk order.
@@ -133,64 +174,132 @@ private:
         parallel_for(chunks, 1, [&](size_t lo, size_t hi) {
             for (size_t c = lo; c < hi; ++c) {
                 partial[c] = std::make_unique<Bins>(m.bins);
-                for (size_t i = c * kBinChunk, e = std::min(refs.size(), (c + 1) * kBinChunk); i < e; ++i)
-                    partial[c]->add(m, refs[i]);
+                const size_t begin = c * kBinChunk, end = std::min(refs.size(), (c + 1) * kBinChunk);
+                bin_sequential(refs.subspan(begin, end - begin), m, *partial[c]);
             }
         });
         for (const auto& p : partial) bins.merge(*p, m.bins);
     }
 
-    /// Scans the borders of one axis: cost = area_left * blocks_left + area_right * blocks_right.
-    void sweep(const Bins& bins, int axis, uint32_t nb, int& best_axis, uint32_t& best_bin, float& best_cost) const {
-        std::array<float, kMaxBins> right_cost;
-        std::array<uint32_t, kMaxBins> right_count;
-        const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
-        __m128 lo = inf, hi = _mm_sub_ps(_mm_setzero_ps(), inf);
-        uint32_t count = 0;
+    static void bin_sequential(std::span<const PrimRef> refs, const BinMapper& m, Bins& bins) {
+        for (const PrimRef& r : refs) bins.add(m, r);
+    }
+
+    /// The leaf cost factor of each lane's count: (count + block - 1) / block.
+    __m128 blocks_of(__m128i count) const {
+        if (block_shift_ >= 0) {
+            const __m128i round = _mm_set1_epi32(int(config_.leaf_block - 1));
+            return _mm_cvtepi32_ps(_mm_srl_epi32(_mm_add_epi32(count, round), _mm_cvtsi32_si128(block_shift_)));
+        }
+        alignas(16) uint32_t c[4];
+        _mm_store_si128(reinterpret_cast<__m128i*>(c), count);
+        return _mm_setr_ps(detail::leaf_blocks(c[0], config_.leaf_block), detail::leaf_blocks(c[1], config_.leaf_block),
+                           detail::leaf_blocks(c[2], config_.leaf_block), 0.0f);
+    }
+
+    /// Scans the bin borders of the three axes at once (lane = axis):
+    /// cost = area_left * blocks_left + area_right * blocks_right; the first
+    /// minimum by axis, then border, wins.
+    void sweep(const Bins& bins, const BinMapper& m, int& best_axis, uint32_t& best_bin, float& best_cost) const {
+        const uint32_t nb = m.bins;
+        __m128 right_cost[kMaxBins];
+        __m128i right_count[kMaxBins];
+        SweepBoxes right;
+        __m128i count = _mm_setzero_si128();
         for (uint32_t i = nb - 1; i > 0; --i) {
-            lo = _mm_min_ps(lo, bins.lo[axis][i]), hi = _mm_max_ps(hi, bins.hi[axis][i]);
-            count += bins.count[axis][i];
+            right.extend(bins, i);
+            count = _mm_add_epi32(count, counts_at(bins, i));
             right_count[i] = count;
-            right_cost[i] = area(lo, hi) * detail::leaf_blocks(count, config_.leaf_block);
+            right_cost[i] = _mm_mul_ps(right.areas(), blocks_of(count));
         }
-        lo = inf, hi = _mm_sub_ps(_mm_setzero_ps(), inf);
-        count = 0;
+        const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+        const __m128 axis_ok =
+            _mm_cmpneq_ps(_mm_setr_ps(m.scale_of[0], m.scale_of[1], m.scale_of[2], 0), _mm_setzero_ps());
+        __m128 lane_cost = inf;
+        __m128i lane_bin = _mm_setzero_si128();
+        SweepBoxes left;
+        count = _mm_setzero_si128();
         for (uint32_t i = 1; i < nb; ++i) {  // border i: bins [0, i) go left
-            lo = _mm_min_ps(lo, bins.lo[axis][i - 1]), hi = _mm_max_ps(hi, bins.hi[axis][i - 1]);
-            count += bins.count[axis][i - 1];
-            if (count == 0 || right_count[i] == 0) continue;
-            const float c = area(lo, hi) * detail::leaf_blocks(count, config_.leaf_block) + right_cost[i];
-            if (c < best_cost) best_cost = c, best_axis = axis, best_bin = i;
+            left.extend(bins, i - 1);
+            count = _mm_add_epi32(count, counts_at(bins, i - 1));
+            const __m128 c = _mm_add_ps(_mm_mul_ps(left.areas(), blocks_of(count)), right_cost[i]);
+            const __m128i empty = _mm_or_si128(_mm_cmpeq_epi32(count, _mm_setzero_si128()),
+                                               _mm_cmpeq_epi32(right_count[i], _mm_setzero_si128()));
+            const __m128 better =
+                _mm_and_ps(_mm_andnot_ps(_mm_castsi128_ps(empty), axis_ok), _mm_cmplt_ps(c, lane_cost));
+            lane_cost = _mm_blendv_ps(lane_cost, c, better);
+            lane_bin = _mm_blendv_epi8(lane_bin, _mm_set1_epi32(int(i)), _mm_castps_si128(better));
         }
+        alignas(16) float costs[4];
+        alignas(16) uint32_t borders[4];
+        _mm_store_ps(costs, lane_cost);
+        _mm_store_si128(reinterpret_cast<__m128i*>(borders), lane_bin);
+        for (int a = 0; a < 3; ++a)
+            if (costs[a] < best_cost) best_cost = costs[a], best_axis = a, best_bin = borders[a];
+    }
+
+    static __m128i counts_at(const Bins& bins, uint32_t i) {
+        const uint32_t* c = bins.bin[i].count;
+        return _mm_setr_epi32(int(c[0]), int(c[1]), int(c[2]), 0);
     }
 
     /// Hoare partition by bin, gathering both sides' boxes on the way.
     static Split partition(std::span<PrimRef> refs, const BinMapper& m, int axis, uint32_t border) {
-        // The scalar form of bins_of for one axis: the same operations, so the same bins.
-        const float lo = m.cbox_lo[axis], scale = m.scale_of[axis], top = float(m.bins - 1);
+        switch (axis) {
+            case 0:
+                return partition_on<0>(refs, m, border);
+            case 1:
+                return partition_on<1>(refs, m, border);
+            default:
+                return partition_on<2>(refs, m, border);
+        }
+    }
+
+    /// Box and centre box of one side of a partition, as min/max registers.
+    struct SideBounds {
+        __m128 lo = _mm_set1_ps(std::numeric_limits<float>::infinity()), hi = _mm_sub_ps(_mm_setzero_ps(), lo);
+        __m128 clo = lo, chi = hi;
+        void extend(const PrimRef& r) {
+            lo = _mm_min_ps(lo, load_lo(r)), hi = _mm_max_ps(hi, load_hi(r));
+            const __m128 c = load_center(r);
+            clo = _mm_min_ps(clo, c), chi = _mm_max_ps(chi, c);
+        }
+        static BBox box_of(__m128 lo, __m128 hi) {
+            alignas(16) float l[4], h[4];
+            _mm_store_ps(l, lo), _mm_store_ps(h, hi);
+            return {{l[0], l[1], l[2]}, {h[0], h[1], h[2]}};
+        }
+        BBox box() const { return box_of(lo, hi); }
+        BBox centers() const { return box_of(clo, chi); }
+    };
+
+    template <int kAxis>
+    static Split partition_on(std::span<PrimRef> refs, const BinMapper& m, uint32_t border) {
+        // The one-lane form of bins_of: the same operations, so the same bins.
+        const __m128 lo = _mm_set_ss(m.cbox_lo[kAxis]), scale = _mm_set_ss(m.scale_of[kAxis]);
+        const __m128 top = _mm_set_ss(float(m.bins - 1));
+        const int limit = int(border);
         auto goes_left = [&](const PrimRef& r) {
-            const float f = std::min(std::max((r.center[axis] - lo) * scale, 0.0f), top);
-            return uint32_t(int(f)) < border;
+            const __m128 f = _mm_mul_ss(_mm_sub_ss(_mm_set_ss(r.center[kAxis]), lo), scale);
+            return _mm_cvttss_si32(_mm_min_ss(_mm_max_ss(f, _mm_setzero_ps()), top)) < limit;
         };
-        Split s;
+        SideBounds left, right;
         size_t i = 0, j = refs.size();
         while (true) {
-            while (i < j && goes_left(refs[i])) {
-                s.left.extend(refs[i].box), s.left_c.extend(refs[i].center);
-                ++i;
-            }
-            while (i < j && !goes_left(refs[j - 1])) {
-                --j;
-                s.right.extend(refs[j].box), s.right_c.extend(refs[j].center);
-            }
+            while (i < j && goes_left(refs[i])) left.extend(refs[i++]);
+            while (i < j && !goes_left(refs[j - 1])) right.extend(refs[--j]);
             if (i >= j) break;
             std::swap(refs[i], refs[j - 1]);
         }
+        Split s;
         s.mid = i;
+        s.left = left.box(), s.left_c = left.centers();
+        s.right = right.box(), s.right_c = right.centers();
         return s;
     }
 
     BinnedSahBuilder::Config config_;
+    int block_shift_ = -1;  ///< log2(leaf_block) when it is a power of two, else -1
 };
 
 }  // namespace

@@ -1,12 +1,17 @@
 // The skeleton shared by raysift's top-down BVH builders (binned SAH, sweep
-// SAH, Morton): primitive references, deterministic parallel recursion and
-// the final depth-first node order. A builder supplies only its split rule.
+// SAH): primitive references, deterministic parallel recursion and the final
+// depth-first node order. A builder supplies only its split rule.
 //
 // Determinism for any thread count: a subtree over n primitives owns the
 // node slots a tree over n primitives can use at most (2n - 1, reserved
 // before its children are built), and its primitive range; parallel subtrees
 // therefore never share a write, and the tree does not depend on which
 // worker built which part. A final pass packs the used slots depth-first.
+//
+// Memory: the reference and slot arrays are left uninitialised and backed by
+// 2 MB pages where the system allows (as Embree's allocator does), because
+// on a virtual machine the first touch of 4 KB pages costs as much as a
+// binning pass.
 #pragma once
 
 #include <tbb/parallel_invoke.h>
@@ -14,11 +19,13 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
+#include <cstdlib>
 #include <memory>
 #include <new>
 #include <span>
 #include <vector>
 
+#include "build_memory.h"
 #include "raysift/accel/bvh/binary_bvh.h"
 #include "raysift/core/parallel.h"
 
@@ -67,36 +74,51 @@ inline Split median_split(std::span<PrimRef> refs, const BBox& cbox) {
 inline constexpr int kMedianDepth = 48;
 /// Subtrees larger than this are built as parallel tasks.
 inline constexpr size_t kParallelSubtree = 2048;
+/// References per chunk of the parallel passes over all of them.
+inline constexpr size_t kRefChunk = 1 << 14;
 
 /// Leaf cost in units of intersection cost: primitives are tested `block` at a time.
 inline float leaf_blocks(size_t n, uint32_t block) {
     return float((n + block - 1) / block);
 }
 
+/// The box and centre box of all n references, with ref(i) writing reference
+/// i: per fixed chunk, merged in chunk order (min/max is exact, so any order
+/// would give the same boxes), in the same pass that writes the references.
+template <class WriteRef>
+void write_and_bound_refs(size_t n, const WriteRef& ref, BBox& box, BBox& cbox) {
+    const size_t chunks = (n + kRefChunk - 1) / kRefChunk;
+    std::vector<BBox> boxes(chunks), cboxes(chunks);
+    parallel_for(chunks, 1, [&](size_t lo, size_t hi) {
+        for (size_t c = lo; c < hi; ++c)
+            for (size_t i = c * kRefChunk, e = std::min(n, (c + 1) * kRefChunk); i < e; ++i) {
+                const PrimRef& r = ref(i);
+                boxes[c].extend(r.box), cboxes[c].extend(r.center);
+            }
+    });
+    for (size_t c = 0; c < chunks; ++c) box.extend(boxes[c]), cbox.extend(cboxes[c]);
+}
+
 template <class SplitRule>
 class TopDownBuilder {
 public:
-    TopDownBuilder(const BuildInput& input, SplitRule& rule) : rule_(rule) {
-        refs_.resize(input.size());
-        parallel_for(input.size(), 16384, [&](size_t lo, size_t hi) {
-            for (size_t i = lo; i < hi; ++i) refs_[i] = {input.boxes[i], input.centers[i], static_cast<uint32_t>(i)};
-        });
+    TopDownBuilder(const BuildInput& input, SplitRule& rule) : rule_(rule), refs_(input.size()) {
+        auto ref = [&](size_t i) -> const PrimRef& {
+            return refs_[i] = {input.boxes[i], input.centers[i], static_cast<uint32_t>(i)};
+        };
+        write_and_bound_refs(input.size(), ref, box_, cbox_);
     }
-
-    /// The references in input order, for a builder that orders them before the build (Morton).
-    std::vector<PrimRef>& refs() { return refs_; }
-
     BinaryBvh build() {
         BinaryBvh out;
         const size_t n = refs_.size();
         if (n == 0) return out;
-        // Uninitialised: only the slots the tree uses are ever written (and touched).
-        slots_ = std::make_unique_for_overwrite<RawNode[]>(2 * n - 1);
-        BBox box, cbox;
-        for (const PrimRef& r : refs_) box.extend(r.box), cbox.extend(r.center);
-        build_node(0, 1, 0, n, box, cbox, 0);
+        slots_ = BuildArray<Bvh2Node>(2 * n - 1);  // only the slots the tree uses are ever written
+        build_node(0, 1, 0, n, box_, cbox_, 0);
+        reserve_output(out.prims, n);
         out.prims.resize(n);
-        for (size_t i = 0; i < n; ++i) out.prims[i] = refs_[i].id;
+        parallel_for(n, kRefChunk, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i) out.prims[i] = refs_[i].id;
+        });
         pack(out);
         return out;
     }
@@ -104,7 +126,7 @@ public:
 private:
     void build_node(size_t slot, size_t children, size_t begin, size_t end, const BBox& box, const BBox& cbox,
                     int depth) {
-        Bvh2Node& node = *new (slots_[slot].bytes) Bvh2Node;
+        Bvh2Node& node = *new (&slots_[slot]) Bvh2Node;
         node.set_bbox(box);
         const size_t n = end - begin;
         std::span<PrimRef> refs(refs_.data() + begin, n);
@@ -134,8 +156,8 @@ private:
     /// Copies the reachable slots depth-first, each sibling pair adjacent.
     void pack(BinaryBvh& out) const {
         out.nodes.clear();
-        out.nodes.reserve(2 * leaves_.load() - 1);  // a binary tree with L leaves has 2L - 1 nodes
-        out.nodes.push_back(slots_[0].get());
+        reserve_output(out.nodes, 2 * leaves_.load() - 1);  // a binary tree with L leaves has 2L - 1 nodes
+        out.nodes.push_back(slots_[0]);
         struct Item {
             uint32_t old_index, new_index;
         };
@@ -143,11 +165,11 @@ private:
         while (!stack.empty()) {
             Item it = stack.back();
             stack.pop_back();
-            const Bvh2Node& old = slots_[it.old_index].get();
+            const Bvh2Node& old = slots_[it.old_index];
             if (old.is_leaf()) continue;
             const auto first = static_cast<uint32_t>(out.nodes.size());
-            out.nodes.push_back(slots_[old.index].get());
-            out.nodes.push_back(slots_[old.index + 1].get());
+            out.nodes.push_back(slots_[old.index]);
+            out.nodes.push_back(slots_[old.index + 1]);
             out.nodes[it.new_index].index = first;
             // Right first onto the stack, so the left subtree follows its pair directly.
             stack.push_back({old.index + 1, first + 1});
@@ -155,16 +177,10 @@ private:
         }
     }
 
-    /// A node's bytes without its default initialisers, so a slot array can be left unwritten.
-    struct RawNode {
-        alignas(Bvh2Node) unsigned char bytes[sizeof(Bvh2Node)];
-        Bvh2Node& get() { return *std::launder(reinterpret_cast<Bvh2Node*>(bytes)); }
-        const Bvh2Node& get() const { return *std::launder(reinterpret_cast<const Bvh2Node*>(bytes)); }
-    };
-
     SplitRule& rule_;
-    std::vector<PrimRef> refs_;
-    std::unique_ptr<RawNode[]> slots_;
+    BuildArray<PrimRef> refs_;
+    BBox box_, cbox_;  ///< of all references
+    BuildArray<Bvh2Node> slots_;
     std::atomic<size_t> leaves_{0};
 };
 

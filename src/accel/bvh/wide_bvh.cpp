@@ -1,9 +1,15 @@
-// Collapsing a binary BVH into an N-wide one, and filling triangle blocks.
+// Collapsing a binary BVH into an N-wide one, and filling triangle blocks:
+// one sequential pass lays out the wide nodes and numbers each leaf's
+// blocks, then the blocks are filled in parallel (the gather of the
+// triangles' vertices is most of the work).
 #include "raysift/accel/bvh/wide_bvh.h"
 
 #include <algorithm>
 #include <limits>
 #include <stdexcept>
+
+#include "build_memory.h"
+#include "raysift/core/parallel.h"
 
 namespace raysift::bvh {
 namespace {
@@ -12,14 +18,16 @@ template <int N>
 class Collapser {
 public:
     Collapser(const BinaryBvh& binary, const Scene& scene, WideBvh<N>& out)
-        : binary_(binary), scene_(scene), out_(out) {}
+        : binary_(binary), scene_(scene), out_(out) {
+        leaves_.reserve(binary.nodes.size() / 2 + 1);  // a binary tree of m nodes has (m + 1) / 2 leaves
+    }
 
     void run() {
         const Bvh2Node& root = binary_.nodes[0];
         if (root.is_leaf()) {  // a lone leaf still gets a root node, so traversal starts uniformly
             out_.nodes.emplace_back(empty_node());
             set_child(0, 0, root.bbox());
-            out_.nodes[0].child[0] = emit_leaf(root, 1);
+            out_.nodes[0].child[0] = emit_leaf(0, 1);
             out_.depth = 2;
             sah_ += root.bbox().area();
         } else {
@@ -28,6 +36,7 @@ public:
         }
         const float root_area = root.bbox().area();
         out_.sah_cost = root_area > 0 ? sah_ / root_area : 0.0;
+        fill_blocks();
     }
 
 private:
@@ -48,33 +57,42 @@ private:
         }
     }
 
-    ChildRef emit_leaf(const Bvh2Node& leaf, uint32_t depth) {
-        const uint32_t w = TriangleBlock::kWidth;
-        const uint32_t blocks = (leaf.count + w - 1) / w;
+    /// Reserves the leaf's blocks (filled later, in parallel, by fill_blocks).
+    ChildRef emit_leaf(uint32_t bin, uint32_t depth) {
+        const Bvh2Node& leaf = binary_.nodes[bin];
+        const uint32_t blocks = (leaf.count + TriangleBlock::kWidth - 1) / TriangleBlock::kWidth;
         if (blocks > (1u << ChildRef::kCountBits))
             throw std::invalid_argument("wide BVH: a leaf holds at most 32 triangles");
-        const auto first = static_cast<uint32_t>(out_.blocks.size());
-        for (uint32_t b = 0; b < blocks; ++b) {
-            TriangleBlock blk{};
-            for (uint32_t lane = 0; lane < w; ++lane) {
-                const uint32_t i = b * w + lane;
-                if (i >= leaf.count) {
-                    blk.prim[lane] = kInvalidPrim;
-                    continue;
-                }
-                const uint32_t prim = binary_.prims[leaf.index + i];
-                const Triangle t = scene_.triangle(prim);
-                const Vec3* v[3] = {&t.v0, &t.v1, &t.v2};
-                for (int k = 0; k < 3; ++k)
-                    for (int a = 0; a < 3; ++a) blk.v[k][a][lane] = (*v[k])[a];
-                blk.prim[lane] = prim;
-            }
-            out_.blocks.push_back(blk);
-        }
+        const uint32_t first = block_count_;
+        block_count_ += blocks;
+        leaves_.push_back({bin, first});
         ++out_.leaves;
         out_.depth = std::max(out_.depth, depth);
         sah_ += double(leaf.bbox().area()) * leaf.count;
         return ChildRef::leaf(first, blocks);
+    }
+
+    /// Writes the triangles of every leaf into its blocks: fixed chunks of
+    /// leaves, each leaf's blocks its own, so any thread count writes the same.
+    void fill_blocks() {
+        detail::reserve_output(out_.blocks, block_count_);
+        out_.blocks.resize(block_count_);
+        parallel_for(leaves_.size(), 1024, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i) fill_leaf(binary_.nodes[leaves_[i].bin], &out_.blocks[leaves_[i].first]);
+        });
+    }
+
+    void fill_leaf(const Bvh2Node& leaf, TriangleBlock* blk) const {
+        constexpr uint32_t w = TriangleBlock::kWidth;
+        for (uint32_t i = 0; i < leaf.count; ++i) {
+            const uint32_t prim = binary_.prims[leaf.index + i];
+            const Triangle t = scene_.triangle(prim);
+            TriangleBlock& b = blk[i / w];
+            const uint32_t lane = i % w;
+            for (int a = 0; a < 3; ++a) b.v[0][a][lane] = t.v0[a], b.v[1][a][lane] = t.v1[a], b.v[2][a][lane] = t.v2[a];
+            b.prim[lane] = prim;
+        }
+        for (uint32_t i = leaf.count; i % w != 0; ++i) blk[i / w].prim[i % w] = kInvalidPrim;  // zero coordinates
     }
 
     /// Fills wide node `index` standing for binary inner node `bin`: its inner
@@ -102,7 +120,7 @@ private:
             set_child(index, j, k.bbox());
             ChildRef ref;
             if (k.is_leaf()) {
-                ref = emit_leaf(k, depth + 1);
+                ref = emit_leaf(kids[j], depth + 1);
             } else {
                 ref = ChildRef::inner(static_cast<uint32_t>(out_.nodes.size()));
                 out_.nodes.emplace_back(empty_node());
@@ -118,6 +136,12 @@ private:
     const Scene& scene_;
     WideBvh<N>& out_;
     double sah_ = 0;
+    struct LeafBlocks {
+        uint32_t bin;    ///< the binary leaf
+        uint32_t first;  ///< its first block
+    };
+    std::vector<LeafBlocks> leaves_;
+    uint32_t block_count_ = 0;
 };
 
 }  // namespace
@@ -126,13 +150,10 @@ template <int N>
 WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene) {
     WideBvh<N> out;
     if (binary.empty()) return out;
-    out.nodes.reserve(binary.nodes.size() / (N - 1) + 1);
-    size_t blocks = 0;
-    for (const Bvh2Node& n : binary.nodes)
-        if (n.is_leaf()) blocks += (n.count + TriangleBlock::kWidth - 1) / TriangleBlock::kWidth;
-    out.blocks.reserve(blocks);
+    // A binary tree of m nodes has (m - 1) / 2 inner nodes; a wide node opens
+    // N - 1 of them where the tree is deep enough, fewer near leaves.
+    detail::reserve_output(out.nodes, binary.nodes.size() / (N - 2) + 1);
     Collapser<N>(binary, scene, out).run();
-    out.nodes.shrink_to_fit();
     return out;
 }
 

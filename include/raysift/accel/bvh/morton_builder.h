@@ -1,10 +1,12 @@
 // MortonBuilder: a linear BVH (Lauterbach et al., "Fast BVH construction on
 // GPUs", 2009; Karras, "Maximizing parallelism in the construction of BVHs,
 // octrees and k-d trees", HPG 2012). Centres are quantised to a 30-bit
-// Morton code, sorted (in parallel), and each node splits at the highest
-// bit where its first and last codes differ. O(n log n) for the sort and
-// O(n) per level, with no cost evaluation beyond the leaf decision: the
-// fastest build, trees ~10-30% worse by SAH than binning.
+// Morton code and radix-sorted (in parallel); each range of the sorted codes
+// splits at the highest bit where its first and last codes differ, and the
+// boxes are refitted bottom-up. O(n) for the sort, O(n log n) for the splits
+// (a binary search each), no cost evaluation beyond the leaf decision: the
+// fastest build, trees ~10-30% worse by SAH than binning. Deterministic for
+// any thread count.
 #pragma once
 
 #include "raysift/accel/bvh/binary_bvh.h"
