@@ -45,6 +45,8 @@ BinaryBvh build_with(BuilderKind kind, const BuildInput& in, uint32_t max_leaf =
             return BinnedSahBuilder::build(in, {32, max_leaf, 1, {}});
         case BuilderKind::sweep:
             return SweepSahBuilder::build(in, {max_leaf, 1, {}});
+        case BuilderKind::sbvh:
+            break;  // spatial splits need the triangles, not just boxes: tests/bvh_sbvh_test.cpp
     }
     return {};
 }
@@ -198,6 +200,41 @@ TEST(WideBvh, CollapsedTreeHoldsEveryTriangleOnce) {
     EXPECT_LT(wide.sah_cost, binary.sah_cost());  // fewer, wider nodes cost less to traverse
 }
 
+TEST(WideBvh, CollapseIsTheSameForOneAndTwoThreads) {
+    // Leaves are filled in parallel chunks: enough leaves for several chunks.
+    const Scene scene = test::random_triangles(test::scaled(40000), 13);
+    const Inputs in = inputs_of(scene);
+    const BinaryBvh binary = build_with(BuilderKind::binned, in.view());
+    WideBvh<8> one, two;
+    with_threads(1, [&] { one = WideBvh<8>::collapse(binary, scene); });
+    with_threads(2, [&] { two = WideBvh<8>::collapse(binary, scene); });
+    ASSERT_EQ(one.nodes.size(), two.nodes.size());
+    ASSERT_EQ(one.blocks.size(), two.blocks.size());
+    for (size_t i = 0; i < one.nodes.size(); ++i) {  // field by field: a node's padding is never written
+        ASSERT_EQ(0, std::memcmp(one.nodes[i].bounds, two.nodes[i].bounds, sizeof(one.nodes[i].bounds))) << i;
+        ASSERT_EQ(0, std::memcmp(one.nodes[i].child, two.nodes[i].child, sizeof(one.nodes[i].child))) << i;
+    }
+    EXPECT_EQ(0, std::memcmp(one.blocks.data(), two.blocks.data(), one.blocks.size() * sizeof(TriangleBlock)));
+    EXPECT_EQ(one.sah_cost, two.sah_cost);
+}
+
+TEST(BvhBuilders, MortonTreeKeepsThePrimitivesInCodeOrder) {
+    // The linear BVH splits ranges of the sorted codes: its primitive list is
+    // the Morton order of the centres (ids breaking ties), and its leaves are runs of it.
+    const Scene scene = test::random_triangles(test::scaled(20000), 17);
+    const Inputs in = inputs_of(scene);
+    const BinaryBvh t = build_with(BuilderKind::morton, in.view());
+    expect_valid_tree(t, in.view(), 8);
+    BBox cbox;
+    for (const Vec3& c : in.centers) cbox.extend(c);
+    const Vec3 d = cbox.diagonal(), scale{1 / d.x, 1 / d.y, 1 / d.z};  // as the builder quantises
+    auto code = [&](uint32_t prim) { return morton_code((in.centers[prim] - cbox.lo) * scale); };
+    for (size_t i = 1; i < t.prims.size(); ++i) {
+        const uint32_t a = code(t.prims[i - 1]), b = code(t.prims[i]);
+        ASSERT_TRUE(a < b || (a == b && t.prims[i - 1] < t.prims[i])) << "position " << i;
+    }
+}
+
 TEST(Bvh, AgreesWithBruteForceForEveryQualityAndKernel) {
     const Scene scene = test::random_triangles(test::scaled(2000), 21);
     const std::vector<Ray> rays = random_rays(test::scaled(3000), 22);
@@ -310,13 +347,15 @@ TEST(Bvh, StatsDescribeTheTree) {
         const AccelStats s = accel->stats();
         std::map<std::string, double> f(s.figures.begin(), s.figures.end());
         for (const char* key :
-             {"inner_nodes", "leaves", "depth", "tris_per_leaf", "bytes_per_tri", "build_mtris_per_s", "sah_cost"})
+             {"inner_nodes", "leaves", "depth", "tris_per_leaf", "refs_per_tri", "bytes_per_tri", "build_mtris_per_s",
+              "sah_cost"})
             ASSERT_TRUE(f.count(key)) << name << " lacks " << key;
         EXPECT_GT(s.memory_bytes, scene.size() * 36) << name;  // at least the triangles themselves
         EXPECT_NEAR(f["bytes_per_tri"], double(s.memory_bytes) / double(scene.size()), 1e-6) << name;
         EXPECT_GE(f["tris_per_leaf"], 1.0) << name;
         EXPECT_LE(f["tris_per_leaf"], 8.0) << name;
         EXPECT_NEAR(f["leaves"] * f["tris_per_leaf"], double(scene.size()), 1e-3) << name;
+        EXPECT_EQ(f["refs_per_tri"], 1.0) << name;  // the default build has no spatial splits
         EXPECT_GT(f["sah_cost"], 1.0) << name;
         EXPECT_GE(f["depth"], std::log2(f["leaves"]) / std::log2(std::string(name) == "bvh2" ? 2 : 8)) << name;
     }

@@ -5,7 +5,8 @@
 
 namespace raysift::bvh {
 
-Bvh2::Bvh2(const Scene& scene, const BvhOptions& options) : options_(options), bvh_(build_binary(scene, options)) {
+Bvh2::Bvh2(const Scene& scene, const BvhOptions& options)
+    : options_(options), bvh_(build_binary(scene, options)), scene_triangles_(scene.size()) {
     triangles_.resize(bvh_.prims.size());
     for (size_t i = 0; i < bvh_.prims.size(); ++i) triangles_[i] = scene.triangle(bvh_.prims[i]);
 }
@@ -16,12 +17,13 @@ uint64_t Bvh2::memory_bytes() const {
 }
 
 AccelStats Bvh2::stats() const {
-    const size_t leaves = bvh_.leaf_count(), tris = triangles_.size();
+    const size_t leaves = bvh_.leaf_count(), refs = triangles_.size(), tris = scene_triangles_;
     AccelStats s{build_ms(), memory_bytes(), {}};
     s.figures = {{"inner_nodes", double(bvh_.nodes.size() - leaves)},
                  {"leaves", double(leaves)},
                  {"depth", double(bvh_.depth())},
-                 {"tris_per_leaf", leaves ? double(tris) / double(leaves) : 0.0},
+                 {"tris_per_leaf", leaves ? double(refs) / double(leaves) : 0.0},
+                 {"refs_per_tri", tris ? double(refs) / double(tris) : 0.0},
                  {"bytes_per_tri", tris ? double(memory_bytes()) / double(tris) : 0.0},
                  {"build_mtris_per_s", build_ms() > 0 ? double(tris) / (build_ms() * 1e3) : 0.0},
                  {"sah_cost", bvh_.sah_cost()}};

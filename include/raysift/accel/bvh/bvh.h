@@ -1,10 +1,13 @@
 // The BVH family in the registry: bvh2 (binary, 32-byte nodes), bvh4 and
 // bvh8 (collapsed from it, SIMD node and triangle tests). Each takes
-// --quality (low: Morton / LBVH, medium: binned SAH, high: full sweep SAH)
-// and these --param keys:
-//   builder=morton|binned|sweep  overrides the preset's builder
+// --quality (low: Morton / LBVH, medium: binned SAH, high: spatial splits
+// and reinsertion) and these --param keys:
+//   builder=morton|binned|sweep|sbvh  overrides the preset's builder
+//   reinsert=0|1                 the reinsertion optimiser after the build (on at high)
+//   split_budget=F               sbvh: at most F extra references per triangle (0..4)
+//   split_alpha=F                sbvh: overlap (share of the root's area) above which spatial splits are tried
 //   max_leaf=N                   largest leaf (1..32)
-//   bins=N                       bins of the binned builder (2..256)
+//   bins=N                       bins of the binned and sbvh builders (2..256)
 //   kernel=simd|scalar           the SIMD kernels or the plain scalar path (bvh4/bvh8)
 #pragma once
 
@@ -16,14 +19,19 @@
 
 namespace raysift::bvh {
 
-enum class BuilderKind { morton, binned, sweep };
+enum class BuilderKind { morton, binned, sweep, sbvh };
 const char* to_string(BuilderKind b);
 
 struct BvhOptions {
     BuilderKind builder = BuilderKind::binned;
     uint32_t max_leaf = 8;
     uint32_t bins = 32;
-    uint32_t leaf_block = 1;  ///< primitives a leaf tests at once (SIMD width of the leaf test)
+    uint32_t leaf_block = 1;    ///< primitives a leaf tests at once (SIMD width of the leaf test)
+    float split_budget = 0.3f;  ///< sbvh: extra references per triangle at most
+    /// sbvh: overlap (share of the root's area) that triggers spatial splits; 1e-4 measured the
+    /// SAH of the paper's 1e-5 on the Sponzas and the Bunny at about half the build time.
+    float split_alpha = 1e-4f;
+    bool reinsert = false;  ///< run the reinsertion optimiser on the binary tree
     bool simd = true;
 };
 

@@ -33,6 +33,7 @@ private:
     BvhOptions options_;
     BinaryBvh bvh_;
     std::vector<Triangle> triangles_;  ///< triangles_[i] is primitive bvh_.prims[i]
+    size_t scene_triangles_ = 0;       ///< spatial splits reference a triangle from several leaves
 };
 
 }  // namespace raysift::bvh
