@@ -1,6 +1,7 @@
 // Micro-benchmarks of the BVH family: each builder's throughput, and the
 // wide BVH's single-ray kernels (SIMD against the scalar path) on a fixed
-// random scene. Scene-level comparisons with embree live in `raysift bench`.
+// random scene; on the shared scenes, single rays and packets (BM_ScenePacket)
+// next to embree, in one thread's CPU time.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
@@ -103,7 +104,7 @@ const SceneCase& scene_case(const std::string& path) {
     return *slot;
 }
 
-void BM_Scene(benchmark::State& state, std::string path, std::string accel, int workload) {
+void BM_Scene(benchmark::State& state, std::string path, std::string accel, int workload, TraceMode mode) {
     const SceneCase& c = scene_case(path);
     const std::vector<Ray>& rays = workload == 0   ? c.workloads.primary
                                    : workload == 1 ? c.workloads.shadow
@@ -113,7 +114,7 @@ void BM_Scene(benchmark::State& state, std::string path, std::string accel, int 
     auto& a = built[{path, accel}];
     if (!a) with_threads(1, [&] { a = build_accel(accel, c.scene); });
     std::vector<Hit> hits(rays.size());
-    for (auto _ : state) with_threads(1, [&] { a->trace(query, rays, hits); });
+    for (auto _ : state) with_threads(1, [&] { a->trace(query, rays, hits, {}, mode); });
     state.SetItemsProcessed(state.iterations() * rays.size());
 }
 
@@ -130,7 +131,14 @@ const int kRegisterScenes = [] {
             for (const char* accel : {"embree", "bvh8", "bvh4"}) {
                 if (std::string(accel) == "embree" && !find_accel_or_null(accel)) continue;
                 const std::string name = "BM_Scene/" + path.stem().string() + "/" + workloads[w] + "/" + accel;
-                benchmark::RegisterBenchmark(name.c_str(), BM_Scene, path.string(), std::string(accel), w)
+                benchmark::RegisterBenchmark(name.c_str(), BM_Scene, path.string(), std::string(accel), w,
+                                             TraceMode::single)
+                    ->Unit(benchmark::kMillisecond);
+                // Packets of consecutive rays (Embree: rtcIntersect16/8), for the coherent workloads.
+                if (w == 2) continue;
+                const std::string packet = "BM_ScenePacket/" + path.stem().string() + "/" + workloads[w] + "/" + accel;
+                benchmark::RegisterBenchmark(packet.c_str(), BM_Scene, path.string(), std::string(accel), w,
+                                             TraceMode::packet)
                     ->Unit(benchmark::kMillisecond);
             }
     }

@@ -220,3 +220,129 @@ inline int intersect_block_scalar(const TriangleBlock& blk, const BlockRay& r, f
 }
 
 }  // namespace raysift::bvh::detail
+
+namespace raysift::bvh::detail {
+
+/// Enough for any tree the builders make: depth is bounded (median splits
+/// beyond depth 48) and each level pushes at most N - 1 entries.
+inline constexpr int kStackSize = 1024;
+
+/// A single-ray stack entry. Plain words (no default member initialisers),
+/// so the stack is never cleared per ray.
+struct StackEntry {
+    uint32_t ref;
+    float tnear;
+};
+
+/// Starts loading a child that will be visited later (a stack entry): the
+/// node's box rows, or a leaf's first block. Incoherent rays wait on memory
+/// more than on arithmetic, and the load overlaps the nearer siblings' work.
+template <int N>
+inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
+    const char* p = c.is_leaf() ? reinterpret_cast<const char*>(&bvh.blocks[c.first_block()])
+                                : reinterpret_cast<const char*>(&bvh.nodes[c.node()]);
+    for (int line = 0; line < 3; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
+}
+
+/// One ray against the blocks of a leaf. A hit in [tmin, tmax] (an equal t
+/// replaces the hit so far; within one lane test the lowest lane wins) is
+/// written to `hit` and shrinks tmax. Returns whether the leaf had a hit;
+/// any-hit stops at the first.
+template <int N, bool kSimd, Query kQuery, bool kCount>
+inline bool intersect_leaf(const WideBvh<N>& bvh, ChildRef leaf, const BlockRay& block_ray, float tmin, float& tmax,
+                           Hit& hit, const CounterSink<kCount>& sink) {
+    bool found = false;
+    TriangleHit th{};
+    const TriangleBlock* blk = &bvh.blocks[leaf.first_block()];
+    const TriangleBlock* end = blk + leaf.block_count();
+    while (blk < end) {
+        if constexpr (kCount)
+            for (uint32_t p : blk->prim) sink.triangle(p != kInvalidPrim);
+        int lane;
+        uint32_t prim = kInvalidPrim;
+        if constexpr (!kSimd) {
+            lane = intersect_block_scalar(*blk, block_ray, tmin, tmax, th);
+            if (lane >= 0) prim = blk->prim[lane];
+            ++blk;
+        } else if (kHaveAvx && N == 8 && end - blk >= 2) {  // two blocks as one 8-lane test
+#if defined(__AVX2__)
+            if constexpr (kCount)
+                for (uint32_t p : blk[1].prim) sink.triangle(p != kInvalidPrim);
+            lane = intersect_lanes<8>(blk, block_ray, tmin, tmax, th);
+            if (lane >= 0) prim = TriLanes<8>::prim(blk, lane);
+#endif
+            blk += 2;
+        } else {
+            lane = intersect_lanes<4>(blk, block_ray, tmin, tmax, th);
+            if (lane >= 0) prim = blk->prim[lane];
+            ++blk;
+        }
+        if (prim != kInvalidPrim) {
+            tmax = th.t;
+            hit = {th.t, prim, th.u, th.v};
+            found = true;
+            if constexpr (kQuery == Query::any) return true;
+        }
+    }
+    return found;
+}
+
+/// Ordered single-ray traversal of the subtree under `start` (the root, or a
+/// node where a packet hands its last few rays over): hit children are pushed
+/// nearest-last, so the nearest is descended first, and entries beyond the
+/// current hit distance are dropped when popped. A hit in [ray.tmin, tmax]
+/// is written to `hit` and shrinks tmax; returns whether there was one.
+template <int N, bool kSimd, Query kQuery, bool kCount>
+inline bool traverse_subtree(const WideBvh<N>& bvh, ChildRef start, const NodeRay<N, kSimd>& node_ray,
+                             const BlockRay& block_ray, float& tmax, Hit& hit, const CounterSink<kCount>& sink) {
+    // Locals, not the references, inside the loop: the compiler cannot tell
+    // that `hit` does not alias `tmax`, and would keep both in memory.
+    float t_far = tmax;
+    Hit best = hit;
+    bool found = false;
+    StackEntry stack[kStackSize];
+    int sp = 0;
+    ChildRef cur = start;
+    while (true) {
+        sink.node();
+        if (!cur.is_leaf()) {
+            const WideNode<N>& node = bvh.nodes[cur.node()];
+            alignas(32) float tnear[N];
+            uint32_t mask = intersect_node<N, kSimd>(node, node_ray, t_far, tnear);
+            if (mask) {
+                const int first = std::countr_zero(mask);
+                mask &= mask - 1;
+                if (!mask) {
+                    cur = node.child[first];
+                    continue;
+                }
+                const int base = sp;
+                stack[sp++] = {node.child[first].bits, tnear[first]};
+                prefetch_child(bvh, node.child[first]);
+                for (; mask; mask &= mask - 1) {
+                    const int j = std::countr_zero(mask);
+                    StackEntry e{node.child[j].bits, tnear[j]};
+                    prefetch_child(bvh, node.child[j]);
+                    int k = sp++;
+                    if constexpr (kQuery == Query::closest)  // insertion sort: farthest deepest
+                        for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
+                    stack[k] = e;
+                }
+                cur = ChildRef{stack[--sp].ref};
+                continue;
+            }
+        } else if (intersect_leaf<N, kSimd, kQuery, kCount>(bvh, cur, block_ray, node_ray.box.tmin, t_far, best,
+                                                              sink)) {
+            found = true;
+            if constexpr (kQuery == Query::any) break;
+        }
+        while (sp > 0 && stack[sp - 1].tnear > t_far) --sp;
+        if (sp == 0) break;
+        cur = ChildRef{stack[--sp].ref};
+    }
+    tmax = t_far;
+    hit = best;
+    return found;
+}
+
+}  // namespace raysift::bvh::detail

@@ -70,7 +70,8 @@ struct WideBvh {
 };
 
 /// The N-wide BVH as a structure: ordered single-ray traversal with SIMD node
-/// and triangle tests (or the scalar path, kernel=scalar).
+/// and triangle tests (or the scalar path, kernel=scalar), and packets of 8
+/// or 16 coherent rays (TraceMode::packet) where AVX2 or AVX-512 is compiled.
 template <int N>
 class WideBvhAccel final : public Accel {
 public:
@@ -78,6 +79,7 @@ public:
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;
+    bool has_packets() const override;
     const WideBvh<N>& tree() const { return bvh_; }
 
 protected:
@@ -87,6 +89,7 @@ protected:
 private:
     BvhOptions options_;
     double binary_sah_ = 0;
+    size_t scene_triangles_ = 0;  ///< spatial splits reference a triangle from several leaves
     WideBvh<N> bvh_;
 };
 

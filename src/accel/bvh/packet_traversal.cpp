@@ -1,0 +1,375 @@
+// Packet traversal of the wide BVH (see packet_traversal.h for the papers).
+// A packet keeps, per ray lane, its origin, reciprocal direction, window and
+// current hit distance as K-lane vectors; the stack holds each entry's node
+// and its per-lane entry distances, so an entry is skipped as soon as every
+// lane's hit is nearer than where that lane enters it.
+#include "packet_traversal.h"
+
+#include <immintrin.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <new>
+
+#include "packet_kernels.h"
+#include "wide_kernels.h"
+
+namespace raysift::bvh {
+namespace {
+
+#if defined(__AVX2__)
+
+/// A subtree that at most this many of a packet's rays enter is finished by
+/// single-ray traversal of those rays (Benthin et al. 2011): below it the
+/// packet's shared node tests cost more than separate ordered rays.
+constexpr int kSingleRayLanes = 2;
+
+/// A leaf is tested triangle by triangle against the packet's rays when at
+/// least this many of them enter it (and share the watertight permutation);
+/// fewer rays run the single-ray lane kernel one by one.
+constexpr int kPacketLeafLanes = 3;
+
+/// K-lane float vectors over the rays of a packet; masks are lane bits.
+template <int K>
+struct PacketLanes;
+
+#if defined(__AVX512F__)
+template <>
+struct PacketLanes<16> {
+    using V = __m512;
+    static V load(const float* p) { return _mm512_load_ps(p); }
+    static void store(float* p, V a) { _mm512_store_ps(p, a); }
+    static V set1(float f) { return _mm512_set1_ps(f); }
+    static V sub(V a, V b) { return _mm512_sub_ps(a, b); }
+    static V add(V a, V b) { return _mm512_add_ps(a, b); }
+    static V mul(V a, V b) { return _mm512_mul_ps(a, b); }
+    // b when either is NaN, as maxps/minps (the zero-masking forms: GCC 12 warns on the plain ones' undefined source)
+    static V max(V a, V b) { return _mm512_maskz_max_ps(__mmask16(0xFFFF), a, b); }
+    static V min(V a, V b) { return _mm512_maskz_min_ps(__mmask16(0xFFFF), a, b); }
+    static V abs(V a) { return _mm512_abs_ps(a); }
+    /// Lanes of `m` where a <= b (false where either is NaN).
+    static uint32_t le(V a, V b, uint32_t m) { return _mm512_mask_cmp_ps_mask(__mmask16(m), a, b, _CMP_LE_OQ); }
+};
+#endif
+
+template <>
+struct PacketLanes<8> {
+    using V = __m256;
+    static V load(const float* p) { return _mm256_load_ps(p); }
+    static void store(float* p, V a) { _mm256_store_ps(p, a); }
+    static V set1(float f) { return _mm256_set1_ps(f); }
+    static V sub(V a, V b) { return _mm256_sub_ps(a, b); }
+    static V add(V a, V b) { return _mm256_add_ps(a, b); }
+    static V mul(V a, V b) { return _mm256_mul_ps(a, b); }
+    static V max(V a, V b) { return _mm256_max_ps(a, b); }
+    static V min(V a, V b) { return _mm256_min_ps(a, b); }
+    static V abs(V a) { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a); }
+    static uint32_t le(V a, V b, uint32_t m) {
+        return uint32_t(_mm256_movemask_ps(_mm256_cmp_ps(a, b, _CMP_LE_OQ))) & m;
+    }
+};
+
+/// The packet's rays as lanes, with what every node test shares: the near
+/// and far rows (one per axis, common because the direction signs agree),
+/// and the interval bounds over the lanes for the cull of a node's boxes.
+template <int K>
+struct RayPacket {
+    using V = detail::FloatLanes<K>;
+
+    alignas(64) float org[3][K];
+    alignas(64) float dir[3][K];
+    alignas(64) float inv_dir[3][K];
+    alignas(64) float tmin[K];
+    alignas(64) float tmax[K];  ///< the current hit distance of each lane
+    const Ray* rays;
+    uint32_t valid = 0;    ///< traceable lanes
+    bool coherent = true;  ///< every traceable lane has the same sign of 1/dir per axis
+    int near_row[3] = {}, far_row[3] = {};
+    bool has_bounds = false;  ///< every 1/dir is finite, so the interval cull is exact enough to use
+    float org_lo[3], org_hi[3], inv_lo[3], inv_hi[3], tmin_lo = 0;
+    float mean_dir[3] = {};  ///< the sum of the directions, which orders a node's children
+
+    /// Loads rays[0 .. count) (count <= K); the lanes past count are not valid.
+    RayPacket(const Ray* packet_rays, int count) : rays(packet_rays) {
+        for (int l = 0; l < K; ++l) {
+            const bool ok = l < count && is_traceable(rays[l]);
+            valid |= uint32_t(ok) << l;
+            for (int a = 0; a < 3; ++a) {
+                org[a][l] = ok ? rays[l].org[a] : 0.0f;
+                dir[a][l] = ok ? rays[l].dir[a] : 1.0f;
+            }
+            tmin[l] = ok ? rays[l].tmin : 0.0f;
+            tmax[l] = ok ? rays[l].tmax : -INFINITY;  // an invalid lane enters nothing
+        }
+        if (!valid) return;
+        for (int a = 0; a < 3; ++a) {
+            const V inv = 1.0f / detail::load_lanes<K>(dir[a]);  // +-inf for a zero component, as BoxRay
+            detail::store_lanes<K>(inv_dir[a], inv);
+            const uint32_t negative = detail::lane_bits<K>(detail::IntLanes<K>(inv) < 0) & valid;
+            coherent &= negative == 0 || negative == valid;
+            near_row[a] = 2 * a + (negative ? 1 : 0);
+            far_row[a] = 2 * a + 1 - (negative ? 1 : 0);
+        }
+        if (coherent) compute_bounds();
+    }
+
+    void compute_bounds() {
+        has_bounds = true;
+        tmin_lo = INFINITY;
+        for (int a = 0; a < 3; ++a) org_lo[a] = inv_lo[a] = INFINITY, org_hi[a] = inv_hi[a] = -INFINITY;
+        for (uint32_t m = valid; m; m &= m - 1) {
+            const int l = std::countr_zero(m);
+            tmin_lo = std::min(tmin_lo, tmin[l]);
+            for (int a = 0; a < 3; ++a) {
+                has_bounds &= std::isfinite(inv_dir[a][l]);
+                org_lo[a] = std::min(org_lo[a], org[a][l]), org_hi[a] = std::max(org_hi[a], org[a][l]);
+                inv_lo[a] = std::min(inv_lo[a], inv_dir[a][l]), inv_hi[a] = std::max(inv_hi[a], inv_dir[a][l]);
+                mean_dir[a] += dir[a][l];
+            }
+        }
+    }
+
+    /// The largest current hit distance over `lanes`: the far limit of the interval cull.
+    float tmax_over(uint32_t lanes) const {
+        float t = -INFINITY;
+        for (; lanes; lanes &= lanes - 1) t = std::max(t, tmax[std::countr_zero(lanes)]);
+        return t;
+    }
+};
+
+/// The watertight rays of lanes that run the single-ray kernels, made when first needed.
+class LaneBlockRays {
+public:
+    const detail::BlockRay& operator()(const Ray* rays, int lane) {
+        if (!((made_ >> lane) & 1)) {
+            new (bytes_[lane]) detail::BlockRay(rays[lane]);
+            made_ |= 1u << lane;
+        }
+        return *std::launder(reinterpret_cast<const detail::BlockRay*>(bytes_[lane]));
+    }
+
+private:
+    uint32_t made_ = 0;
+    alignas(detail::BlockRay) unsigned char bytes_[32][sizeof(detail::BlockRay)];
+};
+
+/// The children of `node` that some ray of the packet may enter, from the
+/// interval bounds: per axis the lowest entry and highest exit distance over
+/// all origins and reciprocal directions in the packet's ranges (float
+/// subtraction and multiplication are monotone, so the corners bound every
+/// lane's rounded distances). A child outside is missed by every lane.
+template <int N, int K>
+inline uint32_t cull_children(const WideNode<N>& node, const RayPacket<K>& p, float tmax_hi) {
+    using L = detail::Lanes<N>;
+    using V = typename L::V;
+    V tn = L::set1(p.tmin_lo), tf = L::set1(tmax_hi);
+    for (int a = 0; a < 3; ++a) {
+        const V ilo = L::set1(p.inv_lo[a]), ihi = L::set1(p.inv_hi[a]);
+        const V olo = L::set1(p.org_lo[a]), ohi = L::set1(p.org_hi[a]);
+        const V near = L::load(node.bounds[p.near_row[a]]), far = L::load(node.bounds[p.far_row[a]]);
+        const V n0 = L::sub(near, ohi), n1 = L::sub(near, olo);
+        const V f0 = L::sub(far, ohi), f1 = L::sub(far, olo);
+        const V n = L::min(L::min(L::mul(n0, ilo), L::mul(n0, ihi)), L::min(L::mul(n1, ilo), L::mul(n1, ihi)));
+        const V f = L::max(L::max(L::mul(f0, ilo), L::mul(f0, ihi)), L::max(L::mul(f1, ilo), L::mul(f1, ihi)));
+        tn = L::max(n, tn);
+        tf = L::min(f, tf);
+    }
+    tf = L::add(tf, L::mul(L::abs(tf), L::set1(kFarWidening)));
+    return L::le_mask(tn, tf);
+}
+
+/// The lanes of `lanes` that enter child j of `node` (ray_box.h's robust slab
+/// test per lane, against each lane's current hit distance); writes their
+/// entry distances to tnear.
+template <int N, int K>
+inline uint32_t intersect_child(const WideNode<N>& node, int j, const RayPacket<K>& p, typename PacketLanes<K>::V tmax,
+                                uint32_t lanes, float* tnear) {
+    using P = PacketLanes<K>;
+    typename P::V tn = P::load(p.tmin), tf = tmax;
+    for (int a = 0; a < 3; ++a) {
+        const auto org = P::load(p.org[a]), inv = P::load(p.inv_dir[a]);
+        tn = P::max(P::mul(P::sub(P::set1(node.bounds[p.near_row[a]][j]), org), inv), tn);
+        tf = P::min(P::mul(P::sub(P::set1(node.bounds[p.far_row[a]][j]), org), inv), tf);
+    }
+    tf = P::add(tf, P::mul(P::abs(tf), P::set1(kFarWidening)));
+    P::store(tnear, tn);
+    return P::le(tn, tf, lanes);
+}
+
+/// Where a child's box lies along the packet's common direction (twice its
+/// centre, projected): smaller is nearer, so children are visited in order.
+template <int N, int K>
+inline float order_key(const WideNode<N>& node, int j, const RayPacket<K>& p) {
+    float key = 0;
+    for (int a = 0; a < 3; ++a) key += (node.bounds[2 * a][j] + node.bounds[2 * a + 1][j]) * p.mean_dir[a];
+    return key;
+}
+
+/// Lane l of the packet as a single ray, from `start` to the lane's current hit distance.
+template <int N, int K, Query kQuery>
+inline bool trace_lane(const WideBvh<N>& bvh, ChildRef start, RayPacket<K>& p, LaneBlockRays& block_rays, int l,
+                       Hit& hit) {
+    const detail::NodeRay<N, true> node_ray(p.rays[l]);
+    const CounterSink<false> sink{};
+    return detail::traverse_subtree<N, true, kQuery, false>(bvh, start, node_ray, block_rays(p.rays, l), p.tmax[l], hit,
+                                                            sink);
+}
+
+/// The shared stack: each entry's child, the lanes that enter it and their entry distances.
+template <int K>
+struct PacketStack {
+    uint32_t ref[detail::kStackSize];
+    uint32_t lanes[detail::kStackSize];
+    alignas(64) float tnear[detail::kStackSize][K];
+    int size = 0;
+};
+
+/// One packet of count <= K rays.
+template <int N, int K, Query kQuery>
+void trace_packet(const WideBvh<N>& bvh, const Ray* rays, int count, Hit* hits) {
+    using P = PacketLanes<K>;
+    for (int l = 0; l < count; ++l) hits[l] = Hit::miss();
+    RayPacket<K> p(rays, count);
+    if (!p.valid) return;
+    LaneBlockRays block_rays;
+    if (!p.coherent) {  // no common near planes: the rays go one by one
+        for (uint32_t m = p.valid; m; m &= m - 1) {
+            const int l = std::countr_zero(m);
+            trace_lane<N, K, kQuery>(bvh, ChildRef::inner(0), p, block_rays, l, hits[l]);
+        }
+        return;
+    }
+    const detail::PacketTriangleRays<K> tri(p.valid, p.org, p.dir);
+    PacketStack<K> stack;
+    uint32_t alive = p.valid;  // any-hit: lanes not yet occluded
+    typename P::V tmax = P::load(p.tmax);
+    float tmax_hi = p.tmax_over(alive);
+    ChildRef cur = ChildRef::inner(0);
+    uint32_t lanes = alive;  // the lanes that enter cur
+    while (true) {
+        if (std::popcount(lanes) <= kSingleRayLanes) {
+            for (uint32_t m = lanes; m; m &= m - 1) {
+                const int l = std::countr_zero(m);
+                if (trace_lane<N, K, kQuery>(bvh, cur, p, block_rays, l, hits[l]) && kQuery == Query::any)
+                    alive &= ~(1u << l);
+            }
+            tmax = P::load(p.tmax);
+            tmax_hi = p.tmax_over(alive);
+        } else if (!cur.is_leaf()) {
+            const WideNode<N>& node = bvh.nodes[cur.node()];
+            uint32_t candidates = p.has_bounds ? cull_children(node, p, tmax_hi) : (1u << N) - 1;
+            alignas(64) float tnear[N][K];
+            uint32_t child_lanes[N];
+            int hit_child[N];
+            float key[N];
+            int hits_n = 0;
+            for (; candidates; candidates &= candidates - 1) {
+                const int j = std::countr_zero(candidates);
+                const uint32_t m = intersect_child(node, j, p, tmax, lanes, tnear[hits_n]);
+                if (!m) continue;
+                child_lanes[hits_n] = m;
+                hit_child[hits_n] = j;
+                if constexpr (kQuery == Query::closest) key[hits_n] = order_key(node, j, p);
+                ++hits_n;
+            }
+            if (hits_n > 0) {
+                // Push all but the nearest, farthest deepest; descend into the nearest.
+                int order[N];
+                for (int i = 0; i < hits_n; ++i) {
+                    int k = i;
+                    if constexpr (kQuery == Query::closest)
+                        for (; k > 0 && key[order[k - 1]] < key[i]; --k) order[k] = order[k - 1];
+                    order[k] = i;
+                }
+                for (int i = 0; i < hits_n - 1; ++i) {
+                    const int c = order[i];
+                    stack.ref[stack.size] = node.child[hit_child[c]].bits;
+                    stack.lanes[stack.size] = child_lanes[c];
+                    detail::prefetch_child(bvh, node.child[hit_child[c]]);
+                    P::store(stack.tnear[stack.size], P::load(tnear[c]));
+                    ++stack.size;
+                }
+                const int nearest = order[hits_n - 1];
+                cur = node.child[hit_child[nearest]];
+                lanes = child_lanes[nearest];
+                continue;
+            }
+        } else {
+            uint32_t shared = lanes & tri.lanes;
+            if (std::popcount(shared) < kPacketLeafLanes) shared = 0;
+            uint32_t found =
+                shared ? detail::intersect_leaf_lanes<N, K, kQuery>(bvh, cur, tri, p.tmin, p.tmax, hits, shared) : 0;
+            for (uint32_t m = lanes & ~shared; m; m &= m - 1) {
+                const int l = std::countr_zero(m);
+                if (detail::intersect_leaf<N, true, kQuery, false>(bvh, cur, block_rays(rays, l), p.tmin[l], p.tmax[l],
+                                                                   hits[l], CounterSink<false>{}))
+                    found |= 1u << l;
+            }
+            if constexpr (kQuery == Query::any) alive &= ~found;
+            tmax = P::load(p.tmax);
+            tmax_hi = p.tmax_over(alive);
+        }
+        if (kQuery == Query::any && !alive) return;
+        // Pop the next entry some live lane still enters before its hit.
+        lanes = 0;
+        while (stack.size > 0 && !lanes) {
+            --stack.size;
+            lanes = P::le(P::load(stack.tnear[stack.size]), tmax, stack.lanes[stack.size] & alive);
+        }
+        if (!lanes) return;
+        cur = ChildRef{stack.ref[stack.size]};
+    }
+}
+
+template <int N, int K, Query kQuery>
+void trace_all(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits) {
+    for (size_t i = 0; i < rays.size(); i += K) {
+        const int count = int(std::min<size_t>(K, rays.size() - i));
+        trace_packet<N, K, kQuery>(bvh, rays.data() + i, count, hits.data() + i);
+    }
+}
+
+#endif  // __AVX2__
+
+#if !defined(__AVX2__)
+/// Single rays, where there is no packet kernel.
+template <int N, Query kQuery>
+void trace_singles(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits) {
+    for (size_t i = 0; i < rays.size(); ++i) {
+        hits[i] = Hit::miss();
+        if (!is_traceable(rays[i])) continue;
+        const detail::NodeRay<N, true> node_ray(rays[i]);
+        const detail::BlockRay block_ray(rays[i]);
+        float tmax = rays[i].tmax;
+        detail::traverse_subtree<N, true, kQuery, false>(bvh, ChildRef::inner(0), node_ray, block_ray, tmax, hits[i],
+                                                         CounterSink<false>{});
+    }
+}
+#endif
+
+}  // namespace
+
+template <int N>
+void trace_packets(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays, std::span<Hit> hits) {
+    if (bvh.nodes.empty()) {
+        std::fill(hits.begin(), hits.end(), Hit::miss());
+        return;
+    }
+#if defined(__AVX2__)
+    if (query == Query::closest)
+        trace_all<N, kPacketWidth, Query::closest>(bvh, rays, hits);
+    else
+        trace_all<N, kPacketWidth, Query::any>(bvh, rays, hits);
+#else
+    if (query == Query::closest)
+        trace_singles<N, Query::closest>(bvh, rays, hits);
+    else
+        trace_singles<N, Query::any>(bvh, rays, hits);
+#endif
+}
+
+template void trace_packets<4>(const WideBvh<4>&, Query, std::span<const Ray>, std::span<Hit>);
+template void trace_packets<8>(const WideBvh<8>&, Query, std::span<const Ray>, std::span<Hit>);
+
+}  // namespace raysift::bvh
