@@ -11,6 +11,7 @@
 #include <random>
 #include <vector>
 
+#include "bench_support.h"
 #include "raysift/accel/bvh/binned_sah_builder.h"
 #include "raysift/accel/bvh/bvh.h"
 #include "raysift/accel/bvh/morton_builder.h"
@@ -21,20 +22,9 @@
 #include "raysift/render/workloads.h"
 
 using namespace raysift;
+using raysift::bench::random_scene;
 
 namespace {
-
-Scene random_scene(size_t n) {
-    std::mt19937 rng(1);
-    std::uniform_real_distribution<float> pos(-1, 1), off(-0.02f, 0.02f);
-    Scene s;
-    for (size_t i = 0; i < n; ++i) {
-        const Vec3 c{pos(rng), pos(rng), pos(rng)};
-        s.add_triangle(c + Vec3{off(rng), off(rng), off(rng)}, c + Vec3{off(rng), off(rng), off(rng)},
-                       c + Vec3{off(rng), off(rng), off(rng)});
-    }
-    return s;
-}
 
 /// The registry entry, or nullptr when this build lacks it (embree is optional).
 const AccelInfo* find_accel_or_null(const std::string& name) {

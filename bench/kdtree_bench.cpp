@@ -8,11 +8,11 @@
 
 #include <cstdlib>
 #include <memory>
-#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "bench_support.h"
 #include "raysift/accel/accel.h"
 #include "raysift/core/parallel.h"
 #include "raysift/geometry/scene.h"
@@ -20,20 +20,9 @@
 #include "raysift/render/camera.h"
 
 using namespace raysift;
+using raysift::bench::random_scene;
 
 namespace {
-
-Scene random_scene(size_t n) {
-    std::mt19937 rng(1);
-    std::uniform_real_distribution<float> pos(-1, 1), off(-0.02f, 0.02f);
-    Scene s;
-    for (size_t i = 0; i < n; ++i) {
-        const Vec3 c{pos(rng), pos(rng), pos(rng)};
-        s.add_triangle(c + Vec3{off(rng), off(rng), off(rng)}, c + Vec3{off(rng), off(rng), off(rng)},
-                       c + Vec3{off(rng), off(rng), off(rng)});
-    }
-    return s;
-}
 
 /// A 256x256 pinhole camera looking at the unit cube from z = -4.
 std::vector<Ray> camera_rays() {
