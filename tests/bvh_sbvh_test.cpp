@@ -24,6 +24,7 @@
 
 using namespace raysift;
 using namespace raysift::bvh;
+using raysift::test::expect_agrees_with_brute_force;
 
 namespace {
 
@@ -114,20 +115,6 @@ AccelConfig high(std::map<std::string, std::string> params = {}) {
     c.quality = Quality::high;
     c.params = std::move(params);
     return c;
-}
-
-void expect_agrees_with_brute_force(const Accel& accel, const Scene& scene, std::span<const Ray> rays,
-                                    const std::string& what) {
-    BruteForce reference(scene);
-    for (Query q : {Query::closest, Query::any}) {
-        std::vector<Hit> want(rays.size()), got(rays.size());
-        reference.trace(q, rays, want);
-        accel.trace(q, rays, got);
-        const Agreement a = compare_hits(got, want, q);
-        EXPECT_EQ(a.agree, a.rays) << what << (q == Query::closest ? " closest" : " any") << ": only ours "
-                                   << a.only_a_hits << ", only brute force " << a.only_b_hits << ", t differs "
-                                   << a.t_differs;
-    }
 }
 
 const char* kBvhNames[] = {"bvh2", "bvh4", "bvh8"};

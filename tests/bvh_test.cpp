@@ -21,6 +21,7 @@
 
 using namespace raysift;
 using namespace raysift::bvh;
+using raysift::test::expect_agrees_with_brute_force;
 
 static_assert(sizeof(Bvh2Node) == 32);
 static_assert(sizeof(WideNode<8>) == 256 && alignof(WideNode<8>) == 64);
@@ -109,20 +110,6 @@ AccelConfig config_of(Quality q, const char* kernel = "simd") {
     c.quality = q;
     c.params["kernel"] = kernel;
     return c;
-}
-
-void expect_agrees_with_brute_force(const Accel& accel, const Scene& scene, std::span<const Ray> rays,
-                                    const std::string& what) {
-    BruteForce reference(scene);
-    for (Query q : {Query::closest, Query::any}) {
-        std::vector<Hit> want(rays.size()), got(rays.size());
-        reference.trace(q, rays, want);
-        accel.trace(q, rays, got);
-        const Agreement a = compare_hits(got, want, q);
-        EXPECT_EQ(a.agree, a.rays) << what << (q == Query::closest ? " closest" : " any") << ": only ours "
-                                   << a.only_a_hits << ", only brute force " << a.only_b_hits << ", t differs "
-                                   << a.t_differs;
-    }
 }
 
 }  // namespace

@@ -13,10 +13,13 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <span>
 #include <string>
 #include <vector>
 
 #include "raysift/accel/accel.h"
+#include "raysift/accel/agreement.h"
+#include "raysift/accel/brute_force.h"
 #include "raysift/geometry/scene.h"
 
 namespace raysift::test {
@@ -96,6 +99,21 @@ inline Scene random_triangles(size_t n, uint32_t seed, float lo = -1, float hi =
                        c + Vec3{off(rng), off(rng), off(rng)});
     }
     return s;
+}
+
+/// Expects `accel` to give brute force's answers on every ray, closest and any hit.
+inline void expect_agrees_with_brute_force(const Accel& accel, const Scene& scene, std::span<const Ray> rays,
+                                    const std::string& what) {
+    BruteForce reference(scene);
+    for (Query q : {Query::closest, Query::any}) {
+        std::vector<Hit> want(rays.size()), got(rays.size());
+        reference.trace(q, rays, want);
+        accel.trace(q, rays, got);
+        const Agreement a = compare_hits(got, want, q);
+        EXPECT_EQ(a.agree, a.rays) << what << (q == Query::closest ? " closest" : " any") << ": only ours "
+                                   << a.only_a_hits << ", only brute force " << a.only_b_hits << ", t differs "
+                                   << a.t_differs;
+    }
 }
 
 }  // namespace raysift::test
