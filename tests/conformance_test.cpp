@@ -338,20 +338,6 @@ const Workload& workload(const std::string& name) {
 
 // ---------------------------------------------------------- judgement --
 
-std::string describe(const Ray& r) {
-    char buf[256];
-    std::snprintf(buf, sizeof buf, "org (%.9g, %.9g, %.9g) dir (%.9g, %.9g, %.9g) window [%.9g, %.9g]", r.org.x,
-                  r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax);
-    return buf;
-}
-
-std::string describe(const Hit& h) {
-    if (!h.is_hit()) return "miss";
-    char buf[128];
-    std::snprintf(buf, sizeof buf, "prim %u at t = %.9g (u %.6g, v %.6g)", h.prim, h.t, h.u, h.v);
-    return buf;
-}
-
 const char* to_string(Query q) {
     return q == Query::closest ? "closest" : "occlusion";
 }

@@ -9,6 +9,7 @@
 
 #include <atomic>
 #include <cctype>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -99,6 +100,21 @@ inline Scene random_triangles(size_t n, uint32_t seed, float lo = -1, float hi =
                        c + Vec3{off(rng), off(rng), off(rng)});
     }
     return s;
+}
+
+/// A ray and a hit in full precision, for failure messages.
+inline std::string describe(const Ray& r) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "org (%.9g, %.9g, %.9g) dir (%.9g, %.9g, %.9g) window [%.9g, %.9g]", r.org.x,
+                  r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax);
+    return buf;
+}
+
+inline std::string describe(const Hit& h) {
+    if (!h.is_hit()) return "miss";
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "prim %u at t = %.9g (u %.6g, v %.6g)", h.prim, h.t, h.u, h.v);
+    return buf;
 }
 
 /// Expects `accel` to give brute force's answers on every ray, closest and any hit.
