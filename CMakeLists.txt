@@ -24,6 +24,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
+find_package(OpenEXR 3 REQUIRED)
 if(RAYSIFT_WITH_EMBREE)
   find_package(embree 3 QUIET)
 endif()
@@ -67,7 +68,8 @@ add_library(raysift::raysift ALIAS raysift)
 target_include_directories(raysift PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                           $<INSTALL_INTERFACE:include>)
 target_link_libraries(raysift PUBLIC TBB::tbb PRIVATE $<BUILD_INTERFACE:raysift_options>
-                      tinyobjloader::tinyobjloader ZLIB::ZLIB PkgConfig::STB)
+                      tinyobjloader::tinyobjloader ZLIB::ZLIB PkgConfig::STB OpenEXR::OpenEXR
+                      nlohmann_json::nlohmann_json)
 if(embree_FOUND)
   target_link_libraries(raysift PRIVATE embree)
   target_compile_definitions(raysift PUBLIC RAYSIFT_HAVE_EMBREE=1)

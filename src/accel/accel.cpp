@@ -106,14 +106,30 @@ AccelVariant& AccelInfo::add_variant(std::string variant_name, AccelConfig confi
 
 void Accel::trace(Query query, std::span<const Ray> rays, std::span<Hit> hits, std::span<TraversalCounters> counters,
                   TraceMode mode) const {
+    trace(query, rays, {}, hits, counters, mode);
+}
+
+void Accel::trace(Query query, std::span<const Ray> rays, std::span<const float> times, std::span<Hit> hits,
+                  std::span<TraversalCounters> counters, TraceMode mode) const {
     if (hits.size() != rays.size()) throw std::invalid_argument("trace: hits and rays differ in size");
     if (!counters.empty() && counters.size() != rays.size())
         throw std::invalid_argument("trace: counters and rays differ in size");
+    if (!times.empty() && times.size() != rays.size())
+        throw std::invalid_argument("trace: times and rays differ in size");
     std::fill(counters.begin(), counters.end(), TraversalCounters{});
     parallel_for(rays.size(), kChunk, [&](size_t lo, size_t hi) {
-        trace_chunk(query, mode, rays.subspan(lo, hi - lo), hits.subspan(lo, hi - lo),
-                    counters.empty() ? nullptr : counters.data() + lo);
+        TraversalCounters* chunk_counters = counters.empty() ? nullptr : counters.data() + lo;
+        if (moving_)
+            trace_chunk_at(query, mode, rays.subspan(lo, hi - lo), times.empty() ? times : times.subspan(lo, hi - lo),
+                           hits.subspan(lo, hi - lo), chunk_counters);
+        else
+            trace_chunk(query, mode, rays.subspan(lo, hi - lo), hits.subspan(lo, hi - lo), chunk_counters);
     });
+}
+
+void Accel::trace_chunk_at(Query, TraceMode, std::span<const Ray>, std::span<const float>, std::span<Hit>,
+                           TraversalCounters*) const {
+    throw std::logic_error("trace_chunk_at: this structure does not trace moving geometry");
 }
 
 const AccelInfo& find_accel(const std::string& name) {
@@ -126,6 +142,14 @@ const AccelInfo& find_accel(const std::string& name) {
 
 std::unique_ptr<Accel> build_accel(const std::string& name, const Scene& scene, const AccelConfig& config) {
     const AccelInfo& info = find_accel(name);
+    if (scene.moving() && !info.capabilities.motion) {
+        std::string movers;
+        for (const auto& other : accel_registry())
+            if (other.capabilities.motion) movers += (movers.empty() ? "" : ", ") + other.name;
+        throw std::invalid_argument(name + ": does not trace moving geometry (" + scene.name + " has " +
+                                    std::to_string(scene.time_step_count()) +
+                                    " time steps); structures with motion blur: " + (movers.empty() ? "none" : movers));
+    }
     auto start = std::chrono::steady_clock::now();
     std::unique_ptr<Accel> accel;
     try {
@@ -134,6 +158,7 @@ std::unique_ptr<Accel> build_accel(const std::string& name, const Scene& scene, 
         throw std::invalid_argument(name + ": " + e.what());
     }
     auto end = std::chrono::steady_clock::now();
+    accel->set_moving(scene.moving());
     accel->set_build_ms(std::chrono::duration<double, std::milli>(end - start).count());
     return accel;
 }

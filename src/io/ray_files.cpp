@@ -1,15 +1,19 @@
-// .rays and .hits files, version 1 of shared/spec/ray-files.md: a 16-byte
-// header (magic, uint32 version, uint64 count), then packed little-endian
-// records that are the in-memory Ray and Hit layouts on a little-endian host
-// (byte-swapped on a big-endian one). Files are read whole and parsed in
-// memory (parse_rays, parse_hits).
+// .rays and .hits files, versions 1 and 2 of shared/spec/ray-files.md: a
+// 16-byte header (magic, uint32 version, uint64 count), then packed
+// little-endian records: version 1 the in-memory Ray and Hit layouts,
+// version 2 those followed by a ray's time and flags or a hit's instance and
+// geometry ids (byte-swapped on a big-endian host). Files are read whole and
+// parsed in memory (parse_rays, parse_hits).
 #include "raysift/io/ray_files.h"
 
+#include <algorithm>
 #include <bit>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <memory>
+#include <stdexcept>
+#include <utility>
 
 #include "formats.h"
 #include "raysift/core/error.h"
@@ -17,8 +21,20 @@
 namespace raysift {
 namespace {
 
-constexpr uint32_t kVersion = 1;
 constexpr size_t kHeaderSize = 16;
+
+/// The version-2 records: a version-1 record and two more 4-byte words.
+struct TimedRayRecord {
+    Ray ray;
+    float time;
+    uint32_t flags;
+};
+static_assert(sizeof(TimedRayRecord) == 40, "a version-2 ray record is 40 bytes");
+struct IdentifiedHitRecord {
+    Hit hit;
+    HitIds ids;
+};
+static_assert(sizeof(IdentifiedHitRecord) == 24, "a version-2 hit record is 24 bytes");
 
 using File = std::unique_ptr<FILE, int (*)(FILE*)>;
 
@@ -46,9 +62,9 @@ uint32_t little_endian(uint32_t v) {
     return v;
 }
 
-template <typename Record>
-std::vector<Record> parse_records(std::string_view bytes, const std::string& path, const char (&magic)[5],
-                                  const char* what) {
+/// Checks the header and returns the file's version (1 or 2) and record count.
+std::pair<uint32_t, uint64_t> parse_header(std::string_view bytes, const std::string& path, const char (&magic)[5],
+                                           const char* what) {
     if (bytes.empty()) throw InputError::at(path, "empty file");
     if (bytes.size() < 4 || std::memcmp(bytes.data(), magic, 4) != 0)
         throw InputError::at(path, std::string("not a ") + what + " file (the magic is not " + magic + ")");
@@ -60,9 +76,13 @@ std::vector<Record> parse_records(std::string_view bytes, const std::string& pat
     std::memcpy(&count, bytes.data() + 8, 8);
     version = little_endian(version);
     count = little_endian(count);
-    if (version != kVersion)
-        throw InputError::at(path, "unsupported version " + std::to_string(version) + " (this reader knows 1)");
+    if (version != 1 && version != 2)
+        throw InputError::at(path, "unsupported version " + std::to_string(version) + " (this reader knows 1 and 2)");
+    return {version, count};
+}
 
+template <typename Record>
+std::vector<Record> parse_records(std::string_view bytes, const std::string& path, uint64_t count) {
     uint64_t body = bytes.size() - kHeaderSize;
     bool truncated = count > body / sizeof(Record);  // division: no overflow for a huge count
     if (truncated || body != count * sizeof(Record))
@@ -76,10 +96,11 @@ std::vector<Record> parse_records(std::string_view bytes, const std::string& pat
 }
 
 template <typename Record>
-void write_records(const std::string& path, const char (&magic)[5], std::span<const Record> records) {
+void write_records(const std::string& path, const char (&magic)[5], uint32_t file_version,
+                   std::span<const Record> records) {
     File f = open(path, "wb");
     char header[kHeaderSize];
-    uint32_t version = little_endian(kVersion);
+    uint32_t version = little_endian(file_version);
     uint64_t count = little_endian(uint64_t(records.size()));
     std::memcpy(header, magic, 4);
     std::memcpy(header + 4, &version, 4);
@@ -101,23 +122,78 @@ void write_records(const std::string& path, const char (&magic)[5], std::span<co
 
 }  // namespace
 
+TimedRays parse_timed_rays(std::string_view bytes, const std::string& name) {
+    const auto [version, count] = parse_header(bytes, name, "RAYS", ".rays");
+    TimedRays out;
+    if (version == 1) {
+        out.rays = parse_records<Ray>(bytes, name, count);
+        return out;
+    }
+    const auto records = parse_records<TimedRayRecord>(bytes, name, count);
+    out.rays.resize(records.size());
+    out.times.resize(records.size());
+    for (size_t i = 0; i < records.size(); ++i) {
+        out.rays[i] = records[i].ray;
+        out.times[i] = records[i].time;
+    }
+    return out;
+}
+TimedRays read_timed_rays(const std::string& path) {
+    return parse_timed_rays(io::read_raw_file(path), path);
+}
 std::vector<Ray> parse_rays(std::string_view bytes, const std::string& name) {
-    return parse_records<Ray>(bytes, name, "RAYS", ".rays");
+    return parse_timed_rays(bytes, name).rays;
 }
 std::vector<Ray> read_rays(const std::string& path) {
     return parse_rays(io::read_raw_file(path), path);
 }
 void write_rays(const std::string& path, std::span<const Ray> rays) {
-    write_records(path, "RAYS", rays);
+    write_records(path, "RAYS", 1, rays);
+}
+void write_rays(const std::string& path, std::span<const Ray> rays, std::span<const float> times) {
+    if (!times.empty() && times.size() != rays.size())
+        throw std::invalid_argument("write_rays: times and rays differ in size");
+    if (std::all_of(times.begin(), times.end(), [](float t) { return t == 0.0f; })) return write_rays(path, rays);
+    std::vector<TimedRayRecord> records(rays.size());
+    for (size_t i = 0; i < rays.size(); ++i) records[i] = {rays[i], times[i], 0};
+    write_records<TimedRayRecord>(path, "RAYS", 2, records);
+}
+
+IdentifiedHits parse_identified_hits(std::string_view bytes, const std::string& name) {
+    const auto [version, count] = parse_header(bytes, name, "HITS", ".hits");
+    IdentifiedHits out;
+    if (version == 1) {
+        out.hits = parse_records<Hit>(bytes, name, count);
+        return out;
+    }
+    const auto records = parse_records<IdentifiedHitRecord>(bytes, name, count);
+    out.hits.resize(records.size());
+    out.ids.resize(records.size());
+    for (size_t i = 0; i < records.size(); ++i) {
+        out.hits[i] = records[i].hit;
+        out.ids[i] = records[i].ids;
+    }
+    return out;
+}
+IdentifiedHits read_identified_hits(const std::string& path) {
+    return parse_identified_hits(io::read_raw_file(path), path);
 }
 std::vector<Hit> parse_hits(std::string_view bytes, const std::string& name) {
-    return parse_records<Hit>(bytes, name, "HITS", ".hits");
+    return parse_identified_hits(bytes, name).hits;
 }
 std::vector<Hit> read_hits(const std::string& path) {
     return parse_hits(io::read_raw_file(path), path);
 }
 void write_hits(const std::string& path, std::span<const Hit> hits) {
-    write_records(path, "HITS", hits);
+    write_records(path, "HITS", 1, hits);
+}
+void write_hits(const std::string& path, std::span<const Hit> hits, std::span<const HitIds> ids) {
+    if (!ids.empty() && ids.size() != hits.size()) throw std::invalid_argument("write_hits: ids and hits differ in size");
+    if (std::all_of(ids.begin(), ids.end(), [](const HitIds& id) { return id.inst == kInvalidPrim; }))
+        return write_hits(path, hits);
+    std::vector<IdentifiedHitRecord> records(hits.size());
+    for (size_t i = 0; i < hits.size(); ++i) records[i] = {hits[i], ids[i]};
+    write_records<IdentifiedHitRecord>(path, "HITS", 2, records);
 }
 
 }  // namespace raysift

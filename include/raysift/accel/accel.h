@@ -85,6 +85,13 @@ public:
     /// Traces a batch in parallel. `counters` is empty or one per ray (zeroed here).
     void trace(Query query, std::span<const Ray> rays, std::span<Hit> hits,
                std::span<TraversalCounters> counters = {}, TraceMode mode = TraceMode::single) const;
+    /// Traces a batch at ray times in the shutter, normalised to [0, 1]: one
+    /// time per ray, or an empty span for time 0. A structure built over a
+    /// moving scene (moving()) places each triangle at its ray's time
+    /// (Scene::position_at); over a static scene the times change nothing.
+    /// trace() without times traces a moving scene at time 0.
+    void trace(Query query, std::span<const Ray> rays, std::span<const float> times, std::span<Hit> hits,
+               std::span<TraversalCounters> counters = {}, TraceMode mode = TraceMode::single) const;
     void intersect(std::span<const Ray> rays, std::span<Hit> hits) const { trace(Query::closest, rays, hits); }
     void occluded(std::span<const Ray> rays, std::span<Hit> hits) const { trace(Query::any, rays, hits); }
 
@@ -97,6 +104,11 @@ public:
     virtual AccelStats stats() const { return {build_ms_, memory_bytes(), {}}; }
     virtual uint64_t memory_bytes() const = 0;
 
+    /// Whether the structure was built over a moving scene (only structures
+    /// whose capabilities say motion are; build_accel refuses the others).
+    bool moving() const { return moving_; }
+    void set_moving(bool moving) { moving_ = moving; }
+
     void set_build_ms(double ms) { build_ms_ = ms; }
     double build_ms() const { return build_ms_; }
 
@@ -105,9 +117,15 @@ protected:
     /// and untraceable rays (see is_traceable) must get Hit::miss().
     virtual void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
                              TraversalCounters* counters) const = 0;
+    /// One chunk of a moving structure: `times` has a time per ray, or is
+    /// empty for time 0. Motion structures override it; trace() calls it
+    /// instead of trace_chunk whenever moving() (the default throws std::logic_error).
+    virtual void trace_chunk_at(Query query, TraceMode mode, std::span<const Ray> rays, std::span<const float> times,
+                                std::span<Hit> hits, TraversalCounters* counters) const;
 
 private:
     double build_ms_ = 0;
+    bool moving_ = false;
 };
 
 /// Turns a chunk's runtime query and "were counters asked for" into one
@@ -165,7 +183,9 @@ const std::vector<AccelInfo>& accel_registry();
 /// The entry with this name; throws std::invalid_argument listing the names when unknown.
 const AccelInfo& find_accel(const std::string& name);
 /// Builds by name, timing the build (reported by stats().build_ms). A bad
-/// parameter's std::invalid_argument is rethrown with the name in front.
+/// parameter's std::invalid_argument is rethrown with the name in front; a
+/// moving scene given to a structure without motion support is refused with
+/// std::invalid_argument naming the structures that trace it.
 std::unique_ptr<Accel> build_accel(const std::string& name, const Scene& scene, const AccelConfig& config = {});
 
 }  // namespace raysift

@@ -46,6 +46,8 @@ inline Vec3 max(const Vec3& a, const Vec3& b) {
     return {std::max(a.x, b.x), std::max(a.y, b.y), std::max(a.z, b.z)};
 }
 inline Vec3 abs(const Vec3& a) { return {std::fabs(a.x), std::fabs(a.y), std::fabs(a.z)}; }
+/// (1 - w) a + w b: the one interpolation of moving vertices and bounds.
+inline Vec3 lerp(const Vec3& a, const Vec3& b, float w) { return a * (1.0f - w) + b * w; }
 inline bool is_finite(const Vec3& a) {
     return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z);
 }

@@ -1,5 +1,6 @@
-// Camera: a pinhole camera (eye, look-at, up, vertical fov, resolution) and
-// its primary rays through pixel centres, row-major from the top-left.
+// Camera: a pinhole or thin-lens camera (eye, look-at, up, vertical fov,
+// resolution, aperture, focus distance, shutter) and its primary rays
+// through pixel centres, row-major from the top-left.
 #pragma once
 
 #include <vector>
@@ -12,6 +13,14 @@ namespace raysift {
 struct Camera {
     View view;
     int width = 640, height = 480;
+    /// Thin lens (Cook et al. 1984; pbrt's PerspectiveCamera): the lens
+    /// diameter in scene units (0 = pinhole) and the distance from the eye
+    /// of the plane in focus along the view direction (0 = the look-at point's).
+    float aperture = 0.0f;
+    float focus_distance = 0.0f;
+    /// The shutter interval within the scene's normalised time [0, 1]: a
+    /// camera ray's time is uniform in [shutter_open, shutter_close].
+    float shutter_open = 0.0f, shutter_close = 1.0f;
 };
 
 /// The scene's own view when it has one, otherwise one framed from outside
@@ -19,7 +28,9 @@ struct Camera {
 /// from direction (0.3, 0.35, 1) with +y up and a vertical fov of 45 degrees,
 /// at the distance where the bounding sphere fills the picture's height.
 View default_view(const Scene& scene);
-/// Primary rays through pixel centres (tmin 0, tmax inf), one per pixel, with
+/// Primary rays through pixel centres (tmin 0, tmax inf), one per pixel, through
+/// the lens centre (aperture and shutter play no part: these are the pinhole
+/// rays of the benchmark workloads), with
 /// unit directions (so t is the distance from the eye). Throws
 /// std::invalid_argument for a non-positive resolution, a fov outside
 /// (0, 180) degrees, or an eye at the look-at point or up along the view axis.
