@@ -9,7 +9,9 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <iostream>
 #include <memory>
+#include <mutex>
 
 #include "formats.h"
 #include "raysift/core/error.h"
@@ -53,7 +55,33 @@ MeshFormat mesh_format(const std::string& name) {
     throw InputError::at(name, "unknown mesh format (expected .obj, .ply, .obj.gz or .ply.gz)");
 }
 
+std::mutex warning_mutex;
+WarningHandler warning_handler = [](const std::string& message) { std::cerr << "warning: " << message << "\n"; };
+
+Scene parse_mesh_with(std::string_view bytes, const std::string& name, MeshAttributes* attributes) {
+    MeshFormat format = mesh_format(name);
+    std::string inflated;
+    if (ends_with(name, ".gz")) bytes = inflated = io::gunzip(bytes, name);
+    if (bytes.empty()) throw InputError::at(name, "empty file");
+    Scene scene = format == MeshFormat::Obj ? io::parse_obj(bytes, name, attributes)
+                                            : io::parse_ply(bytes, name, attributes);
+    scene.name = file_stem(name);
+    scene.view = known_view(scene.name);
+    return scene;
+}
+
 }  // namespace
+
+WarningHandler set_warning_handler(WarningHandler handler) {
+    std::lock_guard lock(warning_mutex);
+    std::swap(handler, warning_handler);
+    return handler;
+}
+
+void warn(const std::string& message) {
+    std::lock_guard lock(warning_mutex);
+    if (warning_handler) warning_handler(message);
+}
 
 namespace io {
 
@@ -84,19 +112,18 @@ std::string read_file_bytes(const std::string& path) {
 }
 
 Scene parse_mesh(std::string_view bytes, const std::string& name) {
-    MeshFormat format = mesh_format(name);
-    std::string inflated;
-    if (ends_with(name, ".gz")) bytes = inflated = io::gunzip(bytes, name);
-    if (bytes.empty()) throw InputError::at(name, "empty file");
-    Scene scene = format == MeshFormat::Obj ? io::parse_obj(bytes, name) : io::parse_ply(bytes, name);
-    scene.name = file_stem(name);
-    scene.view = known_view(scene.name);
-    return scene;
+    return parse_mesh_with(bytes, name, nullptr);
 }
 
 Scene load_mesh_file(const std::string& path) {
     mesh_format(path);  // an unknown extension is named before the file is opened
     return parse_mesh(io::read_raw_file(path), path);
+}
+
+Scene load_mesh_file(const std::string& path, MeshAttributes& attributes) {
+    mesh_format(path);
+    attributes = {};
+    return parse_mesh_with(io::read_raw_file(path), path, &attributes);
 }
 
 Scene load_scene(const std::string& spec) {

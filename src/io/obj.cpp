@@ -8,12 +8,17 @@
 // fan-triangulated here in file order, (a,b,c,d,...) -> (a,b,c),(a,c,d),...,
 // the primitive numbering of shared/spec/ray-files.md. The scan splits lines
 // and tokens exactly as tinyobjloader does, so both see the same statements.
+// When attributes are asked for, the scan also records each face's usemtl
+// name and the mtllib files (read by mtl.cpp), and the UVs come from
+// tinyobjloader's texture coordinates of each corner.
 #include <tiny_obj_loader.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <istream>
+#include <map>
 #include <streambuf>
 #include <vector>
 
@@ -38,16 +43,28 @@ inline bool is_obj_blank(char c) {
 }
 using ObjTokens = BasicTokenReader<is_obj_blank>;
 
-/// What the scan learnt: the vertex positions and each face's size, in file order.
+/// An mtllib file name and the line that names it.
+struct MaterialLibrary {
+    std::string name;
+    size_t line = 0;
+};
+
+/// What the scan learnt: the vertex positions and each face's size, in file
+/// order; with attributes, each face's usemtl name (an index into
+/// material_names, -1 before any usemtl) and the mtllib files.
 struct ObjOutline {
     std::vector<Vec3> positions;
     std::vector<uint32_t> face_sizes;
+    std::vector<int32_t> face_material;
+    std::vector<std::string> material_names;
+    std::vector<MaterialLibrary> libraries;
 };
 
 /// The validating line scan (see the file comment).
 class ObjScanner {
 public:
-    ObjScanner(std::string_view text, const std::string& path) : text_(text), path_(path) {}
+    ObjScanner(std::string_view text, const std::string& path, bool attributes)
+        : text_(text), path_(path), attributes_(attributes) {}
 
     ObjOutline run() {
         reject_binary();
@@ -92,6 +109,8 @@ private:
         if (keyword == "l" || keyword == "p") return element_corners(tokens, line);
         if (keyword == "vw") return skin_weights(tokens, line);
         if (keyword == "t") return tag(tokens, line);
+        if (attributes_ && keyword == "usemtl") return use_material(tokens);
+        if (attributes_ && keyword == "mtllib") return material_libraries(tokens, line);
         if (keyword == "vt")
             ++texcoords_;
         else if (keyword == "vn")
@@ -157,6 +176,21 @@ private:
         for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next(), ++corners) corner(t, line);
         if (corners < 3) fail(line, "a face needs at least three vertices, got " + std::to_string(corners));
         outline_.face_sizes.push_back(corners);
+        if (attributes_) outline_.face_material.push_back(material_);
+    }
+
+    /// "usemtl name": tinyobjloader takes the first token as the name.
+    void use_material(ObjTokens& tokens) {
+        std::string name(tokens.next());
+        auto [it, fresh] = material_ids_.try_emplace(name, int32_t(outline_.material_names.size()));
+        if (fresh) outline_.material_names.push_back(name);
+        material_ = it->second;
+    }
+
+    /// "mtllib a.mtl b.mtl ...": each file is read.
+    void material_libraries(ObjTokens& tokens, size_t line) {
+        for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next())
+            outline_.libraries.push_back({std::string(t), line});
     }
 
     /// The corners of a line or point element: no triangles, but
@@ -202,7 +236,10 @@ private:
 
     std::string_view text_;
     const std::string& path_;
+    bool attributes_;
     ObjOutline outline_;
+    std::map<std::string, int32_t> material_ids_;
+    int32_t material_ = -1;
     size_t texcoords_ = 0, normals_ = 0;
     ForwardReference forward_[3];
 };
@@ -276,12 +313,86 @@ void add_faces(const std::vector<tinyobj::shape_t>& shapes, const ObjOutline& ou
     if (face != outline.face_sizes.size()) throw InputError::at(path, "faces could not be matched to their lines");
 }
 
+/// The UVs of one face corner, (0, 0) where the corner has none.
+std::array<float, 2> corner_uv(const tinyobj::index_t& index, const tinyobj::attrib_t& attrib) {
+    const auto k = size_t(index.texcoord_index);
+    if (index.texcoord_index < 0 || 2 * k + 1 >= attrib.texcoords.size()) return {0, 0};
+    return {attrib.texcoords[2 * k], attrib.texcoords[2 * k + 1]};
+}
+
+/// Per-triangle UVs, fanned as add_faces fans the faces (which has checked
+/// that faces and the scan agree).
+void add_uvs(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_t& attrib, const ObjOutline& outline,
+             MeshAttributes& out) {
+    if (attrib.texcoords.empty()) return;
+    out.uvs.reserve(out.material_of.size());
+    size_t face = 0;
+    for (const auto& shape : shapes) {
+        size_t corner = 0;
+        const auto& idx = shape.mesh.indices;
+        for (size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f, ++face) {
+            const size_t n = outline.face_sizes[face];
+            for (size_t k = 1; k + 1 < n; ++k)
+                out.uvs.push_back({corner_uv(idx[corner], attrib), corner_uv(idx[corner + k], attrib),
+                                   corner_uv(idx[corner + k + 1], attrib)});
+            corner += n;
+        }
+    }
+}
+
+/// The materials of the mtllib files, in order, then a grey stand-in for
+/// every usemtl name none of them defines (one warning for them all).
+std::vector<MeshMaterial> library_materials(const ObjOutline& outline, const std::string& path) {
+    const std::filesystem::path folder = std::filesystem::path(path).parent_path();
+    std::vector<MeshMaterial> materials;
+    for (const auto& library : outline.libraries) {
+        const std::string file = (folder / library.name).string();
+        std::string text;
+        try {
+            text = read_raw_file(file);
+        } catch (const InputError& e) {
+            throw InputError(std::string(e.what()) + " (the mtllib of " + path + ":" + std::to_string(library.line) +
+                             ")");
+        }
+        auto more = parse_mtl(text, file);
+        materials.insert(materials.end(), more.begin(), more.end());
+    }
+    return materials;
+}
+
+/// Per-triangle indices into attributes.materials for the faces' usemtl names.
+void add_materials(const ObjOutline& outline, const std::string& path, MeshAttributes& out) {
+    out.materials = library_materials(outline, path);
+    std::map<std::string, int32_t> defined;
+    for (size_t i = 0; i < out.materials.size(); ++i) defined.try_emplace(out.materials[i].name, int32_t(i));
+    std::vector<int32_t> id_of_name;
+    size_t undefined = 0;
+    for (const auto& name : outline.material_names) {
+        auto it = defined.find(name);
+        if (it == defined.end()) {
+            ++undefined;
+            it = defined.try_emplace(name, int32_t(out.materials.size())).first;
+            MeshMaterial stand_in;
+            stand_in.name = name;
+            out.materials.push_back(std::move(stand_in));
+        }
+        id_of_name.push_back(it->second);
+    }
+    if (undefined)
+        warn(path + ": " + std::to_string(undefined) + " material(s) named by usemtl are defined in no .mtl (" +
+             (outline.libraries.empty() ? "it names none" : "grey stand-ins") + ")");
+    for (size_t f = 0; f < outline.face_sizes.size(); ++f) {
+        const int32_t m = outline.face_material[f] < 0 ? -1 : id_of_name[size_t(outline.face_material[f])];
+        out.material_of.insert(out.material_of.end(), outline.face_sizes[f] - 2, m);
+    }
+}
+
 }  // namespace
 
-Scene parse_obj(std::string_view text, const std::string& path) {
+Scene parse_obj(std::string_view text, const std::string& path, MeshAttributes* attributes) {
     if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);  // a UTF-8 byte order mark
     if (text.find_first_not_of(" \t\r\n") == std::string_view::npos) throw InputError::at(path, "empty file");
-    ObjOutline outline = ObjScanner(text, path).run();
+    ObjOutline outline = ObjScanner(text, path, attributes != nullptr).run();
     if (outline.face_sizes.empty()) throw InputError::at(path, "no faces (an OBJ file without triangles)");
 
     MemoryBuffer buffer(text);
@@ -301,6 +412,10 @@ Scene parse_obj(std::string_view text, const std::string& path) {
     Scene scene;
     scene.positions = std::move(outline.positions);  // the scan's, not tinyobjloader's (see the file comment)
     add_faces(shapes, outline, scene, path);
+    if (attributes) {
+        add_materials(outline, path, *attributes);
+        add_uvs(shapes, attrib, outline, *attributes);
+    }
     return scene;
 }
 

@@ -5,7 +5,10 @@
 // "face" element (any count and index integer types), fan-triangulated
 // (a,b,c,d,...) -> (a,b,c),(a,c,d),... in file order as
 // shared/spec/ray-files.md numbers primitives. Every other element and
-// property, lists included, is skipped.
+// property, lists included, is skipped. Vertex colours, when asked for, are
+// the red, green and blue properties of the vertex element: an integer type
+// is read as 8-bit sRGB (0 to 255) and made linear, a float type as linear.
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -308,6 +311,7 @@ private:
 struct PlyRoles {
     const PlyElement* vertex = nullptr;
     int xyz[3] = {-1, -1, -1};
+    int rgb[3] = {-1, -1, -1};  ///< red, green, blue, when all three are scalars
     const PlyElement* face = nullptr;
     int indices = -1;
 };
@@ -323,6 +327,11 @@ PlyRoles find_roles(const PlyHeader& h, const std::string& path) {
             for (int axis = 0; axis < 3; ++axis)
                 if (r.xyz[axis] < 0 || e.properties[r.xyz[axis]].is_list)
                     throw InputError::at(path, "the vertex element has no scalar x, y and z properties", e.line);
+            static constexpr const char* kColour[] = {"red", "green", "blue"};
+            for (int i = 0; i < int(e.properties.size()); ++i)
+                for (int c = 0; c < 3; ++c)
+                    if (e.properties[i].name == kColour[c] && !e.properties[i].is_list) r.rgb[c] = i;
+            if (r.rgb[0] < 0 || r.rgb[1] < 0 || r.rgb[2] < 0) r.rgb[0] = r.rgb[1] = r.rgb[2] = -1;
         } else if (e.name == "face" && !r.face) {
             r.face = &e;
             for (int i = 0; i < int(e.properties.size()); ++i)
@@ -340,7 +349,8 @@ PlyRoles find_roles(const PlyHeader& h, const std::string& path) {
 template <typename Body>
 class BodyReader {
 public:
-    BodyReader(Body& body, const PlyRoles& roles, Scene& scene) : body_(body), roles_(roles), scene_(scene) {}
+    BodyReader(Body& body, const PlyRoles& roles, Scene& scene, std::vector<Vec3>* colours)
+        : body_(body), roles_(roles), scene_(scene), colours_(roles.rgb[0] >= 0 ? colours : nullptr) {}
 
     void run(const PlyHeader& h) {
         for (const auto& e : h.elements) {
@@ -362,18 +372,34 @@ private:
     void vertices(const PlyElement& e) {
         // Never trust a count for more memory than the bytes could hold.
         scene_.positions.reserve(size_t(std::min<uint64_t>(e.count, body_.remaining() / 3 + 1)));
+        if (colours_) colours_->reserve(scene_.positions.capacity());
         for (uint64_t i = 0; i < e.count; ++i) {
-            float xyz[3] = {0, 0, 0};
+            float xyz[3] = {0, 0, 0}, rgb[3] = {1, 1, 1};
             for (int k = 0; k < int(e.properties.size()); ++k) {
                 const PlyProperty& p = e.properties[k];
                 int axis = k == roles_.xyz[0] ? 0 : k == roles_.xyz[1] ? 1 : k == roles_.xyz[2] ? 2 : -1;
-                bool ok = axis >= 0 ? body_.read_real(p.value_type, xyz[axis]) : skip_property(p);
+                int channel = !colours_ ? -1 : k == roles_.rgb[0] ? 0 : k == roles_.rgb[1] ? 1 : k == roles_.rgb[2] ? 2 : -1;
+                bool ok = axis >= 0      ? body_.read_real(p.value_type, xyz[axis])
+                          : channel >= 0 ? body_.read_real(p.value_type, rgb[channel])
+                                         : skip_property(p);
                 if (!ok) truncated(e, i);
             }
             Vec3 v{xyz[0], xyz[1], xyz[2]};
             if (!is_finite(v)) body_.fail("vertex " + std::to_string(i) + " has a non-finite coordinate");
             scene_.positions.push_back(v);
+            if (colours_) colours_->push_back(colour(e, rgb, i));
         }
+    }
+
+    /// A vertex colour: integers as 8-bit sRGB, reals as linear values.
+    Vec3 colour(const PlyElement& e, const float rgb[3], uint64_t i) const {
+        float c[3];
+        for (int k = 0; k < 3; ++k) {
+            const bool integer = is_integer(e.properties[roles_.rgb[k]].value_type);
+            c[k] = integer ? srgb_to_linear(std::clamp(rgb[k] / 255.0f, 0.0f, 1.0f)) : rgb[k];
+            if (!std::isfinite(c[k]) || c[k] < 0) body_.fail("vertex " + std::to_string(i) + " has a bad colour");
+        }
+        return {c[0], c[1], c[2]};
     }
 
     void faces(const PlyElement& e) {
@@ -437,11 +463,12 @@ private:
     Body& body_;
     const PlyRoles& roles_;
     Scene& scene_;
+    std::vector<Vec3>* colours_;
 };
 
 }  // namespace
 
-Scene parse_ply(std::string_view bytes, const std::string& path) {
+Scene parse_ply(std::string_view bytes, const std::string& path, MeshAttributes* attributes) {
     if (bytes.empty()) throw InputError::at(path, "empty file");
     PlyHeader header = HeaderParser(bytes, path).run();
     PlyRoles roles = find_roles(header, path);
@@ -449,10 +476,10 @@ Scene parse_ply(std::string_view bytes, const std::string& path) {
     Scene scene;
     if (header.format == PlyFormat::Ascii) {
         AsciiBody reader(body, header.body_line, path);
-        BodyReader(reader, roles, scene).run(header);
+        BodyReader(reader, roles, scene, attributes ? &attributes->vertex_colours : nullptr).run(header);
     } else {
         BinaryBody reader(body, header.format == PlyFormat::BinaryBigEndian, path);
-        BodyReader(reader, roles, scene).run(header);
+        BodyReader(reader, roles, scene, attributes ? &attributes->vertex_colours : nullptr).run(header);
     }
     return scene;
 }

@@ -1,13 +1,33 @@
-// Worlds from meshes and builtins: the geometry with one grey material, the
-// workloads' default light and the scene's own view.
+// Worlds: meshes with their materials (OBJ .mtl, mapped to the surfaces of
+// render/world.h as docs/scenes.md tabulates), textures (stb_image, sRGB
+// made linear, decoded in parallel), UVs and PLY vertex colours; builtin
+// worlds and JSON scene files; several joined; the default light of the
+// workloads for a world without any; lights and colours from the command
+// line. The surfaces follow Whitted (1980) and Phong (1975); pbrt (Pharr,
+// Jakob and Humphreys) for the radiometric units.
 #include "raysift/render/world.h"
 
-#include <cmath>
+#include <stb_image.h>
 
+#include <array>
+#include <charconv>
+#include <cmath>
+#include <exception>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <numbers>
+
+#include "raysift/core/error.h"
+#include "raysift/core/parallel.h"
 #include "raysift/io/mesh.h"
+#include "raysift/render/builtin_worlds.h"
+#include "raysift/render/scene_file.h"
 #include "raysift/render/workloads.h"
 
 namespace raysift {
+
+// ---------------------------------------------------------------- textures
 
 Vec3 Texture::lookup(float u, float v) const {
     if (width <= 0 || height <= 0) return {1, 1, 1};
@@ -24,6 +44,30 @@ Vec3 Texture::lookup(float u, float v) const {
     return lerp(lerp(texel(i, j), texel(i + 1, j), wx), lerp(texel(i, j + 1), texel(i + 1, j + 1), wx), wy);
 }
 
+Texture load_texture(const std::string& path) {
+    static const std::array<float, 256> linear = [] {
+        std::array<float, 256> table{};
+        for (int i = 0; i < 256; ++i) table[size_t(i)] = srgb_to_linear(float(i) / 255.0f);
+        return table;
+    }();
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(path, ec)) throw InputError::at(path, "cannot open (no such image file)");
+    int w = 0, h = 0, channels = 0;
+    std::unique_ptr<unsigned char, void (*)(void*)> pixels(stbi_load(path.c_str(), &w, &h, &channels, 3),
+                                                           &stbi_image_free);
+    if (!pixels) throw InputError::at(path, std::string("not a readable image (") + stbi_failure_reason() + ")");
+    Texture t;
+    t.path = path;
+    t.width = w;
+    t.height = h;
+    t.texels.resize(size_t(w) * size_t(h));
+    const unsigned char* p = pixels.get();
+    for (size_t i = 0; i < t.texels.size(); ++i, p += 3) t.texels[i] = {linear[p[0]], linear[p[1]], linear[p[2]]};
+    return t;
+}
+
+// ---------------------------------------------------------------- World
+
 std::vector<uint32_t> World::emitters() const {
     std::vector<uint32_t> out;
     for (uint32_t i = 0; i < uint32_t(scene.size()); ++i)
@@ -31,20 +75,251 @@ std::vector<uint32_t> World::emitters() const {
     return out;
 }
 
-World load_world(const std::vector<std::string>& specs) {
-    World world;
-    world.scene = load_scene(specs);
-    world.camera.view = default_view(world.scene);
+int World::find_material(const std::string& name) const {
+    for (size_t i = 0; i < materials.size(); ++i)
+        if (materials[i].name == name) return int(i);
+    return -1;
+}
+
+void World::assign_material(uint32_t m, uint32_t first) {
+    if (material_of.empty()) material_of.assign(scene.size(), 0);
+    std::fill(material_of.begin() + first, material_of.end(), m);
+}
+
+void World::append(const World& other) {
+    const size_t triangles = scene.size(), vertices = scene.positions.size();
+    const auto material_base = uint32_t(materials.size());
+    const int texture_base = int(textures.size());
+    scene.append(other.scene);
+    for (Material m : other.materials) {
+        if (m.diffuse_texture >= 0) m.diffuse_texture += texture_base;
+        materials.push_back(m);
+    }
+    textures.insert(textures.end(), other.textures.begin(), other.textures.end());
+    if (!material_of.empty() || !other.material_of.empty() || material_base != 0) {
+        material_of.resize(triangles, 0);
+        for (size_t i = 0; i < other.scene.size(); ++i)
+            material_of.push_back(material_base + (other.material_of.empty() ? 0 : other.material_of[i]));
+    }
+    if (!uvs.empty() || !other.uvs.empty()) {
+        uvs.resize(triangles);
+        if (other.uvs.empty())
+            uvs.resize(scene.size());
+        else
+            uvs.insert(uvs.end(), other.uvs.begin(), other.uvs.end());
+    }
+    if (!vertex_colours.empty() || !other.vertex_colours.empty()) {
+        vertex_colours.resize(vertices, Vec3{1, 1, 1});
+        if (other.vertex_colours.empty())
+            vertex_colours.resize(scene.positions.size(), Vec3{1, 1, 1});
+        else
+            vertex_colours.insert(vertex_colours.end(), other.vertex_colours.begin(), other.vertex_colours.end());
+    }
+    lights.insert(lights.end(), other.lights.begin(), other.lights.end());
+}
+
+void World::add_default_light_if_dark() {
+    if (!lights.empty() || !emitters().empty()) return;
     Light light;
-    light.position = default_light(world.scene, world.camera.view);
-    const float r = 0.5f * length(world.scene.bounds().diagonal());
+    light.position = default_light(scene, camera.view);
+    const float r = 0.5f * length(scene.bounds().diagonal());
     light.intensity = Vec3{1, 1, 1} * (r > 0 ? r * r : 1.0f);
-    world.lights.push_back(light);
+    lights.push_back(light);
+}
+
+World world_of(Scene scene) {
+    World world;
+    world.camera.view = default_view(scene);
+    world.scene = std::move(scene);
+    return world;
+}
+
+// ---------------------------------------------------------------- meshes
+
+namespace {
+
+/// docs/scenes.md, "The .mtl mapping": illum 3 is a mirror of reflectance
+/// Ks; illum 4, 6 and 7 are glass transmitting Tf with index Ni (1.5 when
+/// not given), reflecting by Fresnel; otherwise Ks and Ns are the glossy lobe.
+Material material_of_mtl(const MeshMaterial& m) {
+    Material out;
+    out.name = m.name;
+    out.diffuse = m.kd;
+    out.emission = m.ke;
+    if (m.illum == 3) {
+        out.mirror = m.ks;
+    } else if (m.illum == 4 || m.illum == 6 || m.illum == 7) {
+        out.transmission = m.tf;
+        out.ior = m.ni > 0 ? m.ni : 1.5f;
+    } else {
+        out.specular = m.ks;
+        out.exponent = m.ns;
+    }
+    return out;
+}
+
+/// Decodes every distinct map_Kd file once, in parallel, and points the
+/// materials at them. A missing or unreadable image names the image and
+/// the .mtl line that names it.
+void load_textures(const std::vector<MeshMaterial>& source, World& world, uint32_t first_material) {
+    std::map<std::string, int> index_of;
+    std::vector<const MeshMaterial*> first_use;
+    for (size_t i = 0; i < source.size(); ++i) {
+        if (source[i].map_kd.empty()) continue;
+        auto [it, fresh] = index_of.try_emplace(source[i].map_kd, int(world.textures.size() + first_use.size()));
+        if (fresh) first_use.push_back(&source[i]);
+        world.materials[first_material + i].diffuse_texture = it->second;
+    }
+    const size_t base = world.textures.size();
+    world.textures.resize(base + first_use.size());
+    std::vector<std::exception_ptr> errors(first_use.size());
+    parallel_for(first_use.size(), 1, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) try {
+                world.textures[base + i] = load_texture(first_use[i]->map_kd);
+            } catch (...) {
+                errors[i] = std::current_exception();
+            }
+    });
+    for (size_t i = 0; i < errors.size(); ++i) {
+        if (!errors[i]) continue;
+        try {
+            std::rethrow_exception(errors[i]);
+        } catch (const InputError& e) {
+            throw InputError(std::string(e.what()) + " (map_Kd of " + first_use[i]->file + ":" +
+                             std::to_string(first_use[i]->map_kd_line) + ")");
+        }
+    }
+}
+
+/// A mesh file with its materials, textures, UVs and colours. Material 0 is
+/// the default grey, for faces before any usemtl.
+World mesh_world(const std::string& path) {
+    MeshAttributes attributes;
+    World world = world_of(load_mesh_file(path, attributes));
+    if (!attributes.material_of.empty() && !attributes.materials.empty()) {
+        for (const auto& m : attributes.materials) world.materials.push_back(material_of_mtl(m));
+        world.material_of.reserve(attributes.material_of.size());
+        for (int32_t m : attributes.material_of) world.material_of.push_back(uint32_t(m + 1));
+        load_textures(attributes.materials, world, 1);
+    }
+    world.uvs = std::move(attributes.uvs);
+    world.vertex_colours = std::move(attributes.vertex_colours);
+    return world;
+}
+
+bool ends_with_json(const std::string& spec) {
+    return spec.size() >= 5 && spec.compare(spec.size() - 5, 5, ".json") == 0;
+}
+
+/// One spec's world, and whether its camera was chosen for it (a scene
+/// file's, a builtin world's or a known view) rather than framed around it.
+World one_world(const std::string& spec, bool& framed) {
+    framed = true;
+    if (ends_with_json(spec)) return load_scene_file(spec);
+    if (auto builtin = builtin_world(spec)) return std::move(*builtin);
+    World world = spec.rfind("builtin:", 0) == 0 ? world_of(load_scene(spec)) : mesh_world(spec);
+    framed = world.scene.view.has_value();
+    return world;
+}
+
+}  // namespace
+
+World load_world(const std::vector<std::string>& specs) {
+    if (specs.empty()) throw InputError("no scene given (a mesh file, builtin:NAME or a .json scene file)");
+    bool framed = false, ignored = false;
+    World world = one_world(specs.front(), framed);
+    for (size_t i = 1; i < specs.size(); ++i) {
+        World next = one_world(specs[i], ignored);
+        world.append(next);
+        world.scene.name += "+" + next.scene.name;
+    }
+    if (!framed) world.camera.view = default_view(world.scene);
+    world.add_default_light_if_dark();
     return world;
 }
 
 World load_world(const std::string& spec) {
     return load_world(std::vector<std::string>{spec});
+}
+
+// ---------------------------------------------------------------- the command line
+
+namespace {
+
+std::vector<std::string> split(const std::string& text, char separator) {
+    std::vector<std::string> parts;
+    size_t start = 0;
+    for (size_t at; (at = text.find(separator, start)) != std::string::npos; start = at + 1)
+        parts.push_back(text.substr(start, at - start));
+    parts.push_back(text.substr(start));
+    return parts;
+}
+
+float number(const std::string& text, const std::string& flag, const std::string& what) {
+    float v = 0;
+    const char* end = text.data() + text.size();
+    auto [ptr, ec] = std::from_chars(text.data(), end, v);
+    if (text.empty() || ec != std::errc() || ptr != end || !std::isfinite(v))
+        throw InputError(flag + ": bad number '" + text + "' in " + what);
+    return v;
+}
+
+Vec3 triple(const std::string& text, const std::string& flag, const std::string& what) {
+    auto parts = split(text, ',');
+    if (parts.size() != 3) throw InputError(flag + ": " + what + " needs three numbers x,y,z, got '" + text + "'");
+    return {number(parts[0], flag, what), number(parts[1], flag, what), number(parts[2], flag, what)};
+}
+
+Vec3 unit_direction(const std::string& text, const std::string& flag) {
+    Vec3 d = triple(text, flag, "the direction");
+    if (length(d) == 0) throw InputError(flag + ": the direction is zero");
+    return normalize(d);
+}
+
+}  // namespace
+
+Vec3 parse_colour(const std::string& text, const std::string& flag) {
+    auto parts = split(text, ',');
+    if (parts.size() != 1 && parts.size() != 3)
+        throw InputError(flag + ": a colour is R,G,B or one number, got '" + text + "'");
+    Vec3 c = parts.size() == 1 ? Vec3(number(parts[0], flag, "the colour")) : triple(text, flag, "the colour");
+    if (c.x < 0 || c.y < 0 || c.z < 0) throw InputError(flag + ": a colour cannot be negative, got '" + text + "'");
+    return c;
+}
+
+Light parse_light(const std::string& text, const std::string& flag) {
+    auto parts = split(text, ':');
+    const std::string& kind = parts[0];
+    auto expect = [&](size_t n, const char* form) {
+        if (parts.size() != n) throw InputError(flag + ": expected " + form + ", got '" + text + "'");
+    };
+    Light light;
+    if (kind == "point") {
+        expect(3, "point:X,Y,Z:R,G,B");
+        light.position = triple(parts[1], flag, "the position");
+        light.intensity = parse_colour(parts[2], flag);
+    } else if (kind == "spot") {
+        expect(5, "spot:X,Y,Z:DX,DY,DZ:R,G,B:INNER,OUTER");
+        light.kind = Light::Kind::spot;
+        light.position = triple(parts[1], flag, "the position");
+        light.direction = unit_direction(parts[2], flag);
+        light.intensity = parse_colour(parts[3], flag);
+        auto cone = split(parts[4], ',');
+        if (cone.size() != 2) throw InputError(flag + ": the cone is INNER,OUTER in degrees, got '" + parts[4] + "'");
+        const float inner = number(cone[0], flag, "the cone"), outer = number(cone[1], flag, "the cone");
+        if (!(0 <= inner && inner <= outer && outer <= 180))
+            throw InputError(flag + ": the cone needs 0 <= INNER <= OUTER <= 180 degrees, got '" + parts[4] + "'");
+        light.cos_inner = std::cos(inner * std::numbers::pi_v<float> / 180);
+        light.cos_outer = std::cos(outer * std::numbers::pi_v<float> / 180);
+    } else if (kind == "directional") {
+        expect(3, "directional:DX,DY,DZ:R,G,B");
+        light.kind = Light::Kind::directional;
+        light.direction = unit_direction(parts[1], flag);
+        light.intensity = parse_colour(parts[2], flag);
+    } else {
+        throw InputError(flag + ": unknown light kind '" + kind + "' (point, spot or directional)");
+    }
+    return light;
 }
 
 }  // namespace raysift

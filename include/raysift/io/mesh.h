@@ -6,6 +6,10 @@
 // their errors and the primitive numbering: docs/formats.md.
 #pragma once
 
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -13,6 +17,43 @@
 #include "raysift/geometry/scene.h"
 
 namespace raysift {
+
+/// One material of an OBJ .mtl file, as written there (the renderer's
+/// meaning of each field is render/world.h's, the mapping docs/scenes.md's).
+struct MeshMaterial {
+    std::string name;
+    std::string file;      ///< the .mtl that defines it ("" for a usemtl name no .mtl defines)
+    size_t line = 0;       ///< of its newmtl statement
+    Vec3 kd{0.7f, 0.7f, 0.7f}, ks{0, 0, 0}, ke{0, 0, 0}, tf{1, 1, 1};
+    float ns = 0.0f, ni = 0.0f;  ///< ni 0 when not given
+    int illum = -1;        ///< -1 when not given
+    std::string map_kd;    ///< texture path resolved against the .mtl's folder, "" for none
+    size_t map_kd_line = 0;
+};
+
+/// What a renderer needs beside the geometry: per-triangle materials and
+/// UVs of an OBJ, per-vertex colours of a PLY. Every vector is either empty
+/// or sized to the scene (triangles, or vertices for colours).
+struct MeshAttributes {
+    std::vector<MeshMaterial> materials;
+    std::vector<int32_t> material_of;  ///< per triangle, -1 = no usemtl
+    std::vector<std::array<std::array<float, 2>, 3>> uvs;  ///< per triangle corner
+    std::vector<Vec3> vertex_colours;  ///< per vertex, linear RGB
+};
+
+/// An sRGB-encoded value in [0, 1] to linear (IEC 61966-2-1).
+inline float srgb_to_linear(float c) {
+    return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
+}
+
+/// Where loaders send warnings (an unsupported .mtl key, once per key and
+/// file): one line each, without a trailing newline. The default handler
+/// writes "warning: LINE" to stderr; set_warning_handler returns the
+/// previous one (an empty function silences warnings).
+using WarningHandler = std::function<void(const std::string&)>;
+WarningHandler set_warning_handler(WarningHandler handler);
+/// Sends one warning to the current handler.
+void warn(const std::string& message);
 
 /// Loads one mesh file; the format comes from the extension (.obj, .ply, optionally + .gz).
 Scene load_mesh_file(const std::string& path);
@@ -28,6 +69,13 @@ Scene load_scene(const std::string& spec);
 /// Loads each spec and appends them into one scene, primitive ids in the
 /// order given; the names are joined with "+", the first view is kept.
 Scene load_scene(const std::vector<std::string>& specs);
+
+/// Loads a mesh file with its attributes: an OBJ's usemtl materials from
+/// the .mtl files its mtllib statements name (relative to the OBJ's
+/// folder) and its UVs, a PLY's red/green/blue vertex colours. The Scene
+/// is the one load_mesh_file gives. A missing or malformed .mtl throws
+/// InputError naming it (and the line).
+Scene load_mesh_file(const std::string& path, MeshAttributes& attributes);
 
 /// Reads a whole file, gunzipping it when its name ends in .gz.
 std::string read_file_bytes(const std::string& path);

@@ -4,7 +4,7 @@
 // Ke, map_Kd), textures, UVs and PLY vertex colours, the lights (emissive
 // triangles, point, spot and directional lights, an environment colour) and
 // the camera with its lens and shutter. Loaded from a mesh file, a
-// builtin:NAME scene or a JSON scene file (docs/rendering.md).
+// builtin:NAME scene or world, or a JSON scene file (docs/scenes.md).
 #pragma once
 
 #include <array>
@@ -26,6 +26,10 @@ struct Texture {
 
     Vec3 lookup(float u, float v) const;
 };
+
+/// Reads an image file with stb_image (PNG, JPEG, TGA, BMP, ...), its 8-bit
+/// sRGB made linear. Throws InputError naming the file.
+Texture load_texture(const std::string& path);
 
 /// A surface: a Lambertian lobe (Kd, or map_Kd), a glossy Phong lobe (Ks
 /// with exponent Ns), an emitter (Ke), and the perfect specular surfaces of
@@ -75,14 +79,40 @@ struct World {
     }
     /// The triangles whose material emits: the area lights.
     std::vector<uint32_t> emitters() const;
+    /// The index of the first material called `name`, or -1.
+    int find_material(const std::string& name) const;
+    /// Appends another world's triangles after this one's (ids continue in
+    /// order, see Scene::append), with their materials, textures, UVs,
+    /// vertex colours and lights; this world's camera and environment stay.
+    void append(const World& other);
+    /// Every triangle from `first` on takes material `material`.
+    void assign_material(uint32_t material, uint32_t first = 0);
+    /// The workloads' default point light (render/workloads.h) when the
+    /// world has neither lights nor emitters.
+    void add_default_light_if_dark();
 };
+
+/// A world of the scene's geometry alone: one grey material, no lights,
+/// the camera at the scene's view or the default framing.
+World world_of(Scene scene);
 
 /// Loads a world from a mesh file (.obj with its .mtl, .ply), a builtin:NAME
 /// scene or a JSON scene file (.json). A mesh without lights gets the
 /// default light of the workloads; its camera is the scene's view or the
 /// default framing. Bad input throws InputError naming the file (and line).
 World load_world(const std::string& spec);
-/// Several meshes (or builtins) as one world, ids in the order given.
+/// Several meshes (or builtins) as one world, ids in the order given; the
+/// first one's camera.
 World load_world(const std::vector<std::string>& specs);
+
+/// A light from the command line, `flag` naming it in errors (InputError
+/// "--light: ..."). Angles in degrees, vectors and colours as x,y,z:
+///   point:X,Y,Z:R,G,B                        a point light, radiant intensity R,G,B
+///   spot:X,Y,Z:DX,DY,DZ:R,G,B:INNER,OUTER    a spot light shining along D, full
+///                                            within INNER degrees of D, none beyond OUTER
+///   directional:DX,DY,DZ:R,G,B               light travelling along D, irradiance R,G,B
+Light parse_light(const std::string& text, const std::string& flag = "--light");
+/// "R,G,B", or one number "V" for grey; each finite and >= 0.
+Vec3 parse_colour(const std::string& text, const std::string& flag);
 
 }  // namespace raysift
