@@ -157,7 +157,6 @@ World cornell_glossy() {
     World w = cornell();
     w.scene.indices.resize(12);
     w.material_of.resize(12);
-    w.scene.name = "builtin:cornell-glossy";
     Builder b(w);
     Material glossy = diffuse("glossy-blue", {0.1f, 0.2f, 0.5f});
     glossy.specular = {0.5f, 0.5f, 0.5f};
@@ -173,7 +172,6 @@ World cornell_glossy() {
 /// lens (aperture 0.3) focused on the third, the nearer and further blurred.
 World dof_row() {
     World w = world_of(Scene{});
-    w.scene.name = "builtin:dof-row";
     Builder b(w);
     Material floor = diffuse("floor", {1, 1, 1});
     floor.diffuse_texture = checker_texture(w, 2, {0.8f, 0.8f, 0.8f}, {0.2f, 0.2f, 0.2f});
@@ -182,7 +180,7 @@ World dof_row() {
                             {0.2f, 0.7f, 0.8f}, {0.3f, 0.3f, 0.9f}, {0.7f, 0.3f, 0.9f}};
     std::vector<Vec3> centres;
     for (int i = 0; i < 7; ++i) {
-        centres.push_back({-2.4f + 0.8f * float(i), 0.5f, 2.0f * float(i)});
+        centres.push_back({1.5f - 0.5f * float(i), 0.5f, 2.0f * float(i)});
         b.sphere(centres.back(), 0.5f, b.material(diffuse("ball", colours[i])), 16, 32);
     }
     w.camera = camera(View{{0, 1.2f, -4}, {0, 0.5f, 6}, {0, 1, 0}, 40}, 640, 360);
@@ -204,7 +202,6 @@ World dof_row() {
 World motion() {
     constexpr size_t kSteps = 9;
     World w = world_of(Scene{});
-    w.scene.name = "builtin:motion";
     Builder b(w);
     b.floor(6, 0, b.material(diffuse("floor", {0.6f, 0.6f, 0.6f})));
     b.ceiling_light({0, 5, 0}, 1, b.material(emitter("light", {12, 12, 12})));
@@ -241,7 +238,6 @@ World motion() {
 /// only 3 units up: wide penumbrae, sharp where objects touch the ground.
 World soft_shadows() {
     World w = world_of(Scene{});
-    w.scene.name = "builtin:soft-shadows";
     Builder b(w);
     b.floor(8, 0, b.material(diffuse("ground", {0.75f, 0.75f, 0.75f})));
     b.ceiling_light({0, 3, 0}, 1, b.material(emitter("light", {8, 8, 8})));
@@ -256,7 +252,6 @@ World soft_shadows() {
 /// wall and floor, a point light and a sky-coloured environment.
 World glass() {
     World w = world_of(Scene{});
-    w.scene.name = "builtin:glass";
     Builder b(w);
     Material checks = diffuse("checks", {1, 1, 1});
     checks.diffuse_texture = checker_texture(w, 2, {0.9f, 0.9f, 0.9f}, {0.15f, 0.15f, 0.5f});
@@ -291,7 +286,10 @@ std::optional<World> builtin_world(const std::string& spec) {
     if (name == "motion") w = motion();
     if (name == "soft-shadows") w = soft_shadows();
     if (name == "glass") w = glass();
-    if (w && !w->uvs.empty()) w->uvs.resize(w->scene.size());
+    if (!w) return w;
+    if (!w->uvs.empty()) w->uvs.resize(w->scene.size());
+    w->scene.name = spec;
+    w->scene.view = w->camera.view;
     return w;
 }
 

@@ -399,20 +399,21 @@ private:
     /// largest "steps" of a rigid motion (2 when none is given).
     World join(std::vector<MeshEntry>& meshes) const {
         size_t steps = 0;
-        for (const auto& e : meshes)
-            if (!e.keyframes.empty()) {
-                if (steps && steps != e.keyframes.size())
-                    fail({root_, e.pointer, "the meshes"},
-                         "every keyframed mesh needs the same number of keyframes (" + std::to_string(steps) +
-                             " and " + std::to_string(e.keyframes.size()) + ")");
-                steps = e.keyframes.size();
-            }
+        for (const auto& e : meshes) {
+            const size_t fixed = !e.keyframes.empty() ? e.keyframes.size() : e.world.scene.moving() ? e.world.scene.time_step_count() : 0;
+            if (!fixed) continue;
+            if (steps && steps != fixed)
+                fail({root_, e.pointer, "the meshes"},
+                     "every keyframed or moving mesh needs the same number of time steps (" + std::to_string(steps) +
+                         " and " + std::to_string(fixed) + ")");
+            steps = fixed;
+        }
         const bool keyframed = steps != 0;
         for (const auto& e : meshes)
             if (e.rigid && e.steps) {
                 if (keyframed && e.steps != steps)
                     fail({root_, e.pointer + "/motion/steps", "the meshes"},
-                         "\"steps\" must equal the keyframe count (" + std::to_string(steps) + ")");
+                         "\"steps\" must equal the other moving meshes' (" + std::to_string(steps) + ")");
                 steps = std::max(steps, e.steps);
             }
         for (const auto& e : meshes)

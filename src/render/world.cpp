@@ -17,6 +17,7 @@
 #include <map>
 #include <memory>
 #include <numbers>
+#include <stdexcept>
 
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
@@ -230,7 +231,11 @@ World load_world(const std::vector<std::string>& specs) {
     World world = one_world(specs.front(), framed);
     for (size_t i = 1; i < specs.size(); ++i) {
         World next = one_world(specs[i], ignored);
-        world.append(next);
+        try {
+            world.append(next);
+        } catch (const std::invalid_argument& e) {  // moving scenes of different step counts
+            throw InputError(std::string("cannot join the scenes: ") + e.what());
+        }
         world.scene.name += "+" + next.scene.name;
     }
     if (!framed) world.camera.view = default_view(world.scene);
