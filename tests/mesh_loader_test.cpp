@@ -724,5 +724,56 @@ TEST(MeshLoader, DragonLoadsInAFewSeconds) {
     EXPECT_LT(seconds * test::test_scale(), 10.0) << seconds << " s";
 }
 
+// ---------------------------------------------------------------- attributes
+
+TEST(MeshAttributes, BinaryPlyColoursBesideTheSameGeometry) {
+    TempDir dir;
+    std::string bytes =
+        "ply\nformat binary_little_endian 1.0\nelement vertex 3\n"
+        "property uchar red\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar green\nproperty uchar blue\n"
+        "element face 1\nproperty list uchar uint vertex_indices\nend_header\n";
+    const float xyz[3][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+    const uint8_t rgb[3][3] = {{255, 0, 0}, {0, 255, 0}, {0, 0, 0}};
+    for (int v = 0; v < 3; ++v) {
+        bytes += char(rgb[v][0]);
+        bytes.append(reinterpret_cast<const char*>(xyz[v]), 12);
+        bytes += char(rgb[v][1]);
+        bytes += char(rgb[v][2]);
+    }
+    const uint32_t face[3] = {0, 1, 2};
+    bytes += char(3);
+    bytes.append(reinterpret_cast<const char*>(face), 12);
+    const std::string path = dir.write("c.ply", bytes);
+    MeshAttributes attributes;
+    Scene with = load_mesh_file(path, attributes);
+    Scene without = load_mesh_file(path);
+    EXPECT_EQ(with.positions, without.positions);
+    EXPECT_EQ(with.indices, without.indices);
+    ASSERT_EQ(attributes.vertex_colours.size(), 3u);
+    EXPECT_EQ(attributes.vertex_colours[0], (Vec3{1, 0, 0}));
+    EXPECT_EQ(attributes.vertex_colours[1], (Vec3{0, 1, 0}));
+    EXPECT_EQ(attributes.vertex_colours[2], (Vec3{0, 0, 0}));
+}
+
+TEST(MeshAttributes, ObjMaterialsPerTriangleOfEveryFan) {
+    TempDir dir;
+    dir.write("m.mtl", "newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n");
+    const std::string path = dir.write(
+        "m.obj", "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 2 0\n"
+                 "f 1 2 3\nusemtl b\nf 1 2 3 4 5\nusemtl a\nf 1 2 3\nusemtl b\nf 1 2 3\n");
+    MeshAttributes attributes;
+    Scene s = load_mesh_file(path, attributes);
+    ASSERT_EQ(s.size(), 6u);
+    // Before any usemtl: -1; the pentagon's three triangles all b; then a, then b.
+    EXPECT_EQ(attributes.material_of, (std::vector<int32_t>{-1, 1, 1, 1, 0, 1}));
+    ASSERT_EQ(attributes.materials.size(), 2u);
+    EXPECT_EQ(attributes.materials[1].name, "b");
+    EXPECT_EQ(attributes.materials[1].kd, (Vec3{0, 1, 0}));
+    EXPECT_EQ(attributes.materials[1].line, 3u);
+    EXPECT_TRUE(attributes.uvs.empty());  // no vt
+    EXPECT_EQ(s.indices, load_mesh_file(path).indices);
+}
+
 }  // namespace
 }  // namespace raysift
