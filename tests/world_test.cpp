@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -161,7 +162,7 @@ TEST(WorldMaterials, GeometryIsTheSameAsLoadScene) {
     EXPECT_EQ(w.scene.indices, s.indices);
 }
 
-TEST(WorldMaterials, UsemtlWithoutAnyMtlIsGreyWithOneWarning) {
+TEST(WorldMaterials, UsemtlNamesNoMtlDefinesAreGrey) {
     TempDir dir;
     const std::string obj = dir.write("bare.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\nusemtl b\nf 1 2 3\n");
     CapturedWarnings warnings;
@@ -169,8 +170,25 @@ TEST(WorldMaterials, UsemtlWithoutAnyMtlIsGreyWithOneWarning) {
     EXPECT_EQ(w.material(0).name, "a");
     EXPECT_EQ(w.material(1).name, "b");
     EXPECT_EQ(w.material(1).diffuse, Material{}.diffuse);
-    EXPECT_EQ(warnings.lines.size(), 1u);
-    EXPECT_EQ(w.lights.size(), 1u);  // dark: the default light
+    EXPECT_TRUE(warnings.lines.empty());  // the file names no .mtl: nothing is missing
+    EXPECT_EQ(w.lights.size(), 1u);       // dark: the default light
+    // With an .mtl that lacks both: one warning for the two.
+    dir.write("other.mtl", "newmtl c\nKd 1 1 1\n");
+    World v = load_world(dir.write("some.obj", std::string("mtllib other.mtl\n") +
+                                                   "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\nusemtl b\nf 1 2 3\n"));
+    ASSERT_EQ(warnings.lines.size(), 1u);
+    EXPECT_NE(warnings.lines[0].find("some.obj: 2 material(s)"), std::string::npos) << warnings.lines[0];
+    EXPECT_EQ(v.material(1).name, "b");
+}
+
+TEST(WorldMaterials, TexturePathsWithBackslashesAreFound) {
+    TempDir dir;
+    std::filesystem::create_directories(dir.path("textures"));
+    write_tiny_png(dir.path("textures/t.png"));
+    dir.write("m.mtl", "newmtl m\nmap_Kd textures\\t.png\n");
+    World w = load_world(dir.write("m.obj", "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 3\n"));
+    ASSERT_EQ(w.textures.size(), 1u);
+    EXPECT_EQ(w.textures[0].width, 2);
 }
 
 TEST(WorldBadInput, MissingMtlNamesItAndTheObjLine) {

@@ -4,6 +4,7 @@
 // warned about once per file. A line scan of our own, as for the OBJ
 // files (obj.cpp): tinyobjloader's .mtl reader takes a malformed number for
 // 0 and names no line, where this one fails with "file:line: what".
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <set>
@@ -117,7 +118,9 @@ private:
         if (last.empty()) fail(line, "map_Kd without a file name");
         if (fields > 1 && warned_.insert("map_Kd -options").second)
             warn(path_ + ":" + std::to_string(line) + ": map_Kd options are not supported (ignored)");
-        m.map_kd = (folder_ / std::filesystem::path(std::string(last))).string();
+        std::string file(last);
+        std::replace(file.begin(), file.end(), '\\', '/');  // "textures\\a.tga", as Windows exporters write
+        m.map_kd = (folder_ / std::filesystem::path(file)).string();
         m.map_kd_line = line;
     }
 

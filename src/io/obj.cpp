@@ -340,8 +340,7 @@ void add_uvs(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_
     }
 }
 
-/// The materials of the mtllib files, in order, then a grey stand-in for
-/// every usemtl name none of them defines (one warning for them all).
+/// The materials of the mtllib files, in order.
 std::vector<MeshMaterial> library_materials(const ObjOutline& outline, const std::string& path) {
     const std::filesystem::path folder = std::filesystem::path(path).parent_path();
     std::vector<MeshMaterial> materials;
@@ -360,7 +359,9 @@ std::vector<MeshMaterial> library_materials(const ObjOutline& outline, const std
     return materials;
 }
 
-/// Per-triangle indices into attributes.materials for the faces' usemtl names.
+/// Per-triangle indices into attributes.materials for the faces' usemtl
+/// names; a grey stand-in for each name no .mtl defines (one warning for
+/// them all when the file names .mtl files at all).
 void add_materials(const ObjOutline& outline, const std::string& path, MeshAttributes& out) {
     out.materials = library_materials(outline, path);
     std::map<std::string, int32_t> defined;
@@ -378,9 +379,9 @@ void add_materials(const ObjOutline& outline, const std::string& path, MeshAttri
         }
         id_of_name.push_back(it->second);
     }
-    if (undefined)
-        warn(path + ": " + std::to_string(undefined) + " material(s) named by usemtl are defined in no .mtl (" +
-             (outline.libraries.empty() ? "it names none" : "grey stand-ins") + ")");
+    if (undefined && !outline.libraries.empty())
+        warn(path + ": " + std::to_string(undefined) + " material(s) named by usemtl are defined in none of its .mtl "
+             "files (grey stand-ins)");
     for (size_t f = 0; f < outline.face_sizes.size(); ++f) {
         const int32_t m = outline.face_material[f] < 0 ? -1 : id_of_name[size_t(outline.face_material[f])];
         out.material_of.insert(out.material_of.end(), outline.face_sizes[f] - 2, m);
