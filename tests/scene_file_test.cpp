@@ -193,6 +193,8 @@ TEST(SceneFileErrors, WrongTypesAndBadValuesAreNamedWhereTheyAre) {
     EXPECT_TRUE(located(m, "1:1")) << m;
     m = scene_error("{\"meshes\": [{\"file\": \"tri.obj\"}], \"meshes\": []}");
     EXPECT_TRUE(located(m, "1:35")) << m;
+    m = scene_error("{\"meshes\": " + std::string(100, '[') + std::string(100, ']') + "}");
+    EXPECT_NE(m.find("nested more than 64 deep"), std::string::npos) << m;
 }
 
 }  // namespace

@@ -64,6 +64,15 @@ bool is_world_only(const std::string& name) {
     return listed(builtin_world_names()) && !listed(builtin_scene_names());
 }
 
+/// ", worlds: ..." for the message of an unknown builtin name, "" for another.
+std::string with_world_names(const std::string& message) {
+    if (message.rfind("unknown builtin scene", 0) != 0) return "";
+    std::string list;
+    for (const auto& [name, what] : builtin_world_names())
+        if (is_world_only(name)) list += (list.empty() ? "" : ", ") + name;
+    return " (worlds: " + list + ")";
+}
+
 std::mutex warning_mutex;
 WarningHandler warning_handler = [](const std::string& message) { std::cerr << "warning: " << message << "\n"; };
 
@@ -140,7 +149,12 @@ Scene load_scene(const std::string& spec) {
         // The renderer's built-in worlds are scenes too (their triangles and
         // camera), so that every command traces the same ids.
         if (is_world_only(spec.substr(kBuiltinPrefix.size()))) return builtin_world(spec)->scene;
-        Scene scene = builtin_scene(spec.substr(kBuiltinPrefix.size()));
+        Scene scene;
+        try {
+            scene = builtin_scene(spec.substr(kBuiltinPrefix.size()));
+        } catch (const InputError& e) {
+            throw InputError(std::string(e.what()) + with_world_names(e.what()));
+        }
         scene.name = spec;
         return scene;
     }

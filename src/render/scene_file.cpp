@@ -67,6 +67,8 @@ private:
     void value(const std::string& pointer) {
         blank();
         values_[pointer] = p_;
+        if (std::count(pointer.begin(), pointer.end(), '/') > kMaxDepth)
+            throw InputError(where(p_) + ": nested more than " + std::to_string(kMaxDepth) + " deep");
         if (p_ >= t_.size()) return;
         if (t_[p_] == '{') return object(pointer);
         if (t_[p_] == '[') return array(pointer);
@@ -104,6 +106,8 @@ private:
         }
         ++p_;
     }
+
+    static constexpr long kMaxDepth = 64;  ///< far beyond any scene file; bounds the recursion
 
     std::string_view t_;
     const std::string& path_;
