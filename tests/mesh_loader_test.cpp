@@ -759,9 +759,9 @@ TEST(MeshAttributes, BinaryPlyColoursBesideTheSameGeometry) {
 TEST(MeshAttributes, ObjMaterialsPerTriangleOfEveryFan) {
     TempDir dir;
     dir.write("m.mtl", "newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n");
-    const std::string path = dir.write(
-        "m.obj", "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 2 0\n"
-                 "f 1 2 3\nusemtl b\nf 1 2 3 4 5\nusemtl a\nf 1 2 3\nusemtl b\nf 1 2 3\n");
+    const std::string path = dir.write("m.obj",
+                                       "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 2 0\n"
+                                       "f 1 2 3\nusemtl b\nf 1 2 3 4 5\nusemtl a\nf 1 2 3\nusemtl b\nf 1 2 3\n");
     MeshAttributes attributes;
     Scene s = load_mesh_file(path, attributes);
     ASSERT_EQ(s.size(), 6u);

@@ -1,5 +1,7 @@
 // JSON scene files: meshes, materials and overrides, lights, camera, rigid
 // and keyframed motion, and every error naming the file, line and column.
+#include "raysift/render/scene_file.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -8,7 +10,6 @@
 #include "raysift/core/error.h"
 #include "raysift/io/builtin.h"
 #include "raysift/io/mesh.h"
-#include "raysift/render/scene_file.h"
 #include "raysift/render/world.h"
 #include "test_support.h"
 
@@ -37,8 +38,7 @@ std::string scene_error(const std::string& json) {
 ::testing::AssertionResult located(const std::string& message, const std::string& line_column) {
     const std::string expected = "scene.json:" + line_column + ": ";
     const size_t at = message.find(expected);
-    if (at != std::string::npos && message.find('\n') == std::string::npos &&
-        message.find_last_of('/', at) == at - 1)
+    if (at != std::string::npos && message.find('\n') == std::string::npos && message.find_last_of('/', at) == at - 1)
         return ::testing::AssertionSuccess();
     return ::testing::AssertionFailure() << "'" << message << "' is not at " << expected;
 }
@@ -92,8 +92,8 @@ TEST(SceneFile, NamedMaterialsOverrideAMeshsOwnByName) {
     TempDir dir;
     dir.write("m.mtl", "newmtl wall\nKd 0.1 0.1 0.1\nnewmtl floor\nKd 0.2 0.2 0.2\n");
     dir.write("m.obj", "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl wall\nf 1 2 3\nusemtl floor\nf 1 2 3\n");
-    const std::string path = dir.write(
-        "scene.json", R"({"meshes": [{"file": "m.obj"}], "materials": {"wall": {"emission": [5, 5, 5]}}})");
+    const std::string path =
+        dir.write("scene.json", R"({"meshes": [{"file": "m.obj"}], "materials": {"wall": {"emission": [5, 5, 5]}}})");
     World w = load_world(path);
     EXPECT_TRUE(w.material(0).emits());
     EXPECT_EQ(w.material(1).diffuse, Vec3(0.2f));

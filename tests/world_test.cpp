@@ -1,6 +1,8 @@
 // Worlds: OBJ materials and textures from .mtl files, UVs, PLY vertex
 // colours, the built-in worlds, lights and colours from the command line,
 // and the messages of bad input.
+#include "raysift/render/world.h"
+
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -14,7 +16,6 @@
 #include "raysift/io/mesh.h"
 #include "raysift/render/builtin_worlds.h"
 #include "raysift/render/image.h"
-#include "raysift/render/world.h"
 #include "test_support.h"
 
 namespace raysift {
@@ -174,8 +175,9 @@ TEST(WorldMaterials, UsemtlNamesNoMtlDefinesAreGrey) {
     EXPECT_EQ(w.lights.size(), 1u);       // dark: the default light
     // With an .mtl that lacks both: one warning for the two.
     dir.write("other.mtl", "newmtl c\nKd 1 1 1\n");
-    World v = load_world(dir.write("some.obj", std::string("mtllib other.mtl\n") +
-                                                   "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\nusemtl b\nf 1 2 3\n"));
+    World v =
+        load_world(dir.write("some.obj", std::string("mtllib other.mtl\n") +
+                                             "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\nusemtl b\nf 1 2 3\n"));
     ASSERT_EQ(warnings.lines.size(), 1u);
     EXPECT_NE(warnings.lines[0].find("some.obj: 2 material(s)"), std::string::npos) << warnings.lines[0];
     EXPECT_EQ(v.material(1).name, "b");
@@ -230,21 +232,21 @@ TEST(WorldPly, VertexColoursOfUcharAndFloat) {
     TempDir dir;
     const std::string header =
         "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n";
-    const std::string ply8 = dir.write(
-        "c8.ply", header +
-                      "property uchar red\nproperty uchar green\nproperty uchar blue\n"
-                      "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-                      "0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 188 188 188\n3 0 1 2\n");
+    const std::string ply8 =
+        dir.write("c8.ply", header +
+                                "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+                                "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                                "0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 188 188 188\n3 0 1 2\n");
     World w = load_world(ply8);
     ASSERT_EQ(w.vertex_colours.size(), 3u);
     EXPECT_EQ(w.vertex_colours[0], (Vec3{1, 0, 0}));
     EXPECT_EQ(w.vertex_colours[1], (Vec3{0, 1, 0}));
     EXPECT_NEAR(w.vertex_colours[2].x, 0.5f, 0.01f);  // sRGB 188 is about linear 0.5
-    const std::string plyf = dir.write(
-        "cf.ply", header +
-                      "property float red\nproperty float green\nproperty float blue\n"
-                      "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-                      "0 0 0 0.5 0.25 1\n1 0 0 0 0 0\n0 1 0 1 1 1\n3 0 1 2\n");
+    const std::string plyf =
+        dir.write("cf.ply", header +
+                                "property float red\nproperty float green\nproperty float blue\n"
+                                "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                                "0 0 0 0.5 0.25 1\n1 0 0 0 0 0\n0 1 0 1 1 1\n3 0 1 2\n");
     EXPECT_EQ(load_world(plyf).vertex_colours[0], (Vec3{0.5f, 0.25f, 1}));
     // No colours: none.
     const std::string plain = dir.write("p.ply", header +
@@ -366,9 +368,9 @@ TEST(WorldCommandLine, LightsParseEveryKind) {
 }
 
 TEST(WorldCommandLine, BadLightsNameTheFlag) {
-    for (const char* bad : {"spott:1,2,3:1,1,1", "point:1,2:1,1,1", "point:1,2,3", "point:1,x,3:1,1,1",
-                            "spot:0,0,0:0,0,0:1:10,20", "spot:0,0,0:0,-1,0:1:30,20", "point:0,0,0:-1,1,1",
-                            "directional:0,0,1:nan,1,1"}) {
+    for (const char* bad :
+         {"spott:1,2,3:1,1,1", "point:1,2:1,1,1", "point:1,2,3", "point:1,x,3:1,1,1", "spot:0,0,0:0,0,0:1:10,20",
+          "spot:0,0,0:0,-1,0:1:30,20", "point:0,0,0:-1,1,1", "directional:0,0,1:nan,1,1"}) {
         SCOPED_TRACE(bad);
         const std::string message = input_error([&] { parse_light(bad, "--light"); });
         EXPECT_EQ(message.rfind("--light: ", 0), 0u) << message;

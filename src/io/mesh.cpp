@@ -81,8 +81,8 @@ Scene parse_mesh_with(std::string_view bytes, const std::string& name, MeshAttri
     std::string inflated;
     if (ends_with(name, ".gz")) bytes = inflated = io::gunzip(bytes, name);
     if (bytes.empty()) throw InputError::at(name, "empty file");
-    Scene scene = format == MeshFormat::Obj ? io::parse_obj(bytes, name, attributes)
-                                            : io::parse_ply(bytes, name, attributes);
+    Scene scene =
+        format == MeshFormat::Obj ? io::parse_obj(bytes, name, attributes) : io::parse_ply(bytes, name, attributes);
     scene.name = file_stem(name);
     scene.view = known_view(scene.name);
     return scene;

@@ -38,7 +38,8 @@ public:
         : text_(text), path_(path), folder_(std::filesystem::path(path).parent_path()) {}
 
     std::vector<MeshMaterial> run() {
-        if (text_.find('\0') != std::string_view::npos) throw InputError::at(path_, "binary data, not a .mtl text file");
+        if (text_.find('\0') != std::string_view::npos)
+            throw InputError::at(path_, "binary data, not a .mtl text file");
         size_t line = 0;
         for (size_t pos = 0; pos <= text_.size();) {
             size_t eol = std::min(text_.find('\n', pos), text_.size());
@@ -65,15 +66,32 @@ private:
         if (materials_.empty()) fail(line, quoted(keyword) + " before any newmtl");
         MeshMaterial& m = materials_.back();
         switch (key) {
-            case Key::kd: m.kd = colour(tokens, keyword, line); break;
-            case Key::ks: m.ks = colour(tokens, keyword, line); break;
-            case Key::ke: m.ke = colour(tokens, keyword, line); break;
-            case Key::tf: m.tf = colour(tokens, keyword, line); break;
-            case Key::ns: m.ns = scalar(tokens, keyword, line, 0.0f); break;
-            case Key::ni: m.ni = scalar(tokens, keyword, line, 0.0f); break;
-            case Key::illum: m.illum = int(scalar(tokens, keyword, line, 0.0f)); break;
-            case Key::map_kd: texture(tokens, m, line); break;
-            default: break;  // d, Tr
+            case Key::kd:
+                m.kd = colour(tokens, keyword, line);
+                break;
+            case Key::ks:
+                m.ks = colour(tokens, keyword, line);
+                break;
+            case Key::ke:
+                m.ke = colour(tokens, keyword, line);
+                break;
+            case Key::tf:
+                m.tf = colour(tokens, keyword, line);
+                break;
+            case Key::ns:
+                m.ns = scalar(tokens, keyword, line, 0.0f);
+                break;
+            case Key::ni:
+                m.ni = scalar(tokens, keyword, line, 0.0f);
+                break;
+            case Key::illum:
+                m.illum = int(scalar(tokens, keyword, line, 0.0f));
+                break;
+            case Key::map_kd:
+                texture(tokens, m, line);
+                break;
+            default:
+                break;  // d, Tr
         }
     }
 

@@ -380,7 +380,8 @@ void add_materials(const ObjOutline& outline, const std::string& path, MeshAttri
         id_of_name.push_back(it->second);
     }
     if (undefined && !outline.libraries.empty())
-        warn(path + ": " + std::to_string(undefined) + " material(s) named by usemtl are defined in none of its .mtl "
+        warn(path + ": " + std::to_string(undefined) +
+             " material(s) named by usemtl are defined in none of its .mtl "
              "files (grey stand-ins)");
     for (size_t f = 0; f < outline.face_sizes.size(); ++f) {
         const int32_t m = outline.face_material[f] < 0 ? -1 : id_of_name[size_t(outline.face_material[f])];

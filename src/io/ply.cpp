@@ -378,7 +378,11 @@ private:
             for (int k = 0; k < int(e.properties.size()); ++k) {
                 const PlyProperty& p = e.properties[k];
                 int axis = k == roles_.xyz[0] ? 0 : k == roles_.xyz[1] ? 1 : k == roles_.xyz[2] ? 2 : -1;
-                int channel = !colours_ ? -1 : k == roles_.rgb[0] ? 0 : k == roles_.rgb[1] ? 1 : k == roles_.rgb[2] ? 2 : -1;
+                int channel = !colours_            ? -1
+                              : k == roles_.rgb[0] ? 0
+                              : k == roles_.rgb[1] ? 1
+                              : k == roles_.rgb[2] ? 2
+                                                   : -1;
                 bool ok = axis >= 0      ? body_.read_real(p.value_type, xyz[axis])
                           : channel >= 0 ? body_.read_real(p.value_type, rgb[channel])
                                          : skip_property(p);

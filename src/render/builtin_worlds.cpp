@@ -84,8 +84,8 @@ public:
     void sphere(Vec3 centre, float radius, uint32_t m, int rings = 24, int segments = 48) {
         auto point = [&](int ring, int segment) {
             const float theta = kPi * float(ring) / float(rings), phi = 2 * kPi * float(segment) / float(segments);
-            return centre + Vec3{std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi)} *
-                                radius;
+            return centre +
+                   Vec3{std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi)} * radius;
         };
         auto uv = [&](int ring, int segment) {
             return std::array<float, 2>{float(segment) / float(segments), 1 - float(ring) / float(rings)};
@@ -220,13 +220,16 @@ World motion() {
     moving_sphere({1.0f, 0.5f, -0.5f}, {1.2f, 0.5f, -0.5f}, {0.2f, 0.3f, 0.8f}, "slow");
     const uint32_t first = b.vertex_count();
     b.box({0, 0, 0}, {0.5f, 0.5f, 0.5f}, 0, b.material(diffuse("spinning", {0.8f, 0.7f, 0.2f})));
-    movers.push_back({first, b.vertex_count(), {{2.5f, 0, 1}, {}, {1, 1, 1}},
+    movers.push_back({first,
+                      b.vertex_count(),
+                      {{2.5f, 0, 1}, {}, {1, 1, 1}},
                       {{2.5f, 0, 1}, render::Rotation::about({0, 1, 0}, 90), {1, 1, 1}}});
     w.scene.time_steps.assign(kSteps, w.scene.positions);
     for (const Mover& m : movers) {
         std::vector<Vec3> local(w.scene.positions.begin() + m.first, w.scene.positions.begin() + m.last);
         auto steps = render::sample_motion(local, m.open, m.close, kSteps);
-        for (size_t k = 0; k < kSteps; ++k) std::copy(steps[k].begin(), steps[k].end(), w.scene.time_steps[k].begin() + m.first);
+        for (size_t k = 0; k < kSteps; ++k)
+            std::copy(steps[k].begin(), steps[k].end(), w.scene.time_steps[k].begin() + m.first);
     }
     w.scene.positions = w.scene.time_steps[0];
     w.camera = camera(View{{0, 3, -7}, {0, 0.5f, 0.5f}, {0, 1, 0}, 45}, 640, 360);

@@ -7,13 +7,12 @@
 // by vertex keyframes into Scene::time_steps.
 #include "raysift/render/scene_file.h"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <initializer_list>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <numbers>
 #include <optional>
 
@@ -45,9 +44,7 @@ std::string pointer_token(const std::string& key) {
 /// by JSON pointer; duplicate keys are reported.
 class Locator {
 public:
-    Locator(std::string_view text, const std::string& path) : t_(text), path_(path) {
-        value("");
-    }
+    Locator(std::string_view text, const std::string& path) : t_(text), path_(path) { value(""); }
     /// The offset of the value at `pointer` (or of its nearest located parent).
     size_t value_at(std::string pointer) const { return find(values_, std::move(pointer)); }
     size_t key_at(std::string pointer) const { return find(keys_, std::move(pointer)); }
@@ -404,7 +401,9 @@ private:
     World join(std::vector<MeshEntry>& meshes) const {
         size_t steps = 0;
         for (const auto& e : meshes) {
-            const size_t fixed = !e.keyframes.empty() ? e.keyframes.size() : e.world.scene.moving() ? e.world.scene.time_step_count() : 0;
+            const size_t fixed = !e.keyframes.empty()     ? e.keyframes.size()
+                                 : e.world.scene.moving() ? e.world.scene.time_step_count()
+                                                          : 0;
             if (!fixed) continue;
             if (steps && steps != fixed)
                 fail({root_, e.pointer, "the meshes"},
@@ -426,7 +425,8 @@ private:
         for (size_t i = 0; i < meshes.size(); ++i) {
             MeshEntry& e = meshes[i];
             if (!e.keyframes.empty()) e.world.scene.time_steps = std::move(e.keyframes);
-            if (e.rigid) e.world.scene.time_steps = render::sample_motion(e.world.scene.positions, e.open, e.close, steps);
+            if (e.rigid)
+                e.world.scene.time_steps = render::sample_motion(e.world.scene.positions, e.open, e.close, steps);
             if (e.world.scene.moving() && e.world.scene.time_step_count() != steps)
                 fail({root_, e.pointer, "mesh " + std::to_string(i + 1)},
                      "it moves in " + std::to_string(e.world.scene.time_step_count()) +
@@ -445,7 +445,8 @@ private:
 
     void read_lights(const Node& list, World& world) const {
         const json& a = array(list, "lights");
-        for (size_t i = 0; i < a.size(); ++i) world.lights.push_back(light(element(list, i, "light " + std::to_string(i + 1))));
+        for (size_t i = 0; i < a.size(); ++i)
+            world.lights.push_back(light(element(list, i, "light " + std::to_string(i + 1))));
     }
 
     Light light(const Node& n) const {
@@ -500,7 +501,8 @@ private:
             int wh[2];
             for (size_t i = 0; i < 2; ++i) {
                 const float p = number(element(*x, i, "camera"), "resolution");
-                if (p != std::floor(p) || p < 1 || p > 65536) fail(*x, "\"resolution\" must be whole numbers from 1 to 65536");
+                if (p != std::floor(p) || p < 1 || p > 65536)
+                    fail(*x, "\"resolution\" must be whole numbers from 1 to 65536");
                 wh[i] = int(p);
             }
             camera.width = wh[0];

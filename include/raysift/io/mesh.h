@@ -22,12 +22,12 @@ namespace raysift {
 /// meaning of each field is render/world.h's, the mapping docs/scenes.md's).
 struct MeshMaterial {
     std::string name;
-    std::string file;      ///< the .mtl that defines it ("" for a usemtl name no .mtl defines)
-    size_t line = 0;       ///< of its newmtl statement
+    std::string file;  ///< the .mtl that defines it ("" for a usemtl name no .mtl defines)
+    size_t line = 0;   ///< of its newmtl statement
     Vec3 kd{0.7f, 0.7f, 0.7f}, ks{0, 0, 0}, ke{0, 0, 0}, tf{1, 1, 1};
     float ns = 0.0f, ni = 0.0f;  ///< ni 0 when not given
-    int illum = -1;        ///< -1 when not given
-    std::string map_kd;    ///< texture path resolved against the .mtl's folder, "" for none
+    int illum = -1;              ///< -1 when not given
+    std::string map_kd;          ///< texture path resolved against the .mtl's folder, "" for none
     size_t map_kd_line = 0;
 };
 
@@ -36,9 +36,9 @@ struct MeshMaterial {
 /// or sized to the scene (triangles, or vertices for colours).
 struct MeshAttributes {
     std::vector<MeshMaterial> materials;
-    std::vector<int32_t> material_of;  ///< per triangle, -1 = no usemtl
+    std::vector<int32_t> material_of;                      ///< per triangle, -1 = no usemtl
     std::vector<std::array<std::array<float, 2>, 3>> uvs;  ///< per triangle corner
-    std::vector<Vec3> vertex_colours;  ///< per vertex, linear RGB
+    std::vector<Vec3> vertex_colours;                      ///< per vertex, linear RGB
 };
 
 /// An sRGB-encoded value in [0, 1] to linear (IEC 61966-2-1).
