@@ -197,5 +197,30 @@ TEST(SceneFileErrors, WrongTypesAndBadValuesAreNamedWhereTheyAre) {
     EXPECT_NE(m.find("nested more than 64 deep"), std::string::npos) << m;
 }
 
+TEST(SceneFileErrors, EveryCutOrFlippedByteIsAnInputErrorOrAWorld) {
+    TempDir dir;
+    dir.write("tri.obj", kTriangleObj);
+    const std::string good = R"({"meshes": [{"file": "tri.obj", "motion": {"open": {}, "close": {"translate": [1, 0, 0]}}}],
+ "materials": {"m": {"diffuse": [1, 0.5, 0]}}, "lights": [{"kind": "spot", "position": [0, 1, 0], "direction": [0, -1, 0]}],
+ "camera": {"eye": [0, 0, -3], "look_at": [0, 0, 0], "shutter": [0, 1]}})";
+    const std::string path = dir.path("scene.json");
+    auto loads_or_says_where = [&](const std::string& text) {
+        try {
+            parse_scene_file(text, path);
+        } catch (const InputError& e) {
+            const std::string m = e.what();
+            EXPECT_EQ(m.rfind(path + ":", 0), 0u) << m;
+            EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+        }
+    };
+    for (size_t cut = 0; cut < good.size(); cut += 3) loads_or_says_where(good.substr(0, cut));
+    const char replacements[] = {'"', '}', ']', '0', '-', 'x', ',', ':'};
+    for (size_t at = 0; at < good.size(); at += 2) {
+        std::string text = good;
+        text[at] = replacements[at % sizeof(replacements)];
+        loads_or_says_where(text);
+    }
+}
+
 }  // namespace
 }  // namespace raysift

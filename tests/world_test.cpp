@@ -226,6 +226,25 @@ TEST(WorldBadInput, MissingOrBrokenTextureNamesItAndTheMtlLine) {
     EXPECT_NE(message.find("nothere.png: not a readable image"), std::string::npos) << message;
 }
 
+TEST(WorldBadInput, EveryCutOrFlippedMtlByteIsAnInputErrorOrAWorld) {
+    TempDir dir;
+    write_tiny_png(dir.path("tex.png"));
+    const std::string obj = dir.write("two.obj", kTwoQuadsObj);
+    const std::string good = kTwoMtl;
+    CapturedWarnings quiet;
+    auto loads_or_names_a_file = [&](const std::string& text) {
+        dir.write("two.mtl", text);
+        const std::string m = input_error([&] { load_world(obj); });
+        EXPECT_TRUE(m.empty() || m.find("two.mtl") != std::string::npos || m.find(".png") != std::string::npos) << m;
+    };
+    for (size_t cut = 0; cut < good.size(); cut += 2) loads_or_names_a_file(good.substr(0, cut));
+    for (size_t at = 0; at < good.size(); ++at) {
+        std::string text = good;
+        text[at] = "x-\\ 9\n"[at % 6];
+        loads_or_names_a_file(text);
+    }
+}
+
 // ---------------------------------------------------------------- PLY
 
 TEST(WorldPly, VertexColoursOfUcharAndFloat) {
