@@ -1,9 +1,12 @@
-// BruteForce: every ray against every triangle with the watertight test.
+// BruteForce: every ray against every triangle with the watertight test,
+// at the ray's time over a moving scene.
 #include "raysift/accel/brute_force.h"
+
+#include "raysift/accel/motion_bvh/ray_time.h"
 
 namespace raysift {
 
-BruteForce::BruteForce(const Scene& scene) : triangles_(scene.size()) {
+BruteForce::BruteForce(const Scene& scene) : scene_(scene), triangles_(scene.size()) {
     for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
 }
 
@@ -11,8 +14,8 @@ AccelStats BruteForce::stats() const {
     return {build_ms(), memory_bytes(), {{"triangles", double(triangles_.size())}}};
 }
 
-template <bool kCount>
-Hit BruteForce::trace_ray(Query query, const Ray& ray, TraversalCounters* counters) const {
+template <bool kCount, class TriangleOf>
+Hit BruteForce::trace_ray(Query query, const Ray& ray, TraversalCounters* counters, TriangleOf&& triangle) const {
     Hit hit;
     if (!is_traceable(ray)) return hit;
     const WatertightRay wray(ray);
@@ -20,7 +23,7 @@ Hit BruteForce::trace_ray(Query query, const Ray& ray, TraversalCounters* counte
     TriangleHit th;
     for (size_t i = 0; i < triangles_.size(); ++i) {
         if constexpr (kCount) ++counters->triangles;
-        if (intersect_triangle(wray, triangles_[i], ray.tmin, tmax, th) &&
+        if (intersect_triangle(wray, triangle(i), ray.tmin, tmax, th) &&
             (query == Query::any || precedes(th.t, uint32_t(i), tmax, hit.prim))) {
             tmax = th.t;
             hit = {th.t, static_cast<uint32_t>(i), th.u, th.v};
@@ -32,8 +35,20 @@ Hit BruteForce::trace_ray(Query query, const Ray& ray, TraversalCounters* counte
 
 void BruteForce::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
                              TraversalCounters* counters) const {
+    const auto stored = [this](size_t i) -> const Triangle& { return triangles_[i]; };
     for (size_t i = 0; i < rays.size(); ++i)
-        hits[i] = counters ? trace_ray<true>(query, rays[i], counters + i) : trace_ray<false>(query, rays[i], nullptr);
+        hits[i] = counters ? trace_ray<true>(query, rays[i], counters + i, stored)
+                           : trace_ray<false>(query, rays[i], nullptr, stored);
+}
+
+void BruteForce::trace_chunk_at(Query query, TraceMode, std::span<const Ray> rays, std::span<const float> times,
+                                std::span<Hit> hits, TraversalCounters* counters) const {
+    for (size_t i = 0; i < rays.size(); ++i) {
+        const float time = ray_time(times, i);
+        const auto at_time = [this, time](size_t t) { return scene_.triangle_at(t, time); };
+        hits[i] = counters ? trace_ray<true>(query, rays[i], counters + i, at_time)
+                           : trace_ray<false>(query, rays[i], nullptr, at_time);
+    }
 }
 
 }  // namespace raysift
@@ -49,7 +64,7 @@ void register_brute_force(std::vector<AccelInfo>& registry) {
                         },
                         .reference = true,
                         .watertight = true,
-                        .capabilities = {.counts_traversal = true, .has_packets = false}});
+                        .capabilities = {.counts_traversal = true, .has_packets = false, .motion = true}});
 }
 
 }  // namespace raysift

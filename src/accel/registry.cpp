@@ -9,6 +9,7 @@
 #include "raysift/accel/octree/octree.h"
 #include "raysift/accel/bvh/bvh.h"
 #include "raysift/accel/kdtree/kdtree.h"
+#include "raysift/accel/motion_bvh/motion_bvh.h"
 
 namespace raysift {
 
@@ -32,6 +33,7 @@ const std::vector<AccelInfo>& accel_registry() {
         register_octree(r);
         register_bvh(r);
         register_kdtree(r);
+        motion::register_motion_bvh(r);
         for (AccelInfo& info : r) add_default_variant(info);
         return r;
     }();

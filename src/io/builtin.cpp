@@ -235,6 +235,52 @@ private:
 // ---------------------------------------------------------------- names
 
 /// N of "random-N": digits with an optional k (thousand) or M (million).
+// ---------------------------------------------------------------- moving-fast, moving-slow
+
+/// Moving scenes for motion blur (docs/motion.md): a static floor, 800
+/// small icospheres each moving along its own direction, and four teapots
+/// spinning about their vertical axes, at five time steps over the shutter.
+/// `travel` is how far a sphere moves over the shutter (the floor is 24
+/// wide), `spin` the teapots' turn in radians.
+Scene moving_scene(float travel, float spin) {
+    constexpr int kSteps = 5, kSpheres = 800;
+    constexpr float kHalf = 12.0f, kRadius = 0.15f;
+    Scene s;
+    add_quad(s, {-kHalf, 0, -kHalf}, {-kHalf, 0, kHalf}, {kHalf, 0, kHalf}, {kHalf, 0, -kHalf});
+    std::vector<std::vector<Vec3>> steps(kSteps, s.positions);
+    auto add_mover = [&](const Scene& shape, auto&& at_time) {
+        const auto base = uint32_t(s.positions.size());
+        for (const auto& t : shape.indices) s.indices.push_back({t[0] + base, t[1] + base, t[2] + base});
+        for (size_t v = 0; v < shape.positions.size(); ++v) {
+            s.positions.push_back(at_time(shape.positions[v], 0.0f));
+            for (int k = 0; k < kSteps; ++k) steps[k].push_back(at_time(shape.positions[v], float(k) / (kSteps - 1)));
+        }
+    };
+    const Scene sphere = icosphere(1);
+    for (int i = 0; i < kSpheres; ++i) {
+        const uint64_t c = 0x10000 + uint64_t(i) * 6;
+        const Vec3 centre{(2 * uniform01(c) - 1) * (kHalf - 2), 0.3f + 3.0f * uniform01(c + 1),
+                          (2 * uniform01(c + 2) - 1) * (kHalf - 2)};
+        const Vec3 dir = normalize(Vec3{2 * uniform01(c + 3) - 1, 0.5f * uniform01(c + 4), 2 * uniform01(c + 5) - 1});
+        add_mover(sphere, [&](const Vec3& p, float t) { return centre + p * kRadius + dir * (travel * t); });
+    }
+    Scene teapot = shipped_model("teapot.obj");
+    const BBox tb = teapot.bounds();
+    const float scale = 2.0f / std::max({tb.diagonal().x, tb.diagonal().y, tb.diagonal().z});
+    const Vec3 foot{tb.center().x, tb.lo.y, tb.center().z};
+    for (int i = 0; i < 4; ++i) {
+        const Vec3 place{i % 2 ? 5.0f : -5.0f, 0.0f, i / 2 ? 5.0f : -5.0f};
+        add_mover(teapot, [&](const Vec3& p, float t) {
+            const Vec3 q = (p - foot) * scale;
+            const float a = spin * t * (i % 2 ? 1.0f : -1.0f), ca = std::cos(a), sa = std::sin(a);
+            return place + Vec3{ca * q.x + sa * q.z, q.y, -sa * q.x + ca * q.z};
+        });
+    }
+    s.time_steps = std::move(steps);
+    s.view = View{{0, 9, 24}, {0, 1, 0}, {0, 1, 0}, 50.0f};
+    return s;
+}
+
 uint64_t random_count(std::string_view arg, const std::string& name) {
     uint64_t scale = 1;
     if (!arg.empty() && (arg.back() == 'k' || arg.back() == 'M')) {
@@ -268,6 +314,8 @@ Scene make_builtin(const std::string& name) {
     if (n == "cornell") return cornell_box();
     if (n == "teapot") return shipped_model("teapot.obj");
     if (n == "bunny") return shipped_model("bunny.obj");
+    if (n == "moving-fast") return moving_scene(6.0f, 1.5f);
+    if (n == "moving-slow") return moving_scene(0.4f, 0.1f);
     if (n.rfind("random-", 0) == 0) return random_triangles(random_count(n.substr(7), name));
     if (n.rfind("sphereflake-", 0) == 0) return Sphereflake(sphereflake_depth(n.substr(12), name)).build();
     throw InputError("unknown builtin scene '" + name + "' (known: " + known_names() + ")");
@@ -289,6 +337,9 @@ std::vector<std::pair<std::string, std::string>> builtin_scene_names() {
         {"sphereflake-D", "Haines' sphereflake of depth D (0 to 6), spheres as icospheres"},
         {"teapot", "the Utah teapot (992 triangles)"},
         {"bunny", "the Stanford bunny, low resolution (3,674 triangles)"},
+        {"moving-fast", "motion blur: 800 spheres crossing a quarter of a 24-wide floor, four spinning teapots "
+                        "(5 time steps, 67,970 triangles)"},
+        {"moving-slow", "motion blur: moving-fast moving 15 times less (5 time steps, 67,970 triangles)"},
     };
 }
 

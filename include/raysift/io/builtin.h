@@ -6,6 +6,8 @@
 //   builtin:random-N        N random triangles in the unit cube (seeded)
 //   builtin:sphereflake-D   Haines' sphereflake of recursion depth D
 //   builtin:teapot, builtin:bunny   the shipped models alone
+//   builtin:moving-fast, builtin:moving-slow   moving scenes (motion blur):
+//                           spheres crossing a floor and spinning teapots
 #pragma once
 
 #include <string>

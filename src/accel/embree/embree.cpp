@@ -4,7 +4,13 @@
 // index arrays, so Embree's primID is raysift's primitive id. Each Accel has
 // its own device, so the device's memory monitor measures this structure
 // alone. See docs/embree.md for what each quality preset sets.
+//
+// A moving scene becomes Embree's motion blur: one vertex buffer per time
+// step (rtcSetGeometryTimeStepCount, buffer slot k for step k), and every
+// ray carries its time, which Embree interpolates the vertices at.
 #include "raysift/accel/embree.h"
+
+#include "raysift/accel/motion_bvh/ray_time.h"
 
 #include <embree3/rtcore.h>
 #include <xmmintrin.h>
@@ -133,7 +139,7 @@ struct Packet<16> {
 };
 
 template <class PacketRay>
-void set_lane(PacketRay& p, int lane, const EmbreeRay& r) {
+void set_lane(PacketRay& p, int lane, const EmbreeRay& r, float time) {
     p.org_x[lane] = r.org.x;
     p.org_y[lane] = r.org.y;
     p.org_z[lane] = r.org.z;
@@ -141,7 +147,7 @@ void set_lane(PacketRay& p, int lane, const EmbreeRay& r) {
     p.dir_x[lane] = r.dir.x;
     p.dir_y[lane] = r.dir.y;
     p.dir_z[lane] = r.dir.z;
-    p.time[lane] = 0.0f;
+    p.time[lane] = time;
     p.tfar[lane] = r.tfar;
     p.mask[lane] = 0xFFFFFFFFu;
     p.id[lane] = static_cast<unsigned>(lane);
@@ -158,27 +164,40 @@ public:
     bool counts_traversal() const override { return false; }
     bool has_packets() const override { return true; }
     uint64_t memory_bytes() const override { return static_cast<uint64_t>(std::max<int64_t>(0, live_bytes_.load())); }
+    /// The vertex (every time step) and index arrays Embree reads, shared with it (not in memory_bytes).
+    uint64_t geometry_bytes() const {
+        uint64_t bytes = indices_.size() * sizeof(uint32_t);
+        for (const auto& step : vertices_) bytes += step.size() * sizeof(float);
+        return bytes;
+    }
     AccelStats stats() const override;
 
 protected:
     void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
                      TraversalCounters* counters) const override;
+    void trace_chunk_at(Query query, TraceMode mode, std::span<const Ray> rays, std::span<const float> times,
+                        std::span<Hit> hits, TraversalCounters* counters) const override;
 
 private:
     static bool monitor(void* self, ssize_t bytes, bool post);
     void build(const Scene& scene);
-    void trace_single(Query query, std::span<const Ray> rays, std::span<Hit> hits) const;
+    /// `times` has a time per ray, or is empty for time 0.
+    void trace_single(Query query, std::span<const Ray> rays, std::span<const float> times,
+                      std::span<Hit> hits) const;
     template <int W>
-    void trace_packets(Query query, std::span<const Ray> rays, std::span<Hit> hits) const;
+    void trace_packets(Query query, std::span<const Ray> rays, std::span<const float> times,
+                       std::span<Hit> hits) const;
     template <int W>
-    void trace_packet(Query query, std::span<const Ray> rays, std::span<Hit> hits) const;
+    void trace_packet(Query query, std::span<const Ray> rays, std::span<const float> times,
+                      std::span<Hit> hits) const;
 
     RTCDevice device_ = nullptr;
     RTCScene scene_ = nullptr;
     Quality quality_;
     size_t triangles_ = 0;
     int packet_width_ = 8;
-    std::vector<float> vertices_;    // x y z per vertex, plus the padding float Embree reads past the end
+    // x y z per vertex, plus the padding float Embree reads past the end: one array per time step
+    std::vector<std::vector<float>> vertices_;
     std::vector<uint32_t> indices_;  // three per triangle
     std::atomic<int64_t> live_bytes_{0};
     std::atomic<int64_t> peak_bytes_{0};
@@ -225,11 +244,15 @@ void EmbreeAccel::build(const Scene& scene) {
     check(device_, "creating the scene");
     rtcSetSceneBuildQuality(scene_, to_embree(quality_));
     if (!scene.empty()) {
-        vertices_.resize(scene.positions.size() * 3 + 1, 0.0f);
-        for (size_t i = 0; i < scene.positions.size(); ++i) {
-            vertices_[3 * i + 0] = scene.positions[i].x;
-            vertices_[3 * i + 1] = scene.positions[i].y;
-            vertices_[3 * i + 2] = scene.positions[i].z;
+        vertices_.resize(scene.time_step_count());
+        for (size_t k = 0; k < vertices_.size(); ++k) {
+            const std::vector<Vec3>& step = scene.moving() ? scene.time_steps[k] : scene.positions;
+            vertices_[k].resize(step.size() * 3 + 1, 0.0f);
+            for (size_t i = 0; i < step.size(); ++i) {
+                vertices_[k][3 * i + 0] = step[i].x;
+                vertices_[k][3 * i + 1] = step[i].y;
+                vertices_[k][3 * i + 2] = step[i].z;
+            }
         }
         indices_.resize(scene.size() * 3);
         for (size_t i = 0; i < scene.size(); ++i) {
@@ -248,8 +271,10 @@ void EmbreeAccel::build(const Scene& scene) {
         // The geometry's quality picks the per-mesh builder that the low
         // preset's two-level (dynamic) scene build uses; see docs/embree.md.
         rtcSetGeometryBuildQuality(geom, to_embree(quality_));
-        rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, vertices_.data(), 0,
-                                   3 * sizeof(float), scene.positions.size());
+        if (scene.moving()) rtcSetGeometryTimeStepCount(geom, unsigned(vertices_.size()));
+        for (size_t k = 0; k < vertices_.size(); ++k)
+            rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, unsigned(k), RTC_FORMAT_FLOAT3,
+                                       vertices_[k].data(), 0, 3 * sizeof(float), scene.positions.size());
         rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, indices_.data(), 0,
                                    3 * sizeof(uint32_t), scene.size());
         rtcCommitGeometry(geom);
@@ -269,23 +294,30 @@ AccelStats EmbreeAccel::stats() const {
              {"bytes_per_triangle", triangles_ ? bytes / double(triangles_) : 0.0},
              {"quality", double(static_cast<int>(quality_))},
              {"peak_build_bytes", double(peak_bytes_.load())},
-             {"geometry_buffer_bytes", double(vertices_.size() * sizeof(float) + indices_.size() * sizeof(uint32_t))},
+             {"geometry_buffer_bytes", double(geometry_bytes())},
+             {"time_steps", double(vertices_.size())},
              {"packet_width", double(packet_width_)}}};
 }
 
 void EmbreeAccel::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
-                              TraversalCounters*) const {
+                              TraversalCounters* counters) const {
+    trace_chunk_at(query, mode, rays, {}, hits, counters);
+}
+
+void EmbreeAccel::trace_chunk_at(Query query, TraceMode mode, std::span<const Ray> rays, std::span<const float> times,
+                                 std::span<Hit> hits, TraversalCounters*) const {
     FlushDenormals ftz;
     if (mode == TraceMode::single)
-        trace_single(query, rays, hits);
+        trace_single(query, rays, times, hits);
     else if (packet_width_ == 16)
-        trace_packets<16>(query, rays, hits);
+        trace_packets<16>(query, rays, times, hits);
     else
-        trace_packets<8>(query, rays, hits);
+        trace_packets<8>(query, rays, times, hits);
     check(device_, "tracing");
 }
 
-void EmbreeAccel::trace_single(Query query, std::span<const Ray> rays, std::span<Hit> hits) const {
+void EmbreeAccel::trace_single(Query query, std::span<const Ray> rays, std::span<const float> times,
+                               std::span<Hit> hits) const {
     RTCIntersectContext context;
     rtcInitIntersectContext(&context);
     for (size_t i = 0; i < rays.size(); ++i) {
@@ -297,7 +329,7 @@ void EmbreeAccel::trace_single(Query query, std::span<const Ray> rays, std::span
         const EmbreeRay er(r);
         RTCRayHit rh;
         rh.ray = {er.org.x, er.org.y, er.org.z, er.tnear,    er.dir.x, er.dir.y,
-                  er.dir.z, 0.0f,     er.tfar,  0xFFFFFFFFu, 0,        0};
+                  er.dir.z, ray_time(times, i), er.tfar, 0xFFFFFFFFu, 0, 0};
         if (query == Query::any) {
             rtcOccluded1(scene_, &context, &rh.ray);
             hits[i] = rh.ray.tfar == -kInf ? occluded_hit(r) : Hit::miss();
@@ -313,16 +345,19 @@ void EmbreeAccel::trace_single(Query query, std::span<const Ray> rays, std::span
 }
 
 template <int W>
-void EmbreeAccel::trace_packets(Query query, std::span<const Ray> rays, std::span<Hit> hits) const {
+void EmbreeAccel::trace_packets(Query query, std::span<const Ray> rays, std::span<const float> times,
+                                std::span<Hit> hits) const {
     for (size_t lo = 0; lo < rays.size(); lo += W) {
         const size_t n = std::min<size_t>(W, rays.size() - lo);
-        trace_packet<W>(query, rays.subspan(lo, n), hits.subspan(lo, n));
+        trace_packet<W>(query, rays.subspan(lo, n), times.empty() ? times : times.subspan(lo, n),
+                        hits.subspan(lo, n));
     }
 }
 
 /// Up to W rays as one packet; lanes past the end and untraceable rays are masked off.
 template <int W>
-void EmbreeAccel::trace_packet(Query query, std::span<const Ray> rays, std::span<Hit> hits) const {
+void EmbreeAccel::trace_packet(Query query, std::span<const Ray> rays, std::span<const float> times,
+                               std::span<Hit> hits) const {
     using P = Packet<W>;
     RTCIntersectContext context;
     rtcInitIntersectContext(&context);
@@ -338,7 +373,7 @@ void EmbreeAccel::trace_packet(Query query, std::span<const Ray> rays, std::span
         // Masked lanes still get a harmless ray: Embree may read every lane.
         const EmbreeRay er(ok ? rays[lane] : Ray{{0, 0, 0}, 0, {0, 0, 1}, 0});
         shift[lane] = er.shift;
-        set_lane(rh.ray, lane, er);
+        set_lane(rh.ray, lane, er, ok ? ray_time(times, size_t(lane)) : 0.0f);
         rh.hit.geomID[lane] = RTC_INVALID_GEOMETRY_ID;
         rh.hit.primID[lane] = RTC_INVALID_GEOMETRY_ID;
     }
@@ -375,7 +410,7 @@ void register_embree(std::vector<AccelInfo>& registry) {
                   .reference = true,
                   .watertight = false,
                   // Embree picks its packet kernels at run time, so they exist in every build.
-                  .capabilities = {.counts_traversal = false, .has_packets = true}});
+                  .capabilities = {.counts_traversal = false, .has_packets = true, .motion = true}});
     info.add_variant("low", {.quality = Quality::low});    // the two-level BVH over a Morton-built mesh BVH
     info.add_variant("high", {.quality = Quality::high});  // spatial splits
 }

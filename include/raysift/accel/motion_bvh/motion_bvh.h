@@ -1,0 +1,121 @@
+// MotionBvh<N>: a 4- or 8-wide BVH for moving geometry (motion blur).
+//
+// - Linear bounds (as Embree's motion-blur BVH: Wald, Woop, Benthin, Johnson
+//   and Ernst, "Embree: A Kernel Framework for Efficient CPU Ray Tracing",
+//   ACM TOG 33(4), 2014): every child of a node stores its box at the start
+//   and at the end of its time range; a ray interpolates the boxes at its
+//   time, all N children at once in SIMD lanes, and tests them with Ize's
+//   robust slabs (bvh/ray_box.h).
+// - Temporal splits (Woop, Áfra, Benthin, "STBVH: A Spatial-Temporal BVH for
+//   Efficient Multi-Segment Motion Blur", HPG 2017): where motion is fast, a
+//   node may split its time range in two and give each half its own subtree
+//   with tighter linear bounds; each child carries its time range, and a ray
+//   only enters the children whose range holds its time. The builder picks
+//   object or temporal splits by a motion SAH over linear bounds (the area
+//   of a linear box averaged over its time range).
+// - Leaves hold their triangles at every time step of the leaf's time
+//   range in TriangleBlocks; a ray interpolates them at its time exactly as
+//   Scene::position_at does and tests them with the lane kernel of
+//   geometry/triangle_lanes.h, so hits equal brute force's bit for bit and
+//   follow the tie rule `precedes` of core/ray.h.
+//
+// Variants: temporal-splits=off (linear bounds, object splits only) and
+// bounds=shutter (static boxes bounding each triangle over the whole
+// shutter: a plain BVH over swept boxes, the baseline of docs/motion.md).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "raysift/geometry/triangle_lanes.h"
+
+namespace raysift::motion {
+
+/// A child reference: an inner node index, or (top bit set) a leaf index;
+/// kEmpty for an unused slot.
+struct MotionRef {
+    static constexpr uint32_t kLeafBit = 0x80000000u;
+    static constexpr uint32_t kEmpty = 0xFFFFFFFFu;
+    uint32_t bits = kEmpty;
+
+    static MotionRef inner(uint32_t node) { return {node}; }
+    static MotionRef leaf(uint32_t index) { return {kLeafBit | index}; }
+    bool is_leaf() const { return bits & kLeafBit; }
+    uint32_t index() const { return bits & ~kLeafBit; }
+};
+
+/// Rows of a node: per axis a the near-side planes lo0 (row 2a) and hi0
+/// (2a + 1) at the start of each child's time range, their changes to the
+/// end of the range (rows 6 + 2a, 7 + 2a), then each child's time range
+/// [t0, t1] and 1 / (t1 - t0). An unused child has an empty box and an
+/// empty time range. The boxes are widened by a few ulps of their
+/// magnitude, so that interpolating them in float never cuts off a
+/// triangle interpolated in float.
+enum Row : int { kLo0 = 0, kDelta = 6, kTime0 = 12, kTime1 = 13, kInvSpan = 14, kRows = 15 };
+
+template <int N>
+struct alignas(64) MotionNode {
+    float rows[kRows][N];
+    MotionRef child[N];
+};
+static_assert(sizeof(MotionNode<4>) == 256 && sizeof(MotionNode<8>) == 512, "motion nodes fill whole lines");
+
+/// A leaf: `count` triangles in `blocks` blocks per time step, for the time
+/// steps first_step .. first_step + steps - 1 (one step for a static scene),
+/// step s's blocks from first_block + (s - first_step) * blocks.
+struct MotionLeaf {
+    uint32_t first_block;
+    uint16_t blocks;
+    uint16_t first_step;
+    uint16_t steps;
+};
+
+/// What the builder is asked for.
+struct MotionOptions {
+    bool temporal_splits = true;  ///< STBVH temporal splits where the motion SAH wants them
+    bool shutter_boxes = false;   ///< static boxes over the whole shutter (no linear bounds)
+    uint32_t max_leaf = 8;        ///< triangles per leaf at most (two blocks)
+    uint32_t bins = 16;           ///< object-split bins per axis
+};
+
+template <int N>
+struct MotionBvh {
+    std::vector<MotionNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
+    std::vector<MotionLeaf> leaves;
+    std::vector<TriangleBlock> blocks;
+    uint32_t time_steps = 1;       ///< of the scene
+    bool linear = false;           ///< nodes interpolate (false: static boxes, time ignored by nodes)
+    uint32_t depth = 0;
+    uint64_t references = 0;       ///< triangle references in leaves (temporal splits repeat triangles)
+    uint64_t temporal_splits = 0;  ///< binary nodes that split time
+    double sah_cost = 0;           ///< motion SAH of the binary tree, normalised by the root's area
+
+    static MotionBvh build(const Scene& scene, const MotionOptions& options);
+};
+
+/// The motion BVH as a structure: ordered single-ray traversal at the ray's time.
+template <int N>
+class MotionBvhAccel final : public Accel {
+public:
+    MotionBvhAccel(const Scene& scene, const MotionOptions& options);
+
+    uint64_t memory_bytes() const override;
+    AccelStats stats() const override;
+    const MotionBvh<N>& tree() const { return bvh_; }
+
+protected:
+    void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                     TraversalCounters* counters) const override;
+    void trace_chunk_at(Query query, TraceMode mode, std::span<const Ray> rays, std::span<const float> times,
+                        std::span<Hit> hits, TraversalCounters* counters) const override;
+
+private:
+    size_t scene_triangles_ = 0;
+    MotionBvh<N> bvh_;
+};
+
+/// Adds motion-bvh to the registry.
+void register_motion_bvh(std::vector<AccelInfo>& registry);
+
+}  // namespace raysift::motion

@@ -1,0 +1,487 @@
+// The motion BVH's builder: a binary tree by a motion SAH over linear bounds
+// with STBVH temporal splits (Woop, Áfra, Benthin, HPG 2017), collapsed into
+// an N-wide tree as bvh/wide_bvh.cpp collapses a static one, and leaves
+// filled with their triangles at each time step of their time range.
+//
+// Motion SAH: a node's cost weight is the area of its linear box averaged
+// over its time range (the area of a linearly moving box is quadratic in
+// time, so Simpson's rule is exact); a child of a temporal split is entered
+// only by the rays of its half, so its weight is also scaled by the share
+// of the parent's time range it covers. Object splits are binned on the
+// centroids of the boxes at the middle of the time range. Temporal splits
+// repeat references, so they are limited to time ranges of at least 1/64
+// of the shutter and to one extra reference per scene triangle in all.
+//
+// The build is sequential and decides only on its own input, so the tree is
+// the same for any thread count (the leaves are filled in parallel, each
+// into its own blocks).
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "raysift/accel/motion_bvh/motion_bvh.h"
+#include "raysift/core/parallel.h"
+
+namespace raysift::motion {
+namespace {
+
+/// A box moving linearly over a time range: b0 at its start, b1 at its end.
+struct LinearBox {
+    BBox b0, b1;
+
+    LinearBox& extend(const LinearBox& o) {
+        b0.extend(o.b0);
+        b1.extend(o.b1);
+        return *this;
+    }
+    BBox at_middle() const { return {(b0.lo + b1.lo) * 0.5f, (b0.hi + b1.hi) * 0.5f}; }
+    /// Surface area averaged over the time range.
+    double expected_area() const {
+        return (double(b0.area()) + 4.0 * double(at_middle().area()) + double(b1.area())) / 6.0;
+    }
+};
+
+/// The step k of Scene::position_at for `time`: the ray sees steps k and k + 1.
+uint32_t step_index(float time, uint32_t steps) {
+    const float f = std::clamp(time, 0.0f, 1.0f) * float(steps - 1);
+    return std::min(uint32_t(f), steps - 2);
+}
+
+struct PrimRef {
+    LinearBox box;
+    uint32_t prim;
+    Vec3 centroid() const { return box.at_middle().center(); }
+};
+
+struct BinaryNode {
+    LinearBox box;
+    float t0, t1;    ///< the node's time range
+    uint32_t first;  ///< inner: left child (the right one follows); leaf: first of leaf_prims
+    uint32_t count;  ///< triangles of a leaf; 0 for an inner node
+    bool is_leaf() const { return count > 0; }
+};
+
+/// Beyond this depth the binary build splits at the median, which bounds the depth.
+constexpr uint32_t kMaxSahDepth = 48;
+/// No temporal split below this share of the shutter.
+constexpr float kMinTimeSpan = 1.0f / 64.0f;
+
+class BinaryBuilder {
+public:
+    BinaryBuilder(const Scene& scene, const MotionOptions& options)
+        : scene_(scene),
+          options_(options),
+          steps_(uint32_t(scene.time_step_count())),
+          linear_(scene.moving() && !options.shutter_boxes),
+          budget_(scene.size()) {}
+
+    void run() {
+        std::vector<PrimRef> refs(scene_.size());
+        parallel_for(refs.size(), 4096, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i) refs[i] = {initial_box(uint32_t(i)), uint32_t(i)};
+        });
+        nodes.emplace_back();
+        build(0, refs, 0.0f, 1.0f, 1, 1.0);
+        const double root = nodes[0].box.expected_area();
+        sah_cost = root > 0 ? sah_ / root : 0.0;
+    }
+
+    std::vector<BinaryNode> nodes;
+    std::vector<uint32_t> leaf_prims;
+    uint32_t depth = 0;
+    uint64_t temporal_splits = 0;
+    double sah_cost = 0;
+
+private:
+    LinearBox initial_box(uint32_t prim) const {
+        if (linear_) return linear_bounds(prim, 0.0f, 1.0f);
+        BBox b;  // static: the triangle; shutter boxes: the triangle at every step
+        for (uint32_t v : scene_.indices[prim]) {
+            b.extend(scene_.positions[v]);
+            for (const auto& step : scene_.time_steps) b.extend(step[v]);
+        }
+        return {b, b};
+    }
+
+    /// Linear bounds of a triangle over [ta, tb]: its boxes at both ends,
+    /// lowered (raised) where a time step inside the range sticks out, which
+    /// bounds the piecewise linear motion between the steps.
+    LinearBox linear_bounds(uint32_t prim, float ta, float tb) const {
+        const auto& tri = scene_.indices[prim];
+        LinearBox lb;
+        for (uint32_t v : tri) {
+            lb.b0.extend(scene_.position_at(v, ta));
+            lb.b1.extend(scene_.position_at(v, tb));
+        }
+        for (uint32_t k = 1; k + 1 < steps_; ++k) {
+            const float tk = float(k) / float(steps_ - 1);
+            if (!(tk > ta && tk < tb)) continue;
+            const float u = (tk - ta) / (tb - ta);
+            BBox at;
+            for (uint32_t v : tri) at.extend(scene_.time_steps[k][v]);
+            for (int a = 0; a < 3; ++a) {
+                const float lo = lb.b0.lo[a] + (lb.b1.lo[a] - lb.b0.lo[a]) * u;
+                if (at.lo[a] < lo) lb.b0.lo[a] -= lo - at.lo[a], lb.b1.lo[a] -= lo - at.lo[a];
+                const float hi = lb.b0.hi[a] + (lb.b1.hi[a] - lb.b0.hi[a]) * u;
+                if (at.hi[a] > hi) lb.b0.hi[a] += at.hi[a] - hi, lb.b1.hi[a] += at.hi[a] - hi;
+            }
+        }
+        return lb;
+    }
+
+    struct Split {
+        double cost = std::numeric_limits<double>::infinity();
+        int axis = -1;
+        int bin = 0;  ///< left: bins [0, bin]
+    };
+
+    int bin_of(const Vec3& c, int axis, float lo, float scale) const {
+        const float f = std::min((c[axis] - lo) * scale, float(options_.bins - 1));
+        return f > 0 ? int(f) : 0;  // NaN and negatives to the first bin
+    }
+
+    /// The best binned object split, its cost in units of the node's area.
+    Split object_split(const std::vector<PrimRef>& refs, const BBox& centroids, double area) const {
+        Split best;
+        const int bins = int(options_.bins);
+        for (int axis = 0; axis < 3; ++axis) {
+            const float extent = centroids.hi[axis] - centroids.lo[axis];
+            if (!(extent > 0) || !std::isfinite(extent)) continue;
+            const float scale = float(bins) / extent;
+            std::vector<LinearBox> box(bins);
+            std::vector<uint32_t> count(bins, 0);
+            for (const PrimRef& r : refs) {
+                const int b = bin_of(r.centroid(), axis, centroids.lo[axis], scale);
+                box[b].extend(r.box);
+                ++count[b];
+            }
+            std::vector<double> right_cost(bins, 0.0);
+            LinearBox acc;
+            uint32_t n = 0;
+            for (int b = bins - 1; b > 0; --b) {
+                acc.extend(box[b]);
+                n += count[b];
+                right_cost[b] = acc.expected_area() * n;
+            }
+            acc = {};
+            n = 0;
+            for (int b = 0; b + 1 < bins; ++b) {
+                acc.extend(box[b]);
+                n += count[b];
+                if (n == 0 || n == refs.size()) continue;
+                const double cost = 1.0 + (acc.expected_area() * n + right_cost[b + 1]) / area;
+                if (cost < best.cost) best = {cost, axis, b};
+            }
+        }
+        return best;
+    }
+
+    /// Where a temporal split of [t0, t1] cuts: the time step inside it
+    /// nearest the middle, or the middle.
+    float split_time(float t0, float t1) const {
+        const float mid = 0.5f * (t0 + t1);
+        float best = mid;
+        float best_gap = std::numeric_limits<float>::infinity();
+        for (uint32_t k = 1; k + 1 < steps_; ++k) {
+            const float tk = float(k) / float(steps_ - 1);
+            if (tk > t0 && tk < t1 && std::fabs(tk - mid) < best_gap) best = tk, best_gap = std::fabs(tk - mid);
+        }
+        return best;
+    }
+
+    std::vector<PrimRef> rebound(const std::vector<PrimRef>& refs, float ta, float tb) const {
+        std::vector<PrimRef> out(refs.size());
+        for (size_t i = 0; i < refs.size(); ++i) out[i] = {linear_bounds(refs[i].prim, ta, tb), refs[i].prim};
+        return out;
+    }
+
+    static LinearBox union_of(const std::vector<PrimRef>& refs) {
+        LinearBox b;
+        for (const PrimRef& r : refs) b.extend(r.box);
+        return b;
+    }
+
+    void make_leaf(uint32_t node, const std::vector<PrimRef>& refs) {
+        nodes[node].first = uint32_t(leaf_prims.size());
+        nodes[node].count = uint32_t(refs.size());
+        for (const PrimRef& r : refs) leaf_prims.push_back(r.prim);
+    }
+
+    /// Splits at the median centroid of the widest centroid axis (ties by id).
+    static size_t median_split(std::vector<PrimRef>& refs, const BBox& centroids) {
+        const Vec3 d = centroids.diagonal();
+        const int axis = d.x >= d.y && d.x >= d.z ? 0 : d.y >= d.z ? 1 : 2;
+        const size_t mid = refs.size() / 2;
+        std::nth_element(refs.begin(), refs.begin() + mid, refs.end(), [axis](const PrimRef& a, const PrimRef& b) {
+            const float ca = a.centroid()[axis], cb = b.centroid()[axis];
+            return ca < cb || (!(cb < ca) && a.prim < b.prim);
+        });
+        return mid;
+    }
+
+    /// Builds binary node `node` over `refs` (consumed) in time range [t0, t1];
+    /// `share` is the fraction of the shutter the range covers.
+    void build(uint32_t node, std::vector<PrimRef>& refs, float t0, float t1, uint32_t level, double share) {
+        depth = std::max(depth, level);
+        const LinearBox box = union_of(refs);
+        nodes[node].box = box;
+        nodes[node].t0 = t0;
+        nodes[node].t1 = t1;
+        nodes[node].count = 0;
+        const double area = box.expected_area();
+        const size_t n = refs.size();
+        if (n <= 1) {
+            sah_ += area * share * double(n);
+            make_leaf(node, refs);
+            return;
+        }
+        BBox centroids;
+        for (const PrimRef& r : refs) centroids.extend(r.centroid());
+        const bool sah = level <= kMaxSahDepth && area > 0 && std::isfinite(area);
+        Split split = sah ? object_split(refs, centroids, area) : Split{};
+
+        // A temporal split, where the motion SAH prefers it to the best object split.
+        std::vector<PrimRef> early, late;
+        float tm = 0;
+        if (sah && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan && budget_ >= n) {
+            tm = split_time(t0, t1);
+            early = rebound(refs, t0, tm);
+            late = rebound(refs, tm, t1);
+            const double f = double(tm - t0) / double(t1 - t0);
+            const double cost =
+                1.0 + (f * union_of(early).expected_area() + (1 - f) * union_of(late).expected_area()) * n / area;
+            if (cost < split.cost && cost < double(n)) {
+                budget_ -= n;
+                ++temporal_splits;
+                sah_ += area * share;
+                refs = {};
+                const uint32_t left = uint32_t(nodes.size());
+                nodes.emplace_back();
+                nodes.emplace_back();
+                nodes[node].first = left;
+                build(left, early, t0, tm, level + 1, share * f);
+                build(left + 1, late, tm, t1, level + 1, share * (1 - f));
+                return;
+            }
+        }
+        if (n <= options_.max_leaf && !(split.cost < double(n))) {
+            sah_ += area * share * double(n);
+            make_leaf(node, refs);
+            return;
+        }
+        size_t mid;
+        if (split.axis >= 0) {
+            const float lo = centroids.lo[split.axis];
+            const float scale = float(options_.bins) / (centroids.hi[split.axis] - lo);
+            mid = size_t(std::partition(refs.begin(), refs.end(),
+                                        [&](const PrimRef& r) {
+                                            return bin_of(r.centroid(), split.axis, lo, scale) <= split.bin;
+                                        }) -
+                         refs.begin());
+        } else {
+            mid = median_split(refs, centroids);
+        }
+        sah_ += area * share;
+        std::vector<PrimRef> right(refs.begin() + std::ptrdiff_t(mid), refs.end());
+        refs.resize(mid);
+        refs.shrink_to_fit();
+        const uint32_t left = uint32_t(nodes.size());
+        nodes.emplace_back();
+        nodes.emplace_back();
+        nodes[node].first = left;
+        build(left, refs, t0, t1, level + 1, share);
+        refs = {};
+        build(left + 1, right, t0, t1, level + 1, share);
+    }
+
+    const Scene& scene_;
+    const MotionOptions& options_;
+    uint32_t steps_;
+    bool linear_;
+    uint64_t budget_;  ///< references temporal splits may still add
+    double sah_ = 0;
+};
+
+/// Collapses the binary tree into N-wide nodes (the largest child opened
+/// first, as bvh/wide_bvh.cpp) and fills the leaves' blocks.
+template <int N>
+class Collapser {
+public:
+    Collapser(const BinaryBuilder& binary, const Scene& scene, bool linear, MotionBvh<N>& out)
+        : bin_(binary), scene_(scene), linear_(linear), moving_(scene.moving()), out_(out) {}
+
+    void run() {
+        out_.nodes.push_back(empty_node());
+        const BinaryNode& root = bin_.nodes[0];
+        if (root.is_leaf()) {
+            set_child(0, 0, root);
+            out_.nodes[0].child[0] = emit_leaf(0);
+        } else {
+            fill_node(0, 0);
+        }
+        fill_blocks();
+    }
+
+private:
+    static MotionNode<N> empty_node() {
+        MotionNode<N> n;
+        const float inf = std::numeric_limits<float>::infinity();
+        for (int j = 0; j < N; ++j) {
+            for (int a = 0; a < 3; ++a) {
+                n.rows[kLo0 + 2 * a][j] = inf;
+                n.rows[kLo0 + 2 * a + 1][j] = -inf;
+                n.rows[kDelta + 2 * a][j] = 0;
+                n.rows[kDelta + 2 * a + 1][j] = 0;
+            }
+            n.rows[kTime0][j] = inf;  // no time is in an unused child's range
+            n.rows[kTime1][j] = -inf;
+            n.rows[kInvSpan][j] = 0;
+            n.child[j] = MotionRef{};
+        }
+        return n;
+    }
+
+    /// Widens a box of a moving scene by 64 ulps of its largest coordinate:
+    /// far more than the few roundings by which a vertex interpolated in
+    /// float (Scene::position_at) and a box interpolated in float (the node
+    /// test) can stray from the exact motion.
+    static float padding(const LinearBox& b) {
+        float m = 0;
+        for (const BBox* box : {&b.b0, &b.b1})
+            for (int a = 0; a < 3; ++a) m = std::max({m, std::fabs(box->lo[a]), std::fabs(box->hi[a])});
+        return std::isfinite(m) ? m * 64.0f * std::numeric_limits<float>::epsilon() : 0.0f;
+    }
+
+    void set_child(uint32_t node, int j, const BinaryNode& b) {
+        MotionNode<N>& n = out_.nodes[node];
+        const float pad = moving_ ? padding(b.box) : 0.0f;
+        for (int a = 0; a < 3; ++a) {
+            const float lo0 = b.box.b0.lo[a] - pad, hi0 = b.box.b0.hi[a] + pad;
+            const float lo1 = b.box.b1.lo[a] - pad, hi1 = b.box.b1.hi[a] + pad;
+            n.rows[kLo0 + 2 * a][j] = lo0;
+            n.rows[kLo0 + 2 * a + 1][j] = hi0;
+            n.rows[kDelta + 2 * a][j] = linear_ ? lo1 - lo0 : 0.0f;
+            n.rows[kDelta + 2 * a + 1][j] = linear_ ? hi1 - hi0 : 0.0f;
+        }
+        n.rows[kTime0][j] = b.t0;
+        n.rows[kTime1][j] = b.t1;
+        n.rows[kInvSpan][j] = 1.0f / (b.t1 - b.t0);
+    }
+
+    static double weight(const BinaryNode& b) { return b.box.expected_area() * double(b.t1 - b.t0); }
+
+    MotionRef emit_leaf(uint32_t bin) {
+        const BinaryNode& b = bin_.nodes[bin];
+        MotionLeaf leaf{block_count_, uint16_t(blocks_for(b.count)), 0, 1};
+        if (moving_) {
+            const uint32_t steps = out_.time_steps;
+            const uint32_t first = step_index(b.t0, steps), last = step_index(b.t1, steps) + 1;
+            leaf.first_step = uint16_t(first);
+            leaf.steps = uint16_t(last - first + 1);
+        }
+        block_count_ += uint32_t(leaf.blocks) * leaf.steps;
+        out_.references += b.count;
+        leaf_bins_.push_back(bin);
+        out_.leaves.push_back(leaf);
+        return MotionRef::leaf(uint32_t(out_.leaves.size() - 1));
+    }
+
+    void fill_node(uint32_t index, uint32_t bin) {
+        uint32_t kids[N];
+        int count = 2;
+        kids[0] = bin_.nodes[bin].first;
+        kids[1] = kids[0] + 1;
+        while (count < N) {  // open the inner child of largest weight
+            int best = -1;
+            double best_weight = -1;
+            for (int j = 0; j < count; ++j) {
+                const BinaryNode& k = bin_.nodes[kids[j]];
+                if (!k.is_leaf() && weight(k) > best_weight) best = j, best_weight = weight(k);
+            }
+            if (best < 0) break;
+            const uint32_t first = bin_.nodes[kids[best]].first;
+            kids[best] = first;
+            kids[count++] = first + 1;
+        }
+        for (int j = 0; j < count; ++j) {
+            const BinaryNode& k = bin_.nodes[kids[j]];
+            set_child(index, j, k);
+            MotionRef ref;
+            if (k.is_leaf()) {
+                ref = emit_leaf(kids[j]);
+            } else {
+                ref = MotionRef::inner(uint32_t(out_.nodes.size()));
+                out_.nodes.push_back(empty_node());
+            }
+            out_.nodes[index].child[j] = ref;
+        }
+        for (int j = 0; j < count; ++j)
+            if (!bin_.nodes[kids[j]].is_leaf()) fill_node(out_.nodes[index].child[j].index(), kids[j]);
+    }
+
+    /// Each leaf's blocks: its own, so the parallel fill is deterministic.
+    void fill_blocks() {
+        out_.blocks.resize(block_count_);
+        parallel_for(out_.leaves.size(), 1024, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i) fill_leaf(out_.leaves[i], bin_.nodes[leaf_bins_[i]]);
+        });
+    }
+
+    void fill_leaf(const MotionLeaf& leaf, const BinaryNode& b) {
+        constexpr uint32_t w = TriangleBlock::kWidth;
+        for (uint32_t s = 0; s < leaf.steps; ++s) {
+            TriangleBlock* blk = &out_.blocks[leaf.first_block + s * leaf.blocks];
+            for (uint32_t k = 0; k < leaf.blocks; ++k) blk[k] = TriangleBlock::empty();
+            for (uint32_t i = 0; i < b.count; ++i) {
+                const uint32_t prim = bin_.leaf_prims[b.first + i];
+                if (!moving_) {
+                    blk[i / w].set(int(i % w), scene_.triangle(prim), prim);
+                    continue;
+                }
+                // Moving: the raw vertices; a triangle of zero area at a time
+                // is rejected where a ray meets it (traversal).
+                const auto& step = scene_.time_steps[leaf.first_step + s];
+                TriangleBlock& dst = blk[i / w];
+                dst.prim[i % w] = prim;
+                for (int v = 0; v < 3; ++v)
+                    for (int a = 0; a < 3; ++a) dst.v[v][a][i % w] = step[scene_.indices[prim][v]][a];
+            }
+        }
+    }
+
+    const BinaryBuilder& bin_;
+    const Scene& scene_;
+    bool linear_, moving_;
+    MotionBvh<N>& out_;
+    std::vector<uint32_t> leaf_bins_;
+    uint32_t block_count_ = 0;
+};
+
+}  // namespace
+
+template <int N>
+MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& options) {
+    MotionBvh<N> out;
+    out.time_steps = uint32_t(scene.time_step_count());
+    out.linear = scene.moving() && !options.shutter_boxes;
+    if (scene.time_step_count() > 65535)
+        throw std::invalid_argument("motion-bvh: at most 65535 time steps (the scene has " +
+                                    std::to_string(scene.time_step_count()) + ")");
+    if (scene.empty()) return out;
+    BinaryBuilder binary(scene, options);
+    binary.run();
+    out.sah_cost = binary.sah_cost;
+    out.temporal_splits = binary.temporal_splits;
+    Collapser<N>(binary, scene, out.linear, out).run();
+    // Depth of the wide tree: at most the binary one's.
+    out.depth = binary.depth;
+    return out;
+}
+
+template struct MotionBvh<4>;
+template struct MotionBvh<8>;
+
+}  // namespace raysift::motion

@@ -1,0 +1,321 @@
+// MotionBvhAccel: ordered single-ray traversal of the motion BVH at the
+// ray's time. A node interpolates its children's linear bounds at the time
+// in N SIMD lanes (only children whose time range holds the time take
+// part; Woop, Áfra, Benthin, "STBVH", HPG 2017) and tests them with Ize's
+// robust slabs; a leaf interpolates its triangles between the two time
+// steps around the time as Scene::position_at does and tests them with the
+// lane kernel of geometry/triangle_lanes.h. The stack discipline is
+// bvh/wide_kernels.h's (hit children pushed nearest-last, entries behind the
+// current hit dropped when popped).
+#include "raysift/accel/motion_bvh/motion_bvh.h"
+
+#include <algorithm>
+#include <bit>
+
+#include "../bvh/wide_kernels.h"
+#include "raysift/accel/motion_bvh/ray_time.h"
+
+namespace raysift::motion {
+namespace {
+
+using bvh::BoxRay;
+using bvh::kFarWidening;
+
+/// One ray at one time: the slab test's ray, the lane kernel's ray, and
+/// where the time falls among the scene's steps (step k and weight w of
+/// Scene::position_at).
+template <int N>
+struct MotionRay {
+    BoxRay box;
+    LaneRay lane;
+    int near_row[3], far_row[3];
+    float time = 0, w = 0;
+    uint32_t step = 0;
+
+    MotionRay(const Ray& r, float t, uint32_t steps) : box(r), lane(r), time(t) {
+        for (int a = 0; a < 3; ++a) {
+            near_row[a] = 2 * a + box.near_hi[a];
+            far_row[a] = 2 * a + 1 - box.near_hi[a];
+        }
+        if (steps >= 2) {
+            const float f = std::clamp(t, 0.0f, 1.0f) * float(steps - 1);
+            step = std::min(uint32_t(f), steps - 2);
+            w = f - float(step);
+        }
+    }
+};
+
+template <int N>
+inline constexpr bool kLanes = N == 4 || simd::kHave8;
+
+/// The ray against every child of `node` at its time (kLinear) or against
+/// the start boxes (static boxes); returns the mask of hit children and
+/// writes their entry distances to tnear.
+template <int N, bool kLinear>
+inline uint32_t intersect_node(const MotionNode<N>& node, const MotionRay<N>& r, float tmax, float* tnear) {
+    if constexpr (kLanes<N>) {
+        using L = bvh::detail::Lanes<N>;
+        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax), u{};
+        uint32_t in_time = (1u << N) - 1;
+        if constexpr (kLinear) {
+            const auto time = L::set1(r.time), t0 = L::load(node.rows[kTime0]);
+            in_time = L::le_mask(t0, time) & L::le_mask(time, L::load(node.rows[kTime1]));
+            u = L::min(L::max(L::mul(L::sub(time, t0), L::load(node.rows[kInvSpan])), L::set1(0.0f)), L::set1(1.0f));
+        }
+        for (int a = 0; a < 3; ++a) {
+            auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
+            if constexpr (kLinear) {
+                near = L::add(near, L::mul(L::load(node.rows[kDelta + r.near_row[a]]), u));
+                far = L::add(far, L::mul(L::load(node.rows[kDelta + r.far_row[a]]), u));
+            }
+            const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
+            tn = L::max(L::mul(L::sub(near, org), inv), tn);
+            tf = L::min(L::mul(L::sub(far, org), inv), tf);
+        }
+        tf = L::add(tf, L::mul(L::abs(tf), L::set1(kFarWidening)));
+        L::store(tnear, tn);
+        return L::le_mask(tn, tf) & in_time;
+    } else {
+        uint32_t mask = 0;
+        for (int j = 0; j < N; ++j) {
+            float u = 0;
+            if constexpr (kLinear) {
+                const float t0 = node.rows[kTime0][j];
+                if (!(t0 <= r.time && r.time <= node.rows[kTime1][j])) continue;
+                u = std::clamp((r.time - t0) * node.rows[kInvSpan][j], 0.0f, 1.0f);
+            }
+            float tn = r.box.tmin, tf = tmax;
+            for (int a = 0; a < 3; ++a) {
+                const float near = node.rows[kLo0 + r.near_row[a]][j] + node.rows[kDelta + r.near_row[a]][j] * u;
+                const float far = node.rows[kLo0 + r.far_row[a]][j] + node.rows[kDelta + r.far_row[a]][j] * u;
+                tn = bvh::max_ignoring_nan((near - r.box.org[a]) * r.box.inv_dir[a], tn);
+                tf = bvh::min_ignoring_nan((far - r.box.org[a]) * r.box.inv_dir[a], tf);
+            }
+            tnear[j] = tn;
+            if (tn <= bvh::widen_far(tf)) mask |= 1u << j;
+        }
+        return mask;
+    }
+}
+
+/// Vertex i of lane l of blocks a and b, interpolated with weight w exactly
+/// as Scene::position_at does.
+inline Vec3 lerp_vertex(const TriangleBlock& a, const TriangleBlock& b, int i, int l, float w) {
+    return lerp(a.vertex(i, l), b.vertex(i, l), w);
+}
+
+/// W / 4 consecutive blocks interpolated between steps (a at w = 0, b at
+/// w = 1) against one ray: the lane kernel on (a (1 - w) + b w) - org,
+/// which is the scalar test's arithmetic on Scene::position_at's vertices.
+/// A lane whose triangle has zero area at this time is dropped (as the
+/// scalar test drops it). Folds the answer into `best`.
+template <int W, Query kQuery>
+RAYSIFT_LANE_INLINE bool intersect_moving_blocks(const TriangleBlock* a, const TriangleBlock* b, const LaneRay& r,
+                                                 float w, float tmin, Hit& best) {
+    constexpr int kBlocks = W / TriangleBlock::kWidth;
+    const int axis[3] = {r.w.kx, r.w.ky, r.w.kz};
+    const float org[3] = {r.ox, r.oy, r.oz};
+    const simd::F<W> wa = simd::splat<W>(1.0f - w), wb = simd::splat<W>(w);
+    simd::Vertices<W> d;
+    simd::F<W>* out[3] = {d.x, d.y, d.z};
+    for (int i = 0; i < 3; ++i)
+        for (int k = 0; k < 3; ++k)
+            out[k][i] = (simd::load_rows<kBlocks>(a, i, axis[k]) * wa + simd::load_rows<kBlocks>(b, i, axis[k]) * wb) -
+                        org[k];
+    simd::Hits<W> h;
+    if (!simd::intersect<W>(d, r.shear<W>(), simd::splat<W>(tmin), simd::splat<W>(best.t), simd::kAll<W>, h))
+        return false;
+    for (uint32_t m = h.mask; m; m &= m - 1) {
+        const int l = std::countr_zero(m);
+        const TriangleBlock &ba = a[l / TriangleBlock::kWidth], &bb = b[l / TriangleBlock::kWidth];
+        const int lane = l % TriangleBlock::kWidth;
+        if (is_degenerate(lerp_vertex(ba, bb, 0, lane, w), lerp_vertex(ba, bb, 1, lane, w),
+                          lerp_vertex(ba, bb, 2, lane, w)))
+            h.mask &= ~(1u << l);
+    }
+    return take_hit<kQuery, W>(h, [a](int l) { return block_prim(a, l); }, best);
+}
+
+/// The ray against a leaf at its time (kMoving) or against its one step.
+template <int N, bool kMoving, Query kQuery, bool kCount>
+inline bool intersect_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, const MotionRay<N>& r, Hit& best,
+                           const CounterSink<kCount>& sink) {
+    const TriangleBlock* blk = &bvh.blocks[leaf.first_block];
+    if constexpr (kCount)
+        for (uint32_t k = 0; k < leaf.blocks; ++k)
+            for (uint32_t p : blk[k].prim) sink.triangle(p != kInvalidPrim);
+    if constexpr (!kMoving) {
+        return intersect_block_run<true, kQuery>(blk, leaf.blocks, r.lane, r.box.tmin, best);
+    } else {
+        const TriangleBlock* a = blk + (r.step - leaf.first_step) * leaf.blocks;
+        const TriangleBlock* b = a + leaf.blocks;
+        bool changed = false;
+        uint32_t k = 0;
+        if constexpr (simd::kHave8)
+            for (; k + 2 <= leaf.blocks; k += 2)
+                if (intersect_moving_blocks<8, kQuery>(a + k, b + k, r.lane, r.w, r.box.tmin, best)) {
+                    changed = true;
+                    if constexpr (kQuery == Query::any) return true;
+                }
+        for (; k < leaf.blocks; ++k)
+            if (intersect_moving_blocks<4, kQuery>(a + k, b + k, r.lane, r.w, r.box.tmin, best)) {
+                changed = true;
+                if constexpr (kQuery == Query::any) return true;
+            }
+        return changed;
+    }
+}
+
+struct StackEntry {
+    uint32_t ref;
+    float tnear;
+};
+constexpr int kStackSize = 1024;
+
+template <int N>
+inline void prefetch_child(const MotionBvh<N>& bvh, MotionRef c) {
+    if (c.is_leaf()) {
+        _mm_prefetch(reinterpret_cast<const char*>(&bvh.leaves[c.index()]), _MM_HINT_T0);
+        return;
+    }
+    const char* p = reinterpret_cast<const char*>(&bvh.nodes[c.index()]);
+    for (size_t line = 0; line < sizeof(MotionNode<N>) / 64; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
+}
+
+template <int N, bool kLinear, bool kMoving, Query kQuery, bool kCount>
+Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCounters* counters) {
+    Hit best;
+    if (!is_traceable(ray) || bvh.nodes.empty()) return best;
+    best.t = ray.tmax;
+    const CounterSink<kCount> sink{counters};
+    const MotionRay<N> r(ray, time, bvh.time_steps);
+    bool found = false;
+    StackEntry stack[kStackSize];
+    int sp = 0;
+    MotionRef cur = MotionRef::inner(0);
+    while (true) {
+        sink.node();
+        if (!cur.is_leaf()) {
+            const MotionNode<N>& node = bvh.nodes[cur.index()];
+            alignas(32) float tnear[N];
+            uint32_t mask = intersect_node<N, kLinear>(node, r, best.t, tnear);
+            if (mask) {
+                const int first = std::countr_zero(mask);
+                mask &= mask - 1;
+                if (!mask) {
+                    cur = node.child[first];
+                    continue;
+                }
+                const int base = sp;
+                stack[sp++] = {node.child[first].bits, tnear[first]};
+                prefetch_child(bvh, node.child[first]);
+                for (; mask; mask &= mask - 1) {
+                    const int j = std::countr_zero(mask);
+                    const StackEntry e{node.child[j].bits, tnear[j]};
+                    prefetch_child(bvh, node.child[j]);
+                    int k = sp++;
+                    if constexpr (kQuery == Query::closest)  // insertion sort: farthest deepest
+                        for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
+                    stack[k] = e;
+                }
+                cur = MotionRef{stack[--sp].ref};
+                continue;
+            }
+        } else if (intersect_leaf<N, kMoving, kQuery, kCount>(bvh, bvh.leaves[cur.index()], r, best, sink)) {
+            found = true;
+            if constexpr (kQuery == Query::any) break;
+        }
+        while (sp > 0 && stack[sp - 1].tnear > best.t) --sp;
+        if (sp == 0) break;
+        cur = MotionRef{stack[--sp].ref};
+    }
+    return found ? best : Hit::miss();
+}
+
+template <int N, bool kLinear, bool kMoving>
+void trace_rays(const MotionBvh<N>& bvh, Query query, std::span<const Ray> rays, std::span<const float> times,
+                std::span<Hit> hits, TraversalCounters* counters) {
+    dispatch_kernel(query, counters, [&]<Query kQ, bool kC>() {
+        for (size_t i = 0; i < rays.size(); ++i)
+            hits[i] = trace_ray<N, kLinear, kMoving, kQ, kC>(bvh, rays[i], kMoving ? ray_time(times, i) : 0.0f,
+                                                             kC ? counters + i : nullptr);
+    });
+}
+
+}  // namespace
+
+template <int N>
+MotionBvhAccel<N>::MotionBvhAccel(const Scene& scene, const MotionOptions& options)
+    : scene_triangles_(scene.size()), bvh_(MotionBvh<N>::build(scene, options)) {}
+
+template <int N>
+uint64_t MotionBvhAccel<N>::memory_bytes() const {
+    return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.leaves.size() * sizeof(MotionLeaf) +
+           bvh_.blocks.size() * sizeof(TriangleBlock);
+}
+
+template <int N>
+AccelStats MotionBvhAccel<N>::stats() const {
+    const double tris = double(scene_triangles_);
+    AccelStats s{build_ms(), memory_bytes(), {}};
+    s.figures = {{"width", double(N)},
+                 {"inner_nodes", double(bvh_.nodes.size())},
+                 {"leaves", double(bvh_.leaves.size())},
+                 {"binary_depth", double(bvh_.depth)},
+                 {"time_steps", double(bvh_.time_steps)},
+                 {"linear_bounds", bvh_.linear ? 1.0 : 0.0},
+                 {"temporal_splits", double(bvh_.temporal_splits)},
+                 {"refs_per_triangle", tris > 0 ? double(bvh_.references) / tris : 0.0},
+                 {"bytes_per_triangle", tris > 0 ? double(memory_bytes()) / tris : 0.0},
+                 {"sah_cost", bvh_.sah_cost}};
+    return s;
+}
+
+template <int N>
+void MotionBvhAccel<N>::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
+                                    TraversalCounters* counters) const {
+    trace_rays<N, false, false>(bvh_, query, rays, {}, hits, counters);
+}
+
+template <int N>
+void MotionBvhAccel<N>::trace_chunk_at(Query query, TraceMode mode, std::span<const Ray> rays,
+                                       std::span<const float> times, std::span<Hit> hits,
+                                       TraversalCounters* counters) const {
+    if (bvh_.time_steps < 2)
+        trace_chunk(query, mode, rays, hits, counters);
+    else if (bvh_.linear)
+        trace_rays<N, true, true>(bvh_, query, rays, times, hits, counters);
+    else
+        trace_rays<N, false, true>(bvh_, query, rays, times, hits, counters);
+}
+
+template class MotionBvhAccel<4>;
+template class MotionBvhAccel<8>;
+
+namespace {
+
+std::unique_ptr<Accel> make_motion_bvh(const Scene& scene, const AccelConfig& config) {
+    config.require_known({"temporal-splits", "bounds", "width"});
+    MotionOptions options;
+    options.temporal_splits = config.flag("temporal-splits", true);
+    options.shutter_boxes = config.choice("bounds", "linear", {"linear", "shutter"}) == "shutter";
+    options.bins = config.quality == Quality::low ? 8 : config.quality == Quality::high ? 32 : 16;
+    if (config.choice("width", "4", {"4", "8"}) == "8") return std::make_unique<MotionBvhAccel<8>>(scene, options);
+    return std::make_unique<MotionBvhAccel<4>>(scene, options);
+}
+
+}  // namespace
+
+void register_motion_bvh(std::vector<AccelInfo>& registry) {
+    AccelInfo& info = registry.emplace_back(AccelInfo{
+        .name = "motion-bvh",
+        .description = "4-wide motion-blur BVH: linear bounds interpolated per ray, STBVH temporal splits by a motion "
+                       "SAH, leaves interpolated at the ray's time (width=8, temporal-splits=off, bounds=shutter)",
+        .factory = make_motion_bvh,
+        .capabilities = {.counts_traversal = true, .has_packets = false, .motion = true}});
+    info.add_variant("temporal-splits=off", {.params = {{"temporal-splits", "off"}}});
+    info.add_variant("bounds=shutter", {.params = {{"bounds", "shutter"}}});
+    info.add_variant("width=8", {.params = {{"width", "8"}}});
+}
+
+}  // namespace raysift::motion
