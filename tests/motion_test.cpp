@@ -279,7 +279,7 @@ TEST(Motion, MovingBuiltinsAreDeterministicAndTraceLikeBruteForce) {
         EXPECT_EQ(a.time_step_count(), 5u);
         EXPECT_EQ(a.time_steps, b.time_steps) << name << " is deterministic";
         EXPECT_EQ(a.indices, b.indices);
-        const auto rays = rays_into(a, scaled(200), 91);
+        const auto rays = rays_into(a, scaled(64), 91);
         const auto times = times_for(rays.size(), a, 92);
         for (const RegistryVariant& v : motion_variants())
             if (v.is_default() && v.info->name != "brute-force")

@@ -1,6 +1,8 @@
 // The .rays and .hits files as a specification (shared/spec/ray-files.md):
 // the exact byte layout, bit-exact round trips (NaN, infinities, signed
-// zeros included), and messages for every kind of bad file.
+// zeros included), and messages for every kind of bad file; version 2 (ray
+// times, hit ids) round trips, its layout, version 1 written when every
+// time is 0, and truncated version-2 files.
 #include "raysift/io/ray_files.h"
 
 #include <gtest/gtest.h>
@@ -70,6 +72,93 @@ TEST(RayFiles, RaysRoundTripBitExactly) {
     std::vector<Ray> back = read_rays(tmp.path("a.rays"));
     ASSERT_EQ(back.size(), rays.size());
     EXPECT_EQ(std::memcmp(back.data(), rays.data(), rays.size() * sizeof(Ray)), 0);
+}
+
+std::vector<float> awkward_times(size_t n) {
+    std::vector<float> t(n);
+    for (size_t i = 0; i < n; ++i) t[i] = float(i % 97) / 96.0f;
+    t[0] = 0.0f;
+    t[1] = 1.0f;
+    t[2] = std::nextafter(1.0f, 0.0f);
+    t[3] = std::numeric_limits<float>::denorm_min();
+    return t;
+}
+
+TEST(RayFiles, Version1RoundTripsWithoutTimes) {
+    TempDir tmp;
+    const std::vector<Ray> rays = awkward_rays(300);
+    write_rays(tmp.path("v1.rays"), rays, std::span<const float>());
+    EXPECT_EQ(slurp(tmp.path("v1.rays")).substr(0, 16), header("RAYS", 1, rays.size()));
+    const TimedRays back = read_timed_rays(tmp.path("v1.rays"));
+    EXPECT_TRUE(back.times.empty()) << "a version-1 file has no times (time 0)";
+    ASSERT_EQ(back.rays.size(), rays.size());
+    EXPECT_EQ(std::memcmp(back.rays.data(), rays.data(), rays.size() * sizeof(Ray)), 0);
+}
+
+TEST(RayFiles, Version2RoundTripsTimesBitExactly) {
+    TempDir tmp;
+    const std::vector<Ray> rays = awkward_rays(300);
+    const std::vector<float> times = awkward_times(rays.size());
+    write_rays(tmp.path("v2.rays"), rays, times);
+    const std::string bytes = slurp(tmp.path("v2.rays"));
+    ASSERT_EQ(bytes.size(), 16u + 40u * rays.size());
+    EXPECT_EQ(bytes.substr(0, 16), header("RAYS", 2, rays.size()));
+    // Record 1: the 32 bytes of the ray, time 1.0f = 0x3f800000, flags 0.
+    EXPECT_EQ(bytes.substr(16 + 40 + 32, 8), std::string("\x00\x00\x80\x3f\x00\x00\x00\x00", 8));
+    const TimedRays back = read_timed_rays(tmp.path("v2.rays"));
+    ASSERT_EQ(back.rays.size(), rays.size());
+    ASSERT_EQ(back.times.size(), times.size());
+    EXPECT_EQ(std::memcmp(back.rays.data(), rays.data(), rays.size() * sizeof(Ray)), 0);
+    EXPECT_EQ(std::memcmp(back.times.data(), times.data(), times.size() * sizeof(float)), 0);
+    const std::vector<Ray> plain = read_rays(tmp.path("v2.rays"));
+    EXPECT_EQ(std::memcmp(plain.data(), rays.data(), rays.size() * sizeof(Ray)), 0) << "read_rays drops the times";
+}
+
+TEST(RayFiles, AllTimesZeroWritesVersion1) {
+    TempDir tmp;
+    const std::vector<Ray> rays = awkward_rays(50);
+    std::vector<float> zeros(rays.size(), 0.0f);
+    zeros[7] = -0.0f;
+    write_rays(tmp.path("zero.rays"), rays, zeros);
+    const std::string bytes = slurp(tmp.path("zero.rays"));
+    EXPECT_EQ(bytes.size(), 16u + 32u * rays.size());
+    EXPECT_EQ(bytes.substr(0, 16), header("RAYS", 1, rays.size()));
+    std::vector<float> one_time = zeros;
+    one_time[49] = 0.5f;
+    write_rays(tmp.path("one.rays"), rays, one_time);
+    EXPECT_EQ(slurp(tmp.path("one.rays")).substr(0, 16), header("RAYS", 2, rays.size())) << "one time is enough";
+}
+
+TEST(RayFiles, HitIdsRoundTripInVersion2) {
+    TempDir tmp;
+    std::vector<Hit> hits(40);
+    std::vector<HitIds> ids(hits.size());
+    for (size_t i = 0; i < hits.size(); i += 3) {
+        hits[i] = Hit{float(i), uint32_t(i), 0.25f, 0.5f};
+        ids[i] = {uint32_t(i % 4), uint32_t(i % 5)};
+    }
+    write_hits(tmp.path("v2.hits"), hits, ids);
+    EXPECT_EQ(slurp(tmp.path("v2.hits")).size(), 16u + 24u * hits.size());
+    const IdentifiedHits back = read_identified_hits(tmp.path("v2.hits"));
+    ASSERT_EQ(back.ids.size(), ids.size());
+    EXPECT_EQ(std::memcmp(back.hits.data(), hits.data(), hits.size() * sizeof(Hit)), 0);
+    for (size_t i = 0; i < ids.size(); ++i) EXPECT_EQ(back.ids[i].inst, ids[i].inst) << i;
+    write_hits(tmp.path("v1.hits"), hits, std::vector<HitIds>(hits.size()));
+    EXPECT_EQ(slurp(tmp.path("v1.hits")).size(), 16u + 16u * hits.size()) << "no instance: version 1";
+}
+
+TEST(RayFiles, TruncatedVersion2FilesFailWithTheFile) {
+    TempDir tmp;
+    const std::vector<Ray> rays = awkward_rays(4);
+    write_rays(tmp.path("full.rays"), rays, awkward_times(rays.size()));
+    const std::string full = slurp(tmp.path("full.rays"));
+    // A record cut short, a whole record missing, and version-1 sized records under a version-2 header.
+    for (size_t keep : {full.size() - 1, full.size() - 40, size_t(16 + 32 * 4)}) {
+        const std::string path = tmp.write("cut.rays", full.substr(0, keep));
+        const std::string msg = error_of([&] { read_timed_rays(path); });
+        EXPECT_NE(msg.find(path), std::string::npos) << keep << ": " << msg;
+        EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
+    }
 }
 
 TEST(RayFiles, HitsRoundTripBitExactlyMissesIncluded) {

@@ -2,7 +2,9 @@
 // (primary, shadow as occlusion, diffuse; render/workloads.h), with build
 // time, memory and Mrays/s (the timing protocol of accel/timing.h: the
 // median of R runs after one warm-up), and each figure as a ratio to
-// embree, the speed bar, when it is in the run.
+// embree, the speed bar, when it is in the run. A moving scene's rays get
+// random times in the shutter (cli.h workload_times), and its default
+// structures are those that trace motion.
 #include <iostream>
 #include <map>
 
@@ -31,6 +33,7 @@ struct Workload {
     const char* name;
     Query query;
     const std::vector<Ray>* rays;
+    const std::vector<float>* times;  ///< empty for a static scene
 };
 
 struct Result {
@@ -40,10 +43,10 @@ struct Result {
     std::map<std::string, double> ms;
 };
 
-std::vector<std::string> default_accels() {
+std::vector<std::string> default_accels(const Scene& scene) {
     std::vector<std::string> names;
     for (const auto& info : accel_registry()) {
-        if (!info.reference || info.name == "embree")
+        if ((!info.reference || info.name == "embree") && (!scene.moving() || info.capabilities.motion))
             names.push_back(info.name);
     }
     return names;
@@ -62,7 +65,7 @@ Result bench_one(const std::string& name, const Scene& scene, const AccelConfig&
              {}};
     for (const Workload& w : workloads) {
         std::vector<Hit> hits(w.rays->size());
-        const TraceTiming t = time_trace(*accel, w.query, *w.rays, hits, mode, flags.repeat, [&](int run) {
+        const TraceTiming t = time_trace(*accel, w.query, *w.rays, *w.times, hits, mode, flags.repeat, [&](int run) {
             progress.set(label + (run == 0 ? "warming up " + std::string(w.name)
                                            : "tracing " + std::string(w.name) + " " + std::to_string(run) + "/" +
                                                  std::to_string(flags.repeat)));
@@ -94,6 +97,7 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
     for (const Result& r : results) {
         Json j{{"scene", scene.name},
                {"triangles", scene.size()},
+               {"time_steps", scene.time_step_count()},
                {"accel", r.accel},
                {"width", camera.width},
                {"height", camera.height},
@@ -124,8 +128,11 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
         for (const auto& j : records) print_json_line(j);
         return;
     }
-    std::cout << scene.name << ": " << scene.size() << " triangles, " << camera.width << "x" << camera.height
-              << ", median of " << flags.repeat << " (Mrays/s; ratios to embree)\n";
+    std::cout << scene.name << ": " << scene.size() << " triangles, "
+              << (scene.moving() ? std::to_string(scene.time_step_count()) + " time steps, rays at random times, "
+                                 : std::string())
+              << camera.width << "x" << camera.height << ", median of " << flags.repeat
+              << " (Mrays/s; ratios to embree)\n";
     Table table({"accel", "build ms", "memory MB", "B/tri", "primary", "shadow", "diffuse"});
     for (const auto& j : records)
         table.add({j["accel"], cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
@@ -152,18 +159,20 @@ int run_bench(const BenchFlags& flags) {
             CameraFlags camera_flags;
             camera_flags.res = flags.res;
             const Camera camera = camera_flags.make(scene);
-            const std::string tracer_name = best_tracer_name();
+            const std::string tracer_name = best_tracer_name(scene);
             progress.set(scene.name + ": making the workloads with " + tracer_name);
             Workloads w;
+            WorkloadTimes times;
             {
                 auto tracer = build_accel(tracer_name, scene);
                 w = make_workloads(scene, *tracer, camera, flags.seed);
+                times = workload_times(scene, *tracer, w.primary, flags.seed);
             }
-            const std::vector<Workload> workloads{{"primary", Query::closest, &w.primary},
-                                                  {"shadow", Query::any, &w.shadow},
-                                                  {"diffuse", Query::closest, &w.diffuse}};
+            const std::vector<Workload> workloads{{"primary", Query::closest, &w.primary, &times.primary},
+                                                  {"shadow", Query::any, &w.shadow, &times.shadow},
+                                                  {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};
             std::vector<Result> results;
-            for (const auto& name : named.empty() ? default_accels() : named)
+            for (const auto& name : named.empty() ? default_accels(scene) : named)
                 results.push_back(bench_one(name, scene, config, workloads, flags, mode, progress));
             progress.clear();
             report_scene(scene, camera, results, workloads, flags, config, machine);

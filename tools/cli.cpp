@@ -164,6 +164,44 @@ std::string best_tracer_name() {
     return "brute-force";
 }
 
+std::string best_tracer_name(const Scene& scene) {
+    const std::string best = best_tracer_name();
+    if (!scene.moving() || find_accel(best).capabilities.motion) return best;
+    for (const auto& info : accel_registry())
+        if (!info.reference && info.capabilities.motion) return info.name;
+    return "brute-force";
+}
+
+namespace {
+
+/// A time in [0, 1) for pixel `pixel`: 24 bits of the splitmix64 finaliser
+/// (Steele, Lea and Flood, OOPSLA 2014) of (seed, pixel).
+float shutter_time(uint64_t seed, uint64_t pixel) {
+    uint64_t x = (seed * 0x9E3779B97F4A7C15ull) ^ (pixel + 0x7F4A7C15ull);
+    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+    x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+    x ^= x >> 31;
+    return float(x >> 40) * 0x1p-24f;
+}
+
+}  // namespace
+
+WorkloadTimes workload_times(const Scene& scene, const Accel& tracer, const std::vector<Ray>& primary,
+                             uint64_t seed) {
+    WorkloadTimes times;
+    if (!scene.moving()) return times;
+    // The secondary rays are those of the pixels the tracer hit at time 0, in pixel order.
+    std::vector<Hit> hits(primary.size());
+    tracer.intersect(primary, hits);
+    times.primary.resize(primary.size());
+    for (size_t i = 0; i < primary.size(); ++i) {
+        times.primary[i] = shutter_time(seed, i);
+        if (hits[i].is_hit()) times.shadow.push_back(times.primary[i]);
+    }
+    times.diffuse = times.shadow;
+    return times;
+}
+
 void add_threads_flag(CLI::App& cmd, unsigned& threads) {
     cmd.add_option("--threads", threads, "worker threads (0 = every core)")
         ->capture_default_str()

@@ -62,6 +62,18 @@ Scene load_scenes(const std::vector<std::string>& specs, Progress* progress = nu
 /// The tracer that generates secondary rays: embree when registered, else the
 /// first raysift structure, else brute force.
 std::string best_tracer_name();
+/// The same for `scene`: for a moving scene, the first of those that traces motion.
+std::string best_tracer_name(const Scene& scene);
+
+/// The ray times of a scene's workloads (render/workloads.h): empty for a
+/// static scene; for a moving one a time per ray, uniform in the shutter
+/// [0, 1] from a hash of (seed, pixel), a pixel's shadow and diffuse rays at
+/// its primary ray's time. `tracer` must be the one that made the workloads.
+struct WorkloadTimes {
+    std::vector<float> primary, shadow, diffuse;
+};
+WorkloadTimes workload_times(const Scene& scene, const Accel& tracer, const std::vector<Ray>& primary,
+                             uint64_t seed);
 
 /// "--threads N" with its check (0 = all cores).
 void add_threads_flag(CLI::App& cmd, unsigned& threads);

@@ -1,6 +1,7 @@
 // raysift rays: writes the three benchmark workloads of a scene (primary,
 // shadow, diffuse; render/workloads.h) as .rays files, so that any tracer
-// can be run on exactly the same rays.
+// can be run on exactly the same rays. The rays of a moving scene carry
+// random times in the shutter (version-2 files; cli.h workload_times).
 #include <filesystem>
 
 #include "cli.h"
@@ -29,20 +30,22 @@ int run_rays(const RaysFlags& flags) {
     std::filesystem::create_directories(flags.out_dir, ec);
     if (ec || !std::filesystem::is_directory(flags.out_dir))
         throw InputError::at(flags.out_dir, "cannot create the output folder" + (ec ? ": " + ec.message() : ""));
-    const std::string tracer_name = best_tracer_name();
+    const std::string tracer_name = best_tracer_name(scene);
     Json record;
     with_threads(flags.threads, [&] {
         progress.set(scene.name + ": building " + tracer_name);
         auto tracer = build_accel(tracer_name, scene);
         progress.set(scene.name + ": tracing primary rays with " + tracer_name);
         Workloads w = make_workloads(scene, *tracer, camera, flags.seed);
+        const WorkloadTimes times = workload_times(scene, *tracer, w.primary, flags.seed);
         namespace fs = std::filesystem;
         const fs::path dir(flags.out_dir);
         progress.set(scene.name + ": writing " + flags.out_dir);
-        write_rays((dir / "primary.rays").string(), w.primary);
-        write_rays((dir / "shadow.rays").string(), w.shadow);
-        write_rays((dir / "diffuse.rays").string(), w.diffuse);
+        write_rays((dir / "primary.rays").string(), w.primary, times.primary);
+        write_rays((dir / "shadow.rays").string(), w.shadow, times.shadow);
+        write_rays((dir / "diffuse.rays").string(), w.diffuse, times.diffuse);
         record = {{"scene", scene.name},        {"triangles", scene.size()},   {"tracer", tracer_name},
+                  {"time_steps", scene.time_step_count()},
                   {"width", camera.width},      {"height", camera.height},     {"seed", flags.seed},
                   {"dir", flags.out_dir},       {"primary", w.primary.size()}, {"shadow", w.shadow.size()},
                   {"diffuse", w.diffuse.size()}};

@@ -1,7 +1,8 @@
 // raysift trace: builds one structure over a scene, traces a .rays file
 // through it (closest hit or occlusion) by the timing protocol of
 // accel/timing.h, prints one JSON record of the build and trace figures and
-// optionally writes the .hits file.
+// optionally writes the .hits file. Rays of a version-2 file are traced at
+// their times (a static scene ignores them).
 #include "cli.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/error.h"
@@ -41,14 +42,15 @@ int run_trace(const TraceFlags& flags) {
     Progress progress("trace");
     Scene scene = load_scenes(scenes, &progress);
     progress.set("reading " + rays_path);
-    std::vector<Ray> rays = read_rays(rays_path);
+    const TimedRays timed = read_timed_rays(rays_path);
+    const std::vector<Ray>& rays = timed.rays;
     std::vector<Hit> hits(rays.size());
     const Query query = flags.occluded ? Query::any : Query::closest;
     Json record;
     with_threads(flags.threads, [&] {
         progress.set(scene.name + ": building " + flags.accel);
         auto accel = build_accel(flags.accel, scene, config);
-        const TraceTiming timing = time_trace(*accel, query, rays, hits, mode, flags.repeat, [&](int run) {
+        const TraceTiming timing = time_trace(*accel, query, rays, timed.times, hits, mode, flags.repeat, [&](int run) {
             progress.set(scene.name + " " + flags.accel + ": " +
                          (run == 0 ? std::string("warming up")
                                    : "tracing " + std::to_string(run) + "/" + std::to_string(flags.repeat)));
@@ -58,7 +60,9 @@ int run_trace(const TraceFlags& flags) {
         record = {{"accel", flags.accel},
                   {"scene", scene.name},
                   {"triangles", scene.size()},
+                  {"time_steps", scene.time_step_count()},
                   {"rays", rays.size()},
+                  {"timed_rays", !timed.times.empty()},
                   {"hits", hit_count},
                   {"threads", current_threads()},
                   {"quality", to_string(config.quality)},

@@ -13,13 +13,18 @@ double TraceTiming::mrays_per_s() const {
 
 TraceTiming time_trace(const Accel& accel, Query query, std::span<const Ray> rays, std::span<Hit> hits, TraceMode mode,
                        int repeats, const TimingProgress& progress) {
+    return time_trace(accel, query, rays, {}, hits, mode, repeats, progress);
+}
+
+TraceTiming time_trace(const Accel& accel, Query query, std::span<const Ray> rays, std::span<const float> times,
+                       std::span<Hit> hits, TraceMode mode, int repeats, const TimingProgress& progress) {
     if (repeats < 1) throw std::invalid_argument("time_trace: repeats must be at least 1");
     TraceTiming timing;
     timing.rays = rays.size();
     for (int run = 0; run <= repeats; ++run) {
         if (progress) progress(run);
         const auto start = std::chrono::steady_clock::now();
-        accel.trace(query, rays, hits, {}, mode);
+        accel.trace(query, rays, times, hits, {}, mode);
         const auto end = std::chrono::steady_clock::now();
         if (run > 0) timing.run_ms.push_back(std::chrono::duration<double, std::milli>(end - start).count());
     }

@@ -28,6 +28,9 @@ using TimingProgress = std::function<void(int run)>;
 /// `hits` (one per ray) holds the answers afterwards.
 TraceTiming time_trace(const Accel& accel, Query query, std::span<const Ray> rays, std::span<Hit> hits, TraceMode mode,
                        int repeats, const TimingProgress& progress = {});
+/// The same at ray times (one per ray, or empty for time 0; Accel::trace).
+TraceTiming time_trace(const Accel& accel, Query query, std::span<const Ray> rays, std::span<const float> times,
+                       std::span<Hit> hits, TraceMode mode, int repeats, const TimingProgress& progress = {});
 
 /// The median of the values (the mean of the middle two for an even count; 0 when empty).
 double median(std::vector<double> values);
