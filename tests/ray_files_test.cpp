@@ -149,11 +149,11 @@ TEST(RayFiles, HitIdsRoundTripInVersion2) {
 
 TEST(RayFiles, TruncatedVersion2FilesFailWithTheFile) {
     TempDir tmp;
-    const std::vector<Ray> rays = awkward_rays(4);
+    const std::vector<Ray> rays = awkward_rays(5);  // its fewest: it makes rays 0 to 4 awkward
     write_rays(tmp.path("full.rays"), rays, awkward_times(rays.size()));
     const std::string full = slurp(tmp.path("full.rays"));
     // A record cut short, a whole record missing, and version-1 sized records under a version-2 header.
-    for (size_t keep : {full.size() - 1, full.size() - 40, size_t(16 + 32 * 4)}) {
+    for (size_t keep : {full.size() - 1, full.size() - 40, size_t(16 + 32 * 5)}) {
         const std::string path = tmp.write("cut.rays", full.substr(0, keep));
         const std::string msg = error_of([&] { read_timed_rays(path); });
         EXPECT_NE(msg.find(path), std::string::npos) << keep << ": " << msg;

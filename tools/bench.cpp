@@ -4,7 +4,9 @@
 // median of R runs after one warm-up), and each figure as a ratio to
 // embree, the speed bar, when it is in the run. A moving scene's rays get
 // random times in the shutter (cli.h workload_times), and its default
-// structures are those that trace motion.
+// structures are those that trace motion. An --accel entry may carry its
+// own parameters, NAME:KEY=VALUE[:KEY=VALUE...] (over --param), so that
+// configurations of one structure run side by side with embree.
 #include <iostream>
 #include <map>
 
@@ -52,12 +54,37 @@ std::vector<std::string> default_accels(const Scene& scene) {
     return names;
 }
 
-Result bench_one(const std::string& name, const Scene& scene, const AccelConfig& config,
-                 const std::vector<Workload>& workloads, const BenchFlags& flags, TraceMode mode, Progress& progress) {
-    const std::string label = scene.name + " " + name + ": ";
+/// One --accel entry: a structure and its parameters over --param's.
+struct AccelSpec {
+    std::string label, name;
+    AccelConfig config;
+};
+
+/// "bvh8,motion-bvh:bounds=shutter" into specs (each name checked against the registry).
+std::vector<AccelSpec> parse_accel_specs(const std::string& text, const AccelConfig& base) {
+    std::vector<AccelSpec> specs;
+    for (const std::string& label : parse_accel_list_with_params(text)) {
+        AccelSpec spec{label, label.substr(0, label.find(':')), base};
+        for (size_t at = label.find(':'); at != std::string::npos;) {
+            const size_t next = label.find(':', at + 1);
+            const std::string kv = label.substr(at + 1, next == std::string::npos ? std::string::npos : next - at - 1);
+            const size_t eq = kv.find('=');
+            if (eq == std::string::npos || eq == 0)
+                throw std::invalid_argument("--accel " + label + ": expected NAME:KEY=VALUE, got '" + kv + "'");
+            spec.config.params[kv.substr(0, eq)] = kv.substr(eq + 1);
+            at = next;
+        }
+        specs.push_back(std::move(spec));
+    }
+    return specs;
+}
+
+Result bench_one(const AccelSpec& spec, const Scene& scene, const std::vector<Workload>& workloads,
+                 const BenchFlags& flags, TraceMode mode, Progress& progress) {
+    const std::string label = scene.name + " " + spec.label + ": ";
     progress.set(label + "building");
-    auto accel = build_accel(name, scene, config);
-    Result r{name,
+    auto accel = build_accel(spec.name, scene, spec.config);
+    Result r{spec.label,
              accel->build_ms(),
              double(accel->memory_bytes()),
              double(accel->memory_bytes()) / double(std::max<size_t>(1, scene.size())),
@@ -147,8 +174,8 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
 int run_bench(const BenchFlags& flags) {
     const TraceMode mode = parse_trace_mode(flags.mode);
     const AccelConfig config = flags.build.config();
-    std::vector<std::string> named;
-    if (!flags.accels.empty()) named = parse_accel_list(flags.accels);
+    std::vector<AccelSpec> named;
+    if (!flags.accels.empty()) named = parse_accel_specs(flags.accels, config);
     parse_resolution(flags.res);  // a bad --res fails before any loading
     with_threads(flags.threads, [&] {
         const Machine machine = this_machine();
@@ -172,8 +199,11 @@ int run_bench(const BenchFlags& flags) {
                                                   {"shadow", Query::any, &w.shadow, &times.shadow},
                                                   {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};
             std::vector<Result> results;
-            for (const auto& name : named.empty() ? default_accels(scene) : named)
-                results.push_back(bench_one(name, scene, config, workloads, flags, mode, progress));
+            std::vector<AccelSpec> specs = named;
+            if (specs.empty())
+                for (const auto& name : default_accels(scene)) specs.push_back({name, name, config});
+            for (const AccelSpec& spec : specs)
+                results.push_back(bench_one(spec, scene, workloads, flags, mode, progress));
             progress.clear();
             report_scene(scene, camera, results, workloads, flags, config, machine);
         }
@@ -189,8 +219,8 @@ void add_bench_command(CLI::App& app, Runner& run) {
     cmd->add_option("scenes", flags->scenes, "scenes, each benchmarked on its own (mesh files or builtin:NAME)")
         ->required();
     cmd->add_option("--accel", flags->accels,
-                    "comma-separated structures (default: every raysift structure and embree; brute-force only when "
-                    "named)");
+                    "comma-separated structures, each optionally NAME:KEY=VALUE[:KEY=VALUE...] with its own "
+                    "parameters (default: every raysift structure and embree; brute-force only when named)");
     add_threads_flag(*cmd, flags->threads);
     cmd->add_option("--res", flags->res, "camera resolution WxH of the workloads")->capture_default_str();
     cmd->add_option("--repeat", flags->repeat, "timed runs per workload (after one warm-up); the median is reported")

@@ -129,6 +129,17 @@ std::vector<std::string> parse_accel_list(const std::string& text) {
     return names;
 }
 
+std::vector<std::string> parse_accel_list_with_params(const std::string& text) {
+    std::vector<std::string> entries;
+    for (const auto& entry : split(text, ',')) {
+        if (entry.empty()) continue;
+        find_accel(entry.substr(0, entry.find(':')));  // throws, listing the known names
+        if (std::find(entries.begin(), entries.end(), entry) == entries.end()) entries.push_back(entry);
+    }
+    if (entries.empty()) throw std::invalid_argument("--accel: no accelerator named");
+    return entries;
+}
+
 TraceMode parse_trace_mode(const std::string& s) {
     if (s == "single") return TraceMode::single;
     if (s == "packet") return TraceMode::packet;

@@ -52,6 +52,8 @@ Json params_json(const AccelConfig& config);
 
 /// Accelerator names from "a,b,c" (each checked against the registry).
 std::vector<std::string> parse_accel_list(const std::string& text);
+/// The same for entries NAME:KEY=VALUE[:...]: only the name is checked.
+std::vector<std::string> parse_accel_list_with_params(const std::string& text);
 
 TraceMode parse_trace_mode(const std::string& s);
 const char* to_string(TraceMode mode);

@@ -64,6 +64,11 @@ struct BinaryNode {
     bool is_leaf() const { return count > 0; }
 };
 
+/// The leaf cost of n triangles: the lane kernel tests them a block of four at a time.
+double blocks_cost(size_t n) {
+    return double((n + TriangleBlock::kWidth - 1) / TriangleBlock::kWidth);
+}
+
 /// Beyond this depth the binary build splits at the median, which bounds the depth.
 constexpr uint32_t kMaxSahDepth = 48;
 /// No temporal split below this share of the shutter.
@@ -164,7 +169,7 @@ private:
             for (int b = bins - 1; b > 0; --b) {
                 acc.extend(box[b]);
                 n += count[b];
-                right_cost[b] = acc.expected_area() * n;
+                right_cost[b] = acc.expected_area() * blocks_cost(n);
             }
             acc = {};
             n = 0;
@@ -172,7 +177,7 @@ private:
                 acc.extend(box[b]);
                 n += count[b];
                 if (n == 0 || n == refs.size()) continue;
-                const double cost = 1.0 + (acc.expected_area() * n + right_cost[b + 1]) / area;
+                const double cost = 1.0 + (acc.expected_area() * blocks_cost(n) + right_cost[b + 1]) / area;
                 if (cost < best.cost) best = {cost, axis, b};
             }
         }
@@ -233,8 +238,8 @@ private:
         nodes[node].count = 0;
         const double area = box.expected_area();
         const size_t n = refs.size();
-        if (n <= 1) {
-            sah_ += area * share * double(n);
+        if (n <= size_t(TriangleBlock::kWidth) && n <= options_.max_leaf) {  // no split beats one block test
+            sah_ += area * share * blocks_cost(n);
             make_leaf(node, refs);
             return;
         }
@@ -251,9 +256,9 @@ private:
             early = rebound(refs, t0, tm);
             late = rebound(refs, tm, t1);
             const double f = double(tm - t0) / double(t1 - t0);
-            const double cost =
-                1.0 + (f * union_of(early).expected_area() + (1 - f) * union_of(late).expected_area()) * n / area;
-            if (cost < split.cost && cost < double(n)) {
+            const double cost = 1.0 + (f * union_of(early).expected_area() + (1 - f) * union_of(late).expected_area()) *
+                                          blocks_cost(n) / area;
+            if (cost < split.cost && cost < blocks_cost(n)) {
                 budget_ -= n;
                 ++temporal_splits;
                 sah_ += area * share;
@@ -267,8 +272,8 @@ private:
                 return;
             }
         }
-        if (n <= options_.max_leaf && !(split.cost < double(n))) {
-            sah_ += area * share * double(n);
+        if (n <= options_.max_leaf && !(split.cost < blocks_cost(n))) {
+            sah_ += area * share * blocks_cost(n);
             make_leaf(node, refs);
             return;
         }

@@ -300,8 +300,8 @@ std::unique_ptr<Accel> make_motion_bvh(const Scene& scene, const AccelConfig& co
     options.temporal_splits = config.flag("temporal-splits", true);
     options.shutter_boxes = config.choice("bounds", "linear", {"linear", "shutter"}) == "shutter";
     options.bins = config.quality == Quality::low ? 8 : config.quality == Quality::high ? 32 : 16;
-    if (config.choice("width", "4", {"4", "8"}) == "8") return std::make_unique<MotionBvhAccel<8>>(scene, options);
-    return std::make_unique<MotionBvhAccel<4>>(scene, options);
+    if (config.choice("width", "8", {"4", "8"}) == "4") return std::make_unique<MotionBvhAccel<4>>(scene, options);
+    return std::make_unique<MotionBvhAccel<8>>(scene, options);
 }
 
 }  // namespace
@@ -309,13 +309,13 @@ std::unique_ptr<Accel> make_motion_bvh(const Scene& scene, const AccelConfig& co
 void register_motion_bvh(std::vector<AccelInfo>& registry) {
     AccelInfo& info = registry.emplace_back(AccelInfo{
         .name = "motion-bvh",
-        .description = "4-wide motion-blur BVH: linear bounds interpolated per ray, STBVH temporal splits by a motion "
-                       "SAH, leaves interpolated at the ray's time (width=8, temporal-splits=off, bounds=shutter)",
+        .description = "8-wide motion-blur BVH: linear bounds interpolated per ray, STBVH temporal splits by a motion "
+                       "SAH, leaves interpolated at the ray's time (width=4, temporal-splits=off, bounds=shutter)",
         .factory = make_motion_bvh,
         .capabilities = {.counts_traversal = true, .has_packets = false, .motion = true}});
     info.add_variant("temporal-splits=off", {.params = {{"temporal-splits", "off"}}});
     info.add_variant("bounds=shutter", {.params = {{"bounds", "shutter"}}});
-    info.add_variant("width=8", {.params = {{"width", "8"}}});
+    info.add_variant("width=4", {.params = {{"width", "4"}}});
 }
 
 }  // namespace raysift::motion

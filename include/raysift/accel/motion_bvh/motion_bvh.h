@@ -1,4 +1,4 @@
-// MotionBvh<N>: a 4- or 8-wide BVH for moving geometry (motion blur).
+// MotionBvh<N>: an 8-wide (or 4-wide) BVH for moving geometry (motion blur).
 //
 // - Linear bounds (as Embree's motion-blur BVH: Wald, Woop, Benthin, Johnson
 //   and Ernst, "Embree: A Kernel Framework for Efficient CPU Ray Tracing",
