@@ -313,9 +313,9 @@ void register_motion_bvh(std::vector<AccelInfo>& registry) {
                        "SAH, leaves interpolated at the ray's time (width=4, temporal-splits=off, bounds=shutter)",
         .factory = make_motion_bvh,
         .capabilities = {.counts_traversal = true, .has_packets = false, .motion = true}});
-    info.add_variant("temporal-splits=off", {.params = {{"temporal-splits", "off"}}});
-    info.add_variant("bounds=shutter", {.params = {{"bounds", "shutter"}}});
-    info.add_variant("width=4", {.params = {{"width", "4"}}});
+    info.add_variant("no-temporal-splits", {.params = {{"temporal-splits", "off"}}});
+    info.add_variant("shutter-bounds", {.params = {{"bounds", "shutter"}}});
+    info.add_variant("width-4", {.params = {{"width", "4"}}});
 }
 
 }  // namespace raysift::motion

@@ -19,9 +19,11 @@
 //   geometry/triangle_lanes.h, so hits equal brute force's bit for bit and
 //   follow the tie rule `precedes` of core/ray.h.
 //
-// Variants: temporal-splits=off (linear bounds, object splits only) and
+// Parameters: temporal-splits=off (linear bounds, object splits only),
 // bounds=shutter (static boxes bounding each triangle over the whole
-// shutter: a plain BVH over swept boxes, the baseline of docs/motion.md).
+// shutter: a plain BVH over swept boxes, the baseline of docs/motion.md)
+// and width=4; registered as the variants no-temporal-splits,
+// shutter-bounds and width-4.
 #pragma once
 
 #include <cstdint>
