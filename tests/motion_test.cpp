@@ -4,10 +4,12 @@
 // on and between the steps (0 and 1 included), and on triangles that
 // collapse at some time. Structures without motion refuse a moving scene;
 // times change nothing over a static scene; a trace without times is a
-// trace at time 0. Brute force itself is checked against Scene::triangle_at.
+// trace at time 0; motion-bvh builds and traces the same for any thread
+// count. Brute force itself is checked against a triangle moving in z.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <numbers>
 #include <random>
 #include <stdexcept>
@@ -15,6 +17,7 @@
 #include <vector>
 
 #include "raysift/accel/motion_bvh/motion_bvh.h"
+#include "raysift/core/parallel.h"
 #include "raysift/io/builtin.h"
 #include "test_support.h"
 
@@ -270,6 +273,23 @@ TEST(Motion, TemporalSplitsWhereMotionIsFast) {
     };
     EXPECT_GT(splits({}), 0.0);
     EXPECT_EQ(splits({.params = {{"temporal-splits", "off"}}}), 0.0);
+}
+
+TEST(Motion, MotionBvhIsTheSameForAnyThreadCount) {
+    const Scene scene = spinning(3000, 5, 101);
+    const auto rays = rays_into(scene, 2000, 102);
+    const auto times = times_for(rays.size(), scene, 103);
+    std::vector<std::pair<std::string, double>> figures[2];
+    std::vector<Hit> hits[2] = {std::vector<Hit>(rays.size()), std::vector<Hit>(rays.size())};
+    const unsigned threads[2] = {1, 4};
+    for (int i = 0; i < 2; ++i)
+        with_threads(threads[i], [&] {
+            const auto accel = build_accel("motion-bvh", scene);
+            figures[i] = accel->stats().figures;
+            accel->trace(Query::closest, rays, times, hits[i]);
+        });
+    EXPECT_EQ(figures[0], figures[1]) << "the same tree";
+    EXPECT_EQ(std::memcmp(hits[0].data(), hits[1].data(), rays.size() * sizeof(Hit)), 0) << "the same hits";
 }
 
 TEST(Motion, MovingBuiltinsAreDeterministicAndTraceLikeBruteForce) {
