@@ -315,8 +315,8 @@ private:
 template <int N>
 class Collapser {
 public:
-    Collapser(const BinaryBuilder& binary, const Scene& scene, bool linear, MotionBvh<N>& out)
-        : bin_(binary), scene_(scene), linear_(linear), moving_(scene.moving()), out_(out) {}
+    Collapser(const BinaryBuilder& binary, const Scene& scene, MotionBvh<N>& out)
+        : bin_(binary), scene_(scene), linear_(out.linear), moving_(scene.moving()), out_(out) {}
 
     void run() {
         out_.nodes.push_back(empty_node());
@@ -387,7 +387,7 @@ private:
             leaf.first_step = uint16_t(first);
             leaf.steps = uint16_t(last - first + 1);
         }
-        block_count_ += uint32_t(leaf.blocks) * leaf.steps;
+        block_count_ += uint32_t(leaf.blocks) * (out_.indexed ? 1 : leaf.steps);
         out_.references += b.count;
         leaf_bins_.push_back(bin);
         out_.leaves.push_back(leaf);
@@ -429,6 +429,7 @@ private:
 
     /// Each leaf's blocks: its own, so the parallel fill is deterministic.
     void fill_blocks() {
+        if (out_.indexed) return fill_indexed();
         out_.blocks.resize(block_count_);
         parallel_for(out_.leaves.size(), 1024, [&](size_t lo, size_t hi) {
             for (size_t i = lo; i < hi; ++i) fill_leaf(out_.leaves[i], bin_.nodes[leaf_bins_[i]]);
@@ -457,6 +458,36 @@ private:
         }
     }
 
+    /// Indexed leaves: every vertex at every step, then a NaN vertex for
+    /// empty lanes; each leaf's IndexBlocks name its triangles' vertices.
+    void fill_indexed() {
+        const size_t verts = scene_.positions.size(), steps = out_.time_steps;
+        out_.vertices.assign((verts + 1) * steps * 3, std::numeric_limits<float>::quiet_NaN());
+        parallel_for(verts, 4096, [&](size_t lo, size_t hi) {
+            for (size_t v = lo; v < hi; ++v)
+                for (size_t k = 0; k < steps; ++k)
+                    for (int a = 0; a < 3; ++a) out_.vertices[(v * steps + k) * 3 + a] = scene_.time_steps[k][v][a];
+        });
+        out_.index_blocks.resize(block_count_);
+        parallel_for(out_.leaves.size(), 1024, [&](size_t lo, size_t hi) {
+            for (size_t i = lo; i < hi; ++i) {
+                const MotionLeaf& leaf = out_.leaves[i];
+                const BinaryNode& b = bin_.nodes[leaf_bins_[i]];
+                IndexBlock* blk = &out_.index_blocks[leaf.first_block];
+                for (uint32_t k = 0; k < leaf.blocks; ++k)
+                    for (int l = 0; l < 4; ++l) {
+                        blk[k].prim[l] = kInvalidPrim;
+                        for (auto& vertex : blk[k].v) vertex[l] = uint32_t(verts);
+                    }
+                for (uint32_t t = 0; t < b.count; ++t) {
+                    const uint32_t prim = bin_.leaf_prims[b.first + t];
+                    blk[t / 4].prim[t % 4] = prim;
+                    for (int v = 0; v < 3; ++v) blk[t / 4].v[v][t % 4] = scene_.indices[prim][v];
+                }
+            }
+        });
+    }
+
     const BinaryBuilder& bin_;
     const Scene& scene_;
     bool linear_, moving_;
@@ -472,6 +503,7 @@ MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& option
     MotionBvh<N> out;
     out.time_steps = uint32_t(scene.time_step_count());
     out.linear = scene.moving() && !options.shutter_boxes;
+    out.indexed = scene.moving() && options.indexed_leaves;
     if (scene.time_step_count() > 65535)
         throw std::invalid_argument("motion-bvh: at most 65535 time steps (the scene has " +
                                     std::to_string(scene.time_step_count()) + ")");
@@ -480,7 +512,7 @@ MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& option
     binary.run();
     out.sah_cost = binary.sah_cost;
     out.temporal_splits = binary.temporal_splits;
-    Collapser<N>(binary, scene, out.linear, out).run();
+    Collapser<N>(binary, scene, out).run();
     // Depth of the wide tree: at most the binary one's.
     out.depth = binary.depth;
     return out;

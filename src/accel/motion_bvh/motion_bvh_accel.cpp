@@ -136,10 +136,62 @@ RAYSIFT_LANE_INLINE bool intersect_moving_blocks(const TriangleBlock* a, const T
     return take_hit<kQuery, W>(h, [a](int l) { return block_prim(a, l); }, best);
 }
 
+/// Blocks a (step k) and b (step k + 1), `blocks` of them, at the ray's time.
+template <Query kQuery>
+inline bool intersect_moving_run(const TriangleBlock* a, const TriangleBlock* b, uint32_t blocks,
+                                 const LaneRay& ray, float w, float tmin, Hit& best) {
+    bool changed = false;
+    uint32_t k = 0;
+    if constexpr (simd::kHave8)
+        for (; k + 2 <= blocks; k += 2)
+            if (intersect_moving_blocks<8, kQuery>(a + k, b + k, ray, w, tmin, best)) {
+                changed = true;
+                if constexpr (kQuery == Query::any) return true;
+            }
+    for (; k < blocks; ++k)
+        if (intersect_moving_blocks<4, kQuery>(a + k, b + k, ray, w, tmin, best)) {
+            changed = true;
+            if constexpr (kQuery == Query::any) return true;
+        }
+    return changed;
+}
+
+/// An indexed leaf at the ray's time: its triangles' vertices at steps k and
+/// k + 1 gathered into blocks (empty lanes gather the NaN vertex), then the
+/// same test as stored blocks.
+template <int N, Query kQuery>
+inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, const MotionRay<N>& r,
+                                   Hit& best) {
+    constexpr uint32_t kMaxBlocks = 2;  // max_leaf 8
+    TriangleBlock a[kMaxBlocks], b[kMaxBlocks];
+    const IndexBlock* ib = &bvh.index_blocks[leaf.first_block];
+    const size_t steps = bvh.time_steps;
+    const float* vertices = bvh.vertices.data();
+    const uint32_t blocks = std::min<uint32_t>(leaf.blocks, kMaxBlocks);
+    for (uint32_t k = 0; k < blocks; ++k)
+        for (int l = 0; l < TriangleBlock::kWidth; ++l) {
+            a[k].prim[l] = ib[k].prim[l];
+            for (int v = 0; v < 3; ++v) {
+                const float* p = vertices + (size_t(ib[k].v[v][l]) * steps + r.step) * 3;
+                for (int axis = 0; axis < 3; ++axis) {
+                    a[k].v[v][axis][l] = p[axis];
+                    b[k].v[v][axis][l] = p[3 + axis];
+                }
+            }
+        }
+    return intersect_moving_run<kQuery>(a, b, blocks, r.lane, r.w, r.box.tmin, best);
+}
+
 /// The ray against a leaf at its time (kMoving) or against its one step.
 template <int N, bool kMoving, Query kQuery, bool kCount>
 inline bool intersect_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, const MotionRay<N>& r, Hit& best,
                            const CounterSink<kCount>& sink) {
+    if (kMoving && bvh.indexed) {
+        if constexpr (kCount)
+            for (uint32_t k = 0; k < leaf.blocks; ++k)
+                for (uint32_t p : bvh.index_blocks[leaf.first_block + k].prim) sink.triangle(p != kInvalidPrim);
+        return intersect_indexed_leaf<N, kQuery>(bvh, leaf, r, best);
+    }
     const TriangleBlock* blk = &bvh.blocks[leaf.first_block];
     if constexpr (kCount)
         for (uint32_t k = 0; k < leaf.blocks; ++k)
@@ -148,21 +200,7 @@ inline bool intersect_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, cons
         return intersect_block_run<true, kQuery>(blk, leaf.blocks, r.lane, r.box.tmin, best);
     } else {
         const TriangleBlock* a = blk + (r.step - leaf.first_step) * leaf.blocks;
-        const TriangleBlock* b = a + leaf.blocks;
-        bool changed = false;
-        uint32_t k = 0;
-        if constexpr (simd::kHave8)
-            for (; k + 2 <= leaf.blocks; k += 2)
-                if (intersect_moving_blocks<8, kQuery>(a + k, b + k, r.lane, r.w, r.box.tmin, best)) {
-                    changed = true;
-                    if constexpr (kQuery == Query::any) return true;
-                }
-        for (; k < leaf.blocks; ++k)
-            if (intersect_moving_blocks<4, kQuery>(a + k, b + k, r.lane, r.w, r.box.tmin, best)) {
-                changed = true;
-                if constexpr (kQuery == Query::any) return true;
-            }
-        return changed;
+        return intersect_moving_run<kQuery>(a, a + leaf.blocks, leaf.blocks, r.lane, r.w, r.box.tmin, best);
     }
 }
 
@@ -251,7 +289,8 @@ MotionBvhAccel<N>::MotionBvhAccel(const Scene& scene, const MotionOptions& optio
 template <int N>
 uint64_t MotionBvhAccel<N>::memory_bytes() const {
     return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.leaves.size() * sizeof(MotionLeaf) +
-           bvh_.blocks.size() * sizeof(TriangleBlock);
+           bvh_.blocks.size() * sizeof(TriangleBlock) + bvh_.index_blocks.size() * sizeof(IndexBlock) +
+           bvh_.vertices.size() * sizeof(float);
 }
 
 template <int N>
@@ -264,6 +303,7 @@ AccelStats MotionBvhAccel<N>::stats() const {
                  {"binary_depth", double(bvh_.depth)},
                  {"time_steps", double(bvh_.time_steps)},
                  {"linear_bounds", bvh_.linear ? 1.0 : 0.0},
+                 {"indexed_leaves", bvh_.indexed ? 1.0 : 0.0},
                  {"temporal_splits", double(bvh_.temporal_splits)},
                  {"refs_per_triangle", tris > 0 ? double(bvh_.references) / tris : 0.0},
                  {"bytes_per_triangle", tris > 0 ? double(memory_bytes()) / tris : 0.0},
@@ -295,10 +335,11 @@ template class MotionBvhAccel<8>;
 namespace {
 
 std::unique_ptr<Accel> make_motion_bvh(const Scene& scene, const AccelConfig& config) {
-    config.require_known({"temporal-splits", "bounds", "width"});
+    config.require_known({"temporal-splits", "bounds", "width", "leaves"});
     MotionOptions options;
     options.temporal_splits = config.flag("temporal-splits", true);
     options.shutter_boxes = config.choice("bounds", "linear", {"linear", "shutter"}) == "shutter";
+    options.indexed_leaves = config.choice("leaves", "indexed", {"indexed", "blocks"}) == "indexed";
     options.bins = config.quality == Quality::low ? 8 : config.quality == Quality::high ? 32 : 16;
     if (config.choice("width", "8", {"4", "8"}) == "4") return std::make_unique<MotionBvhAccel<4>>(scene, options);
     return std::make_unique<MotionBvhAccel<8>>(scene, options);
@@ -310,12 +351,14 @@ void register_motion_bvh(std::vector<AccelInfo>& registry) {
     AccelInfo& info = registry.emplace_back(AccelInfo{
         .name = "motion-bvh",
         .description = "8-wide motion-blur BVH: linear bounds interpolated per ray, STBVH temporal splits by a motion "
-                       "SAH, leaves interpolated at the ray's time (width=4, temporal-splits=off, bounds=shutter)",
+                       "SAH, leaves interpolated at the ray's time (width=4, temporal-splits=off, bounds=shutter, "
+                       "leaves=blocks)",
         .factory = make_motion_bvh,
         .capabilities = {.counts_traversal = true, .has_packets = false, .motion = true}});
     info.add_variant("no-temporal-splits", {.params = {{"temporal-splits", "off"}}});
     info.add_variant("shutter-bounds", {.params = {{"bounds", "shutter"}}});
     info.add_variant("width-4", {.params = {{"width", "4"}}});
+    info.add_variant("block-leaves", {.params = {{"leaves", "blocks"}}});
 }
 
 }  // namespace raysift::motion

@@ -13,17 +13,19 @@
 //   only enters the children whose range holds its time. The builder picks
 //   object or temporal splits by a motion SAH over linear bounds (the area
 //   of a linear box averaged over its time range).
-// - Leaves hold their triangles at every time step of the leaf's time
-//   range in TriangleBlocks; a ray interpolates them at its time exactly as
-//   Scene::position_at does and tests them with the lane kernel of
-//   geometry/triangle_lanes.h, so hits equal brute force's bit for bit and
-//   follow the tie rule `precedes` of core/ray.h.
+// - Leaves index one shared copy of the vertices at every time step (as
+//   Embree's indexed motion-blur triangles do; leaves=blocks instead keeps
+//   each leaf's triangles at every step of its time range in
+//   TriangleBlocks). A ray gathers the two steps around its time,
+//   interpolates them exactly as Scene::position_at does and tests them
+//   with the lane kernel of geometry/triangle_lanes.h, so hits equal brute
+//   force's bit for bit and follow the tie rule `precedes` of core/ray.h.
 //
 // Parameters: temporal-splits=off (linear bounds, object splits only),
 // bounds=shutter (static boxes bounding each triangle over the whole
 // shutter: a plain BVH over swept boxes, the baseline of docs/motion.md)
-// and width=4; registered as the variants no-temporal-splits,
-// shutter-bounds and width-4.
+// width=4 and leaves=blocks; registered as the variants no-temporal-splits,
+// shutter-bounds, width-4 and block-leaves.
 #pragma once
 
 #include <cstdint>
@@ -63,14 +65,22 @@ struct alignas(64) MotionNode {
 };
 static_assert(sizeof(MotionNode<4>) == 256 && sizeof(MotionNode<8>) == 512, "motion nodes fill whole lines");
 
-/// A leaf: `count` triangles in `blocks` blocks per time step, for the time
+/// A leaf: `blocks` blocks of four triangles per time step, for the time
 /// steps first_step .. first_step + steps - 1 (one step for a static scene),
-/// step s's blocks from first_block + (s - first_step) * blocks.
+/// step s's blocks from first_block + (s - first_step) * blocks. With
+/// indexed leaves: `blocks` IndexBlocks from first_block, for every step.
 struct MotionLeaf {
     uint32_t first_block;
     uint16_t blocks;
     uint16_t first_step;
     uint16_t steps;
+};
+
+/// Four triangles of an indexed leaf: their vertices as indices into
+/// MotionBvh::vertices (an empty lane names the NaN vertex) and their ids.
+struct IndexBlock {
+    uint32_t v[3][4];
+    uint32_t prim[4];
 };
 
 /// What the builder is asked for.
@@ -79,6 +89,7 @@ struct MotionOptions {
     bool shutter_boxes = false;   ///< static boxes over the whole shutter (no linear bounds)
     uint32_t max_leaf = 8;        ///< triangles per leaf at most (two blocks)
     uint32_t bins = 16;           ///< object-split bins per axis
+    bool indexed_leaves = false;  ///< leaves index one shared copy of the vertices (moving scenes)
 };
 
 template <int N>
@@ -86,6 +97,11 @@ struct MotionBvh {
     std::vector<MotionNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
     std::vector<MotionLeaf> leaves;
     std::vector<TriangleBlock> blocks;
+    /// Indexed leaves: their blocks, and every vertex at every step, vertex
+    /// by vertex (x y z of step 0, of step 1, ...), then a NaN vertex.
+    std::vector<IndexBlock> index_blocks;
+    std::vector<float> vertices;
+    bool indexed = false;
     uint32_t time_steps = 1;       ///< of the scene
     bool linear = false;           ///< nodes interpolate (false: static boxes, time ignored by nodes)
     uint32_t depth = 0;
