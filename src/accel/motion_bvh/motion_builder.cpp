@@ -505,7 +505,7 @@ MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& option
     out.linear = scene.moving() && !options.shutter_boxes;
     out.indexed = scene.moving() && options.indexed_leaves;
     if (scene.time_step_count() > 65535)
-        throw std::invalid_argument("motion-bvh: at most 65535 time steps (the scene has " +
+        throw std::invalid_argument("at most 65535 time steps (the scene has " +
                                     std::to_string(scene.time_step_count()) + ")");
     if (scene.empty()) return out;
     BinaryBuilder binary(scene, options);
@@ -513,7 +513,6 @@ MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& option
     out.sah_cost = binary.sah_cost;
     out.temporal_splits = binary.temporal_splits;
     Collapser<N>(binary, scene, out).run();
-    // Depth of the wide tree: at most the binary one's.
     out.depth = binary.depth;
     return out;
 }

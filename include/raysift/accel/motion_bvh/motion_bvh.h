@@ -104,7 +104,7 @@ struct MotionBvh {
     bool indexed = false;
     uint32_t time_steps = 1;       ///< of the scene
     bool linear = false;           ///< nodes interpolate (false: static boxes, time ignored by nodes)
-    uint32_t depth = 0;
+    uint32_t depth = 0;            ///< of the binary tree (the wide one is shallower)
     uint64_t references = 0;       ///< triangle references in leaves (temporal splits repeat triangles)
     uint64_t temporal_splits = 0;  ///< binary nodes that split time
     double sah_cost = 0;           ///< motion SAH of the binary tree, normalised by the root's area
