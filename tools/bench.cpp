@@ -2,7 +2,11 @@
 // (primary, shadow as occlusion, diffuse; render/workloads.h), with build
 // time, memory and Mrays/s (the timing protocol of accel/timing.h: the
 // median of R runs after one warm-up), and each figure as a ratio to
-// embree, the speed bar, when it is in the run.
+// embree, the speed bar, when it is in the run. A moving scene's rays get
+// random times in the shutter (cli.h workload_times), and its default
+// structures are those that trace motion. An --accel entry may carry its
+// own parameters, NAME:KEY=VALUE[:KEY=VALUE...] (over --param), so that
+// configurations of one structure run side by side with embree.
 #include <iostream>
 #include <map>
 
@@ -31,6 +35,7 @@ struct Workload {
     const char* name;
     Query query;
     const std::vector<Ray>* rays;
+    const std::vector<float>* times;  ///< empty for a static scene
 };
 
 struct Result {
@@ -40,21 +45,46 @@ struct Result {
     std::map<std::string, double> ms;
 };
 
-std::vector<std::string> default_accels() {
+std::vector<std::string> default_accels(const Scene& scene) {
     std::vector<std::string> names;
     for (const auto& info : accel_registry()) {
-        if (!info.reference || info.name == "embree")
+        if ((!info.reference || info.name == "embree") && (!scene.moving() || info.capabilities.motion))
             names.push_back(info.name);
     }
     return names;
 }
 
-Result bench_one(const std::string& name, const Scene& scene, const AccelConfig& config,
-                 const std::vector<Workload>& workloads, const BenchFlags& flags, TraceMode mode, Progress& progress) {
-    const std::string label = scene.name + " " + name + ": ";
+/// One --accel entry: a structure and its parameters over --param's.
+struct AccelSpec {
+    std::string label, name;
+    AccelConfig config;
+};
+
+/// "bvh8,motion-bvh:bounds=shutter" into specs (each name checked against the registry).
+std::vector<AccelSpec> parse_accel_specs(const std::string& text, const AccelConfig& base) {
+    std::vector<AccelSpec> specs;
+    for (const std::string& label : parse_accel_list_with_params(text)) {
+        AccelSpec spec{label, label.substr(0, label.find(':')), base};
+        for (size_t at = label.find(':'); at != std::string::npos;) {
+            const size_t next = label.find(':', at + 1);
+            const std::string kv = label.substr(at + 1, next == std::string::npos ? std::string::npos : next - at - 1);
+            const size_t eq = kv.find('=');
+            if (eq == std::string::npos || eq == 0)
+                throw std::invalid_argument("--accel " + label + ": expected NAME:KEY=VALUE, got '" + kv + "'");
+            spec.config.params[kv.substr(0, eq)] = kv.substr(eq + 1);
+            at = next;
+        }
+        specs.push_back(std::move(spec));
+    }
+    return specs;
+}
+
+Result bench_one(const AccelSpec& spec, const Scene& scene, const std::vector<Workload>& workloads,
+                 const BenchFlags& flags, TraceMode mode, Progress& progress) {
+    const std::string label = scene.name + " " + spec.label + ": ";
     progress.set(label + "building");
-    auto accel = build_accel(name, scene, config);
-    Result r{name,
+    auto accel = build_accel(spec.name, scene, spec.config);
+    Result r{spec.label,
              accel->build_ms(),
              double(accel->memory_bytes()),
              double(accel->memory_bytes()) / double(std::max<size_t>(1, scene.size())),
@@ -62,7 +92,7 @@ Result bench_one(const std::string& name, const Scene& scene, const AccelConfig&
              {}};
     for (const Workload& w : workloads) {
         std::vector<Hit> hits(w.rays->size());
-        const TraceTiming t = time_trace(*accel, w.query, *w.rays, hits, mode, flags.repeat, [&](int run) {
+        const TraceTiming t = time_trace(*accel, w.query, *w.rays, *w.times, hits, mode, flags.repeat, [&](int run) {
             progress.set(label + (run == 0 ? "warming up " + std::string(w.name)
                                            : "tracing " + std::string(w.name) + " " + std::to_string(run) + "/" +
                                                  std::to_string(flags.repeat)));
@@ -94,6 +124,7 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
     for (const Result& r : results) {
         Json j{{"scene", scene.name},
                {"triangles", scene.size()},
+               {"time_steps", scene.time_step_count()},
                {"accel", r.accel},
                {"width", camera.width},
                {"height", camera.height},
@@ -124,8 +155,11 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
         for (const auto& j : records) print_json_line(j);
         return;
     }
-    std::cout << scene.name << ": " << scene.size() << " triangles, " << camera.width << "x" << camera.height
-              << ", median of " << flags.repeat << " (Mrays/s; ratios to embree)\n";
+    std::cout << scene.name << ": " << scene.size() << " triangles, "
+              << (scene.moving() ? std::to_string(scene.time_step_count()) + " time steps, rays at random times, "
+                                 : std::string())
+              << camera.width << "x" << camera.height << ", median of " << flags.repeat
+              << " (Mrays/s; ratios to embree)\n";
     Table table({"accel", "build ms", "memory MB", "B/tri", "primary", "shadow", "diffuse"});
     for (const auto& j : records)
         table.add({j["accel"], cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
@@ -140,8 +174,8 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
 int run_bench(const BenchFlags& flags) {
     const TraceMode mode = parse_trace_mode(flags.mode);
     const AccelConfig config = flags.build.config();
-    std::vector<std::string> named;
-    if (!flags.accels.empty()) named = parse_accel_list(flags.accels);
+    std::vector<AccelSpec> named;
+    if (!flags.accels.empty()) named = parse_accel_specs(flags.accels, config);
     parse_resolution(flags.res);  // a bad --res fails before any loading
     with_threads(flags.threads, [&] {
         const Machine machine = this_machine();
@@ -152,19 +186,24 @@ int run_bench(const BenchFlags& flags) {
             CameraFlags camera_flags;
             camera_flags.res = flags.res;
             const Camera camera = camera_flags.make(scene);
-            const std::string tracer_name = best_tracer_name();
+            const std::string tracer_name = best_tracer_name(scene);
             progress.set(scene.name + ": making the workloads with " + tracer_name);
             Workloads w;
+            WorkloadTimes times;
             {
                 auto tracer = build_accel(tracer_name, scene);
                 w = make_workloads(scene, *tracer, camera, flags.seed);
+                times = workload_times(scene, *tracer, w.primary, flags.seed);
             }
-            const std::vector<Workload> workloads{{"primary", Query::closest, &w.primary},
-                                                  {"shadow", Query::any, &w.shadow},
-                                                  {"diffuse", Query::closest, &w.diffuse}};
+            const std::vector<Workload> workloads{{"primary", Query::closest, &w.primary, &times.primary},
+                                                  {"shadow", Query::any, &w.shadow, &times.shadow},
+                                                  {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};
             std::vector<Result> results;
-            for (const auto& name : named.empty() ? default_accels() : named)
-                results.push_back(bench_one(name, scene, config, workloads, flags, mode, progress));
+            std::vector<AccelSpec> specs = named;
+            if (specs.empty())
+                for (const auto& name : default_accels(scene)) specs.push_back({name, name, config});
+            for (const AccelSpec& spec : specs)
+                results.push_back(bench_one(spec, scene, workloads, flags, mode, progress));
             progress.clear();
             report_scene(scene, camera, results, workloads, flags, config, machine);
         }
@@ -180,8 +219,8 @@ void add_bench_command(CLI::App& app, Runner& run) {
     cmd->add_option("scenes", flags->scenes, "scenes, each benchmarked on its own (mesh files or builtin:NAME)")
         ->required();
     cmd->add_option("--accel", flags->accels,
-                    "comma-separated structures (default: every raysift structure and embree; brute-force only when "
-                    "named)");
+                    "comma-separated structures, each optionally NAME:KEY=VALUE[:KEY=VALUE...] with its own "
+                    "parameters (default: every raysift structure and embree; brute-force only when named)");
     add_threads_flag(*cmd, flags->threads);
     cmd->add_option("--res", flags->res, "camera resolution WxH of the workloads")->capture_default_str();
     cmd->add_option("--repeat", flags->repeat, "timed runs per workload (after one warm-up); the median is reported")
