@@ -1,17 +1,27 @@
-// raysift render: a picture of a scene through a structure (render/render.h):
-// eye light, normals, ambient occlusion, or the traversal-cost heatmap.
+// raysift render: a picture of a world through a structure. With
+// --integrator, a distribution ray tracer (render/integrator.h: Whitted,
+// Cook's distribution ray tracing, or the path tracer) writing a PNG or an
+// OpenEXR file and a JSON summary of the rays it traced, per kind; without,
+// the diagnostic pictures of render/render.h (eye light, normals, ambient
+// occlusion, the traversal-cost heatmap).
 #include "raysift/render/render.h"
 
+#include <chrono>
+#include <cmath>
 #include <filesystem>
-#include <limits>
 
 #include "cli.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
+#include "raysift/render/integrator.h"
+#include "raysift/render/world.h"
 
 namespace raysift::cli {
 
 namespace {
+
+constexpr float kUnset = -1.0f;
+constexpr size_t kKeptRaysPerKind = 1u << 20;  // --dump-rays: rays of the first sample pass, per kind
 
 struct RenderFlags {
     std::vector<std::string> scenes;
@@ -25,6 +35,12 @@ struct RenderFlags {
     uint64_t seed = 1;
     unsigned threads = 0;
     std::string out;
+    // The integrators.
+    std::string integrator, sampler = "sobol", filter = "box", shutter, dump_rays;
+    std::vector<std::string> point_lights, area_lights;
+    int spp = 16, max_depth = 5;
+    float filter_radius = 0.5f, exposure = 0.0f;
+    float aperture = kUnset, focus_distance = kUnset;
 };
 
 HeatmapMetric parse_metric(const std::string& s) {
@@ -41,7 +57,171 @@ std::string default_render_accel() {
     return best_tracer_name();
 }
 
+/// "a,b,c" as exactly `count` finite numbers.
+std::vector<float> parse_numbers(const std::string& text, size_t count, const std::string& flag,
+                                 const std::string& form) {
+    std::vector<float> out;
+    size_t start = 0;
+    for (;;) {
+        const size_t end = text.find(',', start);
+        const std::string part = text.substr(start, end == std::string::npos ? std::string::npos : end - start);
+        char* stop = nullptr;
+        const float v = std::strtof(part.c_str(), &stop);
+        if (part.empty() || *stop != '\0' || !std::isfinite(v))
+            throw std::invalid_argument(flag + ": '" + text + "' is not " + form);
+        out.push_back(v);
+        if (end == std::string::npos) break;
+        start = end + 1;
+    }
+    if (out.size() != count) throw std::invalid_argument(flag + ": '" + text + "' is not " + form);
+    return out;
+}
+
+/// --area-light X,Y,Z,SIZE,RADIANCE: a square emitter of side SIZE centred
+/// at (X, Y, Z), facing down the camera's up axis, emitting RADIANCE (grey).
+void add_area_light(World& world, const std::string& text) {
+    const auto v = parse_numbers(text, 5, "--area-light", "X,Y,Z,SIZE,RADIANCE");
+    if (!(v[3] > 0) || !(v[4] > 0)) throw std::invalid_argument("--area-light: SIZE and RADIANCE must be positive");
+    const Vec3 centre{v[0], v[1], v[2]};
+    const Vec3 down = -normalize(world.camera.view.up);
+    const Vec3 a = std::fabs(down.x) < 0.9f ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+    const Vec3 s = normalize(cross(down, a)) * (0.5f * v[3]);
+    const Vec3 t = cross(down, s);  // |t| = |s|; (s, t, down) right-handed, so the winding faces down
+    if (world.material_of.empty()) world.material_of.assign(world.scene.size(), 0);
+    Material light;
+    light.name = "area-light";
+    light.diffuse = {0, 0, 0};
+    light.emission = Vec3(v[4]);
+    world.materials.push_back(light);
+    const auto id = uint32_t(world.materials.size() - 1);
+    const Vec3 p0 = centre - s - t, p1 = centre + s - t, p2 = centre + s + t, p3 = centre - s + t;
+    world.scene.add_triangle(p0, p1, p2);
+    world.scene.add_triangle(p0, p2, p3);
+    world.material_of.insert(world.material_of.end(), {id, id});
+    if (!world.uvs.empty()) world.uvs.resize(world.scene.size());
+}
+
+/// --point-light X,Y,Z,INTENSITY: a grey point light.
+Light point_light(const std::string& text) {
+    const auto v = parse_numbers(text, 4, "--point-light", "X,Y,Z,INTENSITY");
+    Light l;
+    l.position = {v[0], v[1], v[2]};
+    l.intensity = Vec3(v[3]);
+    return l;
+}
+
+/// The world of the scene specs with the command line's camera and lights.
+World make_world(const RenderFlags& flags) {
+    World world = load_world(flags.scenes);
+    if (world.scene.empty()) throw InputError("the scene has no triangles");
+    const CameraFlags& c = flags.camera;
+    const Camera placed = c.make(world.scene);
+    if (!c.camera.empty() || !c.eye.empty() || !c.look_at.empty() || !c.up.empty() || c.fov != 0)
+        world.camera.view = placed.view;
+    world.camera.width = placed.width;
+    world.camera.height = placed.height;
+    if (flags.aperture != kUnset) world.camera.aperture = flags.aperture;
+    if (flags.focus_distance != kUnset) world.camera.focus_distance = flags.focus_distance;
+    if (!flags.shutter.empty()) {
+        const auto v = parse_numbers(flags.shutter, 2, "--shutter", "OPEN,CLOSE within [0, 1]");
+        if (!(v[0] >= 0 && v[0] <= v[1] && v[1] <= 1))
+            throw std::invalid_argument("--shutter: '" + flags.shutter + "' is not OPEN,CLOSE with 0 <= OPEN <= CLOSE <= 1");
+        world.camera.shutter_open = v[0];
+        world.camera.shutter_close = v[1];
+    }
+    if (!flags.point_lights.empty() || !flags.area_lights.empty()) world.lights.clear();
+    for (const auto& p : flags.point_lights) world.lights.push_back(point_light(p));
+    for (const auto& a : flags.area_lights) add_area_light(world, a);
+    return world;
+}
+
+/// "[#####-----] 5/16 spp  1.2 Msamples/s  12 s left"
+std::string progress_bar(int done, int total, double seconds, size_t pixels) {
+    constexpr int kWidth = 20;
+    const int filled = total > 0 ? done * kWidth / total : kWidth;
+    std::string bar = "[" + std::string(size_t(filled), '#') + std::string(size_t(kWidth - filled), '-') + "] ";
+    const double rate = seconds > 0 ? double(done) * double(pixels) / seconds : 0;
+    const double left = done > 0 ? seconds * double(total - done) / double(done) : 0;
+    return bar + std::to_string(done) + "/" + std::to_string(total) + " spp  " + fixed(rate / 1e6, 2) +
+           " Msamples/s  " + fixed(left, 0) + " s left";
+}
+
+Json kind_json(const RayKindStats& k) {
+    return {{"rays", k.rays},
+            {"trace_seconds", rounded(k.trace_seconds, 4)},
+            {"mrays_s", rounded(k.trace_seconds > 0 ? double(k.rays) / k.trace_seconds / 1e6 : 0.0, 3)}};
+}
+
+int run_integrator(const RenderFlags& flags) {
+    IntegratorOptions options;
+    options.integrator = parse_integrator(flags.integrator);
+    options.sampler = parse_sampler(flags.sampler);
+    options.filter = parse_filter(flags.filter);
+    options.filter_radius = flags.filter_radius;
+    options.spp = flags.spp;
+    options.seed = flags.seed;
+    options.max_depth = flags.max_depth;
+    options.keep_rays = flags.dump_rays.empty() ? 0 : kKeptRaysPerKind;
+    const AccelConfig config = flags.build.config();
+    if (!flags.accel.empty()) find_accel(flags.accel);
+    Filter(options.filter, options.filter_radius);  // checks the radius before the long steps
+    const auto folder = std::filesystem::path(flags.out).parent_path();
+    if (!folder.empty() && !std::filesystem::is_directory(folder))
+        throw InputError::at(flags.out, "cannot write here: no folder " + folder.string());
+
+    Progress progress("render");
+    progress.set("loading");
+    World world = make_world(flags);
+    LensCamera check(world.camera);  // a bad lens or shutter fails before the build
+    Json record;
+    with_threads(flags.threads, [&] {
+        const std::string name = flags.accel.empty() ? default_render_accel() : flags.accel;
+        progress.set(world.scene.name + ": building " + name);
+        std::unique_ptr<Accel> accel = build_accel(name, world.scene, config);
+        const size_t pixels = size_t(world.camera.width) * size_t(world.camera.height);
+        const auto start = std::chrono::steady_clock::now();
+        auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+        options.on_pass = [&](int done, int total) { progress.set(progress_bar(done, total, elapsed(), pixels)); };
+        progress.set(progress_bar(0, options.spp, 0, pixels));
+        IntegratorResult result = render_world(world, *accel, options);
+        const double seconds = elapsed();
+        progress.set("writing " + flags.out);
+        write_image(flags.out, result.image, flags.exposure);
+        if (!flags.dump_rays.empty()) write_kept_rays(flags.dump_rays, result);
+        uint64_t rays = 0;
+        double trace_seconds = 0;
+        Json kinds = Json::object();
+        for (size_t k = 0; k < kRayKinds; ++k) {
+            rays += result.kinds[k].rays;
+            trace_seconds += result.kinds[k].trace_seconds;
+            kinds[to_string(RayKind(k))] = kind_json(result.kinds[k]);
+        }
+        record = {{"scene", world.scene.name},
+                  {"accel", name},
+                  {"integrator", flags.integrator},
+                  {"sampler", flags.sampler},
+                  {"filter", flags.filter},
+                  {"spp", options.spp},
+                  {"width", world.camera.width},
+                  {"height", world.camera.height},
+                  {"threads", this_machine().threads},
+                  {"build_ms", rounded(accel->build_ms(), 2)},
+                  {"seconds", rounded(seconds, 3)},
+                  {"rays", rays},
+                  {"mrays_s", rounded(seconds > 0 ? double(rays) / seconds / 1e6 : 0.0, 3)},
+                  {"trace_seconds", rounded(trace_seconds, 3)},
+                  {"trace_mrays_s", rounded(trace_seconds > 0 ? double(rays) / trace_seconds / 1e6 : 0.0, 3)},
+                  {"kinds", kinds},
+                  {"dropped_samples", result.dropped},
+                  {"output", flags.out}};
+    });
+    progress.clear();
+    print_json_line(record);
+    return 0;
+}
+
 int run_render(const RenderFlags& flags) {
+    if (!flags.integrator.empty()) return run_integrator(flags);
     RenderOptions options;
     options.mode = parse_render_mode(flags.mode);
     options.metric = parse_metric(flags.metric);
@@ -79,13 +259,43 @@ int run_render(const RenderFlags& flags) {
     return 0;
 }
 
+void add_integrator_flags(CLI::App& cmd, RenderFlags& flags) {
+    cmd.add_option("--integrator", flags.integrator,
+                   "whitted, distribution or path: a ray-traced image (PNG or OpenEXR by the output's extension) "
+                   "instead of --mode");
+    cmd.add_option("--spp", flags.spp, "samples per pixel")->capture_default_str()->check(CLI::Range(1, 1 << 20));
+    cmd.add_option("--sampler", flags.sampler, "independent, stratified or sobol")->capture_default_str();
+    cmd.add_option("--filter", flags.filter, "pixel filter: box, tent or gaussian")->capture_default_str();
+    cmd.add_option("--filter-radius", flags.filter_radius, "the filter's radius in pixels")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
+    cmd.add_option("--max-depth", flags.max_depth, "bounces after the camera ray")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 1024));
+    cmd.add_option("--aperture", flags.aperture, "lens diameter in scene units (0: pinhole)")
+        ->check(CLI::NonNegativeNumber);
+    cmd.add_option("--focus-distance", flags.focus_distance, "distance of the plane in focus (0: the look-at point's)")
+        ->check(CLI::NonNegativeNumber);
+    cmd.add_option("--shutter", flags.shutter, "the shutter interval OPEN,CLOSE within [0, 1]");
+    cmd.add_option("--exposure", flags.exposure, "PNG exposure in stops")->capture_default_str();
+    cmd.add_option("--point-light", flags.point_lights, "a point light X,Y,Z,INTENSITY (repeatable; replaces the world's lights)")
+        ->expected(1)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+    cmd.add_option("--area-light", flags.area_lights,
+                   "a square area light X,Y,Z,SIZE,RADIANCE facing down (repeatable; replaces the world's lights)")
+        ->expected(1)
+        ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+    cmd.add_option("--dump-rays", flags.dump_rays,
+                   "a folder for camera.rays, light.rays, glossy.rays and bounce.rays (first sample pass)");
+}
+
 }  // namespace
 
 void add_render_command(CLI::App& app, Runner& run) {
-    auto* cmd =
-        app.add_subcommand("render", "Render a scene through a structure to a PNG (eye light, normals, AO, heatmap)");
+    auto* cmd = app.add_subcommand(
+        "render", "Render a scene through a structure: ray-traced (--integrator) or eye light, normals, AO, heatmap");
     auto flags = std::make_shared<RenderFlags>();
-    cmd->add_option("scenes", flags->scenes, "scene specs: mesh files or builtin:NAME, traced as one scene")
+    cmd->add_option("scenes", flags->scenes, "scene specs: mesh files, builtin:NAME or .json scenes, rendered as one")
         ->required();
     cmd->add_option("--accel", flags->accel, "the structure (default: bvh8)");
     flags->build.add_to(*cmd);
@@ -100,9 +310,10 @@ void add_render_command(CLI::App& app, Runner& run) {
     cmd->add_option("--ao-samples", flags->ao_samples, "occlusion rays per pixel in ao mode")
         ->capture_default_str()
         ->check(CLI::Range(1, 1024));
-    cmd->add_option("--seed", flags->seed, "seed of the AO samples")->capture_default_str();
+    cmd->add_option("--seed", flags->seed, "seed of the samples")->capture_default_str();
+    add_integrator_flags(*cmd, *flags);
     add_threads_flag(*cmd, flags->threads);
-    cmd->add_option("-o,--output", flags->out, "the PNG to write")->required();
+    cmd->add_option("-o,--output", flags->out, "the image to write (.png; .exr with --integrator)")->required();
     cmd->callback([&run, flags] { run = [flags] { return run_render(*flags); }; });
 }
 

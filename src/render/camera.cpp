@@ -1,5 +1,7 @@
-// The pinhole camera: a default view for scenes without one, and the primary
-// rays through pixel centres (normalised directions, so t is a distance).
+// The camera: a default view for scenes without one, the pinhole primary
+// rays through pixel centres (normalised directions, so t is a distance),
+// and the thin-lens camera of the renderer (Cook, Porter and Carpenter,
+// "Distributed Ray Tracing", 1984; pbrt-v4 sec. 5.2.3).
 #include "raysift/render/camera.h"
 
 #include <cmath>
@@ -42,7 +44,16 @@ View default_view(const Scene& scene) {
     return v;
 }
 
-std::vector<Ray> primary_rays(const Camera& camera) {
+namespace {
+
+/// The camera's orthonormal frame and film half-extents at distance 1; throws
+/// std::invalid_argument for a camera primary_rays refuses.
+struct Frame {
+    Vec3 forward, right, up;
+    float half_w, half_h;
+};
+
+Frame camera_frame(const Camera& camera) {
     const View& view = camera.view;
     if (camera.width <= 0 || camera.height <= 0)
         throw std::invalid_argument("camera: resolution " + std::to_string(camera.width) + "x" +
@@ -54,11 +65,22 @@ std::vector<Ray> primary_rays(const Camera& camera) {
     const Vec3 side = cross(ahead, view.up);
     if (!(length(ahead) > 0.0f) || !(length(side) > 0.0f) || !is_finite(view.eye))
         throw std::invalid_argument("camera: eye equals look-at, or up is parallel to the view direction");
-    const Vec3 forward = normalize(ahead);
-    const Vec3 right = normalize(side);
-    const Vec3 up = cross(right, forward);
-    const float half_h = std::tan(0.5f * radians(view.fov_deg));
-    const float half_w = half_h * float(camera.width) / float(camera.height);
+    Frame f;
+    f.forward = normalize(ahead);
+    f.right = normalize(side);
+    f.up = cross(f.right, f.forward);
+    f.half_h = std::tan(0.5f * radians(view.fov_deg));
+    f.half_w = f.half_h * float(camera.width) / float(camera.height);
+    return f;
+}
+
+}  // namespace
+
+std::vector<Ray> primary_rays(const Camera& camera) {
+    const Frame frame = camera_frame(camera);
+    const View& view = camera.view;
+    const Vec3 forward = frame.forward, right = frame.right, up = frame.up;
+    const float half_h = frame.half_h, half_w = frame.half_w;
 
     std::vector<Ray> rays(size_t(camera.width) * size_t(camera.height));
     parallel_for(size_t(camera.height), 16, [&](size_t y0, size_t y1) {
@@ -75,6 +97,66 @@ std::vector<Ray> primary_rays(const Camera& camera) {
         }
     });
     return rays;
+}
+
+std::pair<float, float> concentric_disk(float u, float v) {
+    const float a = 2.0f * u - 1.0f, b = 2.0f * v - 1.0f;
+    if (a == 0.0f && b == 0.0f) return {0.0f, 0.0f};
+    constexpr float kQuarter = std::numbers::pi_v<float> / 4.0f;
+    float r, theta;
+    if (std::fabs(a) > std::fabs(b)) {
+        r = a;
+        theta = kQuarter * (b / a);
+    } else {
+        r = b;
+        theta = 2.0f * kQuarter - kQuarter * (a / b);
+    }
+    return {r * std::cos(theta), r * std::sin(theta)};
+}
+
+LensCamera::LensCamera(const Camera& camera) {
+    const Frame f = camera_frame(camera);
+    if (!(camera.aperture >= 0.0f) || !(camera.focus_distance >= 0.0f) || !std::isfinite(camera.aperture) ||
+        !std::isfinite(camera.focus_distance))
+        throw std::invalid_argument("camera: the aperture and focus distance must be finite and not negative");
+    if (!(camera.shutter_open >= 0.0f && camera.shutter_open <= camera.shutter_close && camera.shutter_close <= 1.0f))
+        throw std::invalid_argument("camera: the shutter must be an interval open <= close within [0, 1]");
+    eye_ = camera.view.eye;
+    forward_ = f.forward;
+    right_ = f.right;
+    up_ = f.up;
+    half_w_ = f.half_w;
+    half_h_ = f.half_h;
+    width_ = float(camera.width);
+    height_ = float(camera.height);
+    lens_radius_ = 0.5f * camera.aperture;
+    focus_ = camera.focus_distance > 0.0f ? camera.focus_distance
+                                          : dot(camera.view.look_at - camera.view.eye, f.forward);
+    open_ = camera.shutter_open;
+    close_ = camera.shutter_close;
+}
+
+Ray LensCamera::ray(float fx, float fy, float lens_u, float lens_v) const {
+    const float sx = (2.0f * fx / width_ - 1.0f) * half_w_;
+    const float sy = (1.0f - 2.0f * fy / height_) * half_h_;
+    const Vec3 through = forward_ + right_ * sx + up_ * sy;  // reaches the focus plane at t = focus_
+    Ray r;
+    r.tmin = 0.0f;
+    r.tmax = std::numeric_limits<float>::infinity();
+    if (lens_radius_ <= 0.0f) {
+        r.org = eye_;
+        r.dir = normalize(through);
+        return r;
+    }
+    const auto [dx, dy] = concentric_disk(lens_u, lens_v);
+    const Vec3 focus_point = eye_ + through * focus_;
+    r.org = eye_ + right_ * (dx * lens_radius_) + up_ * (dy * lens_radius_);
+    r.dir = normalize(focus_point - r.org);
+    return r;
+}
+
+float LensCamera::time(float u) const {
+    return open_ + (close_ - open_) * u;
 }
 
 }  // namespace raysift

@@ -3,6 +3,7 @@
 // through pixel centres, row-major from the top-left.
 #pragma once
 
+#include <utility>
 #include <vector>
 
 #include "raysift/core/ray.h"
@@ -35,5 +36,33 @@ View default_view(const Scene& scene);
 /// std::invalid_argument for a non-positive resolution, a fov outside
 /// (0, 180) degrees, or an eye at the look-at point or up along the view axis.
 std::vector<Ray> primary_rays(const Camera& camera);
+
+/// The rays of a Camera with its lens and shutter (pbrt-v4's
+/// PerspectiveCamera): a film point in pixel units (x right, y down from
+/// the top-left corner), a lens sample in [0, 1)^2 mapped to the lens disk
+/// by Shirley and Chiu's concentric mapping ("A Low Distortion Map Between
+/// Disk and Square", 1997), and every ray of one film point, whatever its
+/// lens point, crossing the plane in focus at the same place.
+class LensCamera {
+public:
+    /// Checks the camera as primary_rays does (std::invalid_argument), and a
+    /// negative aperture or focus distance, or a shutter outside [0, 1].
+    explicit LensCamera(const Camera& camera);
+
+    /// A unit-direction ray (tmin 0, tmax inf) through film point (fx, fy).
+    Ray ray(float fx, float fy, float lens_u, float lens_v) const;
+    /// The ray time for u in [0, 1): uniform over the shutter.
+    float time(float u) const;
+    /// The distance of the plane in focus from the eye, along the view axis.
+    float focus_distance() const { return focus_; }
+
+private:
+    Vec3 eye_, forward_, right_, up_;
+    float half_w_, half_h_, width_, height_;
+    float lens_radius_, focus_, open_, close_;
+};
+
+/// A point of [0, 1)^2 on the unit disk, by the concentric mapping.
+std::pair<float, float> concentric_disk(float u, float v);
 
 }  // namespace raysift
