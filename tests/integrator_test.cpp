@@ -12,6 +12,7 @@
 #include <stb/stb_image.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <numbers>
@@ -186,6 +187,7 @@ TEST(Integrator, ClosedEmittingBoxIsAFurnace) {
     m.emission = Vec3(0.5f);
     const World world = closed_box(m);
     const FloatImage img = render_with(world, "bvh8", opts(IntegratorKind::path, 256, 1, 200));
+    std::printf("closed furnace: mean %.4f (expected 1)\n", mean(img));
     EXPECT_NEAR(mean(img), 1.0, 0.02);
     for (const Vec3& c : img.pixels) EXPECT_NEAR((c.x + c.y + c.z) / 3, 1.0, 0.15);
 }
@@ -199,6 +201,7 @@ TEST(Integrator, OpenBoxUnderAWhiteSkyIsAFurnace) {
     world.material_of.clear();
     world.environment = Vec3(1.0f);
     const FloatImage img = render_with(world, "bvh8", opts(IntegratorKind::path, 16, 1, 400));
+    std::printf("open furnace: mean %.4f (expected 1)\n", mean(img));
     EXPECT_NEAR(mean(img), 1.0, 0.01);
     for (const Vec3& c : img.pixels) {
         EXPECT_LE(c.x, 1.0f + 1e-3f);
@@ -209,7 +212,11 @@ TEST(Integrator, OpenBoxUnderAWhiteSkyIsAFurnace) {
 // ---- convergence and agreement ----------------------------------------------------
 
 TEST(Integrator, ErrorFallsAsOneOverTheRootOfTheSampleCount) {
-    const World world = cornell(16, 16);
+    // The lower half of the box, soft shadows and all, without the light
+    // itself: pixels that see the light's edge would dominate the error.
+    World world = cornell(24, 24);
+    world.camera.view.look_at = {278, 170, 0};
+    world.camera.view.fov_deg = 28;
     IntegratorOptions ref = opts(IntegratorKind::distribution, 2048, 99);
     ref.sampler = SamplerKind::independent;
     const FloatImage reference = render_with(world, "bvh8", ref);
@@ -219,23 +226,30 @@ TEST(Integrator, ErrorFallsAsOneOverTheRootOfTheSampleCount) {
     for (int spp : counts) {
         IntegratorOptions o = opts(IntegratorKind::distribution, spp, 7);
         o.sampler = SamplerKind::independent;
-        const double x = std::log(double(spp)), y = std::log(rmse(render_with(world, "bvh8", o), reference));
+        const double e = rmse(render_with(world, "bvh8", o), reference);
+        std::printf("spp %d: RMSE %.5f\n", spp, e);
+        const double x = std::log(double(spp)), y = std::log(e);
         sx += x;
         sy += y;
         sxx += x * x;
         sxy += x * y;
     }
     const double n = 5, slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    std::printf("slope of log RMSE against log spp: %.3f (Monte Carlo: -0.5)\n", slope);
     EXPECT_NEAR(slope, -0.5, 0.08);
     // The scrambled Sobol samples do better than independent ones at the same count.
     IntegratorOptions ind = opts(IntegratorKind::distribution, 64, 7), sob = ind;
     ind.sampler = SamplerKind::independent;
-    EXPECT_LT(rmse(render_with(world, "bvh8", sob), reference), rmse(render_with(world, "bvh8", ind), reference));
+    const double e_sobol = rmse(render_with(world, "bvh8", sob), reference);
+    const double e_independent = rmse(render_with(world, "bvh8", ind), reference);
+    std::printf("64 spp: RMSE sobol %.5f, independent %.5f\n", e_sobol, e_independent);
+    EXPECT_LT(e_sobol, e_independent);
 }
 
 /// Means over blocks of 4 x 4 pixels agree within noise.
 void expect_agree(const FloatImage& a, const FloatImage& b, double tolerance) {
     ASSERT_EQ(a.pixels.size(), b.pixels.size());
+    double worst = 0;
     for (int by = 0; by < a.height; by += 4)
         for (int bx = 0; bx < a.width; bx += 4) {
             double ma = 0, mb = 0;
@@ -245,7 +259,10 @@ void expect_agree(const FloatImage& a, const FloatImage& b, double tolerance) {
                     mb += (b.at(x, y).x + b.at(x, y).y + b.at(x, y).z) / 48.0;
                 }
             EXPECT_NEAR(ma, mb, tolerance * std::max(ma, mb) + 0.005) << "block " << bx << "," << by;
+            worst = std::max(worst, std::fabs(ma - mb) / std::max({ma, mb, 1e-9}));
         }
+    std::printf("image means %.5f and %.5f (%.2f %% apart); worst 4x4 block %.2f %% apart\n", mean(a), mean(b),
+                100 * std::fabs(mean(a) - mean(b)) / mean(a), 100 * worst);
     EXPECT_NEAR(mean(a), mean(b), 0.01 * mean(a));
 }
 

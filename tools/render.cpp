@@ -36,8 +36,9 @@ struct RenderFlags {
     unsigned threads = 0;
     std::string out;
     // The integrators.
-    std::string integrator, sampler = "sobol", filter = "box", shutter, dump_rays;
+    std::string integrator, sampler = "sobol", filter = "box", shutter, dump_rays, trace_mode = "packet";
     std::vector<std::string> point_lights, area_lights;
+    std::string environment;
     int spp = 16, max_depth = 5;
     float filter_radius = 0.5f, exposure = 0.0f;
     float aperture = kUnset, focus_distance = kUnset;
@@ -132,6 +133,12 @@ World make_world(const RenderFlags& flags) {
     if (!flags.point_lights.empty() || !flags.area_lights.empty()) world.lights.clear();
     for (const auto& p : flags.point_lights) world.lights.push_back(point_light(p));
     for (const auto& a : flags.area_lights) add_area_light(world, a);
+    if (!flags.environment.empty()) {
+        const auto v = parse_numbers(flags.environment, 3, "--environment", "R,G,B radiance, not negative");
+        if (v[0] < 0 || v[1] < 0 || v[2] < 0)
+            throw std::invalid_argument("--environment: '" + flags.environment + "' is not R,G,B radiance, not negative");
+        world.environment = {v[0], v[1], v[2]};
+    }
     return world;
 }
 
@@ -161,6 +168,7 @@ int run_integrator(const RenderFlags& flags) {
     options.spp = flags.spp;
     options.seed = flags.seed;
     options.max_depth = flags.max_depth;
+    options.coherent_mode = parse_trace_mode(flags.trace_mode);
     options.keep_rays = flags.dump_rays.empty() ? 0 : kKeptRaysPerKind;
     const AccelConfig config = flags.build.config();
     if (!flags.accel.empty()) find_accel(flags.accel);
@@ -202,6 +210,7 @@ int run_integrator(const RenderFlags& flags) {
                   {"sampler", flags.sampler},
                   {"filter", flags.filter},
                   {"spp", options.spp},
+                  {"trace_mode", flags.trace_mode},
                   {"width", world.camera.width},
                   {"height", world.camera.height},
                   {"threads", this_machine().threads},
@@ -285,6 +294,11 @@ void add_integrator_flags(CLI::App& cmd, RenderFlags& flags) {
                    "a square area light X,Y,Z,SIZE,RADIANCE facing down (repeatable; replaces the world's lights)")
         ->expected(1)
         ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+    cmd.add_option("--environment", flags.environment, "the radiance R,G,B of rays that leave the scene");
+    cmd.add_option("--trace-mode", flags.trace_mode,
+                   "single or packet: how camera and light rays are traced (packet: the structure's packet "
+                   "kernel where it has one)")
+        ->capture_default_str();
     cmd.add_option("--dump-rays", flags.dump_rays,
                    "a folder for camera.rays, light.rays, glossy.rays and bounce.rays (first sample pass)");
 }

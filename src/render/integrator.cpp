@@ -376,7 +376,9 @@ private:
         const std::span<const float> t =
             world_.scene.moving() ? std::span<const float>(times.data() + lo, hi - lo) : std::span<const float>();
         const auto start = std::chrono::steady_clock::now();
-        accel_.trace(query, r, t, std::span<Hit>(hits.data() + lo, hi - lo));
+        const bool coherent = kind == RayKind::camera || kind == RayKind::light;
+        accel_.trace(query, r, t, std::span<Hit>(hits.data() + lo, hi - lo), {},
+                     coherent ? options_.coherent_mode : TraceMode::single);
         RayKindStats& stats = result_.kinds[size_t(kind)];
         stats.trace_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         stats.rays += hi - lo;

@@ -64,6 +64,10 @@ struct IntegratorOptions {
     float filter_radius = 0.5f;  ///< pixels
     int max_depth = 5;           ///< bounces after the camera ray (1 = direct light only)
     int roulette_depth = 3;      ///< the path tracer's first bounce that may end by Russian roulette
+    /// How the coherent batches (camera and light rays) are traced: packet
+    /// runs the structure's packet kernel where it has one. Glossy and
+    /// bounce rays are always traced as single rays.
+    TraceMode coherent_mode = TraceMode::packet;
     /// When > 0, the rays of each kind of the first sample pass are kept, up to this many per kind.
     size_t keep_rays = 0;
     /// Called after each sample pass with the passes done and their count.
