@@ -537,10 +537,10 @@ private:
 
     /// The next wave: the glossy continuations, then the diffuse bounces, each traced as one batch.
     void gather_next() {
-        std::vector<uint32_t> ids;
-        std::vector<Ray> rays;
-        ids.reserve(ids_.size());
-        rays.reserve(ids_.size());
+        std::vector<uint32_t>& ids = spare_ids_;
+        std::vector<Ray>& rays = spare_rays_;
+        ids.clear();
+        rays.clear();
         for (RayKind kind : {RayKind::glossy, RayKind::bounce})
             for (size_t k = 0; k < ids_.size(); ++k)
                 if (next_[k].kind == kind) {
@@ -577,6 +577,8 @@ private:
     std::vector<Hit> hits_;
     std::vector<NextRay> next_;
     std::vector<Ray> shadow_of_;
+    std::vector<uint32_t> spare_ids_;  // the next wave is gathered here, then swapped in
+    std::vector<Ray> spare_rays_;
     // The shadow batch.
     std::vector<Ray> shadow_rays_;
     std::vector<float> shadow_times_;
