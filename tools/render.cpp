@@ -100,6 +100,7 @@ void add_area_light(World& world, const std::string& text) {
     world.scene.add_triangle(p0, p2, p3);
     world.material_of.insert(world.material_of.end(), {id, id});
     if (!world.uvs.empty()) world.uvs.resize(world.scene.size());
+    if (!world.vertex_colours.empty()) world.vertex_colours.resize(world.scene.positions.size(), Vec3(1.0f));
 }
 
 /// --point-light X,Y,Z,INTENSITY: a grey point light.
@@ -172,7 +173,7 @@ int run_integrator(const RenderFlags& flags) {
     options.keep_rays = flags.dump_rays.empty() ? 0 : kKeptRaysPerKind;
     const AccelConfig config = flags.build.config();
     if (!flags.accel.empty()) find_accel(flags.accel);
-    Filter(options.filter, options.filter_radius);  // checks the radius before the long steps
+    Filter(options.filter, options.filter_radius);  // a bad radius fails before the load and the build
     const auto folder = std::filesystem::path(flags.out).parent_path();
     if (!folder.empty() && !std::filesystem::is_directory(folder))
         throw InputError::at(flags.out, "cannot write here: no folder " + folder.string());

@@ -390,7 +390,8 @@ private:
         if (pass_ != 0 || kept.rays.size() >= options_.keep_rays) return;
         const size_t take = std::min(rays.size(), options_.keep_rays - kept.rays.size());
         kept.rays.insert(kept.rays.end(), rays.begin(), rays.begin() + ptrdiff_t(take));
-        kept.times.insert(kept.times.end(), times.begin(), times.begin() + ptrdiff_t(take));
+        if (world_.scene.moving()) kept.times.insert(kept.times.end(), times.begin(), times.begin() + ptrdiff_t(take));
+        else kept.times.resize(kept.rays.size(), 0.0f);  // time plays no part in a static scene
     }
 
     void shade_wave(uint32_t index) {

@@ -79,6 +79,7 @@ struct RayKindStats {
     double trace_seconds = 0;
 };
 
+/// Rays kept for a dump, with their times (all 0 for a static scene).
 struct KeptRays {
     std::vector<Ray> rays;
     std::vector<float> times;
