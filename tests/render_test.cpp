@@ -1,15 +1,26 @@
 // The renderer: images have the camera's size, every mode is deterministic
 // for any thread count, misses show the background, and the heatmap shows
 // the cost a structure saves: brute force is brighter than any structure.
+// End to end, `raysift render --integrator` writes its image (PNG or
+// OpenEXR), its ray dumps and a summary whose counts add up, and refuses
+// bad flags with one line on stderr.
 #include "raysift/render/render.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "raysift/accel/brute_force.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
+#include "raysift/io/ray_files.h"
+#include "raysift/render/image.h"
 #include "test_support.h"
 
 using namespace raysift;
@@ -196,4 +207,92 @@ TEST(Image, SetAppliesGammaAndClamps) {
     EXPECT_EQ(img.rgb[2], 0);
     img.set(5, 5, {1, 1, 1});  // off the image: ignored
     EXPECT_EQ(img.rgb.size(), 6u);
+}
+
+// ---- raysift render --integrator, end to end ------------------------------------
+
+namespace {
+
+struct CliRun {
+    int code = -1;
+    std::string out, err;
+};
+
+/// Runs `raysift ARGS` with stdout and stderr in files of `dir`.
+CliRun run_cli(const std::filesystem::path& dir, const std::string& args) {
+    const auto out = dir / "stdout.txt", err = dir / "stderr.txt";
+    const std::string cmd =
+        std::string("'") + RAYSIFT_CLI_PATH + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
+    const int status = std::system(cmd.c_str());
+    CliRun r;
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    auto slurp = [](const std::filesystem::path& p) {
+        std::ifstream in(p);
+        std::stringstream ss;
+        ss << in.rdbuf();
+        return ss.str();
+    };
+    r.out = slurp(out);
+    r.err = slurp(err);
+    return r;
+}
+
+class RenderCli : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir_ = std::filesystem::temp_directory_path() / ("raysift_render_cli_" + std::to_string(::getpid()));
+        std::filesystem::create_directories(dir_);
+    }
+    void TearDown() override { std::filesystem::remove_all(dir_); }
+    std::filesystem::path dir_;
+};
+
+}  // namespace
+
+TEST_F(RenderCli, WritesTheImageTheDumpsAndASummary) {
+    const auto exr = dir_ / "box.exr", dumps = dir_ / "rays";
+    const CliRun r = run_cli(dir_, "render builtin:cornell --integrator path --spp 2 --res 24x16 --max-depth 3 "
+                                   "--area-light 278,548,279.5,130,15 --dump-rays '" + dumps.string() +
+                                   "' -o '" + exr.string() + "'");
+    ASSERT_EQ(r.code, 0) << r.err;
+    ASSERT_TRUE(nlohmann::json::accept(r.out)) << r.out;
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["integrator"], "path");
+    EXPECT_EQ(j["width"], 24);
+    uint64_t sum = 0;
+    for (const char* kind : {"camera", "light", "glossy", "bounce"}) {
+        sum += j["kinds"][kind]["rays"].get<uint64_t>();
+        const TimedRays dumped = read_timed_rays((dumps / (std::string(kind) + ".rays")).string());
+        EXPECT_LE(dumped.rays.size(), j["kinds"][kind]["rays"].get<uint64_t>()) << kind;
+    }
+    EXPECT_EQ(sum, j["rays"].get<uint64_t>());
+    EXPECT_EQ(j["kinds"]["camera"]["rays"], 24 * 16 * 2);
+    EXPECT_EQ(read_timed_rays((dumps / "camera.rays").string()).rays.size(), 24u * 16u);
+    const FloatImage img = read_exr(exr.string());
+    EXPECT_EQ(img.width, 24);
+    EXPECT_EQ(img.height, 16);
+    double total = 0;
+    for (const Vec3& c : img.pixels) total += c.x;
+    EXPECT_GT(total, 0.0);
+    // The dumped bounce rays replay through `raysift trace`.
+    const CliRun t = run_cli(dir_, "trace builtin:cornell '" + (dumps / "bounce.rays").string() + "' --accel bvh8");
+    EXPECT_EQ(t.code, 0) << t.err;
+}
+
+TEST_F(RenderCli, RefusesBadFlagsWithOneLine) {
+    const std::string base = "render builtin:cornell --integrator distribution --spp 1 --res 8x8 ";
+    const std::string png = (dir_ / "x.png").string();
+    for (const std::string& bad : {base + "--integrator bidirectional -o '" + png + "'",
+                                   base + "--sampler halton -o '" + png + "'",
+                                   base + "--filter mitchell -o '" + png + "'",
+                                   base + "--shutter 0.8,0.2 -o '" + png + "'",
+                                   base + "--area-light 1,2,3 -o '" + png + "'",
+                                   base + "--environment 1,nan,1 -o '" + png + "'",
+                                   base + "-o '" + (dir_ / "x.tiff").string() + "'"}) {
+        const CliRun r = run_cli(dir_, bad);
+        EXPECT_NE(r.code, 0) << bad;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << bad << ": " << r.err;
+    }
+    const CliRun r = run_cli(dir_, base + "-o '" + (dir_ / "x.tiff").string() + "'");
+    EXPECT_NE(r.err.find("x.tiff"), std::string::npos) << r.err;
 }

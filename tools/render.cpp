@@ -174,6 +174,7 @@ int run_integrator(const RenderFlags& flags) {
     const AccelConfig config = flags.build.config();
     if (!flags.accel.empty()) find_accel(flags.accel);
     Filter(options.filter, options.filter_radius);  // a bad radius fails before the load and the build
+    check_image_path(flags.out);
     const auto folder = std::filesystem::path(flags.out).parent_path();
     if (!folder.empty() && !std::filesystem::is_directory(folder))
         throw InputError::at(flags.out, "cannot write here: no folder " + folder.string());

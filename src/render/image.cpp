@@ -121,12 +121,26 @@ FloatImage read_exr(const std::string& path) {
     }
 }
 
-void write_image(const std::string& path, const FloatImage& image, float exposure) {
+namespace {
+
+/// ".png" or ".exr" (lower-cased) for a path of either; InputError naming the path otherwise.
+std::string image_extension(const std::string& path) {
     std::string ext = std::filesystem::path(path).extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-    if (ext == ".exr") return write_exr(path, image);
-    if (ext == ".png") return write_png(path, tone_map(image, exposure));
-    throw InputError::at(path, "unknown image type '" + ext + "' (expected .png or .exr)");
+    if (ext != ".exr" && ext != ".png")
+        throw InputError::at(path, "unknown image type '" + ext + "' (expected .png or .exr)");
+    return ext;
+}
+
+}  // namespace
+
+void check_image_path(const std::string& path) {
+    image_extension(path);
+}
+
+void write_image(const std::string& path, const FloatImage& image, float exposure) {
+    if (image_extension(path) == ".exr") return write_exr(path, image);
+    write_png(path, tone_map(image, exposure));
 }
 
 }  // namespace raysift

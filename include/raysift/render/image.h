@@ -46,5 +46,7 @@ FloatImage read_exr(const std::string& path);
 /// By the path's extension: .exr (linear) or .png (tone-mapped, sRGB);
 /// any other extension throws InputError naming the path.
 void write_image(const std::string& path, const FloatImage& image, float exposure = 0.0f);
+/// Throws the InputError write_image would for the path's extension (before a long render).
+void check_image_path(const std::string& path);
 
 }  // namespace raysift
