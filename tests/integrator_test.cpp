@@ -345,7 +345,6 @@ TEST(Integrator, ShutterInstantsSeeTheSceneAtThatTime) {
     World world = cornell(16, 16);
     World at_end = world;
     world.scene.time_steps = {world.scene.positions, world.scene.positions};
-    for (uint32_t v : world.scene.indices[kTall0]) (void)v;
     for (uint32_t i = kTall0; i < kTall0 + 10; ++i)
         for (uint32_t v : world.scene.indices[i]) {
             world.scene.time_steps[1][v] = world.scene.positions[v] + Vec3{-150, 0, 0};

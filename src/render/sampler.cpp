@@ -117,6 +117,12 @@ Sampler::Sampler(SamplerKind kind, uint64_t seed, int samples_per_pixel)
     strata_y_ = spp_ / strata_x_;
 }
 
+uint32_t Sampler::shuffled_index(uint32_t index, uint64_t key) const {
+    // The first spp points of the sequence, in an order of their own per
+    // pixel and dimension; an index past them is left in place.
+    return index < spp_ ? permute_index(index, spp_, uint32_t(key >> 32)) : index;
+}
+
 uint64_t Sampler::key(uint64_t pixel, uint32_t dim) const {
     return mix_bits(mix_bits(seed_ * 0x9E3779B97F4A7C15ull + pixel) ^ (uint64_t(dim) * 0xD1B54A32D192ED03ull + 1));
 }
@@ -133,7 +139,7 @@ float Sampler::get_1d(uint64_t pixel, uint32_t index, uint32_t dim) const {
             return std::min((float(stratum) + jitter) / float(spp_), kOneMinusEpsilon);
         }
         case SamplerKind::sobol: {
-            const uint32_t i = permute_index(index, std::max(spp_, index + 1), uint32_t(k >> 32));
+            const uint32_t i = shuffled_index(index, k);
             return to_unit(owen_scramble(sobol_dim0(i), uint32_t(k)));
         }
     }
@@ -154,7 +160,7 @@ Sample2 Sampler::get_2d(uint64_t pixel, uint32_t index, uint32_t dim) const {
                     std::min((float(stratum / strata_x_) + jy) / float(strata_y_), kOneMinusEpsilon)};
         }
         case SamplerKind::sobol: {
-            const uint32_t i = permute_index(index, std::max(spp_, index + 1), uint32_t(k >> 32));
+            const uint32_t i = shuffled_index(index, k);
             const uint64_t s = mix_bits(k ^ 0x5851F42D4C957F2Dull);
             return {to_unit(owen_scramble(sobol_dim0(i), uint32_t(s))),
                     to_unit(owen_scramble(sobol_dim1(i), uint32_t(s >> 32)))};

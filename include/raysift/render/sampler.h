@@ -41,6 +41,7 @@ public:
 
 private:
     uint64_t key(uint64_t pixel, uint32_t dim) const;
+    uint32_t shuffled_index(uint32_t index, uint64_t key) const;  ///< sobol: the index shuffle of a pixel and dimension
 
     SamplerKind kind_;
     uint64_t seed_;
