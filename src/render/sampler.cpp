@@ -32,6 +32,22 @@ uint32_t reverse_bits(uint32_t v) {
     return ((v & 0x55555555u) << 1) | ((v & 0xaaaaaaaau) >> 1);
 }
 
+/// A Laine-Karras style hash: each output bit depends only on the input
+/// bits below it, so on reversed bits it is Owen's nested scrambling.
+uint32_t laine_karras(uint32_t v, uint32_t seed) {
+    v ^= v * 0x3d20adeau;
+    v += seed;
+    v *= (seed >> 16) | 1u;
+    v ^= v * 0x05526c56u;
+    v ^= v * 0x53a22864u;
+    return v;
+}
+
+/// owen_scramble(sobol_dim0(i), seed) without reversing the bits twice.
+uint32_t scrambled_dim0(uint32_t i, uint32_t seed) {
+    return reverse_bits(laine_karras(i, seed));
+}
+
 }  // namespace
 
 SamplerKind parse_sampler(const std::string& s) {
@@ -69,15 +85,7 @@ uint32_t sobol_dim1(uint32_t i) {
 }
 
 uint32_t owen_scramble(uint32_t v, uint32_t seed) {
-    // A Laine-Karras style hash on the reversed bits: each output bit depends
-    // only on the bits above it, which is Owen's nested scrambling.
-    v = reverse_bits(v);
-    v ^= v * 0x3d20adeau;
-    v += seed;
-    v *= (seed >> 16) | 1u;
-    v ^= v * 0x05526c56u;
-    v ^= v * 0x53a22864u;
-    return reverse_bits(v);
+    return reverse_bits(laine_karras(reverse_bits(v), seed));
 }
 
 uint32_t permute_index(uint32_t i, uint32_t n, uint32_t seed) {
@@ -140,7 +148,7 @@ float Sampler::get_1d(uint64_t pixel, uint32_t index, uint32_t dim) const {
         }
         case SamplerKind::sobol: {
             const uint32_t i = shuffled_index(index, k);
-            return to_unit(owen_scramble(sobol_dim0(i), uint32_t(k)));
+            return to_unit(scrambled_dim0(i, uint32_t(k)));
         }
     }
     return to_unit(uint32_t(mix_bits(k ^ (uint64_t(index) << 32 | index)) >> 32));
@@ -162,7 +170,7 @@ Sample2 Sampler::get_2d(uint64_t pixel, uint32_t index, uint32_t dim) const {
         case SamplerKind::sobol: {
             const uint32_t i = shuffled_index(index, k);
             const uint64_t s = mix_bits(k ^ 0x5851F42D4C957F2Dull);
-            return {to_unit(owen_scramble(sobol_dim0(i), uint32_t(s))),
+            return {to_unit(scrambled_dim0(i, uint32_t(s))),
                     to_unit(owen_scramble(sobol_dim1(i), uint32_t(s >> 32)))};
         }
     }
