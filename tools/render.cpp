@@ -112,16 +112,25 @@ Light point_light(const std::string& text) {
     return l;
 }
 
-/// The world of the scene specs with the command line's camera and lights.
-World make_world(const RenderFlags& flags) {
+/// The world of the scene specs with the command line's camera.
+World load_render_world(const RenderFlags& flags, Progress& progress) {
+    std::string list;
+    for (const auto& spec : flags.scenes) list += (list.empty() ? "" : " ") + spec;
+    progress.set("loading " + list);
     World world = load_world(flags.scenes);
-    if (world.scene.empty()) throw InputError("the scene has no triangles");
+    if (world.scene.empty()) throw InputError(list + ": the scene has no triangles");
+    if (world.scene.name.empty()) world.scene.name = flags.scenes.front();
     const CameraFlags& c = flags.camera;
     const Camera placed = c.make(world.scene);
     if (!c.camera.empty() || !c.eye.empty() || !c.look_at.empty() || !c.up.empty() || c.fov != 0)
         world.camera.view = placed.view;
     world.camera.width = placed.width;
     world.camera.height = placed.height;
+    return world;
+}
+
+/// The integrators' flags: the lens, the shutter, the lights and the environment.
+void apply_integrator_flags(World& world, const RenderFlags& flags) {
     if (flags.aperture != kUnset) world.camera.aperture = flags.aperture;
     if (flags.focus_distance != kUnset) world.camera.focus_distance = flags.focus_distance;
     if (!flags.shutter.empty()) {
@@ -140,7 +149,6 @@ World make_world(const RenderFlags& flags) {
             throw std::invalid_argument("--environment: '" + flags.environment + "' is not R,G,B radiance, not negative");
         world.environment = {v[0], v[1], v[2]};
     }
-    return world;
 }
 
 /// "[#####-----] 5/16 spp  1.2 Msamples/s  12 s left"
@@ -180,8 +188,8 @@ int run_integrator(const RenderFlags& flags) {
         throw InputError::at(flags.out, "cannot write here: no folder " + folder.string());
 
     Progress progress("render");
-    progress.set("loading");
-    World world = make_world(flags);
+    World world = load_render_world(flags, progress);
+    apply_integrator_flags(world, flags);
     LensCamera check(world.camera);  // a bad lens or shutter fails before the build
     Json record;
     with_threads(flags.threads, [&] {
@@ -247,8 +255,9 @@ int run_render(const RenderFlags& flags) {
         throw InputError::at(flags.out, "cannot write here: no folder " + folder.string());
 
     Progress progress("render");
-    Scene scene = load_scenes(flags.scenes, &progress);
-    const Camera camera = flags.camera.make(scene);
+    const World world = load_render_world(flags, progress);
+    const Scene& scene = world.scene;
+    const Camera& camera = world.camera;
     Json record;
     with_threads(flags.threads, [&] {
         const std::string name = flags.accel.empty() ? default_render_accel() : flags.accel;
