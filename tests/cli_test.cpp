@@ -103,12 +103,14 @@ void expect_one_error_line(const Outcome& r, const std::string& command, const s
 TEST_F(Cli, ListNamesTheAcceleratorsAndTheBuiltinScenes) {
     Outcome r = raysift("list --json");
     ASSERT_EQ(r.code, 0) << r.err;
-    bool brute_force = false, cornell = false;
+    bool brute_force = false, cornell = false, motion_world = false;
     for (const json& j : json_lines(r)) {
         if (j["kind"] == "accel") {
             for (const char* key : {"reference", "watertight", "counts_traversal", "has_packets", "motion"})
                 EXPECT_TRUE(j[key].is_boolean()) << j["name"] << " " << key;
             brute_force |= j["name"] == "brute-force" && j["reference"].get<bool>();
+        } else if (j["kind"] == "world") {
+            motion_world |= j["name"] == "builtin:motion";
         } else {
             EXPECT_EQ(j["kind"], "scene");
             cornell |= j["name"] == "builtin:cornell";
@@ -116,6 +118,7 @@ TEST_F(Cli, ListNamesTheAcceleratorsAndTheBuiltinScenes) {
     }
     EXPECT_TRUE(brute_force);
     EXPECT_TRUE(cornell);
+    EXPECT_TRUE(motion_world);
 }
 
 TEST_F(Cli, ListGivesEachAcceleratorsVariantsDefaultFirst) {

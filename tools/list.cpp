@@ -5,6 +5,7 @@
 
 #include "cli.h"
 #include "raysift/io/builtin.h"
+#include "raysift/render/builtin_worlds.h"
 
 namespace raysift::cli {
 
@@ -76,14 +77,17 @@ int run_list(const ListFlags& flags) {
     std::vector<Json> scenes;
     for (const auto& [name, description] : builtin_scene_names())
         scenes.push_back({{"kind", "scene"}, {"name", "builtin:" + name}, {"description", description}});
+    // The worlds: scenes with materials, lights and a camera, for raysift render --integrator.
+    for (const auto& [name, description] : builtin_world_names())
+        scenes.push_back({{"kind", "world"}, {"name", "builtin:" + name}, {"description", description}});
     if (!flags.output.table()) {
         for (const auto& info : accel_registry()) print_json_line(accel_json(info));
         for (const auto& j : scenes) print_json_line(j);
         return 0;
     }
     print_accel_tables();
-    Table scene_table({"scene", "description"});
-    for (const auto& j : scenes) scene_table.add({j["name"], j["description"]});
+    Table scene_table({"scene", "kind", "description"});
+    for (const auto& j : scenes) scene_table.add({j["name"], j["kind"], j["description"]});
     scene_table.print();
     return 0;
 }
@@ -92,7 +96,7 @@ int run_list(const ListFlags& flags) {
 
 void add_list_command(CLI::App& app, Runner& run) {
     auto* cmd =
-        app.add_subcommand("list", "List the accelerators, their capabilities and variants, and the builtin scenes");
+        app.add_subcommand("list", "List the accelerators, their capabilities and variants, and the builtin scenes and worlds");
     auto flags = std::make_shared<ListFlags>();
     cmd->add_flag("--json", flags->output.force_json, "JSON lines even on a terminal");
     cmd->add_flag("--table", flags->output.force_table, "a table even when not on a terminal");

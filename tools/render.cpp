@@ -37,7 +37,7 @@ struct RenderFlags {
     std::string out;
     // The integrators.
     std::string integrator, sampler = "sobol", filter = "box", shutter, dump_rays, trace_mode = "packet";
-    std::vector<std::string> point_lights, area_lights;
+    std::vector<std::string> lights, area_lights;
     std::string environment;
     int spp = 16, max_depth = 5;
     float filter_radius = 0.5f, exposure = 0.0f;
@@ -103,15 +103,6 @@ void add_area_light(World& world, const std::string& text) {
     if (!world.vertex_colours.empty()) world.vertex_colours.resize(world.scene.positions.size(), Vec3(1.0f));
 }
 
-/// --point-light X,Y,Z,INTENSITY: a grey point light.
-Light point_light(const std::string& text) {
-    const auto v = parse_numbers(text, 4, "--point-light", "X,Y,Z,INTENSITY");
-    Light l;
-    l.position = {v[0], v[1], v[2]};
-    l.intensity = Vec3(v[3]);
-    return l;
-}
-
 /// The world of the scene specs with the command line's camera.
 World load_render_world(const RenderFlags& flags, Progress& progress) {
     std::string list;
@@ -140,8 +131,8 @@ void apply_integrator_flags(World& world, const RenderFlags& flags) {
         world.camera.shutter_open = v[0];
         world.camera.shutter_close = v[1];
     }
-    if (!flags.point_lights.empty() || !flags.area_lights.empty()) world.lights.clear();
-    for (const auto& p : flags.point_lights) world.lights.push_back(point_light(p));
+    if (!flags.lights.empty() || !flags.area_lights.empty()) world.lights.clear();
+    for (const auto& l : flags.lights) world.lights.push_back(parse_light(l, "--light"));
     for (const auto& a : flags.area_lights) add_area_light(world, a);
     if (!flags.environment.empty()) {
         const auto v = parse_numbers(flags.environment, 3, "--environment", "R,G,B radiance, not negative");
@@ -298,7 +289,9 @@ void add_integrator_flags(CLI::App& cmd, RenderFlags& flags) {
         ->check(CLI::NonNegativeNumber);
     cmd.add_option("--shutter", flags.shutter, "the shutter interval OPEN,CLOSE within [0, 1]");
     cmd.add_option("--exposure", flags.exposure, "PNG exposure in stops")->capture_default_str();
-    cmd.add_option("--point-light", flags.point_lights, "a point light X,Y,Z,INTENSITY (repeatable; replaces the world's lights)")
+    cmd.add_option("--light", flags.lights,
+                   "a light (repeatable; replaces the world's lights): point:X,Y,Z:R,G,B, "
+                   "spot:X,Y,Z:DX,DY,DZ:R,G,B:INNER,OUTER (degrees) or directional:DX,DY,DZ:R,G,B")
         ->expected(1)
         ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     cmd.add_option("--area-light", flags.area_lights,
