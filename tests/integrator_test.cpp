@@ -158,6 +158,29 @@ TEST_P(IntegratorEveryStructure, RendersTheSameImageAsBruteForce) {
     }
 }
 
+// Motion blur: every structure that traces moving geometry renders the
+// moving world as brute force does (the others refuse it when built).
+TEST_P(IntegratorEveryStructure, RendersTheSameMotionBlurAsBruteForce) {
+    if (!GetParam().variant->capabilities.motion) GTEST_SKIP() << "no motion support";
+    World world = load_world("builtin:motion");
+    world.camera.width = 24;
+    world.camera.height = 16;
+    const IntegratorOptions o = opts(IntegratorKind::distribution, 2, 5, 3);
+    const FloatImage reference = render_with(world, "brute-force", o);
+    auto accel = GetParam().build(world.scene);
+    const FloatImage image = render_world(world, *accel, o).image;
+    if (GetParam().info->watertight) {
+        EXPECT_TRUE(bit_equal(image, reference)) << GetParam().label();
+        return;
+    }
+    size_t close = 0;
+    for (size_t i = 0; i < image.pixels.size(); ++i) {
+        const Vec3 d = image.pixels[i] - reference.pixels[i];
+        close += max_component(abs(d)) <= 1e-3f * (1.0f + max_component(reference.pixels[i]));
+    }
+    EXPECT_GE(double(close), 0.97 * double(image.pixels.size())) << GetParam().label();
+}
+
 INSTANTIATE_TEST_SUITE_P(Registry, IntegratorEveryStructure, ::testing::ValuesIn(test::registry_variants()),
                          test::variant_param_name);
 
