@@ -52,10 +52,11 @@ HeatmapMetric parse_metric(const std::string& s) {
 
 /// The structure pictures are made with when none is named: the 8-wide BVH
 /// when it is built in, else the best available tracer.
-std::string default_render_accel() {
+std::string default_render_accel(const Scene& scene) {
+    const char* preferred = scene.moving() ? "motion-bvh" : "bvh8";
     for (const auto& info : accel_registry())
-        if (info.name == "bvh8") return info.name;
-    return best_tracer_name();
+        if (info.name == preferred) return info.name;
+    return best_tracer_name(scene);
 }
 
 /// "a,b,c" as exactly `count` finite numbers.
@@ -184,7 +185,7 @@ int run_integrator(const RenderFlags& flags) {
     LensCamera check(world.camera);  // a bad lens or shutter fails before the build
     Json record;
     with_threads(flags.threads, [&] {
-        const std::string name = flags.accel.empty() ? default_render_accel() : flags.accel;
+        const std::string name = flags.accel.empty() ? default_render_accel(world.scene) : flags.accel;
         progress.set(world.scene.name + ": building " + name);
         std::unique_ptr<Accel> accel = build_accel(name, world.scene, config);
         const size_t pixels = size_t(world.camera.width) * size_t(world.camera.height);
@@ -251,7 +252,7 @@ int run_render(const RenderFlags& flags) {
     const Camera& camera = world.camera;
     Json record;
     with_threads(flags.threads, [&] {
-        const std::string name = flags.accel.empty() ? default_render_accel() : flags.accel;
+        const std::string name = flags.accel.empty() ? default_render_accel(scene) : flags.accel;
         progress.set(scene.name + ": building " + name);
         std::unique_ptr<Accel> accel = build_accel(name, scene, config);
         progress.set(scene.name + " " + name + ": rendering " + flags.mode);
@@ -315,7 +316,7 @@ void add_render_command(CLI::App& app, Runner& run) {
     auto flags = std::make_shared<RenderFlags>();
     cmd->add_option("scenes", flags->scenes, "scene specs: mesh files, builtin:NAME or .json scenes, rendered as one")
         ->required();
-    cmd->add_option("--accel", flags->accel, "the structure (default: bvh8)");
+    cmd->add_option("--accel", flags->accel, "the structure (default: bvh8, motion-bvh for a moving scene)");
     flags->build.add_to(*cmd);
     cmd->add_option("--mode", flags->mode, "eyelight, normals, ao or heatmap")->capture_default_str();
     cmd->add_option("--metric", flags->metric,
