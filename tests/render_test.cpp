@@ -277,6 +277,15 @@ TEST_F(RenderCli, WritesTheImageTheDumpsAndASummary) {
     // The dumped bounce rays replay through `raysift trace`.
     const CliRun t = run_cli(dir_, "trace builtin:cornell '" + (dumps / "bounce.rays").string() + "' --accel bvh8");
     EXPECT_EQ(t.code, 0) << t.err;
+    // ... and through `raysift bench`, one workload per file named by its stem.
+    const CliRun b = run_cli(dir_, "bench builtin:cornell --accel bvh8 --repeat 1 --rays '" +
+                                       (dumps / "camera.rays").string() + "' '" + (dumps / "light.rays").string() +
+                                       "' --json");
+    ASSERT_EQ(b.code, 0) << b.err;
+    const auto bench = nlohmann::json::parse(b.out.substr(0, b.out.find('\n')));
+    EXPECT_EQ(bench["camera_rays"].get<uint64_t>(), 24u * 16u);
+    EXPECT_EQ(bench["light_rays"].get<uint64_t>(), read_timed_rays((dumps / "light.rays").string()).rays.size());
+    EXPECT_GT(bench["camera_mrays_s"].get<double>(), 0.0);
 }
 
 TEST_F(RenderCli, RefusesBadFlagsWithOneLine) {

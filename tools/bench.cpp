@@ -6,13 +6,18 @@
 // random times in the shutter (cli.h workload_times), and its default
 // structures are those that trace motion. An --accel entry may carry its
 // own parameters, NAME:KEY=VALUE[:KEY=VALUE...] (over --param), so that
-// configurations of one structure run side by side with embree.
+// configurations of one structure run side by side with embree. With
+// --rays, the workloads are .rays files instead (for example the camera,
+// light, glossy and bounce rays `raysift render --dump-rays` writes), each
+// named by its file's stem and traced with its times.
+#include <filesystem>
 #include <iostream>
 #include <map>
 
 #include "cli.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/parallel.h"
+#include "raysift/io/ray_files.h"
 #include "raysift/render/workloads.h"
 
 namespace raysift::cli {
@@ -28,11 +33,12 @@ struct BenchFlags {
     std::string mode = "single";
     BuildFlags build;
     uint64_t seed = 1;
+    std::vector<std::string> ray_files;
     OutputChoice output;
 };
 
 struct Workload {
-    const char* name;
+    std::string name;
     Query query;
     const std::vector<Ray>* rays;
     const std::vector<float>* times;  ///< empty for a static scene
@@ -44,6 +50,11 @@ struct Result {
     std::map<std::string, double> mrays;  // per workload
     std::map<std::string, double> ms;
 };
+
+/// Rays named light or shadow are occlusion rays; any other file is traced for closest hits.
+Query ray_file_query(const std::string& stem) {
+    return stem == "light" || stem == "shadow" ? Query::any : Query::closest;
+}
 
 std::vector<std::string> default_accels(const Scene& scene) {
     std::vector<std::string> names;
@@ -93,8 +104,8 @@ Result bench_one(const AccelSpec& spec, const Scene& scene, const std::vector<Wo
     for (const Workload& w : workloads) {
         std::vector<Hit> hits(w.rays->size());
         const TraceTiming t = time_trace(*accel, w.query, *w.rays, *w.times, hits, mode, flags.repeat, [&](int run) {
-            progress.set(label + (run == 0 ? "warming up " + std::string(w.name)
-                                           : "tracing " + std::string(w.name) + " " + std::to_string(run) + "/" +
+            progress.set(label + (run == 0 ? "warming up " + w.name
+                                           : "tracing " + w.name + " " + std::to_string(run) + "/" +
                                                  std::to_string(flags.repeat)));
         });
         r.ms[w.name] = t.median_ms;
@@ -126,20 +137,22 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
                {"triangles", scene.size()},
                {"time_steps", scene.time_step_count()},
                {"accel", r.accel},
-               {"width", camera.width},
-               {"height", camera.height},
                {"repeat", flags.repeat},
                {"mode", flags.mode},
                {"quality", to_string(config.quality)},
                {"params", params_json(config)},
                {"cpu", machine.cpu},
                {"threads", machine.threads}};
+        if (flags.ray_files.empty()) {
+            j["width"] = camera.width;
+            j["height"] = camera.height;
+        }
         j["build_ms"] = rounded(r.build_ms, 3);
         j["memory_bytes"] = uint64_t(r.memory_bytes);
         j["memory_mb"] = rounded(r.memory_bytes / 1e6, 3);
         j["bytes_per_triangle"] = rounded(r.bytes_per_triangle, 2);
         for (const Workload& w : workloads) {
-            std::string n = w.name;
+            const std::string& n = w.name;
             j[n + "_rays"] = w.rays->size();
             j[n + "_ms"] = rounded(r.ms.at(n), 3);
             j[n + "_mrays_s"] = rounded(r.mrays.at(n), 3);
@@ -147,7 +160,7 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
         j["build_ms_vs_embree"] = embree ? ratio(r, r.build_ms, embree->build_ms) : Json(nullptr);
         j["memory_vs_embree"] = embree ? ratio(r, r.memory_bytes, embree->memory_bytes) : Json(nullptr);
         for (const Workload& w : workloads)
-            j[std::string(w.name) + "_vs_embree"] =
+            j[w.name + "_vs_embree"] =
                 embree ? ratio(r, r.mrays.at(w.name), embree->mrays.at(w.name)) : Json(nullptr);
         records.push_back(std::move(j));
     }
@@ -158,15 +171,20 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
     std::cout << scene.name << ": " << scene.size() << " triangles, "
               << (scene.moving() ? std::to_string(scene.time_step_count()) + " time steps, rays at random times, "
                                  : std::string())
-              << camera.width << "x" << camera.height << ", median of " << flags.repeat
-              << " (Mrays/s; ratios to embree)\n";
-    Table table({"accel", "build ms", "memory MB", "B/tri", "primary", "shadow", "diffuse"});
-    for (const auto& j : records)
-        table.add({j["accel"], cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
-                   cell(j["memory_mb"], 2, j["memory_vs_embree"]), fixed(j["bytes_per_triangle"], 1),
-                   cell(j["primary_mrays_s"], 2, j["primary_vs_embree"]),
-                   cell(j["shadow_mrays_s"], 2, j["shadow_vs_embree"]),
-                   cell(j["diffuse_mrays_s"], 2, j["diffuse_vs_embree"])});
+              << (flags.ray_files.empty() ? std::to_string(camera.width) + "x" + std::to_string(camera.height)
+                                          : std::string("rays from files"))
+              << ", median of " << flags.repeat << " (Mrays/s; ratios to embree)\n";
+    std::vector<std::string> columns{"accel", "build ms", "memory MB", "B/tri"};
+    for (const Workload& w : workloads) columns.push_back(w.name);
+    Table table(columns);
+    for (const auto& j : records) {
+        std::vector<std::string> row{j["accel"], cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
+                                     cell(j["memory_mb"], 2, j["memory_vs_embree"]),
+                                     fixed(j["bytes_per_triangle"], 1)};
+        for (const Workload& w : workloads)
+            row.push_back(cell(j[w.name + "_mrays_s"], 2, j[w.name + "_vs_embree"]));
+        table.add(row);
+    }
     table.print();
     std::cout << '\n' << std::flush;
 }
@@ -186,18 +204,26 @@ int run_bench(const BenchFlags& flags) {
             CameraFlags camera_flags;
             camera_flags.res = flags.res;
             const Camera camera = camera_flags.make(scene);
-            const std::string tracer_name = best_tracer_name(scene);
-            progress.set(scene.name + ": making the workloads with " + tracer_name);
             Workloads w;
             WorkloadTimes times;
-            {
+            std::vector<TimedRays> files;
+            std::vector<Workload> workloads;
+            if (!flags.ray_files.empty()) {
+                for (const auto& path : flags.ray_files) files.push_back(read_timed_rays(path));
+                for (size_t i = 0; i < files.size(); ++i) {
+                    const std::string stem = std::filesystem::path(flags.ray_files[i]).stem().string();
+                    workloads.push_back({stem, ray_file_query(stem), &files[i].rays, &files[i].times});
+                }
+            } else {
+                const std::string tracer_name = best_tracer_name(scene);
+                progress.set(scene.name + ": making the workloads with " + tracer_name);
                 auto tracer = build_accel(tracer_name, scene);
                 w = make_workloads(scene, *tracer, camera, flags.seed);
                 times = workload_times(scene, *tracer, w.primary, flags.seed);
+                workloads = {{"primary", Query::closest, &w.primary, &times.primary},
+                             {"shadow", Query::any, &w.shadow, &times.shadow},
+                             {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};
             }
-            const std::vector<Workload> workloads{{"primary", Query::closest, &w.primary, &times.primary},
-                                                  {"shadow", Query::any, &w.shadow, &times.shadow},
-                                                  {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};
             std::vector<Result> results;
             std::vector<AccelSpec> specs = named;
             if (specs.empty())
@@ -229,6 +255,10 @@ void add_bench_command(CLI::App& app, Runner& run) {
     cmd->add_option("--mode", flags->mode, "single or packet")->capture_default_str();
     flags->build.add_to(*cmd);
     cmd->add_option("--seed", flags->seed, "seed of the diffuse bounces")->capture_default_str();
+    cmd->add_option("--rays", flags->ray_files,
+                    ".rays files to trace instead of the generated workloads, each named by its stem (light.rays and "
+                    "shadow.rays as occlusion rays, the others for closest hits; raysift render --dump-rays writes them)")
+        ->check(CLI::ExistingFile);
     cmd->add_flag("--json", flags->output.force_json, "JSON lines even on a terminal");
     cmd->add_flag("--table", flags->output.force_table, "a table even when not on a terminal");
     cmd->callback([&run, flags] { run = [flags] { return run_bench(*flags); }; });
