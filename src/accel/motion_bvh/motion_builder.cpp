@@ -323,6 +323,8 @@ public:
         const BinaryNode& root = bin_.nodes[0];
         if (root.is_leaf()) {
             set_child(0, 0, root);
+            const uint32_t kid = 0;
+            set_times(0, root, &kid, 1);
             out_.nodes[0].child[0] = emit_leaf(0);
         } else {
             fill_node(0, 0);
@@ -341,9 +343,6 @@ private:
                 n.rows[kDelta + 2 * a][j] = 0;
                 n.rows[kDelta + 2 * a + 1][j] = 0;
             }
-            n.rows[kTime0][j] = inf;  // no time is in an unused child's range
-            n.rows[kTime1][j] = -inf;
-            n.rows[kInvSpan][j] = 0;
             n.child[j] = MotionRef{};
         }
         return n;
@@ -371,9 +370,30 @@ private:
             n.rows[kDelta + 2 * a][j] = linear_ ? lo1 - lo0 : 0.0f;
             n.rows[kDelta + 2 * a + 1][j] = linear_ ? hi1 - hi0 : 0.0f;
         }
-        n.rows[kTime0][j] = b.t0;
-        n.rows[kTime1][j] = b.t1;
-        n.rows[kInvSpan][j] = 1.0f / (b.t1 - b.t0);
+    }
+
+    /// The node's time range: shared by its children, or theirs in node_times.
+    void set_times(uint32_t node, const BinaryNode& parent, const uint32_t* kids, int count) {
+        MotionNode<N>& n = out_.nodes[node];
+        n.t0 = parent.t0;
+        n.inv_span = 1.0f / (parent.t1 - parent.t0);
+        bool shared = true;
+        for (int j = 0; j < count; ++j) {
+            const BinaryNode& k = bin_.nodes[kids[j]];
+            shared = shared && k.t0 == parent.t0 && k.t1 == parent.t1;
+        }
+        if (shared) return;
+        const float inf = std::numeric_limits<float>::infinity();
+        TimeRows<N> t;
+        for (int j = 0; j < N; ++j) {
+            const bool used = j < count;
+            const BinaryNode& k = bin_.nodes[kids[used ? j : 0]];
+            t.rows[kTime0][j] = used ? k.t0 : inf;  // no time is in an unused child's range
+            t.rows[kTime1][j] = used ? k.t1 : -inf;
+            t.rows[kInvSpan][j] = used ? 1.0f / (k.t1 - k.t0) : 0.0f;
+        }
+        n.times = uint32_t(out_.node_times.size());
+        out_.node_times.push_back(t);
     }
 
     static double weight(const BinaryNode& b) { return b.box.expected_area() * double(b.t1 - b.t0); }
@@ -411,6 +431,7 @@ private:
             kids[best] = first;
             kids[count++] = first + 1;
         }
+        set_times(index, bin_.nodes[bin], kids, count);
         for (int j = 0; j < count; ++j) {
             const BinaryNode& k = bin_.nodes[kids[j]];
             set_child(index, j, k);

@@ -52,15 +52,23 @@ inline constexpr bool kLanes = N == 4 || simd::kHave8;
 /// the start boxes (static boxes); returns the mask of hit children and
 /// writes their entry distances to tnear.
 template <int N, bool kLinear>
-inline uint32_t intersect_node(const MotionNode<N>& node, const MotionRay<N>& r, float tmax, float* tnear) {
+inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& node, const MotionRay<N>& r, float tmax,
+                               float* tnear) {
+    const TimeRows<N>* times = kLinear && node.times != MotionNode<N>::kShared ? &bvh.node_times[node.times] : nullptr;
+    const float shared_u = std::clamp((r.time - node.t0) * node.inv_span, 0.0f, 1.0f);
     if constexpr (kLanes<N>) {
         using L = bvh::detail::Lanes<N>;
         typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax), u{};
         uint32_t in_time = (1u << N) - 1;
         if constexpr (kLinear) {
-            const auto time = L::set1(r.time), t0 = L::load(node.rows[kTime0]);
-            in_time = L::le_mask(t0, time) & L::le_mask(time, L::load(node.rows[kTime1]));
-            u = L::min(L::max(L::mul(L::sub(time, t0), L::load(node.rows[kInvSpan])), L::set1(0.0f)), L::set1(1.0f));
+            if (times) {
+                const auto time = L::set1(r.time), t0 = L::load(times->rows[kTime0]);
+                in_time = L::le_mask(t0, time) & L::le_mask(time, L::load(times->rows[kTime1]));
+                u = L::min(L::max(L::mul(L::sub(time, t0), L::load(times->rows[kInvSpan])), L::set1(0.0f)),
+                           L::set1(1.0f));
+            } else {
+                u = L::set1(shared_u);
+            }
         }
         for (int a = 0; a < 3; ++a) {
             auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
@@ -80,9 +88,12 @@ inline uint32_t intersect_node(const MotionNode<N>& node, const MotionRay<N>& r,
         for (int j = 0; j < N; ++j) {
             float u = 0;
             if constexpr (kLinear) {
-                const float t0 = node.rows[kTime0][j];
-                if (!(t0 <= r.time && r.time <= node.rows[kTime1][j])) continue;
-                u = std::clamp((r.time - t0) * node.rows[kInvSpan][j], 0.0f, 1.0f);
+                u = shared_u;
+                if (times) {
+                    const float t0 = times->rows[kTime0][j];
+                    if (!(t0 <= r.time && r.time <= times->rows[kTime1][j])) continue;
+                    u = std::clamp((r.time - t0) * times->rows[kInvSpan][j], 0.0f, 1.0f);
+                }
             }
             float tn = r.box.tmin, tf = tmax;
             for (int a = 0; a < 3; ++a) {
@@ -236,7 +247,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
         if (!cur.is_leaf()) {
             const MotionNode<N>& node = bvh.nodes[cur.index()];
             alignas(32) float tnear[N];
-            uint32_t mask = intersect_node<N, kLinear>(node, r, best.t, tnear);
+            uint32_t mask = intersect_node<N, kLinear>(bvh, node, r, best.t, tnear);
             if (mask) {
                 const int first = std::countr_zero(mask);
                 mask &= mask - 1;
@@ -288,7 +299,8 @@ MotionBvhAccel<N>::MotionBvhAccel(const Scene& scene, const MotionOptions& optio
 
 template <int N>
 uint64_t MotionBvhAccel<N>::memory_bytes() const {
-    return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.leaves.size() * sizeof(MotionLeaf) +
+    return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.node_times.size() * sizeof(TimeRows<N>) +
+           bvh_.leaves.size() * sizeof(MotionLeaf) +
            bvh_.blocks.size() * sizeof(TriangleBlock) + bvh_.index_blocks.size() * sizeof(IndexBlock) +
            bvh_.vertices.size() * sizeof(float);
 }

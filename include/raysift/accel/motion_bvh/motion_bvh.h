@@ -50,20 +50,37 @@ struct MotionRef {
 };
 
 /// Rows of a node: per axis a the near-side planes lo0 (row 2a) and hi0
-/// (2a + 1) at the start of each child's time range, their changes to the
-/// end of the range (rows 6 + 2a, 7 + 2a), then each child's time range
-/// [t0, t1] and 1 / (t1 - t0). An unused child has an empty box and an
-/// empty time range. The boxes are widened by a few ulps of their
-/// magnitude, so that interpolating them in float never cuts off a
-/// triangle interpolated in float.
-enum Row : int { kLo0 = 0, kDelta = 6, kTime0 = 12, kTime1 = 13, kInvSpan = 14, kRows = 15 };
+/// (2a + 1) at the start of each child's time range, then their changes to
+/// the end of the range (rows 6 + 2a, 7 + 2a). An unused child has an empty
+/// box. The boxes are widened by a few ulps of their magnitude, so that
+/// interpolating them in float never cuts off a triangle interpolated in
+/// float.
+enum Row : int { kLo0 = 0, kDelta = 6, kRows = 12 };
+
+/// Each child's time range [t0, t1] and 1 / (t1 - t0), for the nodes whose
+/// children do not all share the node's range (those that took a temporal
+/// split in the binary tree); an unused child has an empty range.
+enum TimeRow : int { kTime0 = 0, kTime1 = 1, kInvSpan = 2, kTimeRows = 3 };
 
 template <int N>
+struct alignas(32) TimeRows {
+    float rows[kTimeRows][N];
+};
+
+/// A node (as Embree's two kinds of motion-blur node, with and without
+/// time ranges per child): where every child covers the node's own time
+/// range [t0, t0 + 1 / inv_span] (most nodes) the ray's time is in every
+/// child's range and one u is shared; otherwise `times` indexes the
+/// children's ranges in MotionBvh::node_times.
+template <int N>
 struct alignas(64) MotionNode {
+    static constexpr uint32_t kShared = 0xFFFFFFFFu;
     float rows[kRows][N];
     MotionRef child[N];
+    float t0 = 0, inv_span = 1;
+    uint32_t times = kShared;
 };
-static_assert(sizeof(MotionNode<4>) == 256 && sizeof(MotionNode<8>) == 512, "motion nodes fill whole lines");
+static_assert(sizeof(MotionNode<4>) == 256 && sizeof(MotionNode<8>) == 448, "motion nodes fill whole lines");
 
 /// A leaf: `blocks` blocks of four triangles per time step, for the time
 /// steps first_step .. first_step + steps - 1 (one step for a static scene),
@@ -95,6 +112,7 @@ struct MotionOptions {
 template <int N>
 struct MotionBvh {
     std::vector<MotionNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
+    std::vector<TimeRows<N>> node_times;  ///< children's time ranges of the nodes that have their own
     std::vector<MotionLeaf> leaves;
     std::vector<TriangleBlock> blocks;
     /// Indexed leaves: their blocks, and every vertex at every step, vertex
