@@ -251,14 +251,26 @@ private:
         // A temporal split, where the motion SAH prefers it to the best object split.
         std::vector<PrimRef> early, late;
         float tm = 0;
-        if (sah && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan && budget_ >= n) {
+        if (sah && !trial_ && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan && budget_ >= n) {
             tm = split_time(t0, t1);
             early = rebound(refs, t0, tm);
             late = rebound(refs, tm, t1);
             const double f = double(tm - t0) / double(t1 - t0);
             const double cost = 1.0 + (f * union_of(early).expected_area() + (1 - f) * union_of(late).expected_area()) *
                                           blocks_cost(n) / area;
-            if (cost < split.cost && cost < blocks_cost(n)) {
+            bool take = cost < split.cost && cost < blocks_cost(n);
+            if (!trial_ && level == 1) {
+                // At the root the greedy costs misjudge (they price the
+                // children as leaves, and the root's object split looks
+                // good however loose its children are in time): compare
+                // the motion SAH of the trees each choice builds, with
+                // object splits only below.
+                const double object = subtree_sah(refs, t0, t1, level, share);
+                const double temporal = area * share + subtree_sah(early, t0, tm, level + 1, share * f) +
+                                        subtree_sah(late, tm, t1, level + 1, share * (1 - f));
+                take = temporal < object;
+            }
+            if (take) {
                 budget_ -= n;
                 ++temporal_splits;
                 sah_ += area * share;
@@ -302,6 +314,27 @@ private:
         build(left + 1, right, t0, t1, level + 1, share);
     }
 
+    /// The motion SAH of the subtree that object splits alone build over
+    /// `refs`; the builder's state is left as it was.
+    double subtree_sah(const std::vector<PrimRef>& refs, float t0, float t1, uint32_t level, double share) {
+        const size_t node_count = nodes.size(), prim_count = leaf_prims.size();
+        const uint32_t saved_depth = depth;
+        const double saved_sah = sah_;
+        trial_ = true;
+        std::vector<PrimRef> copy = refs;
+        const uint32_t node = uint32_t(nodes.size());
+        nodes.emplace_back();
+        build(node, copy, t0, t1, level, share);
+        const double cost = sah_ - saved_sah;
+        trial_ = false;
+        nodes.resize(node_count);
+        leaf_prims.resize(prim_count);
+        depth = saved_depth;
+        sah_ = saved_sah;
+        return cost;
+    }
+
+    bool trial_ = false;  ///< inside subtree_sah: object splits only
     const Scene& scene_;
     const MotionOptions& options_;
     uint32_t steps_;
