@@ -381,35 +381,41 @@ private:
         return n;
     }
 
-    /// Widens a box of a moving scene by 64 ulps of its largest coordinate:
-    /// far more than the few roundings by which a vertex interpolated in
-    /// float (Scene::position_at) and a box interpolated in float (the node
-    /// test) can stray from the exact motion.
-    static float padding(const LinearBox& b) {
-        float m = 0;
-        for (const BBox* box : {&b.b0, &b.b1})
-            for (int a = 0; a < 3; ++a) m = std::max({m, std::fabs(box->lo[a]), std::fabs(box->hi[a])});
-        return std::isfinite(m) ? m * 64.0f * std::numeric_limits<float>::epsilon() : 0.0f;
-    }
-
+    /// Child j of `node` from binary node b. Each plane moves linearly over
+    /// b's time range [t0, t1]; it is stored as a line in the shutter time,
+    /// `base + slope * t` (slope rounded to float first, base = value at t0
+    /// minus slope * t0, in double), and widened by 64 ulps of the largest
+    /// magnitude involved (coordinates, |base| + |slope|): far more than the
+    /// few roundings by which a vertex interpolated in float
+    /// (Scene::position_at) and a plane evaluated in float (the node test)
+    /// can stray from the exact motion. A static box (static scene, shutter
+    /// boxes) has slope 0.
     void set_child(uint32_t node, int j, const BinaryNode& b) {
         MotionNode<N>& n = out_.nodes[node];
-        const float pad = moving_ ? padding(b.box) : 0.0f;
-        for (int a = 0; a < 3; ++a) {
-            const float lo0 = b.box.b0.lo[a] - pad, hi0 = b.box.b0.hi[a] + pad;
-            const float lo1 = b.box.b1.lo[a] - pad, hi1 = b.box.b1.hi[a] + pad;
-            n.rows[kLo0 + 2 * a][j] = lo0;
-            n.rows[kLo0 + 2 * a + 1][j] = hi0;
-            n.rows[kDelta + 2 * a][j] = linear_ ? lo1 - lo0 : 0.0f;
-            n.rows[kDelta + 2 * a + 1][j] = linear_ ? hi1 - hi0 : 0.0f;
+        double base[6], slope[6], magnitude = 0;
+        for (int a = 0; a < 3; ++a)
+            for (int side = 0; side < 2; ++side) {
+                const int p = 2 * a + side;
+                const double v0 = side ? b.box.b0.hi[a] : b.box.b0.lo[a];
+                const double v1 = side ? b.box.b1.hi[a] : b.box.b1.lo[a];
+                double s = linear_ ? double(float((v1 - v0) / (double(b.t1) - double(b.t0)))) : 0.0;
+                double c = v0 - s * double(b.t0);
+                if (!std::isfinite(s) || !std::isfinite(c)) s = 0, c = side ? std::max(v0, v1) : std::min(v0, v1);
+                base[p] = c;
+                slope[p] = s;
+                magnitude = std::max({magnitude, std::fabs(v0), std::fabs(v1), std::fabs(c) + std::fabs(s)});
+            }
+        const double pad =
+            moving_ && std::isfinite(magnitude) ? magnitude * 64.0 * double(std::numeric_limits<float>::epsilon()) : 0.0;
+        for (int p = 0; p < 6; ++p) {
+            n.rows[kLo0 + p][j] = float(p % 2 ? base[p] + pad : base[p] - pad);
+            n.rows[kDelta + p][j] = float(slope[p]);
         }
     }
 
     /// The node's time range: shared by its children, or theirs in node_times.
     void set_times(uint32_t node, const BinaryNode& parent, const uint32_t* kids, int count) {
         MotionNode<N>& n = out_.nodes[node];
-        n.t0 = parent.t0;
-        n.inv_span = 1.0f / (parent.t1 - parent.t0);
         bool shared = true;
         for (int j = 0; j < count; ++j) {
             const BinaryNode& k = bin_.nodes[kids[j]];
@@ -423,7 +429,6 @@ private:
             const BinaryNode& k = bin_.nodes[kids[used ? j : 0]];
             t.rows[kTime0][j] = used ? k.t0 : inf;  // no time is in an unused child's range
             t.rows[kTime1][j] = used ? k.t1 : -inf;
-            t.rows[kInvSpan][j] = used ? 1.0f / (k.t1 - k.t0) : 0.0f;
         }
         n.times = uint32_t(out_.node_times.size());
         out_.node_times.push_back(t);

@@ -55,26 +55,18 @@ template <int N, bool kLinear>
 inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& node, const MotionRay<N>& r, float tmax,
                                float* tnear) {
     const TimeRows<N>* times = kLinear && node.times != MotionNode<N>::kShared ? &bvh.node_times[node.times] : nullptr;
-    const float shared_u = std::clamp((r.time - node.t0) * node.inv_span, 0.0f, 1.0f);
     if constexpr (kLanes<N>) {
         using L = bvh::detail::Lanes<N>;
-        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax), u{};
+        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+        const typename L::V time = L::set1(r.time);
         uint32_t in_time = (1u << N) - 1;
-        if constexpr (kLinear) {
-            if (times) {
-                const auto time = L::set1(r.time), t0 = L::load(times->rows[kTime0]);
-                in_time = L::le_mask(t0, time) & L::le_mask(time, L::load(times->rows[kTime1]));
-                u = L::min(L::max(L::mul(L::sub(time, t0), L::load(times->rows[kInvSpan])), L::set1(0.0f)),
-                           L::set1(1.0f));
-            } else {
-                u = L::set1(shared_u);
-            }
-        }
+        if (kLinear && times)
+            in_time = L::le_mask(L::load(times->rows[kTime0]), time) & L::le_mask(time, L::load(times->rows[kTime1]));
         for (int a = 0; a < 3; ++a) {
             auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
             if constexpr (kLinear) {
-                near = L::add(near, L::mul(L::load(node.rows[kDelta + r.near_row[a]]), u));
-                far = L::add(far, L::mul(L::load(node.rows[kDelta + r.far_row[a]]), u));
+                near = L::add(near, L::mul(L::load(node.rows[kDelta + r.near_row[a]]), time));
+                far = L::add(far, L::mul(L::load(node.rows[kDelta + r.far_row[a]]), time));
             }
             const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
             tn = L::max(L::mul(L::sub(near, org), inv), tn);
@@ -86,15 +78,8 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
     } else {
         uint32_t mask = 0;
         for (int j = 0; j < N; ++j) {
-            float u = 0;
-            if constexpr (kLinear) {
-                u = shared_u;
-                if (times) {
-                    const float t0 = times->rows[kTime0][j];
-                    if (!(t0 <= r.time && r.time <= times->rows[kTime1][j])) continue;
-                    u = std::clamp((r.time - t0) * times->rows[kInvSpan][j], 0.0f, 1.0f);
-                }
-            }
+            const float u = kLinear ? r.time : 0.0f;
+            if (kLinear && times && !(times->rows[kTime0][j] <= r.time && r.time <= times->rows[kTime1][j])) continue;
             float tn = r.box.tmin, tf = tmax;
             for (int a = 0; a < 3; ++a) {
                 const float near = node.rows[kLo0 + r.near_row[a]][j] + node.rows[kDelta + r.near_row[a]][j] * u;

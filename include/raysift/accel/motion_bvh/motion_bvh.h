@@ -49,18 +49,21 @@ struct MotionRef {
     uint32_t index() const { return bits & ~kLeafBit; }
 };
 
-/// Rows of a node: per axis a the near-side planes lo0 (row 2a) and hi0
-/// (2a + 1) at the start of each child's time range, then their changes to
-/// the end of the range (rows 6 + 2a, 7 + 2a). An unused child has an empty
-/// box. The boxes are widened by a few ulps of their magnitude, so that
-/// interpolating them in float never cuts off a triangle interpolated in
-/// float.
+/// Rows of a node: per axis a the planes of each child as lines in the
+/// shutter time t, `base + slope * t`, valid over the child's time range:
+/// the near-side bases lo (row 2a) and hi (2a + 1), then their slopes (rows
+/// 6 + 2a, 7 + 2a). A ray at time t evaluates `base + slope * t` directly,
+/// with no time mapped into the child's range on the way (the time only
+/// decides, in the nodes that split time, which children take part). An
+/// unused child has an empty box. The planes are widened by a few ulps of
+/// the magnitudes involved, so that evaluating them in float never cuts
+/// off a triangle interpolated in float.
 enum Row : int { kLo0 = 0, kDelta = 6, kRows = 12 };
 
-/// Each child's time range [t0, t1] and 1 / (t1 - t0), for the nodes whose
-/// children do not all share the node's range (those that took a temporal
-/// split in the binary tree); an unused child has an empty range.
-enum TimeRow : int { kTime0 = 0, kTime1 = 1, kInvSpan = 2, kTimeRows = 3 };
+/// Each child's time range [t0, t1], for the nodes whose children do not
+/// all share the node's range (those that took a temporal split in the
+/// binary tree); an unused child has an empty range.
+enum TimeRow : int { kTime0 = 0, kTime1 = 1, kTimeRows = 2 };
 
 template <int N>
 struct alignas(32) TimeRows {
@@ -69,15 +72,14 @@ struct alignas(32) TimeRows {
 
 /// A node (as Embree's two kinds of motion-blur node, with and without
 /// time ranges per child): where every child covers the node's own time
-/// range [t0, t0 + 1 / inv_span] (most nodes) the ray's time is in every
-/// child's range and one u is shared; otherwise `times` indexes the
-/// children's ranges in MotionBvh::node_times.
+/// range (most nodes) a ray that reached the node is inside every child's
+/// range; otherwise `times` indexes the children's ranges in
+/// MotionBvh::node_times.
 template <int N>
 struct alignas(64) MotionNode {
     static constexpr uint32_t kShared = 0xFFFFFFFFu;
     float rows[kRows][N];
     MotionRef child[N];
-    float t0 = 0, inv_span = 1;
     uint32_t times = kShared;
 };
 static_assert(sizeof(MotionNode<4>) == 256 && sizeof(MotionNode<8>) == 448, "motion nodes fill whole lines");
