@@ -449,6 +449,10 @@ private:
         out_.references += b.count;
         leaf_bins_.push_back(bin);
         out_.leaves.push_back(leaf);
+        if (out_.indexed) {
+            if (leaf.first_block >= MotionRef::kTwoBlocks) throw std::length_error("motion-bvh: too many leaf blocks");
+            return MotionRef::indexed_leaf(leaf.first_block, leaf.blocks);
+        }
         return MotionRef::leaf(uint32_t(out_.leaves.size() - 1));
     }
 
@@ -572,6 +576,8 @@ MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& option
     out.sah_cost = binary.sah_cost;
     out.temporal_splits = binary.temporal_splits;
     Collapser<N>(binary, scene, out).run();
+    out.leaf_count = out.leaves.size();
+    if (out.indexed) out.leaves = {};  // the references name the blocks
     out.depth = binary.depth;
     return out;
 }

@@ -156,14 +156,12 @@ inline bool intersect_moving_run(const TriangleBlock* a, const TriangleBlock* b,
 /// k + 1 gathered into blocks (empty lanes gather the NaN vertex), then the
 /// same test as stored blocks.
 template <int N, Query kQuery>
-inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, const MotionRay<N>& r,
-                                   Hit& best) {
-    constexpr uint32_t kMaxBlocks = 2;  // max_leaf 8
-    TriangleBlock a[kMaxBlocks], b[kMaxBlocks];
-    const IndexBlock* ib = &bvh.index_blocks[leaf.first_block];
+inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, MotionRef leaf, const MotionRay<N>& r, Hit& best) {
+    TriangleBlock a[2], b[2];
+    const IndexBlock* ib = &bvh.index_blocks[leaf.first_block()];
     const size_t steps = bvh.time_steps;
     const float* vertices = bvh.vertices.data();
-    const uint32_t blocks = std::min<uint32_t>(leaf.blocks, kMaxBlocks);
+    const uint32_t blocks = leaf.blocks();
     for (uint32_t k = 0; k < blocks; ++k)
         for (int l = 0; l < TriangleBlock::kWidth; ++l) {
             a[k].prim[l] = ib[k].prim[l];
@@ -180,14 +178,15 @@ inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, const MotionLeaf& le
 
 /// The ray against a leaf at its time (kMoving) or against its one step.
 template <int N, bool kMoving, Query kQuery, bool kCount>
-inline bool intersect_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, const MotionRay<N>& r, Hit& best,
+inline bool intersect_leaf(const MotionBvh<N>& bvh, MotionRef ref, const MotionRay<N>& r, Hit& best,
                            const CounterSink<kCount>& sink) {
     if (kMoving && bvh.indexed) {
         if constexpr (kCount)
-            for (uint32_t k = 0; k < leaf.blocks; ++k)
-                for (uint32_t p : bvh.index_blocks[leaf.first_block + k].prim) sink.triangle(p != kInvalidPrim);
-        return intersect_indexed_leaf<N, kQuery>(bvh, leaf, r, best);
+            for (uint32_t k = 0; k < ref.blocks(); ++k)
+                for (uint32_t p : bvh.index_blocks[ref.first_block() + k].prim) sink.triangle(p != kInvalidPrim);
+        return intersect_indexed_leaf<N, kQuery>(bvh, ref, r, best);
     }
+    const MotionLeaf& leaf = bvh.leaves[ref.index()];
     const TriangleBlock* blk = &bvh.blocks[leaf.first_block];
     if constexpr (kCount)
         for (uint32_t k = 0; k < leaf.blocks; ++k)
@@ -209,7 +208,13 @@ constexpr int kStackSize = 1024;
 template <int N>
 inline void prefetch_child(const MotionBvh<N>& bvh, MotionRef c) {
     if (c.is_leaf()) {
-        _mm_prefetch(reinterpret_cast<const char*>(&bvh.leaves[c.index()]), _MM_HINT_T0);
+        if (bvh.indexed) {
+            const char* p = reinterpret_cast<const char*>(&bvh.index_blocks[c.first_block()]);
+            _mm_prefetch(p, _MM_HINT_T0);
+            if (c.blocks() > 1) _mm_prefetch(p + sizeof(IndexBlock), _MM_HINT_T0);
+        } else {
+            _mm_prefetch(reinterpret_cast<const char*>(&bvh.leaves[c.index()]), _MM_HINT_T0);
+        }
         return;
     }
     const char* p = reinterpret_cast<const char*>(&bvh.nodes[c.index()]);
@@ -255,7 +260,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
                 cur = MotionRef{stack[--sp].ref};
                 continue;
             }
-        } else if (intersect_leaf<N, kMoving, kQuery, kCount>(bvh, bvh.leaves[cur.index()], r, best, sink)) {
+        } else if (intersect_leaf<N, kMoving, kQuery, kCount>(bvh, cur, r, best, sink)) {
             found = true;
             if constexpr (kQuery == Query::any) break;
         }
@@ -296,7 +301,7 @@ AccelStats MotionBvhAccel<N>::stats() const {
     AccelStats s{build_ms(), memory_bytes(), {}};
     s.figures = {{"width", double(N)},
                  {"inner_nodes", double(bvh_.nodes.size())},
-                 {"leaves", double(bvh_.leaves.size())},
+                 {"leaves", double(bvh_.leaf_count)},
                  {"binary_depth", double(bvh_.depth)},
                  {"time_steps", double(bvh_.time_steps)},
                  {"linear_bounds", bvh_.linear ? 1.0 : 0.0},

@@ -36,17 +36,25 @@
 
 namespace raysift::motion {
 
-/// A child reference: an inner node index, or (top bit set) a leaf index;
-/// kEmpty for an unused slot.
+/// A child reference: an inner node index, or (top bit set) a leaf: with
+/// indexed leaves the leaf's first IndexBlock and (bit 30) whether it has a
+/// second one, so a ray goes from the node straight to the leaf's indices;
+/// otherwise a MotionLeaf index. kEmpty for an unused slot.
 struct MotionRef {
     static constexpr uint32_t kLeafBit = 0x80000000u;
+    static constexpr uint32_t kTwoBlocks = 0x40000000u;
     static constexpr uint32_t kEmpty = 0xFFFFFFFFu;
     uint32_t bits = kEmpty;
 
     static MotionRef inner(uint32_t node) { return {node}; }
     static MotionRef leaf(uint32_t index) { return {kLeafBit | index}; }
+    static MotionRef indexed_leaf(uint32_t first_block, uint32_t blocks) {
+        return {kLeafBit | (blocks > 1 ? kTwoBlocks : 0u) | first_block};
+    }
     bool is_leaf() const { return bits & kLeafBit; }
     uint32_t index() const { return bits & ~kLeafBit; }
+    uint32_t first_block() const { return bits & ~(kLeafBit | kTwoBlocks); }
+    uint32_t blocks() const { return bits & kTwoBlocks ? 2 : 1; }
 };
 
 /// Rows of a node: per axis a the planes of each child as lines in the
@@ -97,7 +105,7 @@ struct MotionLeaf {
 
 /// Four triangles of an indexed leaf: their vertices as indices into
 /// MotionBvh::vertices (an empty lane names the NaN vertex) and their ids.
-struct IndexBlock {
+struct alignas(64) IndexBlock {
     uint32_t v[3][4];
     uint32_t prim[4];
 };
@@ -115,7 +123,8 @@ template <int N>
 struct MotionBvh {
     std::vector<MotionNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
     std::vector<TimeRows<N>> node_times;  ///< children's time ranges of the nodes that have their own
-    std::vector<MotionLeaf> leaves;
+    std::vector<MotionLeaf> leaves;  ///< empty with indexed leaves (their references name their blocks)
+    uint64_t leaf_count = 0;
     std::vector<TriangleBlock> blocks;
     /// Indexed leaves: their blocks, and every vertex at every step, vertex
     /// by vertex (x y z of step 0, of step 1, ...), then a NaN vertex.
