@@ -2,17 +2,20 @@
 //
 // - Linear bounds (as Embree's motion-blur BVH: Wald, Woop, Benthin, Johnson
 //   and Ernst, "Embree: A Kernel Framework for Efficient CPU Ray Tracing",
-//   ACM TOG 33(4), 2014): every child of a node stores its box at the start
-//   and at the end of its time range; a ray interpolates the boxes at its
-//   time, all N children at once in SIMD lanes, and tests them with Ize's
-//   robust slabs (bvh/ray_box.h).
+//   ACM TOG 33(4), 2014): every child of a node has a box moving linearly
+//   over its time range, stored as planes that are lines in the shutter
+//   time; a ray evaluates them at its time, all N children at once in SIMD
+//   lanes, and tests them with Ize's robust slabs (bvh/ray_box.h). Only the
+//   nodes whose children split time store time ranges (two node kinds, as
+//   Embree's).
 // - Temporal splits (Woop, Áfra, Benthin, "STBVH: A Spatial-Temporal BVH for
 //   Efficient Multi-Segment Motion Blur", HPG 2017): where motion is fast, a
 //   node may split its time range in two and give each half its own subtree
 //   with tighter linear bounds; each child carries its time range, and a ray
 //   only enters the children whose range holds its time. The builder picks
 //   object or temporal splits by a motion SAH over linear bounds (the area
-//   of a linear box averaged over its time range).
+//   of a linear box averaged over its time range); at the root it compares
+//   the trees both choices build.
 // - Leaves index one shared copy of the vertices at every time step (as
 //   Embree's indexed motion-blur triangles do; leaves=blocks instead keeps
 //   each leaf's triangles at every step of its time range in
@@ -94,8 +97,9 @@ static_assert(sizeof(MotionNode<4>) == 256 && sizeof(MotionNode<8>) == 448, "mot
 
 /// A leaf: `blocks` blocks of four triangles per time step, for the time
 /// steps first_step .. first_step + steps - 1 (one step for a static scene),
-/// step s's blocks from first_block + (s - first_step) * blocks. With
-/// indexed leaves: `blocks` IndexBlocks from first_block, for every step.
+/// step s's blocks from first_block + (s - first_step) * blocks. Indexed
+/// leaves need no record at traversal (their references name their blocks);
+/// the builder keeps one per leaf while it fills them.
 struct MotionLeaf {
     uint32_t first_block;
     uint16_t blocks;
