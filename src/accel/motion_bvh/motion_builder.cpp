@@ -251,14 +251,26 @@ private:
         // A temporal split, where the motion SAH prefers it to the best object split.
         std::vector<PrimRef> early, late;
         float tm = 0;
-        if (sah && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan && budget_ >= n) {
+        if (sah && !trial_ && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan && budget_ >= n) {
             tm = split_time(t0, t1);
             early = rebound(refs, t0, tm);
             late = rebound(refs, tm, t1);
             const double f = double(tm - t0) / double(t1 - t0);
             const double cost = 1.0 + (f * union_of(early).expected_area() + (1 - f) * union_of(late).expected_area()) *
                                           blocks_cost(n) / area;
-            if (cost < split.cost && cost < blocks_cost(n)) {
+            bool take = cost < split.cost && cost < blocks_cost(n);
+            if (!trial_ && level == 1) {
+                // At the root the greedy costs misjudge (they price the
+                // children as leaves, and the root's object split looks
+                // good however loose its children are in time): compare
+                // the motion SAH of the trees each choice builds, with
+                // object splits only below.
+                const double object = subtree_sah(refs, t0, t1, level, share);
+                const double temporal = area * share + subtree_sah(early, t0, tm, level + 1, share * f) +
+                                        subtree_sah(late, tm, t1, level + 1, share * (1 - f));
+                take = temporal < object;
+            }
+            if (take) {
                 budget_ -= n;
                 ++temporal_splits;
                 sah_ += area * share;
@@ -302,6 +314,27 @@ private:
         build(left + 1, right, t0, t1, level + 1, share);
     }
 
+    /// The motion SAH of the subtree that object splits alone build over
+    /// `refs`; the builder's state is left as it was.
+    double subtree_sah(const std::vector<PrimRef>& refs, float t0, float t1, uint32_t level, double share) {
+        const size_t node_count = nodes.size(), prim_count = leaf_prims.size();
+        const uint32_t saved_depth = depth;
+        const double saved_sah = sah_;
+        trial_ = true;
+        std::vector<PrimRef> copy = refs;
+        const uint32_t node = uint32_t(nodes.size());
+        nodes.emplace_back();
+        build(node, copy, t0, t1, level, share);
+        const double cost = sah_ - saved_sah;
+        trial_ = false;
+        nodes.resize(node_count);
+        leaf_prims.resize(prim_count);
+        depth = saved_depth;
+        sah_ = saved_sah;
+        return cost;
+    }
+
+    bool trial_ = false;  ///< inside subtree_sah: object splits only
     const Scene& scene_;
     const MotionOptions& options_;
     uint32_t steps_;
@@ -323,6 +356,8 @@ public:
         const BinaryNode& root = bin_.nodes[0];
         if (root.is_leaf()) {
             set_child(0, 0, root);
+            const uint32_t kid = 0;
+            set_times(0, root, &kid, 1);
             out_.nodes[0].child[0] = emit_leaf(0);
         } else {
             fill_node(0, 0);
@@ -341,39 +376,62 @@ private:
                 n.rows[kDelta + 2 * a][j] = 0;
                 n.rows[kDelta + 2 * a + 1][j] = 0;
             }
-            n.rows[kTime0][j] = inf;  // no time is in an unused child's range
-            n.rows[kTime1][j] = -inf;
-            n.rows[kInvSpan][j] = 0;
             n.child[j] = MotionRef{};
         }
         return n;
     }
 
-    /// Widens a box of a moving scene by 64 ulps of its largest coordinate:
-    /// far more than the few roundings by which a vertex interpolated in
-    /// float (Scene::position_at) and a box interpolated in float (the node
-    /// test) can stray from the exact motion.
-    static float padding(const LinearBox& b) {
-        float m = 0;
-        for (const BBox* box : {&b.b0, &b.b1})
-            for (int a = 0; a < 3; ++a) m = std::max({m, std::fabs(box->lo[a]), std::fabs(box->hi[a])});
-        return std::isfinite(m) ? m * 64.0f * std::numeric_limits<float>::epsilon() : 0.0f;
-    }
-
+    /// Child j of `node` from binary node b. Each plane moves linearly over
+    /// b's time range [t0, t1]; it is stored as a line in the shutter time,
+    /// `base + slope * t` (slope rounded to float first, base = value at t0
+    /// minus slope * t0, in double), and widened by 64 ulps of the largest
+    /// magnitude involved (coordinates, |base| + |slope|): far more than the
+    /// few roundings by which a vertex interpolated in float
+    /// (Scene::position_at) and a plane evaluated in float (the node test)
+    /// can stray from the exact motion. A static box (static scene, shutter
+    /// boxes) has slope 0.
     void set_child(uint32_t node, int j, const BinaryNode& b) {
         MotionNode<N>& n = out_.nodes[node];
-        const float pad = moving_ ? padding(b.box) : 0.0f;
-        for (int a = 0; a < 3; ++a) {
-            const float lo0 = b.box.b0.lo[a] - pad, hi0 = b.box.b0.hi[a] + pad;
-            const float lo1 = b.box.b1.lo[a] - pad, hi1 = b.box.b1.hi[a] + pad;
-            n.rows[kLo0 + 2 * a][j] = lo0;
-            n.rows[kLo0 + 2 * a + 1][j] = hi0;
-            n.rows[kDelta + 2 * a][j] = linear_ ? lo1 - lo0 : 0.0f;
-            n.rows[kDelta + 2 * a + 1][j] = linear_ ? hi1 - hi0 : 0.0f;
+        double base[6], slope[6], magnitude = 0;
+        for (int a = 0; a < 3; ++a)
+            for (int side = 0; side < 2; ++side) {
+                const int p = 2 * a + side;
+                const double v0 = side ? b.box.b0.hi[a] : b.box.b0.lo[a];
+                const double v1 = side ? b.box.b1.hi[a] : b.box.b1.lo[a];
+                double s = linear_ ? double(float((v1 - v0) / (double(b.t1) - double(b.t0)))) : 0.0;
+                double c = v0 - s * double(b.t0);
+                if (!std::isfinite(s) || !std::isfinite(c)) s = 0, c = side ? std::max(v0, v1) : std::min(v0, v1);
+                base[p] = c;
+                slope[p] = s;
+                magnitude = std::max({magnitude, std::fabs(v0), std::fabs(v1), std::fabs(c) + std::fabs(s)});
+            }
+        const double pad =
+            moving_ && std::isfinite(magnitude) ? magnitude * 64.0 * double(std::numeric_limits<float>::epsilon()) : 0.0;
+        for (int p = 0; p < 6; ++p) {
+            n.rows[kLo0 + p][j] = float(p % 2 ? base[p] + pad : base[p] - pad);
+            n.rows[kDelta + p][j] = float(slope[p]);
         }
-        n.rows[kTime0][j] = b.t0;
-        n.rows[kTime1][j] = b.t1;
-        n.rows[kInvSpan][j] = 1.0f / (b.t1 - b.t0);
+    }
+
+    /// The node's time range: shared by its children, or theirs in node_times.
+    void set_times(uint32_t node, const BinaryNode& parent, const uint32_t* kids, int count) {
+        MotionNode<N>& n = out_.nodes[node];
+        bool shared = true;
+        for (int j = 0; j < count; ++j) {
+            const BinaryNode& k = bin_.nodes[kids[j]];
+            shared = shared && k.t0 == parent.t0 && k.t1 == parent.t1;
+        }
+        if (shared) return;
+        const float inf = std::numeric_limits<float>::infinity();
+        TimeRows<N> t;
+        for (int j = 0; j < N; ++j) {
+            const bool used = j < count;
+            const BinaryNode& k = bin_.nodes[kids[used ? j : 0]];
+            t.rows[kTime0][j] = used ? k.t0 : inf;  // no time is in an unused child's range
+            t.rows[kTime1][j] = used ? k.t1 : -inf;
+        }
+        n.times = uint32_t(out_.node_times.size());
+        out_.node_times.push_back(t);
     }
 
     static double weight(const BinaryNode& b) { return b.box.expected_area() * double(b.t1 - b.t0); }
@@ -391,6 +449,10 @@ private:
         out_.references += b.count;
         leaf_bins_.push_back(bin);
         out_.leaves.push_back(leaf);
+        if (out_.indexed) {
+            if (leaf.first_block >= MotionRef::kTwoBlocks) throw std::length_error("motion-bvh: too many leaf blocks");
+            return MotionRef::indexed_leaf(leaf.first_block, leaf.blocks);
+        }
         return MotionRef::leaf(uint32_t(out_.leaves.size() - 1));
     }
 
@@ -411,6 +473,7 @@ private:
             kids[best] = first;
             kids[count++] = first + 1;
         }
+        set_times(index, bin_.nodes[bin], kids, count);
         for (int j = 0; j < count; ++j) {
             const BinaryNode& k = bin_.nodes[kids[j]];
             set_child(index, j, k);
@@ -513,6 +576,8 @@ MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& option
     out.sah_cost = binary.sah_cost;
     out.temporal_splits = binary.temporal_splits;
     Collapser<N>(binary, scene, out).run();
+    out.leaf_count = out.leaves.size();
+    if (out.indexed) out.leaves = {};  // the references name the blocks
     out.depth = binary.depth;
     return out;
 }

@@ -52,21 +52,21 @@ inline constexpr bool kLanes = N == 4 || simd::kHave8;
 /// the start boxes (static boxes); returns the mask of hit children and
 /// writes their entry distances to tnear.
 template <int N, bool kLinear>
-inline uint32_t intersect_node(const MotionNode<N>& node, const MotionRay<N>& r, float tmax, float* tnear) {
+inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& node, const MotionRay<N>& r, float tmax,
+                               float* tnear) {
+    const TimeRows<N>* times = kLinear && node.times != MotionNode<N>::kShared ? &bvh.node_times[node.times] : nullptr;
     if constexpr (kLanes<N>) {
         using L = bvh::detail::Lanes<N>;
-        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax), u{};
+        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+        const typename L::V time = L::set1(r.time);
         uint32_t in_time = (1u << N) - 1;
-        if constexpr (kLinear) {
-            const auto time = L::set1(r.time), t0 = L::load(node.rows[kTime0]);
-            in_time = L::le_mask(t0, time) & L::le_mask(time, L::load(node.rows[kTime1]));
-            u = L::min(L::max(L::mul(L::sub(time, t0), L::load(node.rows[kInvSpan])), L::set1(0.0f)), L::set1(1.0f));
-        }
+        if (kLinear && times)
+            in_time = L::le_mask(L::load(times->rows[kTime0]), time) & L::le_mask(time, L::load(times->rows[kTime1]));
         for (int a = 0; a < 3; ++a) {
             auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
             if constexpr (kLinear) {
-                near = L::add(near, L::mul(L::load(node.rows[kDelta + r.near_row[a]]), u));
-                far = L::add(far, L::mul(L::load(node.rows[kDelta + r.far_row[a]]), u));
+                near = L::add(near, L::mul(L::load(node.rows[kDelta + r.near_row[a]]), time));
+                far = L::add(far, L::mul(L::load(node.rows[kDelta + r.far_row[a]]), time));
             }
             const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
             tn = L::max(L::mul(L::sub(near, org), inv), tn);
@@ -78,12 +78,8 @@ inline uint32_t intersect_node(const MotionNode<N>& node, const MotionRay<N>& r,
     } else {
         uint32_t mask = 0;
         for (int j = 0; j < N; ++j) {
-            float u = 0;
-            if constexpr (kLinear) {
-                const float t0 = node.rows[kTime0][j];
-                if (!(t0 <= r.time && r.time <= node.rows[kTime1][j])) continue;
-                u = std::clamp((r.time - t0) * node.rows[kInvSpan][j], 0.0f, 1.0f);
-            }
+            const float u = kLinear ? r.time : 0.0f;
+            if (kLinear && times && !(times->rows[kTime0][j] <= r.time && r.time <= times->rows[kTime1][j])) continue;
             float tn = r.box.tmin, tf = tmax;
             for (int a = 0; a < 3; ++a) {
                 const float near = node.rows[kLo0 + r.near_row[a]][j] + node.rows[kDelta + r.near_row[a]][j] * u;
@@ -160,14 +156,12 @@ inline bool intersect_moving_run(const TriangleBlock* a, const TriangleBlock* b,
 /// k + 1 gathered into blocks (empty lanes gather the NaN vertex), then the
 /// same test as stored blocks.
 template <int N, Query kQuery>
-inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, const MotionRay<N>& r,
-                                   Hit& best) {
-    constexpr uint32_t kMaxBlocks = 2;  // max_leaf 8
-    TriangleBlock a[kMaxBlocks], b[kMaxBlocks];
-    const IndexBlock* ib = &bvh.index_blocks[leaf.first_block];
+inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, MotionRef leaf, const MotionRay<N>& r, Hit& best) {
+    TriangleBlock a[2], b[2];
+    const IndexBlock* ib = &bvh.index_blocks[leaf.first_block()];
     const size_t steps = bvh.time_steps;
     const float* vertices = bvh.vertices.data();
-    const uint32_t blocks = std::min<uint32_t>(leaf.blocks, kMaxBlocks);
+    const uint32_t blocks = leaf.blocks();
     for (uint32_t k = 0; k < blocks; ++k)
         for (int l = 0; l < TriangleBlock::kWidth; ++l) {
             a[k].prim[l] = ib[k].prim[l];
@@ -184,14 +178,15 @@ inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, const MotionLeaf& le
 
 /// The ray against a leaf at its time (kMoving) or against its one step.
 template <int N, bool kMoving, Query kQuery, bool kCount>
-inline bool intersect_leaf(const MotionBvh<N>& bvh, const MotionLeaf& leaf, const MotionRay<N>& r, Hit& best,
+inline bool intersect_leaf(const MotionBvh<N>& bvh, MotionRef ref, const MotionRay<N>& r, Hit& best,
                            const CounterSink<kCount>& sink) {
     if (kMoving && bvh.indexed) {
         if constexpr (kCount)
-            for (uint32_t k = 0; k < leaf.blocks; ++k)
-                for (uint32_t p : bvh.index_blocks[leaf.first_block + k].prim) sink.triangle(p != kInvalidPrim);
-        return intersect_indexed_leaf<N, kQuery>(bvh, leaf, r, best);
+            for (uint32_t k = 0; k < ref.blocks(); ++k)
+                for (uint32_t p : bvh.index_blocks[ref.first_block() + k].prim) sink.triangle(p != kInvalidPrim);
+        return intersect_indexed_leaf<N, kQuery>(bvh, ref, r, best);
     }
+    const MotionLeaf& leaf = bvh.leaves[ref.index()];
     const TriangleBlock* blk = &bvh.blocks[leaf.first_block];
     if constexpr (kCount)
         for (uint32_t k = 0; k < leaf.blocks; ++k)
@@ -213,7 +208,13 @@ constexpr int kStackSize = 1024;
 template <int N>
 inline void prefetch_child(const MotionBvh<N>& bvh, MotionRef c) {
     if (c.is_leaf()) {
-        _mm_prefetch(reinterpret_cast<const char*>(&bvh.leaves[c.index()]), _MM_HINT_T0);
+        if (bvh.indexed) {
+            const char* p = reinterpret_cast<const char*>(&bvh.index_blocks[c.first_block()]);
+            _mm_prefetch(p, _MM_HINT_T0);
+            if (c.blocks() > 1) _mm_prefetch(p + sizeof(IndexBlock), _MM_HINT_T0);
+        } else {
+            _mm_prefetch(reinterpret_cast<const char*>(&bvh.leaves[c.index()]), _MM_HINT_T0);
+        }
         return;
     }
     const char* p = reinterpret_cast<const char*>(&bvh.nodes[c.index()]);
@@ -236,7 +237,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
         if (!cur.is_leaf()) {
             const MotionNode<N>& node = bvh.nodes[cur.index()];
             alignas(32) float tnear[N];
-            uint32_t mask = intersect_node<N, kLinear>(node, r, best.t, tnear);
+            uint32_t mask = intersect_node<N, kLinear>(bvh, node, r, best.t, tnear);
             if (mask) {
                 const int first = std::countr_zero(mask);
                 mask &= mask - 1;
@@ -259,7 +260,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
                 cur = MotionRef{stack[--sp].ref};
                 continue;
             }
-        } else if (intersect_leaf<N, kMoving, kQuery, kCount>(bvh, bvh.leaves[cur.index()], r, best, sink)) {
+        } else if (intersect_leaf<N, kMoving, kQuery, kCount>(bvh, cur, r, best, sink)) {
             found = true;
             if constexpr (kQuery == Query::any) break;
         }
@@ -288,7 +289,8 @@ MotionBvhAccel<N>::MotionBvhAccel(const Scene& scene, const MotionOptions& optio
 
 template <int N>
 uint64_t MotionBvhAccel<N>::memory_bytes() const {
-    return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.leaves.size() * sizeof(MotionLeaf) +
+    return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.node_times.size() * sizeof(TimeRows<N>) +
+           bvh_.leaves.size() * sizeof(MotionLeaf) +
            bvh_.blocks.size() * sizeof(TriangleBlock) + bvh_.index_blocks.size() * sizeof(IndexBlock) +
            bvh_.vertices.size() * sizeof(float);
 }
@@ -299,7 +301,7 @@ AccelStats MotionBvhAccel<N>::stats() const {
     AccelStats s{build_ms(), memory_bytes(), {}};
     s.figures = {{"width", double(N)},
                  {"inner_nodes", double(bvh_.nodes.size())},
-                 {"leaves", double(bvh_.leaves.size())},
+                 {"leaves", double(bvh_.leaf_count)},
                  {"binary_depth", double(bvh_.depth)},
                  {"time_steps", double(bvh_.time_steps)},
                  {"linear_bounds", bvh_.linear ? 1.0 : 0.0},
