@@ -9,8 +9,9 @@
 // the primitive numbering of shared/spec/ray-files.md. The scan splits lines
 // and tokens exactly as tinyobjloader does, so both see the same statements.
 // When attributes are asked for, the scan also records each face's usemtl
-// name and the mtllib files (read by mtl.cpp), and the UVs come from
-// tinyobjloader's texture coordinates of each corner.
+// name and the mtllib files (read by mtl.cpp), and the UVs and shading
+// normals come from tinyobjloader's texture coordinates and normals (vn) of
+// each corner.
 #include <tiny_obj_loader.h>
 
 #include <algorithm>
@@ -340,6 +341,35 @@ void add_uvs(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_
     }
 }
 
+/// The normal (vn) of one face corner, normalised; (0, 0, 0) where the
+/// corner has none or it is zero or not finite.
+Vec3 corner_normal(const tinyobj::index_t& index, const tinyobj::attrib_t& attrib) {
+    const auto k = size_t(index.normal_index);
+    if (index.normal_index < 0 || 3 * k + 2 >= attrib.normals.size()) return {0, 0, 0};
+    const Vec3 n{attrib.normals[3 * k], attrib.normals[3 * k + 1], attrib.normals[3 * k + 2]};
+    const float len = length(n);
+    return len > 0 && std::isfinite(len) ? n * (1.0f / len) : Vec3{0, 0, 0};
+}
+
+/// Per-triangle corner normals, fanned as add_uvs fans the UVs.
+void add_normals(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_t& attrib,
+                 const ObjOutline& outline, MeshAttributes& out) {
+    if (attrib.normals.empty()) return;
+    out.normals.reserve(out.material_of.size());
+    size_t face = 0;
+    for (const auto& shape : shapes) {
+        size_t corner = 0;
+        const auto& idx = shape.mesh.indices;
+        for (size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f, ++face) {
+            const size_t n = outline.face_sizes[face];
+            for (size_t k = 1; k + 1 < n; ++k)
+                out.normals.push_back({corner_normal(idx[corner], attrib), corner_normal(idx[corner + k], attrib),
+                                       corner_normal(idx[corner + k + 1], attrib)});
+            corner += n;
+        }
+    }
+}
+
 /// The materials of the mtllib files, in order.
 std::vector<MeshMaterial> library_materials(const ObjOutline& outline, const std::string& path) {
     const std::filesystem::path folder = std::filesystem::path(path).parent_path();
@@ -417,6 +447,7 @@ Scene parse_obj(std::string_view text, const std::string& path, MeshAttributes* 
     if (attributes) {
         add_materials(outline, path, *attributes);
         add_uvs(shapes, attrib, outline, *attributes);
+        add_normals(shapes, attrib, outline, *attributes);
     }
     return scene;
 }

@@ -4,7 +4,8 @@
 // Cornell box keeps the geometry builtin's triangles in their order, its
 // colours and light after the Cornell Program of Computer Graphics' data as
 // pbrt's and Mitsuba's scenes use them. Spheres are latitude-longitude
-// tessellations with UVs. Everything is deterministic and small.
+// tessellations with UVs and their analytic normals as shading normals.
+// Everything is deterministic and small.
 #include "raysift/render/builtin_worlds.h"
 
 #include <cmath>
@@ -87,6 +88,10 @@ public:
             return centre +
                    Vec3{std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi)} * radius;
         };
+        auto normal = [&](int ring, int segment) {  // the analytic normal, for smooth shading
+            const float theta = kPi * float(ring) / float(rings), phi = 2 * kPi * float(segment) / float(segments);
+            return Vec3{std::sin(theta) * std::cos(phi), std::cos(theta), std::sin(theta) * std::sin(phi)};
+        };
         auto uv = [&](int ring, int segment) {
             return std::array<float, 2>{float(segment) / float(segments), 1 - float(ring) / float(rings)};
         };
@@ -95,17 +100,26 @@ public:
                 const auto base = uint32_t(w_.scene.positions.size());
                 w_.scene.positions.insert(w_.scene.positions.end(),
                                           {point(i, j), point(i, j + 1), point(i + 1, j + 1), point(i + 1, j)});
-                if (i > 0) triangle({base, base + 1, base + 3}, m, {uv(i, j), uv(i, j + 1), uv(i + 1, j)});
+                if (i > 0)
+                    triangle({base, base + 1, base + 3}, m, {uv(i, j), uv(i, j + 1), uv(i + 1, j)},
+                             {normal(i, j), normal(i, j + 1), normal(i + 1, j)});
                 if (i + 1 < rings)
-                    triangle({base + 1, base + 2, base + 3}, m, {uv(i, j + 1), uv(i + 1, j + 1), uv(i + 1, j)});
+                    triangle({base + 1, base + 2, base + 3}, m, {uv(i, j + 1), uv(i + 1, j + 1), uv(i + 1, j)},
+                             {normal(i, j + 1), normal(i + 1, j + 1), normal(i + 1, j)});
             }
     }
 
     uint32_t vertex_count() const { return uint32_t(w_.scene.positions.size()); }
 
 private:
-    void triangle(std::array<uint32_t, 3> t, uint32_t m, std::array<std::array<float, 2>, 3> uv) {
+    /// A triangle; normals all (0, 0, 0) for a flat one (shaded with its geometric normal).
+    void triangle(std::array<uint32_t, 3> t, uint32_t m, std::array<std::array<float, 2>, 3> uv,
+                  std::array<Vec3, 3> normals = {}) {
         w_.uvs.resize(w_.scene.size());
+        if (!w_.normals.empty() || dot(normals[0], normals[0]) > 0) {
+            w_.normals.resize(w_.scene.size());
+            w_.normals.push_back(normals);
+        }
         w_.scene.indices.push_back(t);
         w_.material_of.push_back(m);
         w_.uvs.push_back(uv);
@@ -157,6 +171,7 @@ World cornell_glossy() {
     World w = cornell();
     w.scene.indices.resize(12);
     w.material_of.resize(12);
+    w.normals.clear();
     Builder b(w);
     Material glossy = diffuse("glossy-blue", {0.1f, 0.2f, 0.5f});
     glossy.specular = {0.5f, 0.5f, 0.5f};
@@ -291,6 +306,7 @@ std::optional<World> builtin_world(const std::string& spec) {
     if (name == "glass") w = glass();
     if (!w) return w;
     if (!w->uvs.empty()) w->uvs.resize(w->scene.size());
+    if (!w->normals.empty()) w->normals.resize(w->scene.size());
     w->scene.name = spec;
     w->scene.view = w->camera.view;
     return w;

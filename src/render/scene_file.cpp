@@ -374,10 +374,19 @@ private:
 
     /// A static transform of every vertex (at every step of a moving part).
     static void place(World& w, const render::RigidTransform& t) {
+        turn_normals(w, t);
         for (auto& p : w.scene.positions) p = t.apply(p);
         for (auto& step : w.scene.time_steps)
             for (auto& p : step) p = t.apply(p);
         w.scene.view.reset();
+    }
+
+    /// The shading normals under a transform: scaled inversely, then turned
+    /// (the inverse transpose); a corner without one stays (0, 0, 0).
+    static void turn_normals(World& w, const render::RigidTransform& t) {
+        for (auto& corners : w.normals)
+            for (Vec3& n : corners)
+                if (dot(n, n) > 0) n = normalize(t.rotate.apply(Vec3{n.x / t.scale.x, n.y / t.scale.y, n.z / t.scale.z}));
     }
 
     void motion(const Node& n, MeshEntry& e) const {
@@ -425,8 +434,10 @@ private:
         for (size_t i = 0; i < meshes.size(); ++i) {
             MeshEntry& e = meshes[i];
             if (!e.keyframes.empty()) e.world.scene.time_steps = std::move(e.keyframes);
-            if (e.rigid)
+            if (e.rigid) {
                 e.world.scene.time_steps = render::sample_motion(e.world.scene.positions, e.open, e.close, steps);
+                turn_normals(e.world, e.open);  // normals are those of time step 0 (World::normals)
+            }
             if (e.world.scene.moving() && e.world.scene.time_step_count() != steps)
                 fail({root_, e.pointer, "mesh " + std::to_string(i + 1)},
                      "it moves in " + std::to_string(e.world.scene.time_step_count()) +

@@ -76,6 +76,49 @@ std::vector<uint32_t> World::emitters() const {
     return out;
 }
 
+bool World::has_normals(uint32_t prim) const {
+    if (prim >= normals.size()) return false;
+    for (const Vec3& n : normals[prim])
+        if (!(dot(n, n) > 0)) return false;
+    return true;
+}
+
+namespace {
+
+/// A right-handed orthonormal frame of a triangle: its first edge, the
+/// geometric normal, and their cross product; false when it is degenerate.
+bool triangle_frame(const Triangle& t, Vec3& e, Vec3& n, Vec3& b) {
+    const Vec3 edge = t.v1 - t.v0, cn = t.normal();
+    const float le = length(edge), ln = length(cn);
+    if (!(le > 0) || !(ln > 0)) return false;
+    e = edge * (1.0f / le);
+    n = cn * (1.0f / ln);
+    b = cross(n, e);
+    return true;
+}
+
+}  // namespace
+
+Vec3 World::shading_normal(uint32_t prim, float u, float v, float time) const {
+    const bool moving = scene.moving();
+    const Triangle now = moving ? scene.triangle_at(prim, time) : scene.triangle(prim);
+    const Vec3 cn = now.normal();
+    const float len = length(cn);
+    const Vec3 ng = len > 0 ? cn * (1.0f / len) : Vec3{0, 0, 1};
+    if (!has_normals(prim)) return ng;
+    const auto& c = normals[prim];
+    Vec3 n = c[0] * (1.0f - u - v) + c[1] * u + c[2] * v;
+    if (moving) {  // turn from the frame at time step 0 to the frame now
+        const auto& idx = scene.indices[prim];
+        const Triangle rest{scene.time_steps[0][idx[0]], scene.time_steps[0][idx[1]], scene.time_steps[0][idx[2]]};
+        Vec3 e0, n0, b0, e1, n1, b1;
+        if (triangle_frame(rest, e0, n0, b0) && triangle_frame(now, e1, n1, b1))
+            n = e1 * dot(n, e0) + n1 * dot(n, n0) + b1 * dot(n, b0);
+    }
+    const float ln = length(n);
+    return ln > 0 && std::isfinite(ln) ? n * (1.0f / ln) : ng;
+}
+
 int World::find_material(const std::string& name) const {
     for (size_t i = 0; i < materials.size(); ++i)
         if (materials[i].name == name) return int(i);
@@ -108,6 +151,13 @@ void World::append(const World& other) {
             uvs.resize(scene.size());
         else
             uvs.insert(uvs.end(), other.uvs.begin(), other.uvs.end());
+    }
+    if (!normals.empty() || !other.normals.empty()) {  // (0, 0, 0): no shading normals
+        normals.resize(triangles, {});
+        if (other.normals.empty())
+            normals.resize(scene.size(), {});
+        else
+            normals.insert(normals.end(), other.normals.begin(), other.normals.end());
     }
     if (!vertex_colours.empty() || !other.vertex_colours.empty()) {
         vertex_colours.resize(vertices, Vec3{1, 1, 1});
@@ -204,6 +254,7 @@ World mesh_world(const std::string& path) {
         load_textures(attributes.materials, world, 1);
     }
     world.uvs = std::move(attributes.uvs);
+    world.normals = std::move(attributes.normals);
     world.vertex_colours = std::move(attributes.vertex_colours);
     return world;
 }

@@ -31,13 +31,15 @@ struct MeshMaterial {
     size_t map_kd_line = 0;
 };
 
-/// What a renderer needs beside the geometry: per-triangle materials and
-/// UVs of an OBJ, per-vertex colours of a PLY. Every vector is either empty
+/// What a renderer needs beside the geometry: per-triangle materials,
+/// UVs and normals of an OBJ, per-vertex colours of a PLY. Every vector is either empty
 /// or sized to the scene (triangles, or vertices for colours).
 struct MeshAttributes {
     std::vector<MeshMaterial> materials;
     std::vector<int32_t> material_of;                      ///< per triangle, -1 = no usemtl
     std::vector<std::array<std::array<float, 2>, 3>> uvs;  ///< per triangle corner
+    /// Per triangle corner (OBJ vn, normalised); a corner without one is (0, 0, 0).
+    std::vector<std::array<Vec3, 3>> normals;
     std::vector<Vec3> vertex_colours;                      ///< per vertex, linear RGB
 };
 

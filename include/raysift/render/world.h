@@ -67,6 +67,12 @@ struct World {
     std::vector<Texture> textures;
     /// Per-triangle UVs (three per triangle), empty when the meshes have none.
     std::vector<std::array<std::array<float, 2>, 3>> uvs;
+    /// Per-triangle shading normals (three per triangle, one per corner, as
+    /// OBJ vn or a tessellated surface's analytic normals), empty when none.
+    /// A triangle whose corners are not all non-zero shades with its
+    /// geometric normal. In a moving scene they are the normals at time
+    /// step 0 and turn with their triangle (see shading_normals).
+    std::vector<std::array<Vec3, 3>> normals;
     /// Per-vertex colours of scene.positions (PLY red/green/blue), empty when
     /// none; they multiply the material's diffuse colour.
     std::vector<Vec3> vertex_colours;
@@ -77,6 +83,15 @@ struct World {
     const Material& material(uint32_t prim) const {
         return materials[material_of.empty() ? 0 : material_of[prim]];
     }
+    /// Whether triangle prim has shading normals.
+    bool has_normals(uint32_t prim) const;
+    /// The shading normal of triangle prim at barycentrics (u, v) and
+    /// `time`, (1-u-v) n0 + u n1 + v n2 normalised; the geometric normal
+    /// (unit, the winding's) where the triangle has no shading normals. In
+    /// a moving scene the normals are turned by the rotation that takes the
+    /// triangle's frame (edge v1 - v0, geometric normal) at time step 0 to
+    /// its frame at `time`: exact for rigid motion.
+    Vec3 shading_normal(uint32_t prim, float u, float v, float time = 0.0f) const;
     /// The triangles whose material emits: the area lights.
     std::vector<uint32_t> emitters() const;
     /// The index of the first material called `name`, or -1.
