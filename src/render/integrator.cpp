@@ -2,7 +2,11 @@
 // render/integrator.h (Whitted 1980; Cook, Porter and Carpenter 1984;
 // Veach and Guibas 1995; pbrt-v4 ch. 13), with the normalised modified
 // Phong lobe of Lafortune and Willems ("Using the Modified Phong
-// Reflectance Model for Physically Based Rendering", 1994).
+// Reflectance Model for Physically Based Rendering", 1994). Shading normals
+// as pbrt-v4 (sec. 3.10.1, 10.1): the BSDFs see the interpolated normal
+// turned to the geometric normal's side, while the geometric normal decides
+// the side a ray arrives at, where secondary rays start and whether they
+// may leave (none goes below the geometric surface it leaves from).
 #include "raysift/render/integrator.h"
 
 #include <algorithm>
@@ -79,6 +83,7 @@ struct Surface {
     Vec3 p;        ///< the hit point, from the barycentrics
     Vec3 ng;       ///< the unit geometric normal (front side)
     Vec3 n;        ///< ng turned to face the incoming ray
+    Vec3 ns;       ///< the shading normal on n's side (n where the triangle has none)
     bool front;    ///< whether the ray arrived at the front face
     float area;    ///< of the triangle at the ray's time
     Vec3 kd, ks;   ///< the diffuse and glossy albedos, kd + ks <= 1 per channel
@@ -97,6 +102,11 @@ Surface surface_at(const World& world, const Ray& ray, const Hit& hit, float tim
     s.ng = len > 0 ? cross_n * (1.0f / len) : Vec3{0, 0, 1};
     s.front = dot(s.ng, ray.dir) < 0;
     s.n = s.front ? s.ng : -s.ng;
+    s.ns = s.n;
+    if (world.has_normals(hit.prim)) {
+        const Vec3 ns = world.shading_normal(hit.prim, hit.u, hit.v, time);
+        s.ns = dot(ns, s.n) < 0 ? -ns : ns;
+    }
     s.area = 0.5f * len;
     const Material& m = world.material(hit.prim);
     s.kd = m.diffuse;
@@ -146,12 +156,14 @@ struct Lobes {
     bool smooth() const { return diffuse + glossy > 0; }
 };
 
-/// The diffuse + glossy BSDF (reflection only) for outgoing wo and incident wi.
+/// The diffuse + glossy BSDF (reflection only) for outgoing wo and incident
+/// wi, in the shading normal's frame; 0 where wi is below the shading
+/// hemisphere or below the geometric surface (no light leaks through it).
 Vec3 bsdf_f(const Surface& s, const Vec3& wo, const Vec3& wi) {
-    if (dot(s.n, wi) <= 0) return {0, 0, 0};
+    if (dot(s.n, wi) <= 0 || dot(s.ns, wi) <= 0) return {0, 0, 0};
     Vec3 f = s.kd * (1.0f / kPi);
     if (!is_black(s.ks)) {
-        const float c = dot(reflect(wo, s.n), wi);
+        const float c = dot(reflect(wo, s.ns), wi);
         if (c > 0) f += s.ks * ((s.exponent + 2.0f) / (2.0f * kPi) * std::pow(c, s.exponent));
     }
     return f;
@@ -159,15 +171,58 @@ Vec3 bsdf_f(const Surface& s, const Vec3& wo, const Vec3& wi) {
 
 /// The solid-angle density of sampling wi from the smooth lobes (the mixture of lobes.diffuse and lobes.glossy).
 float bsdf_pdf(const Surface& s, const Lobes& lobes, const Vec3& wo, const Vec3& wi) {
-    const float cos_n = dot(s.n, wi);
+    const float cos_n = dot(s.ns, wi);
     if (cos_n <= 0) return 0;
     float pdf = lobes.diffuse * cos_n / kPi;
     if (lobes.glossy > 0) {
-        const float c = dot(reflect(wo, s.n), wi);
+        const float c = dot(reflect(wo, s.ns), wi);
         if (c > 0) pdf += lobes.glossy * (s.exponent + 1.0f) / (2.0f * kPi) * std::pow(c, s.exponent);
     }
     return pdf;
 }
+
+/// A dielectric interface: the Fresnel reflectance and both directions.
+struct Dielectric {
+    float fr = 1;  ///< 1 for total internal reflection (refracted then unset)
+    Vec3 reflected{0, 0, 1}, refracted{0, 0, -1};
+};
+
+/// Glass at s for outgoing wo, about the shading normal; about the
+/// geometric normal where the shading normal would reflect below the
+/// surface or refract above it (a ray to the wrong side of the triangle).
+/// The side the ray arrived at (s.front) picks the relative index.
+Dielectric dielectric(const Surface& s, const Vec3& wo) {
+    const float eta = s.front ? 1.0f / s.ior : s.ior;
+    Dielectric d;
+    auto about = [&](const Vec3& n) {
+        const float cos_i = dot(n, wo);
+        if (!(cos_i > 0)) return false;
+        float cos_t = 0;
+        d.fr = fresnel_dielectric(cos_i, eta, cos_t);
+        d.reflected = reflect(wo, n);
+        if (dot(d.reflected, s.n) <= 0) return false;
+        if (d.fr >= 1) return true;
+        d.refracted = normalize(-wo * eta + n * (eta * cos_i - cos_t));
+        return dot(d.refracted, s.n) < 0;
+    };
+    if (!about(s.ns)) about(s.n);
+    return d;
+}
+
+/// The probability of following the reflection of a dielectric of
+/// reflectance fr when only one of its two rays is followed: fr clamped to
+/// [1/4, 3/4] (0 and 1 kept), so that neither branch is sampled rarely
+/// with a large weight (the weights are fr / q and (1 - fr) / (1 - q)).
+float reflect_probability(float fr) {
+    if (fr <= 0 || fr >= 1) return fr <= 0 ? 0.0f : 1.0f;
+    return std::clamp(fr, 0.25f, 0.75f);
+}
+
+/// Whitted's integrator follows both rays of glass while the weaker one
+/// still carries at least this much of the camera ray's throughput, and one
+/// chosen at random (reflect_probability) below it (Hall and Greenberg's
+/// adaptive tree depth, 1983).
+constexpr float kSplitThreshold = 0.01f;
 
 /// The lights as one set, each chosen with probability proportional to its power.
 class LightSet {
@@ -278,6 +333,15 @@ struct PathState {
     float bsdf_pdf = 0;     ///< density of the BSDF sample that made the current ray; 0 after a delta lobe or the camera
     int depth = 0;
     bool emission_only = false;  ///< the distribution integrator's diffuse sample: it only looks for emitters
+    uint32_t root = 0;           ///< the camera path (and so the pixel) this one adds to: itself, or a split's parent
+};
+
+/// The second ray of a glass surface that Whitted's integrator splits at:
+/// a path of its own from the next wave on.
+struct Branch {
+    Ray ray;
+    Vec3 throughput{0, 0, 0};
+    bool live = false;
 };
 
 /// A ray leaving a shaded hit, with the kind it is traced as; kind camera means none.
@@ -335,6 +399,7 @@ private:
 
     void sample_pass(uint32_t index) {
         const size_t n = pixel_of_.size();
+        paths_.resize(n);  // the branches of the last pass are gone
         ids_.resize(n);
         rays_.resize(n);
         times_.resize(n);
@@ -346,6 +411,7 @@ private:
                 const float fx = float(pixel % uint32_t(width_)) + 0.5f + film.x;
                 const float fy = float(pixel / uint32_t(width_)) + 0.5f + film.y;
                 paths_[i] = PathState{};
+                paths_[i].root = uint32_t(i);
                 paths_[i].time = camera_.time(sampler_.get_1d(pixel, index, sample_dim::kTime));
                 ids_[i] = uint32_t(i);
                 rays_[i] = camera_.ray(fx, fy, lens.x, lens.y);
@@ -359,6 +425,7 @@ private:
             trace_shadows();
             gather_next();
         }
+        for (size_t i = paths_.size(); i-- > n;) paths_[paths_[i].root].radiance += paths_[i].radiance;
         for (size_t i = 0; i < n; ++i) {
             const Vec3 c = paths_[i].radiance;
             if (is_finite(c)) result_.image.pixels[pixel_of_[i]] += c;
@@ -397,6 +464,7 @@ private:
     void shade_wave(uint32_t index) {
         const size_t n = ids_.size();
         next_.resize(n);
+        branch_.resize(n);
         shadow_of_.resize(n);
         parallel_for(n, kGrain, [&](size_t lo, size_t hi) {
             for (size_t k = lo; k < hi; ++k) shade(index, k);
@@ -407,10 +475,11 @@ private:
     /// (shadow_of_[k], tmax < 0 when none) and the continuation (next_[k]).
     void shade(uint32_t index, size_t k) {
         PathState& path = paths_[ids_[k]];
-        const uint32_t pixel = pixel_of_[ids_[k]];
+        const uint32_t pixel = pixel_of_[path.root];
         const Ray& ray = rays_[k];
         const Hit& hit = hits_[k];
         next_[k].kind = RayKind::camera;
+        branch_[k].live = false;
         shadow_of_[k].tmax = -1.0f;
         if (!hit.is_hit()) {
             path.radiance += path.throughput * world_.environment;
@@ -443,7 +512,7 @@ private:
         const Sample2 u = sampler_.get_2d(pixel, index, bounce_dim(path.depth, sample_dim::kLightPosition));
         const LightSet::Sample ls = lights_.sample(s.p, path.time, u_select, u);
         if (!(ls.pdf > 0) || is_black(ls.radiance)) return;
-        const Vec3 f = bsdf_f(s, wo, ls.wi) * dot(s.n, ls.wi);
+        const Vec3 f = bsdf_f(s, wo, ls.wi) * dot(s.ns, ls.wi);
         if (is_black(f)) return;
         float weight = 1.0f;
         if (!ls.delta && options_.integrator != IntegratorKind::whitted)
@@ -465,26 +534,46 @@ private:
         if (u_lobe < lobes.diffuse + lobes.glossy) {
             if (u_lobe < lobes.diffuse) {
                 const float r2 = u.y;
-                wi = around(s.n, std::sqrt(std::max(0.0f, 1.0f - r2)), u.x);
+                wi = around(s.ns, std::sqrt(std::max(0.0f, 1.0f - r2)), u.x);
                 next.kind = RayKind::bounce;
             } else {
-                wi = around(reflect(wo, s.n), std::pow(u.y, 1.0f / (s.exponent + 1.0f)), u.x);
+                wi = around(reflect(wo, s.ns), std::pow(u.y, 1.0f / (s.exponent + 1.0f)), u.x);
                 next.kind = RayKind::glossy;
             }
             const float pdf = bsdf_pdf(s, lobes, wo, wi);
             const Vec3 f = bsdf_f(s, wo, wi);
             if (!(pdf > 0) || is_black(f)) return end_path(next);
-            path.throughput = path.throughput * f * (dot(s.n, wi) / pdf);
+            path.throughput = path.throughput * f * (dot(s.ns, wi) / pdf);
             path.bsdf_pdf = pdf;
             path.emission_only = options_.integrator == IntegratorKind::distribution && next.kind == RayKind::bounce;
         } else if (u_lobe < lobes.diffuse + lobes.glossy + lobes.mirror) {
-            wi = reflect(wo, s.n);
+            wi = reflect(wo, s.ns);
+            if (dot(wi, s.n) <= 0) wi = reflect(wo, s.n);  // not below the surface
             path.throughput = path.throughput * s.mirror * (1.0f / lobes.mirror);
             path.bsdf_pdf = 0;
             next.kind = RayKind::glossy;
         } else if (lobes.glass > 0) {
-            wi = refract_or_reflect(s, wo, (u_lobe - (1.0f - lobes.glass)) / lobes.glass);
-            path.throughput = path.throughput * s.transmission * (1.0f / lobes.glass);
+            const Dielectric d = dielectric(s, wo);
+            const Vec3 t = path.throughput * s.transmission * (1.0f / lobes.glass);
+            if (options_.integrator == IntegratorKind::whitted && d.fr < 1 &&
+                std::min(d.fr, 1.0f - d.fr) * max_component(t) >= kSplitThreshold) {
+                // Both rays: the refraction goes on as this path, the reflection as a branch.
+                Branch& b = branch_[k];
+                b.live = true;
+                b.throughput = t * d.fr;
+                b.ray.org = s.p + s.n * offset_;
+                b.ray.dir = d.reflected;
+                b.ray.tmin = 0.0f;
+                b.ray.tmax = kInf;
+                wi = d.refracted;
+                path.throughput = t * (1.0f - d.fr);
+            } else {
+                const float q = reflect_probability(d.fr);
+                const float u_glass = (u_lobe - (1.0f - lobes.glass)) / lobes.glass;
+                const bool reflects = u_glass < q;
+                wi = reflects ? d.reflected : d.refracted;
+                path.throughput = t * (reflects ? d.fr / q : (1.0f - d.fr) / (1.0f - q));
+            }
             path.bsdf_pdf = 0;
             next.kind = RayKind::glossy;
         } else {
@@ -498,16 +587,6 @@ private:
     }
 
     static void end_path(NextRay& next) { next.kind = RayKind::camera; }
-
-    /// Glass: reflection with the Fresnel probability, else refraction (u in [0, 1)).
-    static Vec3 refract_or_reflect(const Surface& s, const Vec3& wo, float u) {
-        const float eta = s.front ? 1.0f / s.ior : s.ior;
-        const float cos_i = dot(s.n, wo);
-        float cos_t = 0;
-        const float fr = fresnel_dielectric(cos_i, eta, cos_t);
-        if (u < fr) return reflect(wo, s.n);
-        return normalize(-wo * eta + s.n * (eta * cos_i - cos_t));
-    }
 
     /// The path tracer's Russian roulette from roulette_depth on: survives
     /// with the throughput's largest component (at most 1), reweighted.
@@ -542,14 +621,28 @@ private:
         std::vector<Ray>& rays = spare_rays_;
         ids.clear();
         rays.clear();
-        for (RayKind kind : {RayKind::glossy, RayKind::bounce})
+        for (RayKind kind : {RayKind::glossy, RayKind::bounce}) {
             for (size_t k = 0; k < ids_.size(); ++k)
                 if (next_[k].kind == kind) {
                     ids.push_back(ids_[k]);
                     rays.push_back(next_[k].ray);
                 }
+            if (kind != RayKind::glossy) continue;
+            for (size_t k = 0; k < ids_.size(); ++k) {  // the branches, as new paths
+                if (!branch_[k].live) continue;
+                const PathState& parent = paths_[ids_[k]];
+                PathState branch;
+                branch.throughput = branch_[k].throughput;
+                branch.time = parent.time;
+                branch.depth = parent.depth;
+                branch.root = parent.root;
+                ids.push_back(uint32_t(paths_.size()));
+                rays.push_back(branch_[k].ray);
+                paths_.push_back(branch);
+            }
+        }
         size_t glossy = 0;
-        for (size_t k = 0; k < ids_.size(); ++k) glossy += next_[k].kind == RayKind::glossy;
+        for (size_t k = 0; k < ids_.size(); ++k) glossy += (next_[k].kind == RayKind::glossy) + branch_[k].live;
         ids_.swap(ids);
         rays_.swap(rays);
         times_.resize(ids_.size());
@@ -577,6 +670,7 @@ private:
     std::vector<float> times_;
     std::vector<Hit> hits_;
     std::vector<NextRay> next_;
+    std::vector<Branch> branch_;
     std::vector<Ray> shadow_of_;
     std::vector<uint32_t> spare_ids_;  // the next wave is gathered here, then swapped in
     std::vector<Ray> spare_rays_;
