@@ -358,6 +358,131 @@ TEST(Integrator, RefusesBadOptions) {
     EXPECT_THROW(parse_integrator("bidirectional"), std::invalid_argument);
 }
 
+// ---- shading normals and glass -----------------------------------------------------
+
+/// A 20 x 20 floor quad at y = 0 from an OBJ whose four corners have the
+/// normal `vn` ("" for none), seen from above, lit by one directional light
+/// arriving from `to_light`.
+World floor_with_normals(const test::TempDir& dir, const std::string& vn, Vec3 to_light) {
+    std::string obj = "v -10 0 -10\nv -10 0 10\nv 10 0 10\nv 10 0 -10\n";
+    obj += vn.empty() ? "f 1 2 3 4\n" : "vn " + vn + "\nf 1//1 2//1 3//1 4//1\n";
+    World world = load_world(dir.write("floor.obj", obj));
+    world.materials[0].diffuse = Vec3(0.5f);
+    Light sun;
+    sun.kind = Light::Kind::directional;
+    sun.direction = -normalize(to_light);
+    sun.intensity = Vec3(2.0f);
+    world.lights = {sun};
+    world.camera.view = View{{0, 5, -1}, {0, 0, 0}, {0, 1, 0}, 20};
+    world.camera.width = world.camera.height = 8;
+    return world;
+}
+
+TEST(Integrator, ObjVnNormalsSetTheShadingCosine) {
+    // Every pixel sees the floor at kd E cos / pi, the cosine taken with the
+    // OBJ's vn (tilted 30 degrees towards +x), or with the geometric normal
+    // where the file has no vn or gives one from below (turned to the
+    // geometric normal's side); light from below the geometric surface
+    // never arrives, whatever the shading normal.
+    test::TempDir dir;
+    const Vec3 to_light = normalize(Vec3{0.5f, 1, 0});
+    const float lit = 0.5f / std::numbers::pi_v<float> * 2.0f;
+    const Vec3 tilted = normalize(Vec3{0.5f, 0.8660254f, 0});
+    struct Case {
+        std::string vn;
+        Vec3 to_light;
+        float expected;
+    };
+    const Case cases[] = {
+        {"0.5 0.8660254 0", to_light, lit * dot(tilted, to_light)},
+        {"", to_light, lit * to_light.y},
+        {"0 -1 0", to_light, lit * to_light.y},
+        {"0.5 0.8660254 0", normalize(Vec3{1, -0.2f, 0}), 0.0f},  // above the shading normal's horizon only
+    };
+    for (const Case& c : cases)
+        for (auto kind : {IntegratorKind::whitted, IntegratorKind::distribution, IntegratorKind::path}) {
+            SCOPED_TRACE(std::string("vn '") + c.vn + "', " + to_string(kind));
+            const World world = floor_with_normals(dir, c.vn, c.to_light);
+            ASSERT_EQ(world.normals.empty(), c.vn.empty());
+            const FloatImage img = render_with(world, "bvh8", opts(kind, 4, 1, 1));
+            for (const Vec3& px : img.pixels) ASSERT_NEAR(px.x, c.expected, 1e-4f * lit);
+        }
+}
+
+/// builtin:glass's glass sphere (radius 1, 32 x 64 facets with their
+/// normals) alone, transmitting everything, under a white environment,
+/// filling the frame.
+World glass_sphere_furnace() {
+    const World glass = load_world("builtin:glass");
+    World world;
+    world.scene.positions = glass.scene.positions;
+    for (uint32_t i = 0; i < uint32_t(glass.scene.size()); ++i)
+        if (glass.material(i).name == "glass") {
+            world.scene.indices.push_back(glass.scene.indices[i]);
+            world.normals.push_back(glass.normals[i]);
+        }
+    Material m;
+    m.diffuse = Vec3(0.0f);
+    m.transmission = Vec3(1.0f);
+    m.ior = 1.5f;
+    world.materials = {m};
+    world.environment = Vec3(1.0f);
+    world.camera.view = View{{0, 1, -4}, {0, 1, 0}, {0, 1, 0}, 20};
+    world.camera.width = world.camera.height = 12;
+    return world;
+}
+
+TEST(Integrator, GlassSphereUnderAWhiteSkyIsAFurnace) {
+    // A dielectric neither absorbs nor emits: whatever the path through the
+    // sphere, it leaves it and sees the sky, so every pixel is 1. Whitted's
+    // integrator follows both rays of each interface (but the weakest) and
+    // is nearly exact at few samples; the others choose one, unbiased.
+    const World world = glass_sphere_furnace();
+    ASSERT_EQ(world.scene.size(), 2u * 32u * 64u - 2u * 64u);
+    struct Case {
+        IntegratorKind kind;
+        int spp;
+        double pixel_tolerance;
+    };
+    for (const Case& c : {Case{IntegratorKind::whitted, 4, 0.02}, Case{IntegratorKind::distribution, 64, 0.15},
+                          Case{IntegratorKind::path, 64, 0.15}}) {
+        SCOPED_TRACE(to_string(c.kind));
+        const FloatImage img = render_with(world, "bvh8", opts(c.kind, c.spp, 1, 64));
+        double worst = 0;
+        for (const Vec3& px : img.pixels) worst = std::max(worst, std::fabs(double(px.y) - 1.0));
+        std::printf("glass furnace, %s at %d spp: mean %.4f, worst pixel %.4f off (expected 1)\n", to_string(c.kind),
+                    c.spp, mean(img), worst);
+        EXPECT_NEAR(mean(img), 1.0, 0.01);
+        EXPECT_LT(worst, c.pixel_tolerance);
+    }
+}
+
+TEST(Integrator, GlassSphereConvergesToTheSameImageEveryWay) {
+    // builtin:glass's spheres before its wall and floor, these black and
+    // glowing (the wall more than the floor), under a white sky and no
+    // other light, so that Whitted's integrator and the path tracer compute
+    // the same light: Whitted at 16 samples is already close to the path
+    // tracer at many.
+    World world = load_world("builtin:glass");
+    world.lights.clear();
+    world.environment = Vec3(1.0f);
+    const int checks = world.find_material("checks");
+    ASSERT_GE(checks, 0);
+    Material floor, wall;
+    floor.diffuse = wall.diffuse = Vec3(0.0f);
+    floor.emission = Vec3(0.25f);
+    wall.emission = Vec3(0.5f);
+    world.materials[size_t(checks)] = floor;
+    world.materials.push_back(wall);
+    world.material_of[2] = world.material_of[3] = uint32_t(world.materials.size() - 1);  // the wall's quad
+    world.camera.view = View{{0, 2, -5}, {0, 1, 0.5f}, {0, 1, 0}, 30};
+    world.camera.width = 24;
+    world.camera.height = 24;
+    const FloatImage whitted = render_with(world, "bvh8", opts(IntegratorKind::whitted, 16, 1, 16));
+    const FloatImage path = render_with(world, "bvh8", opts(IntegratorKind::path, 512, 2, 16));
+    expect_agree(whitted, path, 0.05);
+}
+
 // ---- motion ----------------------------------------------------------------------
 
 TEST(Integrator, ShutterInstantsSeeTheSceneAtThatTime) {

@@ -5,12 +5,15 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 #include <vector>
 
+#include "raysift/accel/accel.h"
 #include "raysift/core/error.h"
 #include "raysift/io/builtin.h"
 #include "raysift/io/mesh.h"
@@ -365,6 +368,136 @@ TEST(BuiltinWorld, JoinedWorldsKeepIdsAndMaterials) {
     ASSERT_EQ(w.scene.size(), teapot + 32);
     EXPECT_EQ(w.emitters(), (std::vector<uint32_t>{uint32_t(teapot + 10), uint32_t(teapot + 11)}));
     EXPECT_EQ(w.material(uint32_t(teapot + 8)).name, "red");
+}
+
+// ---------------------------------------------------------------- shading normals
+
+/// The triangles of `w` whose material is called `name`.
+std::vector<uint32_t> triangles_of(const World& w, const std::string& name) {
+    std::vector<uint32_t> out;
+    for (uint32_t i = 0; i < uint32_t(w.scene.size()); ++i)
+        if (w.material(i).name == name) out.push_back(i);
+    return out;
+}
+
+TEST(WorldShadingNormals, SphereHitsShadeWithTheAnalyticNormal) {
+    // Rays at builtin:glass's glass sphere (centre (0, 1, 0), radius 1, 32 x
+    // 64 facets): at every hit the interpolated normal is within half a
+    // degree of the sphere's own, where the facet's normal is up to degrees off.
+    const World w = load_world("builtin:glass");
+    const Vec3 centre{0, 1, 0};
+    const auto glass = triangles_of(w, "glass");
+    ASSERT_FALSE(glass.empty());
+    for (uint32_t prim : glass) ASSERT_TRUE(w.has_normals(prim));
+    auto accel = build_accel("bvh8", w.scene);
+    std::vector<Ray> rays;
+    for (int i = 0; i < 40; ++i)
+        for (int j = 0; j < 40; ++j) {
+            const Vec3 target = centre + Vec3{-0.95f + 1.9f * float(i) / 39, -0.95f + 1.9f * float(j) / 39, 0};
+            const Vec3 org{0.3f, 1.2f, -6};
+            rays.push_back(Ray{org, 0.0f, normalize(target - org), 1e30f});
+        }
+    std::vector<Hit> hits(rays.size());
+    accel->intersect(rays, hits);
+    double worst_shading = 0, worst_geometric = 0;
+    size_t on_sphere = 0;
+    for (size_t k = 0; k < rays.size(); ++k) {
+        if (!hits[k].is_hit() || w.material(hits[k].prim).name != "glass") continue;
+        ++on_sphere;
+        const Vec3 p = rays[k].org + rays[k].dir * hits[k].t;
+        const Vec3 exact = normalize(p - centre);
+        const Vec3 ns = w.shading_normal(hits[k].prim, hits[k].u, hits[k].v);
+        EXPECT_NEAR(length(ns), 1.0f, 1e-5f);
+        worst_shading = std::max(worst_shading, double(std::acos(std::min(1.0f, dot(ns, exact)))));
+        const Vec3 ng = normalize(w.scene.triangle(hits[k].prim).normal());
+        worst_geometric = std::max(worst_geometric, double(std::acos(std::min(1.0f, dot(ng, exact)))));
+    }
+    EXPECT_GT(on_sphere, 800u);
+    const double degree = 3.14159265358979 / 180;
+    std::printf("worst angle to the sphere's normal: shading %.3f, geometric %.3f degrees\n",
+                worst_shading / degree, worst_geometric / degree);
+    EXPECT_LT(worst_shading, 0.5 * degree);
+    EXPECT_GT(worst_geometric, 1.0 * degree);
+}
+
+TEST(WorldShadingNormals, MovingSpheresTakeTheirNormalsAlong) {
+    // builtin:motion's fast sphere (radius 0.5) moves from (-2.5, 0.5, 0) to
+    // (-0.5, 0.5, 0) over the shutter: its normals point from where its
+    // centre is at that time.
+    const World w = load_world("builtin:motion");
+    const auto fast = triangles_of(w, "fast");
+    ASSERT_FALSE(fast.empty());
+    for (float time : {0.0f, 0.3f, 0.55f, 1.0f}) {
+        const Vec3 centre{-2.5f + 2.0f * time, 0.5f, 0};
+        for (size_t k = 0; k < fast.size(); k += 7) {
+            const Triangle t = w.scene.triangle_at(fast[k], time);
+            const Vec3 p = t.v0 * 0.2f + t.v1 * 0.3f + t.v2 * 0.5f;
+            const Vec3 ns = w.shading_normal(fast[k], 0.3f, 0.5f, time);
+            EXPECT_GT(dot(ns, normalize(p - centre)), std::cos(0.03f)) << "time " << time;
+        }
+    }
+}
+
+TEST(WorldShadingNormals, NormalsTurnWithARotatingTriangle) {
+    // A triangle turning a quarter turn about y between two time steps; its
+    // corners' normals lean towards +x at time 0, so towards -z at time 1.
+    World w;
+    w.scene.positions = {{0, 0, 0}, {1, 0, 0}, {0, 0, -1}};
+    w.scene.indices = {{0, 1, 2}};
+    auto turn = [](Vec3 p) { return Vec3{p.z, p.y, -p.x}; };  // 90 degrees about y: x to -z
+    w.scene.time_steps = {w.scene.positions, {turn(w.scene.positions[0]), turn(w.scene.positions[1]),
+                                              turn(w.scene.positions[2])}};
+    const Vec3 lean = normalize(Vec3{1, 1, 0});
+    w.normals = {{lean, lean, lean}};
+    ASSERT_GT(dot(normalize(w.scene.triangle(0).normal()), Vec3{0, 1, 0}), 0.99f);
+    const Vec3 n0 = w.shading_normal(0, 0.2f, 0.2f, 0.0f), n1 = w.shading_normal(0, 0.2f, 0.2f, 1.0f);
+    EXPECT_LT(length(n0 - lean), 1e-5f);
+    EXPECT_LT(length(n1 - turn(lean)), 1e-5f);
+}
+
+TEST(WorldShadingNormals, ObjVnAreReadPerCorner) {
+    // A quad whose corners have their own vn (fanned as the positions), and
+    // a triangle without any: it shades with its geometric normal.
+    TempDir dir;
+    const std::string obj = dir.write("vn.obj",
+                                      "v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nv 0 1 0\n"
+                                      "vn 0 2 0\nvn 1 1 0\nvn 0 1 1\n"
+                                      "f 1//1 4//2 3//3 2//1\n"
+                                      "f 1 2 5\n");
+    const World w = load_world(obj);
+    ASSERT_EQ(w.scene.size(), 3u);
+    ASSERT_EQ(w.normals.size(), 3u);
+    const float h = std::sqrt(0.5f);
+    EXPECT_EQ(w.normals[0][0], (Vec3{0, 1, 0}));  // normalised
+    EXPECT_LT(length(w.normals[0][1] - Vec3{h, h, 0}), 1e-6f);
+    EXPECT_LT(length(w.normals[0][2] - Vec3{0, h, h}), 1e-6f);
+    EXPECT_LT(length(w.normals[1][1] - Vec3{0, h, h}), 1e-6f);  // (1, 3, 4): the fan's second triangle
+    EXPECT_EQ(w.normals[1][2], (Vec3{0, 1, 0}));
+    EXPECT_TRUE(w.has_normals(0));
+    EXPECT_FALSE(w.has_normals(2));
+    EXPECT_EQ(w.normals[2][0], (Vec3{0, 0, 0}));
+    // Interpolated at the second corner: that corner's normal.
+    EXPECT_LT(length(w.shading_normal(0, 1, 0) - Vec3{h, h, 0}), 1e-6f);
+    EXPECT_LT(length(w.shading_normal(0, 0.5f, 0.5f) - normalize(Vec3{h, 2 * h, h})), 1e-6f);
+    const Vec3 ng = normalize(w.scene.triangle(2).normal());
+    EXPECT_EQ(w.shading_normal(2, 0.3f, 0.3f), ng);
+    // The geometry is load_scene's.
+    const Scene s = load_scene(obj);
+    EXPECT_EQ(s.positions, w.scene.positions);
+    EXPECT_EQ(s.indices, w.scene.indices);
+}
+
+TEST(WorldShadingNormals, JoinedWorldsKeepTheirNormals) {
+    World w = load_world(std::vector<std::string>{"builtin:cornell", "builtin:glass"});
+    const World glass = load_world("builtin:glass");
+    ASSERT_EQ(w.normals.size(), w.scene.size());
+    for (uint32_t i = 0; i < 32; ++i) EXPECT_FALSE(w.has_normals(i));
+    for (uint32_t i = 0; i < uint32_t(glass.scene.size()); ++i) {
+        ASSERT_EQ(w.has_normals(32 + i), glass.has_normals(i));
+        if (glass.has_normals(i)) {
+            ASSERT_EQ(w.normals[32 + i], glass.normals[i]);
+        }
+    }
 }
 
 // ---------------------------------------------------------------- the command line
