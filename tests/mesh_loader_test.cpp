@@ -775,5 +775,34 @@ TEST(MeshAttributes, ObjMaterialsPerTriangleOfEveryFan) {
     EXPECT_EQ(s.indices, load_mesh_file(path).indices);
 }
 
+TEST(MeshAttributes, ObjNormalsPerCornerBesideTheSameGeometry) {
+    // vn per face corner (absolute, relative and with vt), normalised and
+    // fanned with the face; a corner without one, or a zero one, is (0, 0, 0);
+    // the geometry is the one load_mesh_file reads without attributes.
+    TempDir dir;
+    const std::string path = dir.write("n.obj",
+                                       "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\n"
+                                       "vn 0 0 3\nvn 1 0 0\nvn 0 0 0\n"
+                                       "f 1//1 2//-2 3/1/1 4//1\n"
+                                       "f 1 2 3\n"
+                                       "f 1//3 2//1 3//1\n");
+    MeshAttributes attributes;
+    const Scene with = load_mesh_file(path, attributes);
+    const Scene without = load_mesh_file(path);
+    EXPECT_EQ(with.positions, without.positions);
+    EXPECT_EQ(with.indices, without.indices);
+    ASSERT_EQ(with.size(), 4u);
+    ASSERT_EQ(attributes.normals.size(), 4u);
+    const Vec3 z{0, 0, 1}, x{1, 0, 0}, none{0, 0, 0};
+    EXPECT_EQ(attributes.normals[0], (std::array<Vec3, 3>{z, x, z}));  // (1, 2, 3)
+    EXPECT_EQ(attributes.normals[1], (std::array<Vec3, 3>{z, z, z}));  // (1, 3, 4)
+    EXPECT_EQ(attributes.normals[2], (std::array<Vec3, 3>{none, none, none}));
+    EXPECT_EQ(attributes.normals[3], (std::array<Vec3, 3>{none, z, z}));
+    // A file without vn has none.
+    MeshAttributes plain;
+    load_mesh_file(dir.write("p.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n"), plain);
+    EXPECT_TRUE(plain.normals.empty());
+}
+
 }  // namespace
 }  // namespace raysift

@@ -487,6 +487,37 @@ TEST(WorldShadingNormals, ObjVnAreReadPerCorner) {
     EXPECT_EQ(s.indices, w.scene.indices);
 }
 
+TEST(WorldShadingNormals, SceneFileTransformsAndMotionsTurnThem) {
+    // builtin:glass's glass sphere squashed (scale [2, 1, 1]) into an
+    // ellipsoid: its normals stay perpendicular to it, at (x / 4, y - 1, z)
+    // at a point (x, y, z) of the surface (the gradient of (x / 2)^2 +
+    // (y - 1)^2 + z^2). And turned about y by the motion's open transform,
+    // at time step 0.
+    TempDir dir;
+    const std::string json = dir.write("squash.json",
+                                       R"({"meshes": [{"file": "builtin:glass", "transform": {"scale": [2, 1, 1]}},
+                                                      {"file": "builtin:glass", "motion": {
+                                                          "open": {"rotate": {"axis": [0, 1, 0], "angle": 90}},
+                                                          "close": {"rotate": {"axis": [0, 1, 0], "angle": 90}}}}]})");
+    const World w = load_world(json);
+    const World glass = load_world("builtin:glass");
+    const uint32_t half = uint32_t(glass.scene.size());
+    ASSERT_EQ(w.scene.size(), 2u * half);
+    size_t checked = 0;
+    for (uint32_t i = 0; i < half; ++i) {
+        if (glass.material(i).name != "glass") continue;
+        const Triangle t = w.scene.triangle(i);
+        const Vec3 p = t.v0 * 0.25f + t.v1 * 0.25f + t.v2 * 0.5f;
+        const Vec3 ns = w.shading_normal(i, 0.25f, 0.5f);
+        EXPECT_GT(dot(ns, normalize(Vec3{p.x / 4, p.y - 1, p.z})), 0.999f) << i;
+        const Triangle m = w.scene.triangle_at(half + i, 0.0f);
+        const Vec3 q = m.v0 * 0.25f + m.v1 * 0.25f + m.v2 * 0.5f;
+        EXPECT_GT(dot(w.shading_normal(half + i, 0.25f, 0.5f, 0.0f), normalize(q - Vec3{0, 1, 0})), 0.999f) << i;
+        ++checked;
+    }
+    EXPECT_GT(checked, 1000u);
+}
+
 TEST(WorldShadingNormals, JoinedWorldsKeepTheirNormals) {
     World w = load_world(std::vector<std::string>{"builtin:cornell", "builtin:glass"});
     const World glass = load_world("builtin:glass");

@@ -6,7 +6,8 @@
 // Accel::trace call with a time per ray.
 //   whitted       direct light (lights and sampled area lights) and the
 //                 perfect mirror and glass recursion (Whitted, "An Improved
-//                 Illumination Model for Shaded Display", 1980)
+//                 Illumination Model for Shaded Display", 1980), glass
+//                 splitting into its reflected and refracted rays
 //   distribution  Cook's distribution ray tracing (Cook, Porter and Carpenter
 //                 1984): soft shadows, glossy reflection, depth of field and
 //                 motion blur, with area lights sampled by multiple importance
@@ -16,6 +17,8 @@
 //   path          the unidirectional path tracer with next-event estimation,
 //                 the same MIS and Russian roulette (pbrt-v4 sec. 13.4): the
 //                 ground truth
+// Every integrator shades with the interpolated shading normal of
+// World::normals where a triangle has them (docs/rendering.md).
 // Every random number is a sample of the Sampler keyed by (pixel, sample
 // index, dimension), so the image is the same for any thread count and any
 // structure. The dimensions, in order:
