@@ -20,7 +20,7 @@ target_compile_options(raysift_io_fuzz PRIVATE ${RAYSIFT_FUZZ_SANITIZERS} -fsani
 target_link_libraries(raysift_io_fuzz PUBLIC TBB::tbb ZLIB::ZLIB PRIVATE raysift_options)
 
 add_custom_target(raysift_fuzzers)
-foreach(format obj ply gzip rays hits)
+foreach(format obj mtl ply gzip rays hits)
   add_executable(fuzz_${format} fuzz_${format}.cpp)
   target_compile_options(fuzz_${format} PRIVATE ${RAYSIFT_FUZZ_SANITIZERS} -fsanitize=fuzzer)
   target_link_options(fuzz_${format} PRIVATE -fsanitize=fuzzer,address,undefined)

@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "raysift/render/builtin_worlds.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -98,6 +100,23 @@ void expect_one_error_line(const Outcome& r, const std::string& command, const s
     EXPECT_EQ(r.err.find('\n'), r.err.size() - 1) << "more than one line: " << r.err;
     EXPECT_EQ(r.err.rfind("raysift " + command + ": error: ", 0), 0u) << r.err;
     EXPECT_NE(r.err.find(needle), std::string::npos) << "does not name " << needle << ": " << r.err;
+}
+
+// Every command sees a built-in world as the renderer does: its triangles
+// (so trace and bench measure the ids the renderer traces), its motion.
+TEST_F(Cli, CommandsLoadTheBuiltinWorldsTriangles) {
+    for (const auto& [name, what] : raysift::builtin_world_names()) {
+        SCOPED_TRACE(name);
+        const raysift::World world = raysift::load_world("builtin:" + name);
+        Outcome r = raysift("stats builtin:" + name + " --accel brute-force --json");
+        ASSERT_EQ(r.code, 0) << r.err;
+        const json j = json_lines(r).front();
+        EXPECT_EQ(j["scene"], "builtin:" + name);
+        EXPECT_EQ(j["triangles"].get<size_t>(), world.scene.size());
+    }
+    Outcome bad = raysift("stats builtin:no-such-world --accel brute-force");
+    EXPECT_NE(bad.code, 0);
+    EXPECT_NE(bad.err.find("worlds: "), std::string::npos) << bad.err;
 }
 
 TEST_F(Cli, ListNamesTheAcceleratorsAndTheBuiltinScenes) {

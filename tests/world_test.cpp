@@ -341,20 +341,6 @@ TEST(BuiltinWorld, EffectsAreThere) {
     EXPECT_TRUE(has_glass);
 }
 
-TEST(BuiltinWorld, LoadSceneGivesEveryWorldsTriangles) {
-    for (const auto& [name, what] : builtin_world_names()) {
-        SCOPED_TRACE(name);
-        const World w = load_world("builtin:" + name);
-        const Scene s = load_scene("builtin:" + name);
-        EXPECT_EQ(s.name, "builtin:" + name);
-        EXPECT_EQ(s.positions, w.scene.positions);
-        EXPECT_EQ(s.indices, w.scene.indices);
-        EXPECT_EQ(s.time_steps, w.scene.time_steps);
-        ASSERT_TRUE(s.view.has_value());
-        EXPECT_EQ(s.view->eye, w.camera.view.eye);
-    }
-}
-
 TEST(BuiltinWorld, GeometryBuiltinsStillLoadAsGreyWorlds) {
     World w = load_world("builtin:teapot");
     EXPECT_EQ(w.scene.size(), builtin_scene("teapot").size());

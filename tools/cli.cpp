@@ -6,7 +6,9 @@
 #include <cstdlib>
 
 #include "raysift/core/error.h"
+#include "raysift/io/builtin.h"
 #include "raysift/io/mesh.h"
+#include "raysift/render/builtin_worlds.h"
 
 namespace raysift::cli {
 
@@ -150,13 +152,48 @@ const char* to_string(TraceMode mode) {
     return mode == TraceMode::packet ? "packet" : "single";
 }
 
+namespace {
+
+/// Whether builtin:NAME is a built-in world and not also a geometry builtin.
+bool is_world_only(const std::string& name) {
+    auto listed = [&](const std::vector<std::pair<std::string, std::string>>& names) {
+        return std::any_of(names.begin(), names.end(), [&](const auto& n) { return n.first == name; });
+    };
+    return listed(builtin_world_names()) && !listed(builtin_scene_names());
+}
+
+/// One spec as a scene. The renderer's built-in worlds are scenes too
+/// (their triangles, motion and camera), so that every command traces the
+/// ids the renderer traces; an unknown builtin's message lists them.
+Scene load_one_scene(const std::string& spec) {
+    const std::string prefix = "builtin:";
+    if (spec.rfind(prefix, 0) != 0) return load_scene(spec);
+    if (is_world_only(spec.substr(prefix.size()))) return builtin_world(spec)->scene;
+    try {
+        return load_scene(spec);
+    } catch (const InputError& e) {
+        std::string worlds;
+        for (const auto& [name, what] : builtin_world_names())
+            if (is_world_only(name)) worlds += (worlds.empty() ? "" : ", ") + name;
+        throw InputError(std::string(e.what()) + " (worlds: " + worlds + ")");
+    }
+}
+
+}  // namespace
+
 Scene load_scenes(const std::vector<std::string>& specs, Progress* progress) {
     if (progress) {
         std::string list;
         for (const auto& s : specs) list += (list.empty() ? "" : " ") + s;
         progress->set("loading " + list);
     }
-    Scene scene = load_scene(specs);
+    if (specs.empty()) throw InputError("no scene given (a mesh file or builtin:NAME)");
+    Scene scene = load_one_scene(specs.front());
+    for (size_t i = 1; i < specs.size(); ++i) {
+        Scene next = load_one_scene(specs[i]);
+        scene.append(next);
+        scene.name += "+" + next.name;
+    }
     if (scene.empty()) {
         std::string list;
         for (const auto& s : specs) list += (list.empty() ? "" : " ") + s;

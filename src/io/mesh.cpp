@@ -16,7 +16,6 @@
 #include "formats.h"
 #include "raysift/core/error.h"
 #include "raysift/io/builtin.h"
-#include "raysift/render/builtin_worlds.h"
 
 namespace raysift {
 namespace {
@@ -54,23 +53,6 @@ MeshFormat mesh_format(const std::string& name) {
     if (ends_with(format, ".obj")) return MeshFormat::Obj;
     if (ends_with(format, ".ply")) return MeshFormat::Ply;
     throw InputError::at(name, "unknown mesh format (expected .obj, .ply, .obj.gz or .ply.gz)");
-}
-
-/// A built-in world that is not also a geometry builtin (render/builtin_worlds.h).
-bool is_world_only(const std::string& name) {
-    auto listed = [&](const std::vector<std::pair<std::string, std::string>>& names) {
-        return std::any_of(names.begin(), names.end(), [&](const auto& n) { return n.first == name; });
-    };
-    return listed(builtin_world_names()) && !listed(builtin_scene_names());
-}
-
-/// ", worlds: ..." for the message of an unknown builtin name, "" for another.
-std::string with_world_names(const std::string& message) {
-    if (message.rfind("unknown builtin scene", 0) != 0) return "";
-    std::string list;
-    for (const auto& [name, what] : builtin_world_names())
-        if (is_world_only(name)) list += (list.empty() ? "" : ", ") + name;
-    return " (worlds: " + list + ")";
 }
 
 std::mutex warning_mutex;
@@ -146,15 +128,7 @@ Scene load_mesh_file(const std::string& path, MeshAttributes& attributes) {
 
 Scene load_scene(const std::string& spec) {
     if (spec.rfind(kBuiltinPrefix, 0) == 0) {
-        // The renderer's built-in worlds are scenes too (their triangles and
-        // camera), so that every command traces the same ids.
-        if (is_world_only(spec.substr(kBuiltinPrefix.size()))) return builtin_world(spec)->scene;
-        Scene scene;
-        try {
-            scene = builtin_scene(spec.substr(kBuiltinPrefix.size()));
-        } catch (const InputError& e) {
-            throw InputError(std::string(e.what()) + with_world_names(e.what()));
-        }
+        Scene scene = builtin_scene(spec.substr(kBuiltinPrefix.size()));
         scene.name = spec;
         return scene;
     }
