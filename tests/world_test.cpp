@@ -215,6 +215,11 @@ TEST(WorldBadInput, MalformedMtlLineIsNamed) {
     EXPECT_NE(input_error([&] { load_world(obj); }).find("bad.mtl:1: 'Kd' before any newmtl"), std::string::npos);
     dir.write("bad.mtl", "newmtl m\nNs 1 2\n");
     EXPECT_NE(input_error([&] { load_world(obj); }).find("bad.mtl:2:"), std::string::npos);
+    for (const char* model : {"2.5", "11", "22222222222222222"}) {
+        dir.write("bad.mtl", std::string("newmtl m\nillum ") + model + "\n");
+        EXPECT_NE(input_error([&] { load_world(obj); }).find("bad.mtl:2: bad illum value"), std::string::npos)
+            << model;
+    }
 }
 
 TEST(WorldBadInput, MissingOrBrokenTextureNamesItAndTheMtlLine) {

@@ -6,6 +6,7 @@
 // 0 and names no line, where this one fails with "file:line: what".
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <set>
 
@@ -84,9 +85,17 @@ private:
             case Key::ni:
                 m.ni = scalar(tokens, keyword, line, 0.0f);
                 break;
-            case Key::illum:
-                m.illum = int(scalar(tokens, keyword, line, 0.0f));
+            case Key::illum: {
+                // The illumination models of the .mtl specification are 0 to 10.
+                const float model = scalar(tokens, keyword, line, 0.0f);
+                if (model > 10.0f || model != std::floor(model)) {
+                    char shown[32];
+                    std::snprintf(shown, sizeof shown, "%g", double(model));
+                    fail(line, "bad illum value " + std::string(shown) + " (a whole number from 0 to 10)");
+                }
+                m.illum = int(model);
                 break;
+            }
             case Key::map_kd:
                 texture(tokens, m, line);
                 break;
