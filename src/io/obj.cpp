@@ -321,12 +321,12 @@ std::array<float, 2> corner_uv(const tinyobj::index_t& index, const tinyobj::att
     return {attrib.texcoords[2 * k], attrib.texcoords[2 * k + 1]};
 }
 
-/// Per-triangle UVs, fanned as add_faces fans the faces (which has checked
-/// that faces and the scan agree).
-void add_uvs(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_t& attrib, const ObjOutline& outline,
-             MeshAttributes& out) {
-    if (attrib.texcoords.empty()) return;
-    out.uvs.reserve(out.material_of.size());
+/// One value per triangle corner, fanned as add_faces fans the faces (which
+/// has checked that faces and the scan agree): value(index) of each corner.
+template <typename Value, typename CornerValue>
+void add_fanned(const std::vector<tinyobj::shape_t>& shapes, const ObjOutline& outline, size_t triangles,
+                CornerValue&& value, std::vector<std::array<Value, 3>>& out) {
+    out.reserve(triangles);
     size_t face = 0;
     for (const auto& shape : shapes) {
         size_t corner = 0;
@@ -334,11 +334,18 @@ void add_uvs(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_
         for (size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f, ++face) {
             const size_t n = outline.face_sizes[face];
             for (size_t k = 1; k + 1 < n; ++k)
-                out.uvs.push_back({corner_uv(idx[corner], attrib), corner_uv(idx[corner + k], attrib),
-                                   corner_uv(idx[corner + k + 1], attrib)});
+                out.push_back({value(idx[corner]), value(idx[corner + k]), value(idx[corner + k + 1])});
             corner += n;
         }
     }
+}
+
+/// Per-triangle UVs.
+void add_uvs(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_t& attrib, const ObjOutline& outline,
+             MeshAttributes& out) {
+    if (attrib.texcoords.empty()) return;
+    add_fanned(shapes, outline, out.material_of.size(),
+               [&](const tinyobj::index_t& index) { return corner_uv(index, attrib); }, out.uvs);
 }
 
 /// The normal (vn) of one face corner, normalised; (0, 0, 0) where the
@@ -351,23 +358,12 @@ Vec3 corner_normal(const tinyobj::index_t& index, const tinyobj::attrib_t& attri
     return len > 0 && std::isfinite(len) ? n * (1.0f / len) : Vec3{0, 0, 0};
 }
 
-/// Per-triangle corner normals, fanned as add_uvs fans the UVs.
+/// Per-triangle corner normals.
 void add_normals(const std::vector<tinyobj::shape_t>& shapes, const tinyobj::attrib_t& attrib,
                  const ObjOutline& outline, MeshAttributes& out) {
     if (attrib.normals.empty()) return;
-    out.normals.reserve(out.material_of.size());
-    size_t face = 0;
-    for (const auto& shape : shapes) {
-        size_t corner = 0;
-        const auto& idx = shape.mesh.indices;
-        for (size_t f = 0; f < shape.mesh.num_face_vertices.size(); ++f, ++face) {
-            const size_t n = outline.face_sizes[face];
-            for (size_t k = 1; k + 1 < n; ++k)
-                out.normals.push_back({corner_normal(idx[corner], attrib), corner_normal(idx[corner + k], attrib),
-                                       corner_normal(idx[corner + k + 1], attrib)});
-            corner += n;
-        }
-    }
+    add_fanned(shapes, outline, out.material_of.size(),
+               [&](const tinyobj::index_t& index) { return corner_normal(index, attrib); }, out.normals);
 }
 
 /// The materials of the mtllib files, in order.
