@@ -2,7 +2,7 @@
 // at the ray's time over a moving scene.
 #include "raysift/accel/brute_force.h"
 
-#include "raysift/accel/motion_bvh/ray_time.h"
+#include "raysift/core/ray_time.h"
 
 namespace raysift {
 

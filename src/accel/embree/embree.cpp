@@ -10,8 +10,6 @@
 // ray carries its time, which Embree interpolates the vertices at.
 #include "raysift/accel/embree.h"
 
-#include "raysift/accel/motion_bvh/ray_time.h"
-
 #include <embree3/rtcore.h>
 #include <xmmintrin.h>
 
@@ -22,6 +20,8 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "raysift/core/ray_time.h"
 
 namespace raysift {
 namespace {

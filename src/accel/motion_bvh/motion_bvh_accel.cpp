@@ -13,7 +13,7 @@
 #include <bit>
 
 #include "../bvh/wide_kernels.h"
-#include "raysift/accel/motion_bvh/ray_time.h"
+#include "raysift/core/ray_time.h"
 
 namespace raysift::motion {
 namespace {

@@ -1,6 +1,6 @@
-// The time a motion structure traces a ray at: the ray's entry of the
-// batch's times (time 0 when there are none), clamped to the shutter [0, 1]
-// as Scene::position_at clamps it; a NaN time is taken as 0, so every motion
+// The time a tracer traces a ray at: the ray's entry of the batch's times
+// (time 0 when there are none), clamped to the shutter [0, 1] as
+// Scene::position_at clamps it; a NaN time is taken as 0, so every motion
 // structure places the same triangle for any time it is given.
 #pragma once
 
