@@ -137,10 +137,14 @@ Scene load_scene(const std::string& spec) {
 }
 
 Scene load_scene(const std::vector<std::string>& specs) {
+    return load_scene(specs, [](const std::string& spec) { return load_scene(spec); });
+}
+
+Scene load_scene(const std::vector<std::string>& specs, const std::function<Scene(const std::string&)>& load_one) {
     if (specs.empty()) throw InputError("no scene given (a mesh file or builtin:NAME)");
-    Scene scene = load_scene(specs.front());
+    Scene scene = load_one(specs.front());
     for (size_t i = 1; i < specs.size(); ++i) {
-        Scene next = load_scene(specs[i]);
+        Scene next = load_one(specs[i]);
         scene.append(next);
         scene.name += "+" + next.name;
     }

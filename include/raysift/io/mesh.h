@@ -71,6 +71,9 @@ Scene load_scene(const std::string& spec);
 /// Loads each spec and appends them into one scene, primitive ids in the
 /// order given; the names are joined with "+", the first view is kept.
 Scene load_scene(const std::vector<std::string>& specs);
+/// The same join, each spec loaded by `load_one` (the command line's, which
+/// also knows the renderer's built-in worlds).
+Scene load_scene(const std::vector<std::string>& specs, const std::function<Scene(const std::string&)>& load_one);
 
 /// Loads a mesh file with its attributes: an OBJ's usemtl materials from
 /// the .mtl files its mtllib statements name (relative to the OBJ's
