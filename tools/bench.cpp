@@ -75,16 +75,11 @@ struct AccelSpec {
 std::vector<AccelSpec> parse_accel_specs(const std::string& text, const AccelConfig& base) {
     std::vector<AccelSpec> specs;
     for (const std::string& label : parse_accel_list_with_params(text)) {
-        AccelSpec spec{label, label.substr(0, label.find(':')), base};
-        for (size_t at = label.find(':'); at != std::string::npos;) {
-            const size_t next = label.find(':', at + 1);
-            const std::string kv = label.substr(at + 1, next == std::string::npos ? std::string::npos : next - at - 1);
-            const size_t eq = kv.find('=');
-            if (eq == std::string::npos || eq == 0)
-                throw std::invalid_argument("--accel " + label + ": expected NAME:KEY=VALUE, got '" + kv + "'");
-            spec.config.params[kv.substr(0, eq)] = kv.substr(eq + 1);
-            at = next;
-        }
+        const std::vector<std::string> parts = split(label, ':');
+        AccelSpec spec{label, parts.front(), base};
+        for (size_t i = 1; i < parts.size(); ++i)
+            if (!add_param(spec.config, parts[i]))
+                throw std::invalid_argument("--accel " + label + ": expected NAME:KEY=VALUE, got '" + parts[i] + "'");
         specs.push_back(std::move(spec));
     }
     return specs;

@@ -24,6 +24,14 @@ float parse_float(const std::string& text, const std::string& what) {
     return v;
 }
 
+Vec3 parse_vec3(const std::string& text, const std::string& flag) {
+    auto parts = split(text, ',');
+    if (parts.size() != 3) throw std::invalid_argument(flag + ": '" + text + "' is not x,y,z");
+    return {parse_float(parts[0], flag), parse_float(parts[1], flag), parse_float(parts[2], flag)};
+}
+
+}  // namespace
+
 std::vector<std::string> split(const std::string& text, char sep) {
     std::vector<std::string> parts;
     size_t start = 0;
@@ -34,14 +42,6 @@ std::vector<std::string> split(const std::string& text, char sep) {
         start = end + 1;
     }
 }
-
-Vec3 parse_vec3(const std::string& text, const std::string& flag) {
-    auto parts = split(text, ',');
-    if (parts.size() != 3) throw std::invalid_argument(flag + ": '" + text + "' is not x,y,z");
-    return {parse_float(parts[0], flag), parse_float(parts[1], flag), parse_float(parts[2], flag)};
-}
-
-}  // namespace
 
 std::pair<int, int> parse_resolution(const std::string& text) {
     auto parts = split(text, 'x');
@@ -106,29 +106,22 @@ void BuildFlags::add_to(CLI::App& cmd) {
 AccelConfig BuildFlags::config() const {
     AccelConfig config;
     config.quality = parse_quality(quality);
-    for (const auto& p : params) {
-        auto eq = p.find('=');
-        if (eq == std::string::npos || eq == 0) throw std::invalid_argument("--param: '" + p + "' is not key=value");
-        config.params[p.substr(0, eq)] = p.substr(eq + 1);
-    }
+    for (const auto& p : params)
+        if (!add_param(config, p)) throw std::invalid_argument("--param: '" + p + "' is not key=value");
     return config;
+}
+
+bool add_param(AccelConfig& config, const std::string& key_value) {
+    const size_t eq = key_value.find('=');
+    if (eq == std::string::npos || eq == 0) return false;
+    config.params[key_value.substr(0, eq)] = key_value.substr(eq + 1);
+    return true;
 }
 
 Json params_json(const AccelConfig& config) {
     Json j = Json::object();
     for (const auto& [key, value] : config.params) j[key] = value;
     return j;
-}
-
-std::vector<std::string> parse_accel_list(const std::string& text) {
-    std::vector<std::string> names;
-    for (const auto& name : split(text, ',')) {
-        if (name.empty()) continue;
-        find_accel(name);  // throws, listing the known names
-        if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
-    }
-    if (names.empty()) throw std::invalid_argument("--accel: no accelerator named");
-    return names;
 }
 
 std::vector<std::string> parse_accel_list_with_params(const std::string& text) {
@@ -140,6 +133,12 @@ std::vector<std::string> parse_accel_list_with_params(const std::string& text) {
     }
     if (entries.empty()) throw std::invalid_argument("--accel: no accelerator named");
     return entries;
+}
+
+std::vector<std::string> parse_accel_list(const std::string& text) {
+    std::vector<std::string> names = parse_accel_list_with_params(text);
+    for (const auto& name : names) find_accel(name);  // an entry with parameters is no name
+    return names;
 }
 
 TraceMode parse_trace_mode(const std::string& s) {
@@ -182,23 +181,11 @@ Scene load_one_scene(const std::string& spec) {
 }  // namespace
 
 Scene load_scenes(const std::vector<std::string>& specs, Progress* progress) {
-    if (progress) {
-        std::string list;
-        for (const auto& s : specs) list += (list.empty() ? "" : " ") + s;
-        progress->set("loading " + list);
-    }
-    if (specs.empty()) throw InputError("no scene given (a mesh file or builtin:NAME)");
-    Scene scene = load_one_scene(specs.front());
-    for (size_t i = 1; i < specs.size(); ++i) {
-        Scene next = load_one_scene(specs[i]);
-        scene.append(next);
-        scene.name += "+" + next.name;
-    }
-    if (scene.empty()) {
-        std::string list;
-        for (const auto& s : specs) list += (list.empty() ? "" : " ") + s;
-        throw InputError(list + ": the scene has no triangles");
-    }
+    std::string list;
+    for (const auto& s : specs) list += (list.empty() ? "" : " ") + s;
+    if (progress) progress->set("loading " + list);
+    Scene scene = load_scene(specs, load_one_scene);
+    if (scene.empty()) throw InputError(list + ": the scene has no triangles");
     if (scene.name.empty()) scene.name = specs.front();
     return scene;
 }

@@ -50,6 +50,11 @@ struct BuildFlags {
 /// A config's parameters as a JSON object, for the records of the commands that build.
 Json params_json(const AccelConfig& config);
 
+/// Sets config.params[key] = value from "key=value"; false when it is not of that form.
+bool add_param(AccelConfig& config, const std::string& key_value);
+/// "a:b:c" into its parts ("" -> one empty part).
+std::vector<std::string> split(const std::string& text, char sep);
+
 /// Accelerator names from "a,b,c" (each checked against the registry).
 std::vector<std::string> parse_accel_list(const std::string& text);
 /// The same for entries NAME:KEY=VALUE[:...]: only the name is checked.
