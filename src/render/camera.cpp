@@ -77,24 +77,16 @@ Frame camera_frame(const Camera& camera) {
 }  // namespace
 
 std::vector<Ray> primary_rays(const Camera& camera) {
-    const Frame frame = camera_frame(camera);
-    const View& view = camera.view;
-    const Vec3 forward = frame.forward, right = frame.right, up = frame.up;
-    const float half_h = frame.half_h, half_w = frame.half_w;
-
+    Camera pinhole = camera;  // the lens and shutter play no part
+    pinhole.aperture = pinhole.focus_distance = 0.0f;
+    pinhole.shutter_open = 0.0f;
+    pinhole.shutter_close = 1.0f;
+    const LensCamera lens(pinhole);
     std::vector<Ray> rays(size_t(camera.width) * size_t(camera.height));
     parallel_for(size_t(camera.height), 16, [&](size_t y0, size_t y1) {
-        for (size_t y = y0; y < y1; ++y) {
-            const float sy = (1.0f - 2.0f * (float(y) + 0.5f) / float(camera.height)) * half_h;
-            for (size_t x = 0; x < size_t(camera.width); ++x) {
-                const float sx = (2.0f * (float(x) + 0.5f) / float(camera.width) - 1.0f) * half_w;
-                Ray& r = rays[y * size_t(camera.width) + x];
-                r.org = view.eye;
-                r.dir = normalize(forward + right * sx + up * sy);
-                r.tmin = 0.0f;
-                r.tmax = std::numeric_limits<float>::infinity();
-            }
-        }
+        for (size_t y = y0; y < y1; ++y)
+            for (size_t x = 0; x < size_t(camera.width); ++x)
+                rays[y * size_t(camera.width) + x] = lens.ray(float(x) + 0.5f, float(y) + 0.5f, 0.0f, 0.0f);
     });
     return rays;
 }

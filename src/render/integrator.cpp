@@ -440,8 +440,7 @@ private:
         std::vector<Hit>& hits = kind == RayKind::light ? shadow_hits_ : hits_;
         if (hi <= lo) return;
         const std::span<const Ray> r(rays.data() + lo, hi - lo);
-        const std::span<const float> t =
-            world_.scene.moving() ? std::span<const float>(times.data() + lo, hi - lo) : std::span<const float>();
+        const std::span<const float> t(times.data() + lo, hi - lo);  // a static structure ignores them
         const auto start = std::chrono::steady_clock::now();
         const bool coherent = kind == RayKind::camera || kind == RayKind::light;
         accel_.trace(query, r, t, std::span<Hit>(hits.data() + lo, hi - lo), {},
@@ -449,7 +448,7 @@ private:
         RayKindStats& stats = result_.kinds[size_t(kind)];
         stats.trace_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         stats.rays += hi - lo;
-        keep(kind, r, std::span<const float>(times.data() + lo, hi - lo));
+        keep(kind, r, t);
     }
 
     void keep(RayKind kind, std::span<const Ray> rays, std::span<const float> times) {
