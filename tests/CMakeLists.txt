@@ -12,3 +12,7 @@ target_compile_definitions(raysift_tests PRIVATE
   RAYSIFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(raysift_tests raysift_cli)
 gtest_discover_tests(raysift_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+if(MPI_CXX_FOUND)
+  # The MPI renderer's tests launch the command line under mpirun.
+  target_compile_definitions(raysift_tests PRIVATE RAYSIFT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()

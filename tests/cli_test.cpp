@@ -3,7 +3,6 @@
 // agree; every --help exits 0; every bad input exits non-zero with exactly
 // one line on stderr that names the file.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -14,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "command_runner.h"
 #include "raysift/render/builtin_worlds.h"
 
 namespace {
@@ -21,17 +21,8 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-struct Outcome {
-    int code = -1;
-    std::string out, err;
-};
-
-std::string slurp(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-}
+using raysift::test::Outcome;
+using raysift::test::slurp;
 
 /// A scratch folder per test, removed afterwards.
 class Cli : public ::testing::Test {
@@ -49,14 +40,7 @@ protected:
 
     /// Runs `raysift ARGS` with stdout and stderr captured (both not a terminal).
     Outcome raysift(const std::string& args) const {
-        const std::string out = path("stdout.txt"), err = path("stderr.txt");
-        const std::string cmd = std::string("'") + RAYSIFT_CLI_PATH + "' " + args + " >'" + out + "' 2>'" + err + "'";
-        int status = std::system(cmd.c_str());
-        Outcome r;
-        r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        r.out = slurp(out);
-        r.err = slurp(err);
-        return r;
+        return raysift::test::run_captured(std::string("'") + RAYSIFT_CLI_PATH + "' " + args, dir_);
     }
 
     /// Every line of stdout as a JSON object.

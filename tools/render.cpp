@@ -8,9 +8,13 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <iostream>
+#include <optional>
 
 #include "cli.h"
+#include "render_farm.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/render/integrator.h"
@@ -42,6 +46,10 @@ struct RenderFlags {
     int spp = 16, max_depth = 5;
     float filter_radius = 0.5f, exposure = 0.0f;
     float aperture = kUnset, focus_distance = kUnset;
+    // Animations and ranks.
+    int frames = 1, tile = 32;
+    std::string frame_range;
+    double rank_timeout = 300;
 };
 
 HeatmapMetric parse_metric(const std::string& s) {
@@ -160,7 +168,7 @@ Json kind_json(const RayKindStats& k) {
             {"mrays_s", rounded(k.trace_seconds > 0 ? double(k.rays) / k.trace_seconds / 1e6 : 0.0, 3)}};
 }
 
-int run_integrator(const RenderFlags& flags) {
+IntegratorOptions integrator_options(const RenderFlags& flags) {
     IntegratorOptions options;
     options.integrator = parse_integrator(flags.integrator);
     options.sampler = parse_sampler(flags.sampler);
@@ -171,6 +179,91 @@ int run_integrator(const RenderFlags& flags) {
     options.max_depth = flags.max_depth;
     options.coherent_mode = parse_trace_mode(flags.trace_mode);
     options.keep_rays = flags.dump_rays.empty() ? 0 : kKeptRaysPerKind;
+    return options;
+}
+
+/// --frame-range FIRST:LAST, or every frame.
+std::pair<int, int> frame_range(const RenderFlags& flags) {
+    if (flags.frame_range.empty()) return {0, flags.frames - 1};
+    int a = 0, b = 0, end = 0;
+    if (std::sscanf(flags.frame_range.c_str(), "%d:%d%n", &a, &b, &end) != 2 || size_t(end) != flags.frame_range.size())
+        throw std::invalid_argument("--frame-range: '" + flags.frame_range + "' is not FIRST:LAST frame numbers");
+    return {a, b};
+}
+
+/// The frames rendered here, one after another, each through the camera with its shutter.
+FrameFigures render_frames_here(const World& world, const Accel& accel, const IntegratorOptions& options,
+                                const std::vector<Frame>& frames, const RenderFlags& flags, Progress& progress) {
+    FrameFigures figures;
+    for (const Frame& frame : frames) {
+        if (flags.frames > 1 && std::filesystem::exists(frame.path)) {
+            ++figures.skipped;
+            continue;
+        }
+        Camera camera = world.camera;
+        camera.shutter_open = frame.shutter_open;
+        camera.shutter_close = frame.shutter_close;
+        IntegratorResult result = render_world(world, camera, accel, options);
+        progress.set("writing " + frame.path);
+        write_frame(frame.path, result.image, flags.exposure);
+        if (!flags.dump_rays.empty()) write_kept_rays(flags.dump_rays, result);
+        figures.add(result);
+        ++figures.written;
+    }
+    return figures;
+}
+
+/// The JSON summary of a render: its figures per ray kind and, over MPI, per rank.
+Json integrator_record(const RenderFlags& flags, const World& world, const std::string& accel, double build_ms,
+                       double seconds, const FarmResult& farm) {
+    uint64_t rays = 0;
+    double trace_seconds = 0;
+    Json kinds = Json::object();
+    for (size_t k = 0; k < kRayKinds; ++k) {
+        rays += farm.frames.kinds[k].rays;
+        trace_seconds += farm.frames.kinds[k].trace_seconds;
+        kinds[to_string(RayKind(k))] = kind_json(farm.frames.kinds[k]);
+    }
+    Json record = {{"scene", world.scene.name},
+                   {"accel", accel},
+                   {"integrator", flags.integrator},
+                   {"sampler", flags.sampler},
+                   {"filter", flags.filter},
+                   {"spp", flags.spp},
+                   {"trace_mode", flags.trace_mode},
+                   {"width", world.camera.width},
+                   {"height", world.camera.height},
+                   {"threads", this_machine().threads},
+                   {"build_ms", rounded(build_ms, 2)},
+                   {"seconds", rounded(seconds, 3)},
+                   {"rays", rays},
+                   {"mrays_s", rounded(seconds > 0 ? double(rays) / seconds / 1e6 : 0.0, 3)},
+                   {"trace_seconds", rounded(trace_seconds, 3)},
+                   {"trace_mrays_s", rounded(trace_seconds > 0 ? double(rays) / trace_seconds / 1e6 : 0.0, 3)},
+                   {"kinds", kinds},
+                   {"dropped_samples", farm.frames.dropped},
+                   {"frames", flags.frames},
+                   {"frames_written", farm.frames.written},
+                   {"frames_skipped", farm.frames.skipped},
+                   {"output", flags.out}};
+    if (farm.ranks.empty()) return record;
+    Json ranks = Json::array();
+    double busiest = 0, busy = 0;
+    for (size_t r = 0; r < farm.ranks.size(); ++r) {
+        const RankFigures& f = farm.ranks[r];
+        ranks.push_back({{"rank", r}, {"units", f.units}, {"rays", f.rays}, {"busy_seconds", rounded(f.busy_seconds, 3)}});
+        busiest = std::max(busiest, f.busy_seconds);
+        busy += f.busy_seconds;
+    }
+    record["ranks"] = ranks;
+    record["tile"] = flags.tile;
+    // Imbalance: the busiest rank's time over the mean (1 = perfectly balanced).
+    record["imbalance"] = rounded(busy > 0 ? busiest * double(farm.ranks.size()) / busy : 1.0, 3);
+    return record;
+}
+
+int run_integrator(const RenderFlags& flags) {
+    IntegratorOptions options = integrator_options(flags);
     const AccelConfig config = flags.build.config();
     if (!flags.accel.empty()) find_accel(flags.accel);
     Filter(options.filter, options.filter_radius);  // a bad radius fails before the load and the build
@@ -178,57 +271,70 @@ int run_integrator(const RenderFlags& flags) {
     const auto folder = std::filesystem::path(flags.out).parent_path();
     if (!folder.empty() && !std::filesystem::is_directory(folder))
         throw InputError::at(flags.out, "cannot write here: no folder " + folder.string());
-
-    Progress progress("render");
-    World world = load_render_world(flags, progress);
-    apply_integrator_flags(world, flags);
-    LensCamera check(world.camera);  // a bad lens or shutter fails before the build
-    Json record;
-    with_threads(flags.threads, [&] {
-        const std::string name = flags.accel.empty() ? default_render_accel(world.scene) : flags.accel;
-        progress.set(world.scene.name + ": building " + name);
-        std::unique_ptr<Accel> accel = build_accel(name, world.scene, config);
-        const size_t pixels = size_t(world.camera.width) * size_t(world.camera.height);
-        const auto start = std::chrono::steady_clock::now();
-        auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
-        options.on_pass = [&](int done, int total) { progress.set(progress_bar(done, total, elapsed(), pixels)); };
-        progress.set(progress_bar(0, options.spp, 0, pixels));
-        IntegratorResult result = render_world(world, *accel, options);
-        const double seconds = elapsed();
-        progress.set("writing " + flags.out);
-        write_image(flags.out, result.image, flags.exposure);
-        if (!flags.dump_rays.empty()) write_kept_rays(flags.dump_rays, result);
-        uint64_t rays = 0;
-        double trace_seconds = 0;
-        Json kinds = Json::object();
-        for (size_t k = 0; k < kRayKinds; ++k) {
-            rays += result.kinds[k].rays;
-            trace_seconds += result.kinds[k].trace_seconds;
-            kinds[to_string(RayKind(k))] = kind_json(result.kinds[k]);
-        }
-        record = {{"scene", world.scene.name},
-                  {"accel", name},
-                  {"integrator", flags.integrator},
-                  {"sampler", flags.sampler},
-                  {"filter", flags.filter},
-                  {"spp", options.spp},
-                  {"trace_mode", flags.trace_mode},
-                  {"width", world.camera.width},
-                  {"height", world.camera.height},
-                  {"threads", this_machine().threads},
-                  {"build_ms", rounded(accel->build_ms(), 2)},
-                  {"seconds", rounded(seconds, 3)},
-                  {"rays", rays},
-                  {"mrays_s", rounded(seconds > 0 ? double(rays) / seconds / 1e6 : 0.0, 3)},
-                  {"trace_seconds", rounded(trace_seconds, 3)},
-                  {"trace_mrays_s", rounded(trace_seconds > 0 ? double(rays) / trace_seconds / 1e6 : 0.0, 3)},
-                  {"kinds", kinds},
-                  {"dropped_samples", result.dropped},
-                  {"output", flags.out}};
-    });
-    progress.clear();
-    print_json_line(record);
-    return 0;
+    const auto [first, last] = frame_range(flags);
+    if (!flags.dump_rays.empty() && flags.frames > 1)
+        throw std::invalid_argument("--dump-rays: the rays of one image, not of an animation (--frames)");
+#ifdef RAYSIFT_HAVE_MPI
+    std::optional<MpiSession> mpi;
+    if (mpi_launched()) {
+        mpi.emplace();
+        if (!flags.dump_rays.empty()) throw std::invalid_argument("--dump-rays: the rays of one process, not over MPI");
+    }
+    const bool lead = !mpi || mpi->rank() == 0;
+#else
+    const bool lead = true;
+#endif
+    try {
+        Progress progress("render");
+        World world = load_render_world(flags, progress);
+        apply_integrator_flags(world, flags);
+        LensCamera check(world.camera);  // a bad lens or shutter fails before the build
+        const std::vector<Frame> frames = animation_frames(flags.out, flags.frames, first, last, world.camera);
+        Json record;
+        with_threads(flags.threads, [&] {
+            const std::string name = flags.accel.empty() ? default_render_accel(world.scene) : flags.accel;
+            progress.set(world.scene.name + ": building " + name);
+            std::unique_ptr<Accel> accel = build_accel(name, world.scene, config);
+            const size_t pixels = size_t(world.camera.width) * size_t(world.camera.height);
+            const auto start = std::chrono::steady_clock::now();
+            auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+            options.on_pass = [&](int done, int total) { progress.set(progress_bar(done, total, elapsed(), pixels)); };
+            progress.set(progress_bar(0, options.spp, 0, pixels));
+            FarmResult farm;
+#ifdef RAYSIFT_HAVE_MPI
+            if (mpi) {
+                FarmOptions how;
+                how.tile_size = flags.tile;
+                how.rank_timeout = flags.rank_timeout;
+                how.exposure = flags.exposure;
+                how.skip_written = flags.frames > 1;
+                try {
+                    farm = render_frames_over_ranks(*mpi, world, *accel, options, frames, how);
+                } catch (const std::exception& e) {  // the other ranks wait on this one: end them all
+                    std::cerr << "raysift render: error: rank " << mpi->rank() << ": " << e.what() << "\n";
+                    mpi->abort(1);
+                }
+            } else
+#endif
+                farm.frames = render_frames_here(world, *accel, options, frames, flags, progress);
+            record = integrator_record(flags, world, name, accel->build_ms(), elapsed(), farm);
+#ifdef RAYSIFT_HAVE_MPI
+            if (mpi && !farm.lost_ranks.empty() && lead) {
+                progress.clear();
+                print_json_line(record);
+                std::cerr << "raysift render: error: " << farm.lost_ranks.size()
+                          << " rank(s) stopped answering; every frame was rendered by the others and written whole\n";
+                mpi->end_without(farm.lost_ranks, 3);
+            }
+#endif
+        });
+        progress.clear();
+        if (lead) print_json_line(record);
+        return 0;
+    } catch (...) {
+        if (lead) throw;
+        return 1;  // every rank meets the same bad input: rank 0 says it
+    }
 }
 
 int run_render(const RenderFlags& flags) {
@@ -306,6 +412,19 @@ void add_integrator_flags(CLI::App& cmd, RenderFlags& flags) {
         ->capture_default_str();
     cmd.add_option("--dump-rays", flags.dump_rays,
                    "a folder for camera.rays, light.rays, glossy.rays and bounce.rays (first sample pass)");
+    cmd.add_option("--frames", flags.frames,
+                   "an animation of N frames over the scene's time, frame f seeing [f/N, (f+1)/N]; the output's "
+                   "last run of '#' is the frame number; frames already written are skipped")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1 << 20));
+    cmd.add_option("--frame-range", flags.frame_range, "FIRST:LAST: only these frames of the animation");
+    cmd.add_option("--tile", flags.tile, "under mpirun: the tile size in pixels of the units handed to the ranks")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 1 << 16));
+    cmd.add_option("--rank-timeout", flags.rank_timeout,
+                   "under mpirun: seconds a rank may hold a tile before it counts as lost and the others render it")
+        ->capture_default_str()
+        ->check(CLI::PositiveNumber);
 }
 
 }  // namespace

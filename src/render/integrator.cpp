@@ -352,24 +352,27 @@ struct NextRay {
 
 class Wavefront {
 public:
-    Wavefront(const World& world, const Accel& accel, const IntegratorOptions& options)
+    Wavefront(const World& world, const Camera& camera, const Accel& accel, const IntegratorOptions& options)
         : world_(world),
           accel_(accel),
           options_(options),
           sampler_(options.sampler, options.seed, options.spp),
           filter_(options.filter, options.filter_radius),
-          camera_(world.camera),
+          camera_(camera),
           lights_(world),
           offset_(ray_offset(world.scene)),
-          width_(world.camera.width),
-          height_(world.camera.height) {
+          width_(camera.width),
+          height_(camera.height),
+          region_(options.region.empty() ? PixelRect{0, 0, width_, height_} : options.region) {
         if (options.spp < 1) throw std::invalid_argument("render: spp must be at least 1");
+        if (region_.x0 < 0 || region_.y0 < 0 || region_.x1 > width_ || region_.y1 > height_)
+            throw std::invalid_argument("render: the region lies outside the film");
         if (options.max_depth < 0) throw std::invalid_argument("render: max depth must not be negative");
         order_pixels();
     }
 
     IntegratorResult run() {
-        result_.image = FloatImage(width_, height_);
+        result_.image = FloatImage(region_.width(), region_.height());
         const size_t n = pixel_of_.size();
         paths_.resize(n);
         for (int pass = 0; pass < options_.spp; ++pass) {
@@ -383,14 +386,22 @@ public:
     }
 
 private:
-    /// Path i renders pixel pixel_of_[i]: pixels in tiles, tiles row-major.
+    /// Path i renders pixel pixel_of_[i] of the film: the region's pixels
+    /// in tiles, tiles row-major.
     void order_pixels() {
-        pixel_of_.reserve(size_t(width_) * size_t(height_));
-        for (int ty = 0; ty < height_; ty += kTile)
-            for (int tx = 0; tx < width_; tx += kTile)
-                for (int y = ty; y < std::min(ty + kTile, height_); ++y)
-                    for (int x = tx; x < std::min(tx + kTile, width_); ++x)
+        const PixelRect& r = region_;
+        pixel_of_.reserve(size_t(r.width()) * size_t(r.height()));
+        for (int ty = r.y0; ty < r.y1; ty += kTile)
+            for (int tx = r.x0; tx < r.x1; tx += kTile)
+                for (int y = ty; y < std::min(ty + kTile, r.y1); ++y)
+                    for (int x = tx; x < std::min(tx + kTile, r.x1); ++x)
                         pixel_of_.push_back(uint32_t(y) * uint32_t(width_) + uint32_t(x));
+    }
+
+    /// Where film pixel `pixel` lies in the result's image.
+    Vec3& image_pixel(uint32_t pixel) {
+        const int x = int(pixel % uint32_t(width_)), y = int(pixel / uint32_t(width_));
+        return result_.image.at(x - region_.x0, y - region_.y0);
     }
 
     uint32_t bounce_dim(int depth, uint32_t which) const {
@@ -428,7 +439,7 @@ private:
         for (size_t i = paths_.size(); i-- > n;) paths_[paths_[i].root].radiance += paths_[i].radiance;
         for (size_t i = 0; i < n; ++i) {
             const Vec3 c = paths_[i].radiance;
-            if (is_finite(c)) result_.image.pixels[pixel_of_[i]] += c;
+            if (is_finite(c)) image_pixel(pixel_of_[i]) += c;
             else ++result_.dropped;
         }
     }
@@ -660,6 +671,7 @@ private:
     LightSet lights_;
     float offset_;
     int width_, height_;
+    PixelRect region_;
     int pass_ = 0;
     std::vector<uint32_t> pixel_of_;
     std::vector<PathState> paths_;
@@ -710,7 +722,12 @@ const char* to_string(RayKind kind) {
 }
 
 IntegratorResult render_world(const World& world, const Accel& accel, const IntegratorOptions& options) {
-    return Wavefront(world, accel, options).run();
+    return render_world(world, world.camera, accel, options);
+}
+
+IntegratorResult render_world(const World& world, const Camera& camera, const Accel& accel,
+                              const IntegratorOptions& options) {
+    return Wavefront(world, camera, accel, options).run();
 }
 
 void write_kept_rays(const std::string& dir, const IntegratorResult& result) {

@@ -58,6 +58,15 @@ inline constexpr uint32_t kFilm = 0, kLens = 2, kTime = 4, kFirstBounce = 5, kPe
 inline constexpr uint32_t kLightSelect = 0, kLightPosition = 1, kLobe = 3, kDirection = 4, kRoulette = 6;
 }  // namespace sample_dim
 
+/// The pixels [x0, x1) x [y0, y1) of an image.
+struct PixelRect {
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+    int width() const { return x1 - x0; }
+    int height() const { return y1 - y0; }
+    bool empty() const { return x1 <= x0 || y1 <= y0; }
+    bool operator==(const PixelRect&) const = default;
+};
+
 struct IntegratorOptions {
     IntegratorKind integrator = IntegratorKind::path;
     int spp = 16;
@@ -73,6 +82,11 @@ struct IntegratorOptions {
     TraceMode coherent_mode = TraceMode::packet;
     /// When > 0, the rays of each kind of the first sample pass are kept, up to this many per kind.
     size_t keep_rays = 0;
+    /// When not empty, only these pixels are rendered, into an image of the
+    /// rectangle's size. Every pixel's value depends only on the pixel, the
+    /// seed and the options, so the tiles of an image rendered apart and
+    /// joined are the image rendered whole, bit for bit. Must lie within the camera's film.
+    PixelRect region{};
     /// Called after each sample pass with the passes done and their count.
     std::function<void(int, int)> on_pass{};
 };
@@ -89,15 +103,18 @@ struct KeptRays {
 };
 
 struct IntegratorResult {
-    FloatImage image;  ///< the film: the average of each pixel's samples
+    FloatImage image;  ///< the film (or its region): the average of each pixel's samples
     std::array<RayKindStats, kRayKinds> kinds{};
     std::array<KeptRays, kRayKinds> kept{};  ///< see IntegratorOptions::keep_rays
     uint64_t dropped = 0;                    ///< samples dropped for a non-finite radiance
 };
 
 /// Renders the world's camera view through `accel` (built over world.scene).
-/// Throws std::invalid_argument for bad options or camera.
+/// Throws std::invalid_argument for bad options or camera, or a region outside the film.
 IntegratorResult render_world(const World& world, const Accel& accel, const IntegratorOptions& options);
+/// The same through `camera` instead of world.camera (an animation's frame: its own shutter).
+IntegratorResult render_world(const World& world, const Camera& camera, const Accel& accel,
+                              const IntegratorOptions& options);
 
 /// Writes DIR/camera.rays, light.rays, glossy.rays and bounce.rays from the
 /// kept rays (version 2 files when any time is not 0); InputError naming a

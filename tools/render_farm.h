@@ -1,0 +1,88 @@
+// raysift render's frames, rendered here or over MPI ranks: the figures a
+// render reports, and (in a build with MPI) the image-parallel renderer of
+// render_farm_mpi.cpp, where rank 0 hands (frame, tile) units to every rank
+// on demand and writes each frame as its last tile arrives.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "raysift/render/integrator.h"
+#include "raysift/render/render_job.h"
+
+namespace raysift::cli {
+
+/// What rendering the frames cost, summed over frames (and ranks).
+struct FrameFigures {
+    std::array<RayKindStats, kRayKinds> kinds{};
+    uint64_t dropped = 0;
+    int written = 0, skipped = 0;  ///< frames written, and frames found already written
+
+    void add(const IntegratorResult& r);
+};
+
+/// Writes an image through a hidden temporary file renamed into place, so
+/// that a frame on disk is always whole (a restarted animation trusts it).
+void write_frame(const std::string& path, const FloatImage& image, float exposure);
+/// The temporary file write_frame writes `path` through: DIR/.NAME.partial.EXT.
+std::string partial_path(const std::string& path);
+
+/// How the ranks share the frames.
+struct FarmOptions {
+    int tile_size = 32;
+    double rank_timeout = 300;  ///< seconds a rank may hold a unit before it counts as lost
+    float exposure = 0;
+    bool skip_written = false;  ///< frames whose image exists are not rendered again
+};
+
+/// One rank's share, gathered on rank 0.
+struct RankFigures {
+    uint64_t units = 0, rays = 0;
+    double busy_seconds = 0;  ///< rendering, of the wall time
+};
+
+struct FarmResult {
+    FrameFigures frames;
+    std::vector<RankFigures> ranks;  ///< on rank 0: one per rank
+    std::vector<int> lost_ranks;     ///< ranks that held a unit past the timeout
+    int rank = 0, size = 1;
+};
+
+#ifdef RAYSIFT_HAVE_MPI
+/// True when an MPI launcher (mpirun) started this process.
+bool mpi_launched();
+
+/// MPI_Init_thread on construction, MPI_Finalize on destruction.
+class MpiSession {
+public:
+    MpiSession();
+    ~MpiSession();
+    MpiSession(const MpiSession&) = delete;
+    MpiSession& operator=(const MpiSession&) = delete;
+    int rank() const { return rank_; }
+    int size() const { return size_; }
+    /// Ends every rank at once, with `code` as the exit status.
+    [[noreturn]] void abort(int code);
+    /// Rank 0, after the lost ranks' work was done by the others: ends the
+    /// job, whose lost ranks would never reach MPI_Finalize. A lost rank on
+    /// this machine is killed, and the launcher then ends the job as for a
+    /// rank that died; a lost rank elsewhere makes it MPI_Abort.
+    [[noreturn]] void end_without(const std::vector<int>& lost_ranks, int code);
+
+private:
+    int rank_ = 0, size_ = 1;
+    std::vector<long> pids_;           ///< each rank's process id
+    std::vector<std::string> hosts_;  ///< each rank's processor name
+};
+
+/// Renders the frames over every rank of the session: each rank has built
+/// the same world's structure; rank 0 hands out the units, renders units
+/// itself on a thread of its own, and writes the frames. Returns on every
+/// rank; the figures are whole on rank 0.
+FarmResult render_frames_over_ranks(const MpiSession& session, const World& world, const Accel& accel,
+                                    const IntegratorOptions& options, const std::vector<Frame>& frames,
+                                    const FarmOptions& farm);
+#endif
+
+}  // namespace raysift::cli
