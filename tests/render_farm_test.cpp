@@ -137,7 +137,8 @@ class RenderFarm : public ::testing::Test {
 protected:
     void SetUp() override {
         const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        dir_ = fs::temp_directory_path() / ("raysift_farm_" + std::string(info->name()) + "_" + std::to_string(getpid()));
+        dir_ =
+            fs::temp_directory_path() / ("raysift_farm_" + std::string(info->name()) + "_" + std::to_string(getpid()));
         fs::remove_all(dir_);
         fs::create_directories(dir_);
     }
@@ -153,12 +154,14 @@ protected:
     /// `raysift ARGS` on `ranks` ranks of one thread each; `environment` goes before mpirun.
     test::Outcome over_ranks(int ranks, const std::string& args, const std::string& environment = "") const {
         // Open MPI refuses root without these; leak checking would report MPI's own allocations.
-        const std::string env = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
-                                "ASAN_OPTIONS=detect_leaks=0 " + environment;
+        const std::string env =
+            "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 "
+            "ASAN_OPTIONS=detect_leaks=0 " +
+            environment;
         // Open MPI 4.1's launcher has been seen to hang at its own teardown after a rank was ended
         // (every rank gone): the timeout bounds that, the assertions judge raysift.
-        return test::run_captured(env + " timeout -k 5 60 '" + RAYSIFT_MPIEXEC + "' --oversubscribe -np " + std::to_string(ranks) + " '" +
-                                      RAYSIFT_CLI_PATH + "' " + args + " --threads 1",
+        return test::run_captured(env + " timeout -k 5 60 '" + RAYSIFT_MPIEXEC + "' --oversubscribe -np " +
+                                      std::to_string(ranks) + " '" + RAYSIFT_CLI_PATH + "' " + args + " --threads 1",
                                   dir_);
     }
 #endif
@@ -187,10 +190,11 @@ TEST_F(RenderFarm, AnAnimationWritesEachFrameAndARestartRendersOnlyTheMissing) {
 }
 
 TEST_F(RenderFarm, BadAnimationFlagsAreOneLineErrors) {
-    for (const std::string& flags : {std::string("--frames 3 -o '" + path("no-number.png") + "'"),
-                                     std::string("--frames 3 --frame-range 2:7 -o '" + path("f-#.png") + "'"),
-                                     std::string("--frames 3 --frame-range two -o '" + path("f-#.png") + "'"),
-                                     std::string("--frames 3 --dump-rays '" + path("rays") + "' -o '" + path("f-#.png") + "'")}) {
+    for (const std::string& flags :
+         {std::string("--frames 3 -o '" + path("no-number.png") + "'"),
+          std::string("--frames 3 --frame-range 2:7 -o '" + path("f-#.png") + "'"),
+          std::string("--frames 3 --frame-range two -o '" + path("f-#.png") + "'"),
+          std::string("--frames 3 --dump-rays '" + path("rays") + "' -o '" + path("f-#.png") + "'")}) {
         SCOPED_TRACE(flags);
         const test::Outcome r = raysift(kRender + flags);
         EXPECT_NE(r.code, 0);
@@ -199,7 +203,51 @@ TEST_F(RenderFarm, BadAnimationFlagsAreOneLineErrors) {
     }
 }
 
+/// Whether `raysift compare A B` finds every ray agreeing.
+void expect_same_hits(const test::Outcome& compare) {
+    ASSERT_EQ(compare.code, 0) << compare.err;
+    const auto record = nlohmann::json::parse(compare.out);
+    EXPECT_EQ(record["agree"], record["rays"]) << compare.out;
+}
+
+TEST_F(RenderFarm, APartitionedTraceInOneProcessGivesTheWholeScenesHits) {
+    ASSERT_EQ(raysift("rays builtin:random-2000 --res 40x30 -o '" + path("rays") + "'").code, 0);
+    for (const std::string& kind : {"primary", "diffuse"}) {
+        const std::string rays = "'" + path("rays/" + kind + ".rays") + "'";
+        ASSERT_EQ(
+            raysift("trace builtin:random-2000 " + rays + " --accel brute-force -o '" + path("whole.hits") + "'").code,
+            0);
+        const test::Outcome parts = raysift("trace builtin:random-2000 " + rays + " --accel bvh8 --partitions 5 -o '" +
+                                            path("parts.hits") + "'");
+        ASSERT_EQ(parts.code, 0) << parts.err;
+        const auto record = nlohmann::json::parse(parts.out);
+        EXPECT_EQ(record["parts"].size(), 5u);
+        EXPECT_GE(record["visits_per_ray"].get<double>(), 1.0);
+        expect_same_hits(raysift("compare '" + path("whole.hits") + "' '" + path("parts.hits") + "'"));
+    }
+}
+
 #ifdef RAYSIFT_MPIEXEC
+
+TEST_F(RenderFarm, ADataParallelTraceOverTwoAndFourRanksGivesTheWholeScenesHits) {
+    ASSERT_EQ(raysift("rays builtin:random-2000 --res 40x30 -o '" + path("rays") + "'").code, 0);
+    const std::string rays = "'" + path("rays/diffuse.rays") + "'";
+    ASSERT_EQ(
+        raysift("trace builtin:random-2000 " + rays + " --accel brute-force -o '" + path("whole.hits") + "'").code, 0);
+    for (int ranks : {2, 4}) {
+        SCOPED_TRACE(ranks);
+        const test::Outcome r =
+            over_ranks(ranks, "trace builtin:random-2000 " + rays + " --accel bvh8 -o '" + path("ranks.hits") + "'");
+        ASSERT_EQ(r.code, 0) << r.err;
+        const auto record = nlohmann::json::parse(r.out);  // one record, from rank 0
+        ASSERT_EQ(record["ranks"].size(), size_t(ranks));
+        uint64_t triangles = 0;
+        for (const auto& rank : record["ranks"]) triangles += rank["triangles"].get<uint64_t>();
+        EXPECT_GE(triangles, 2000u);  // each rank holds its region's triangles only
+        EXPECT_LT(record["ranks"][0]["triangles"].get<uint64_t>(), 2000u);
+        expect_same_hits(raysift("compare '" + path("whole.hits") + "' '" + path("ranks.hits") + "'"));
+    }
+}
 
 TEST_F(RenderFarm, OneTwoAndFourRanksGiveTheSingleProcessImage) {
     const test::Outcome alone = raysift(kRender + "-o '" + path("alone.exr") + "'");
@@ -251,7 +299,8 @@ TEST_F(RenderFarm, ADeadRankStopsTheJobLeavingOnlyWholeFramesAndARestartFinishes
     ASSERT_EQ(again.code, 0) << again.err;
     EXPECT_EQ(nlohmann::json::parse(again.out)["frames_skipped"], kept);
     for (int f = 0; f < 4; ++f)
-        EXPECT_EQ(test::slurp(path("f-0" + std::to_string(f) + ".exr")), test::slurp(path("alone-0" + std::to_string(f) + ".exr")));
+        EXPECT_EQ(test::slurp(path("f-0" + std::to_string(f) + ".exr")),
+                  test::slurp(path("alone-0" + std::to_string(f) + ".exr")));
 }
 
 #endif

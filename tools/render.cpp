@@ -14,11 +14,11 @@
 #include <optional>
 
 #include "cli.h"
-#include "render_farm.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/render/integrator.h"
 #include "raysift/render/world.h"
+#include "render_farm.h"
 
 namespace raysift::cli {
 
@@ -136,7 +136,8 @@ void apply_integrator_flags(World& world, const RenderFlags& flags) {
     if (!flags.shutter.empty()) {
         const auto v = parse_numbers(flags.shutter, 2, "--shutter", "OPEN,CLOSE within [0, 1]");
         if (!(v[0] >= 0 && v[0] <= v[1] && v[1] <= 1))
-            throw std::invalid_argument("--shutter: '" + flags.shutter + "' is not OPEN,CLOSE with 0 <= OPEN <= CLOSE <= 1");
+            throw std::invalid_argument("--shutter: '" + flags.shutter +
+                                        "' is not OPEN,CLOSE with 0 <= OPEN <= CLOSE <= 1");
         world.camera.shutter_open = v[0];
         world.camera.shutter_close = v[1];
     }
@@ -146,7 +147,8 @@ void apply_integrator_flags(World& world, const RenderFlags& flags) {
     if (!flags.environment.empty()) {
         const auto v = parse_numbers(flags.environment, 3, "--environment", "R,G,B radiance, not negative");
         if (v[0] < 0 || v[1] < 0 || v[2] < 0)
-            throw std::invalid_argument("--environment: '" + flags.environment + "' is not R,G,B radiance, not negative");
+            throw std::invalid_argument("--environment: '" + flags.environment +
+                                        "' is not R,G,B radiance, not negative");
         world.environment = {v[0], v[1], v[2]};
     }
 }
@@ -251,7 +253,8 @@ Json integrator_record(const RenderFlags& flags, const World& world, const std::
     double busiest = 0, busy = 0;
     for (size_t r = 0; r < farm.ranks.size(); ++r) {
         const RankFigures& f = farm.ranks[r];
-        ranks.push_back({{"rank", r}, {"units", f.units}, {"rays", f.rays}, {"busy_seconds", rounded(f.busy_seconds, 3)}});
+        ranks.push_back(
+            {{"rank", r}, {"units", f.units}, {"rays", f.rays}, {"busy_seconds", rounded(f.busy_seconds, 3)}});
         busiest = std::max(busiest, f.busy_seconds);
         busy += f.busy_seconds;
     }
@@ -297,7 +300,9 @@ int run_integrator(const RenderFlags& flags) {
             std::unique_ptr<Accel> accel = build_accel(name, world.scene, config);
             const size_t pixels = size_t(world.camera.width) * size_t(world.camera.height);
             const auto start = std::chrono::steady_clock::now();
-            auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+            auto elapsed = [&] {
+                return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+            };
             options.on_pass = [&](int done, int total) { progress.set(progress_bar(done, total, elapsed(), pixels)); };
             progress.set(progress_bar(0, options.spp, 0, pixels));
             FarmResult farm;

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "mpi_session.h"
 #include "raysift/render/integrator.h"
 #include "raysift/render/render_job.h"
 
@@ -50,32 +51,6 @@ struct FarmResult {
 };
 
 #ifdef RAYSIFT_HAVE_MPI
-/// True when an MPI launcher (mpirun) started this process.
-bool mpi_launched();
-
-/// MPI_Init_thread on construction, MPI_Finalize on destruction.
-class MpiSession {
-public:
-    MpiSession();
-    ~MpiSession();
-    MpiSession(const MpiSession&) = delete;
-    MpiSession& operator=(const MpiSession&) = delete;
-    int rank() const { return rank_; }
-    int size() const { return size_; }
-    /// Ends every rank at once, with `code` as the exit status.
-    [[noreturn]] void abort(int code);
-    /// Rank 0, after the lost ranks' work was done by the others: ends the
-    /// job, whose lost ranks would never reach MPI_Finalize. A lost rank on
-    /// this machine is killed, and the launcher then ends the job as for a
-    /// rank that died; a lost rank elsewhere makes it MPI_Abort.
-    [[noreturn]] void end_without(const std::vector<int>& lost_ranks, int code);
-
-private:
-    int rank_ = 0, size_ = 1;
-    std::vector<long> pids_;           ///< each rank's process id
-    std::vector<std::string> hosts_;  ///< each rank's processor name
-};
-
 /// Renders the frames over every rank of the session: each rank has built
 /// the same world's structure; rank 0 hands out the units, renders units
 /// itself on a thread of its own, and writes the frames. Returns on every

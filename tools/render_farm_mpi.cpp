@@ -18,7 +18,6 @@
 
 #include <atomic>
 #include <chrono>
-#include <csignal>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -26,8 +25,6 @@
 #include <mutex>
 #include <stdexcept>
 #include <thread>
-#include <sys/types.h>
-#include <unistd.h>
 
 #include "raysift/core/parallel.h"
 #include "render_farm.h"
@@ -100,7 +97,8 @@ Fault fault_from_environment() {
     char kind[8] = {};
     if (std::sscanf(text, "%7[a-z]:%d:%lld", kind, &f.rank, &f.after) != 3 ||
         (std::strcmp(kind, "hang") != 0 && std::strcmp(kind, "die") != 0))
-        throw std::invalid_argument("RAYSIFT_FAULT: '" + std::string(text) + "' is not hang:RANK:UNITS or die:RANK:UNITS");
+        throw std::invalid_argument("RAYSIFT_FAULT: '" + std::string(text) +
+                                    "' is not hang:RANK:UNITS or die:RANK:UNITS");
     f.kind = std::strcmp(kind, "hang") == 0 ? Fault::hang : Fault::die;
     return f;
 }
@@ -109,22 +107,6 @@ void act_on_fault(const Fault& fault, int rank, long long units_done) {
     if (fault.kind == Fault::none || fault.rank != rank || units_done < fault.after) return;
     if (fault.kind == Fault::die) std::_Exit(9);
     for (;;) std::this_thread::sleep_for(std::chrono::seconds(1));
-}
-
-/// The frame being written when the launcher stops the job, for its partial file to go.
-char g_partial[4096] = {};
-/// Set once every frame is written and rank 0 ends the job itself: its exit status.
-volatile std::sig_atomic_t g_ending = 0;
-
-/// Said when the launcher stops the job (a rank died): what was kept.
-void on_stopped(int) {
-    if (g_ending) std::_Exit(int(g_ending));
-    if (g_partial[0]) ::unlink(g_partial);
-    static const char msg[] =
-        "raysift render: error: the MPI job was stopped before the render finished (a rank ended or was "
-        "killed); frames already written are whole and kept, the others were not written\n";
-    [[maybe_unused]] const auto n = ::write(2, msg, sizeof msg - 1);
-    std::_Exit(1);
 }
 
 /// The units of the frames: frame-major, tiles row-major within a frame.
@@ -164,7 +146,10 @@ private:
 class FrameAssembly {
 public:
     FrameAssembly(const UnitPlan& plan, const Camera& camera, float exposure)
-        : plan_(plan), camera_(camera), exposure_(exposure), images_(plan.count() / std::max<size_t>(1, plan.tiles_per_frame())),
+        : plan_(plan),
+          camera_(camera),
+          exposure_(exposure),
+          images_(plan.count() / std::max<size_t>(1, plan.tiles_per_frame())),
           missing_(images_.size(), plan.tiles_per_frame()) {}
 
     /// Places a unit's tile; writes its frame when it was the last.
@@ -173,10 +158,9 @@ public:
         if (images_[f].pixels.empty()) images_[f] = FloatImage(camera_.width, camera_.height);
         place_tile(images_[f], plan_.tile_of(unit), tile);
         if (--missing_[f] > 0) return;
-        const std::string partial = partial_path(plan_.frame(f).path);
-        if (partial.size() < sizeof g_partial) std::memcpy(g_partial, partial.c_str(), partial.size() + 1);
+        MpiSession::set_unfinished_file(partial_path(plan_.frame(f).path));
         write_frame(plan_.frame(f).path, images_[f], exposure_);
-        g_partial[0] = '\0';
+        MpiSession::set_unfinished_file("");
         images_[f] = FloatImage();
         ++figures.written;
         if (images_.size() > 1)
@@ -214,8 +198,8 @@ void serve_as_worker(int rank, const World& world, const Accel& accel, const Int
 /// Rank 0: the queue, its own renderer thread and the frames.
 class Dispatcher {
 public:
-    Dispatcher(int size, const World& world, const Accel& accel, const IntegratorOptions& options,
-               const UnitPlan& plan, const FarmOptions& farm, const Fault& fault)
+    Dispatcher(int size, const World& world, const Accel& accel, const IntegratorOptions& options, const UnitPlan& plan,
+               const FarmOptions& farm, const Fault& fault)
         : size_(size),
           world_(world),
           accel_(accel),
@@ -276,7 +260,8 @@ private:
         int live = size_ - 1;
         std::array<double, kHeader> header{};
         MPI_Request request = MPI_REQUEST_NULL;
-        if (live > 0) MPI_Irecv(header.data(), int(kHeader), MPI_DOUBLE, MPI_ANY_SOURCE, kTagResult, MPI_COMM_WORLD, &request);
+        if (live > 0)
+            MPI_Irecv(header.data(), int(kHeader), MPI_DOUBLE, MPI_ANY_SOURCE, kTagResult, MPI_COMM_WORLD, &request);
         for (;;) {
             bool progress = false;
             if (live > 0) {
@@ -297,16 +282,18 @@ private:
                 for (const auto& lost : queue_.expire(seconds_now())) {
                     std::cerr << "raysift render: error: rank " << lost.worker << " held tile "
                               << lost.unit % plan_.tiles_per_frame() << " of frame "
-                              << plan_.frame(plan_.frame_of(lost.unit)).index << " for more than "
-                              << queue_timeout() << " s; the other ranks render it\n";
+                              << plan_.frame(plan_.frame_of(lost.unit)).index << " for more than " << queue_timeout()
+                              << " s; the other ranks render it\n";
                     if (!stopped[size_t(lost.worker)]) --live;
                     stopped[size_t(lost.worker)] = true;
                 }
                 for (int r = 1; r < size_; ++r) {
                     if (!waiting[size_t(r)] || stopped[size_t(r)]) continue;
                     long long next = -1;
-                    if (const auto unit = queue_.next(r, seconds_now())) next = (long long)*unit;
-                    else if (!queue_.done()) continue;  // others hold the last units: ask again later
+                    if (const auto unit = queue_.next(r, seconds_now()))
+                        next = (long long)*unit;
+                    else if (!queue_.done())
+                        continue;  // others hold the last units: ask again later
                     else {
                         stopped[size_t(r)] = true;
                         --live;
@@ -378,53 +365,6 @@ private:
 
 }  // namespace
 
-bool mpi_launched() {
-    for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"})
-        if (std::getenv(v)) return true;
-    return false;
-}
-
-MpiSession::MpiSession() {
-    int provided = 0;
-    MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
-    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
-    MPI_Comm_size(MPI_COMM_WORLD, &size_);
-    if (provided < MPI_THREAD_FUNNELED) {
-        MPI_Finalize();
-        throw std::runtime_error("MPI: the library does not allow a rank more than one thread");
-    }
-    // Where every rank runs, for ending a lost one.
-    char name[MPI_MAX_PROCESSOR_NAME] = {};
-    int length = 0;
-    MPI_Get_processor_name(name, &length);
-    std::vector<char> names(size_t(size_) * MPI_MAX_PROCESSOR_NAME);
-    MPI_Allgather(name, MPI_MAX_PROCESSOR_NAME, MPI_CHAR, names.data(), MPI_MAX_PROCESSOR_NAME, MPI_CHAR, MPI_COMM_WORLD);
-    const long pid = long(::getpid());
-    pids_.resize(size_t(size_));
-    MPI_Allgather(&pid, 1, MPI_LONG, pids_.data(), 1, MPI_LONG, MPI_COMM_WORLD);
-    for (int r = 0; r < size_; ++r) hosts_.emplace_back(names.data() + size_t(r) * MPI_MAX_PROCESSOR_NAME);
-}
-
-MpiSession::~MpiSession() { MPI_Finalize(); }
-
-void MpiSession::end_without(const std::vector<int>& lost_ranks, int code) {
-    for (int r : lost_ranks)
-        if (hosts_[size_t(r)] != hosts_[size_t(rank_)]) abort(code);
-    std::cout << std::flush;
-    std::cerr << std::flush;
-    g_ending = code;
-    for (int r : lost_ranks) ::kill(pid_t(pids_[size_t(r)]), SIGKILL);
-    std::this_thread::sleep_for(std::chrono::seconds(10));  // the launcher's SIGTERM comes first
-    std::_Exit(code);
-}
-
-void MpiSession::abort(int code) {
-    std::cout << std::flush;
-    std::cerr << std::flush;
-    MPI_Abort(MPI_COMM_WORLD, code);
-    std::_Exit(code);
-}
-
 FarmResult render_frames_over_ranks(const MpiSession& session, const World& world, const Accel& accel,
                                     const IntegratorOptions& options, const std::vector<Frame>& all_frames,
                                     const FarmOptions& farm) {
@@ -445,7 +385,9 @@ FarmResult render_frames_over_ranks(const MpiSession& session, const World& worl
 
     FarmResult result;
     if (session.rank() == 0) {
-        std::signal(SIGTERM, on_stopped);
+        MpiSession::on_launcher_stop(
+            "raysift render: error: the MPI job was stopped before the render finished (a rank ended or was "
+            "killed); frames already written are whole and kept, the others were not written\n");
         Dispatcher dispatcher(session.size(), world, accel, options, plan, farm, fault);
         result = dispatcher.run();
         result.frames.skipped = int(all_frames.size() - frames.size());

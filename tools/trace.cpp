@@ -3,11 +3,17 @@
 // accel/timing.h, prints one JSON record of the build and trace figures and
 // optionally writes the .hits file. Rays of a version-2 file are traced at
 // their times (a static scene ignores them).
+#include <algorithm>
+#include <chrono>
+#include <optional>
+
 #include "cli.h"
+#include "raysift/accel/data_parallel.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/ray_files.h"
+#include "trace_mpi.h"
 
 namespace raysift::cli {
 
@@ -21,12 +27,106 @@ struct TraceFlags {
     std::string mode = "single";
     unsigned threads = 0;
     int repeat = 1;
+    int partitions = 0;
     std::string out;
 };
 
 bool ends_with(const std::string& s, const std::string& suffix) {
     return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
+
+/// The figures of forwarding rays between parts, per ray.
+Json forwarding_json(uint64_t rays, uint64_t visits, uint64_t forwards, int rounds) {
+    const double n = rays ? double(rays) : 1.0;
+    return {{"rounds", rounds},
+            {"visits_per_ray", rounded(double(visits) / n, 4)},
+            {"forwards_per_ray", rounded(double(forwards) / n, 4)},
+            {"forwarded_bytes_per_ray", rounded(double(forwards * sizeof(TravellingRay)) / n, 2)}};
+}
+
+/// Busiest over mean: 1 when every part traces as many rays as the others.
+double imbalance(const std::vector<uint64_t>& load) {
+    uint64_t total = 0, most = 0;
+    for (uint64_t v : load) {
+        total += v;
+        most = std::max(most, v);
+    }
+    return total ? double(most) * double(load.size()) / double(total) : 1.0;
+}
+
+/// --partitions N: the data-parallel trace of N ranks, simulated in this process.
+Json trace_partitioned(const TraceFlags& flags, const Scene& scene, std::span<const Ray> rays, Query query,
+                       const AccelConfig& config, std::vector<Hit>& hits, Progress& progress) {
+    progress.set(scene.name + ": building " + std::to_string(flags.partitions) + " parts of " + flags.accel);
+    const auto build_start = std::chrono::steady_clock::now();
+    const DataParallelTracer tracer(scene, flags.partitions, flags.accel, config);
+    const double build_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - build_start).count();
+    ForwardingFigures figures;
+    std::vector<double> ms;
+    for (int run = 0; run <= flags.repeat; ++run) {  // run 0 warms up
+        progress.set(scene.name + ": tracing through " + std::to_string(flags.partitions) + " parts");
+        const auto start = std::chrono::steady_clock::now();
+        figures = tracer.trace(query, rays, hits);
+        if (run > 0)
+            ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    }
+    std::nth_element(ms.begin(), ms.begin() + ptrdiff_t(ms.size() / 2), ms.end());
+    const double median = ms[ms.size() / 2];
+    Json parts = Json::array();
+    uint64_t most_memory = 0;
+    for (size_t p = 0; p < tracer.parts().size(); ++p) {
+        const uint64_t memory = tracer.parts()[p].scene.empty() ? 0 : tracer.memory_bytes(p);
+        most_memory = std::max(most_memory, memory);
+        parts.push_back({{"part", p},
+                         {"triangles", tracer.parts()[p].scene.size()},
+                         {"memory_bytes", memory},
+                         {"visits", figures.visits_per_part[p]}});
+    }
+    Json record = {{"partitions", flags.partitions},
+                   {"build_ms", rounded(build_ms, 3)},
+                   {"trace_ms", rounded(median, 3)},
+                   {"mrays_s", rounded(median > 0 ? double(rays.size()) / median / 1e3 : 0.0, 6)},
+                   {"largest_part_memory_bytes", most_memory},
+                   {"imbalance", rounded(imbalance(figures.visits_per_part), 3)},
+                   {"parts", parts}};
+    record.update(forwarding_json(figures.rays, figures.visits, figures.forwards, figures.rounds));
+    return record;
+}
+
+#ifdef RAYSIFT_HAVE_MPI
+/// Under mpirun: one part per rank, rays forwarded between the ranks.
+Json trace_on_ranks(const MpiSession& session, Scene scene, std::span<const Ray> rays, Query query,
+                    const std::string& accel, const AccelConfig& config, std::vector<Hit>& hits) {
+    DistributedTrace t = trace_over_ranks(session, std::move(scene), rays, query, accel, config);
+    if (session.rank() != 0) return {};
+    hits = std::move(t.hits);
+    Json ranks = Json::array();
+    std::vector<uint64_t> load;
+    uint64_t visits = 0, forwards = 0, most_memory = 0;
+    for (size_t r = 0; r < t.ranks.size(); ++r) {
+        const RankShare& s = t.ranks[r];
+        ranks.push_back({{"rank", r},
+                         {"triangles", s.triangles},
+                         {"memory_bytes", s.memory_bytes},
+                         {"visits", s.visits},
+                         {"trace_seconds", rounded(s.trace_seconds, 4)},
+                         {"build_ms", rounded(s.build_ms, 3)}});
+        load.push_back(s.visits);
+        visits += s.visits;
+        forwards += s.forwards;
+        most_memory = std::max(most_memory, s.memory_bytes);
+    }
+    Json record = {{"ranks", ranks},
+                   {"partitions", t.ranks.size()},
+                   {"trace_ms", rounded(t.seconds * 1e3, 3)},
+                   {"mrays_s", rounded(t.seconds > 0 ? double(rays.size()) / t.seconds / 1e6 : 0.0, 6)},
+                   {"largest_part_memory_bytes", most_memory},
+                   {"imbalance", rounded(imbalance(load), 3)}};
+    record.update(forwarding_json(rays.size(), visits, forwards, t.rounds));
+    return record;
+}
+#endif
 
 int run_trace(const TraceFlags& flags) {
     // The last positional that is a .rays file is the ray file; every other one is part of the scene.
@@ -39,48 +139,93 @@ int run_trace(const TraceFlags& flags) {
     const AccelConfig config = flags.build.config();
     find_accel(flags.accel);  // an unknown name fails before any loading
 
-    Progress progress("trace");
-    Scene scene = load_scenes(scenes, &progress);
-    progress.set("reading " + rays_path);
-    const TimedRays timed = read_timed_rays(rays_path);
-    const std::vector<Ray>& rays = timed.rays;
-    std::vector<Hit> hits(rays.size());
-    const Query query = flags.occluded ? Query::any : Query::closest;
-    Json record;
-    with_threads(flags.threads, [&] {
-        progress.set(scene.name + ": building " + flags.accel);
-        auto accel = build_accel(flags.accel, scene, config);
-        const TraceTiming timing = time_trace(*accel, query, rays, timed.times, hits, mode, flags.repeat, [&](int run) {
-            progress.set(scene.name + " " + flags.accel + ": " +
-                         (run == 0 ? std::string("warming up")
-                                   : "tracing " + std::to_string(run) + "/" + std::to_string(flags.repeat)));
+#ifdef RAYSIFT_HAVE_MPI
+    std::optional<MpiSession> mpi;
+    if (mpi_launched()) mpi.emplace();
+    const bool lead = !mpi || mpi->rank() == 0;
+#else
+    const bool lead = true;
+#endif
+    try {
+        Progress progress("trace");
+        Scene scene = load_scenes(scenes, &progress);
+        progress.set("reading " + rays_path);
+        const TimedRays timed = read_timed_rays(rays_path);
+        const std::vector<Ray>& rays = timed.rays;
+        std::vector<Hit> hits(rays.size());
+        const Query query = flags.occluded ? Query::any : Query::closest;
+        const bool partitioned = flags.partitions > 0;
+        Json record;
+        auto describe = [&](Json figures) {
+            size_t hit_count = 0;
+            for (const Hit& h : hits) hit_count += h.is_hit();
+            Json head = {{"accel", flags.accel},
+                         {"scene", scene.name},
+                         {"triangles", scene.size()},
+                         {"rays", rays.size()},
+                         {"hits", hit_count},
+                         {"threads", current_threads()},
+                         {"query", flags.occluded ? "any" : "closest"}};
+            head.update(figures);
+            return head;
+        };
+        with_threads(flags.threads, [&] {
+#ifdef RAYSIFT_HAVE_MPI
+            if (mpi) {
+                const size_t triangles = scene.size();
+                const std::string name = scene.name;
+                record = trace_on_ranks(*mpi, std::move(scene), rays, query, flags.accel, config, hits);
+                if (!lead) return;
+                scene.name = name;  // for the record: the whole scene's name and size
+                record = describe(record);
+                record["triangles"] = triangles;
+                return;
+            }
+#endif
+            if (partitioned) {
+                record = describe(trace_partitioned(flags, scene, rays, query, config, hits, progress));
+                return;
+            }
+            progress.set(scene.name + ": building " + flags.accel);
+            auto accel = build_accel(flags.accel, scene, config);
+            const TraceTiming timing =
+                time_trace(*accel, query, rays, timed.times, hits, mode, flags.repeat, [&](int run) {
+                    progress.set(scene.name + " " + flags.accel + ": " +
+                                 (run == 0 ? std::string("warming up")
+                                           : "tracing " + std::to_string(run) + "/" + std::to_string(flags.repeat)));
+                });
+            size_t hit_count = 0;
+            for (const Hit& h : hits) hit_count += h.is_hit();
+            record = {{"accel", flags.accel},
+                      {"scene", scene.name},
+                      {"triangles", scene.size()},
+                      {"time_steps", scene.time_step_count()},
+                      {"rays", rays.size()},
+                      {"timed_rays", !timed.times.empty()},
+                      {"hits", hit_count},
+                      {"threads", current_threads()},
+                      {"quality", to_string(config.quality)},
+                      {"params", params_json(config)},
+                      {"build_ms", rounded(accel->build_ms(), 3)},
+                      {"trace_ms", rounded(timing.median_ms, 3)},
+                      {"mrays_s", rounded(timing.mrays_per_s(), 6)},
+                      {"memory_bytes", accel->memory_bytes()},
+                      {"query", flags.occluded ? "any" : "closest"},
+                      {"mode", to_string(mode)},
+                      {"repeat", flags.repeat}};
         });
-        size_t hit_count = 0;
-        for (const Hit& h : hits) hit_count += h.is_hit();
-        record = {{"accel", flags.accel},
-                  {"scene", scene.name},
-                  {"triangles", scene.size()},
-                  {"time_steps", scene.time_step_count()},
-                  {"rays", rays.size()},
-                  {"timed_rays", !timed.times.empty()},
-                  {"hits", hit_count},
-                  {"threads", current_threads()},
-                  {"quality", to_string(config.quality)},
-                  {"params", params_json(config)},
-                  {"build_ms", rounded(accel->build_ms(), 3)},
-                  {"trace_ms", rounded(timing.median_ms, 3)},
-                  {"mrays_s", rounded(timing.mrays_per_s(), 6)},
-                  {"memory_bytes", accel->memory_bytes()},
-                  {"query", flags.occluded ? "any" : "closest"},
-                  {"mode", to_string(mode)},
-                  {"repeat", flags.repeat}};
-    });
-    if (!flags.out.empty()) {
-        progress.set("writing " + flags.out);
-        write_hits(flags.out, hits);
+        if (!lead) return 0;
+        if (!flags.out.empty()) {
+            progress.set("writing " + flags.out);
+            write_hits(flags.out, hits);
+        }
+        progress.clear();
+        print_json_line(record);
+        return 0;
+    } catch (...) {
+        if (lead) throw;
+        return 1;  // every rank meets the same bad input: rank 0 says it
     }
-    print_json_line(record);
-    return 0;
 }
 
 }  // namespace
@@ -97,6 +242,10 @@ void add_trace_command(CLI::App& app, Runner& run) {
     cmd->add_option("--repeat", flags->repeat, "timed traces (after one warm-up); trace_ms is their median")
         ->capture_default_str()
         ->check(CLI::Range(1, 1000));
+    cmd->add_option("--partitions", flags->partitions,
+                    "trace as N ranks of a data-parallel renderer would, in this process: the scene cut into N "
+                    "parts, one structure each, rays forwarded between them (under mpirun: one part per rank)")
+        ->check(CLI::Range(1, 4096));
     cmd->add_option("-o,--output", flags->out, "write the hits to this .hits file");
     cmd->callback([&run, flags] { run = [flags] { return run_trace(*flags); }; });
 }
