@@ -22,8 +22,7 @@ std::string numbered(const std::string& pattern, int number) {
 
 }  // namespace
 
-std::vector<Frame> animation_frames(const std::string& pattern, int count, int first, int last,
-                                    const Camera& camera) {
+std::vector<Frame> animation_frames(const std::string& pattern, int count, int first, int last, const Camera& camera) {
     if (count < 1) throw std::invalid_argument("frames: the count must be at least 1");
     if (first < 0 || last < first || last >= count)
         throw std::invalid_argument("frames: the range " + std::to_string(first) + ":" + std::to_string(last) +
@@ -93,6 +92,8 @@ std::vector<WorkQueue::Lost> WorkQueue::expire(double now) {
     return found;
 }
 
-bool WorkQueue::lost(int worker) const { return std::find(lost_.begin(), lost_.end(), worker) != lost_.end(); }
+bool WorkQueue::lost(int worker) const {
+    return std::find(lost_.begin(), lost_.end(), worker) != lost_.end();
+}
 
 }  // namespace raysift
