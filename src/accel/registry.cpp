@@ -4,6 +4,7 @@
 // (AccelInfo::add_variant), and the registry puts the default one first.
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
+#include "raysift/accel/bounding_volumes/volume_bvh.h"
 #include "raysift/accel/bsp/bsp.h"
 #include "raysift/accel/embree.h"
 #include "raysift/accel/grid/grids.h"
@@ -35,6 +36,7 @@ const std::vector<AccelInfo>& accel_registry() {
         register_bvh(r);
         register_kdtree(r);
         register_bsp(r);
+        register_bounding_volumes(r);
         motion::register_motion_bvh(r);
         for (AccelInfo& info : r) add_default_variant(info);
         return r;

@@ -1,0 +1,161 @@
+// The ray/volume tests and fits of each bounding-volume kind (volume_bvh.h
+// lists them and their papers). A Volume policy has a per-ray part (Ray),
+// a test of one node's floats, and a fit over a node's triangle vertices.
+// Slab distances follow Ize, "Robust BVH Ray Traversal" (JCGT 2013): the
+// near and far planes chosen once per ray by the sign of 1/dir, NaN from a
+// ray lying in a slab plane ignored, the far distance widened; a slab of a
+// direction other than an axis also pads the ray's projected origin by a
+// bound on its rounding.
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <span>
+
+#include "raysift/accel/bvh/ray_box.h"
+#include "raysift/core/bbox.h"
+#include "raysift/core/ray.h"
+
+namespace raysift::bv::detail {
+
+/// The far distance of a padded slab, widened for the roundings of the product and the reciprocal.
+inline constexpr float kSlabWidening = 2.0f * bvh::gamma_bound(5);
+/// Relative pad of a projected ray origin: far above the rounding of the projection and its float
+/// conversion, and of the watertight test, which can place a hit a few roundings outside its triangle.
+inline constexpr double kOriginPad = 0x1p-21;
+
+/// The fixed slab orientations: the axes, the 4 cube diagonals, the 6 edge diagonals.
+inline constexpr float kAxes[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+inline constexpr float kCorners[4][3] = {{1, 1, 1}, {1, 1, -1}, {1, -1, 1}, {-1, 1, 1}};
+inline constexpr float kEdges[6][3] = {{1, 1, 0}, {1, -1, 0}, {1, 0, 1}, {1, 0, -1}, {0, 1, 1}, {0, 1, -1}};
+
+/// The float below x (for a lower bound) and above it (an upper bound): one ulp beyond the
+/// nearest float, which is always on the safe side.
+inline float down(double x) { return std::nextafter(float(x), -INFINITY); }
+inline float up(double x) { return std::nextafter(float(x), INFINITY); }
+
+inline double dot3(const float* d, const Vec3& v) { return double(d[0]) * v.x + double(d[1]) * v.y + double(d[2]) * v.z; }
+inline double abs_dot3(const float* d, const Vec3& v) {
+    return std::fabs(double(d[0]) * v.x) + std::fabs(double(d[1]) * v.y) + std::fabs(double(d[2]) * v.z);
+}
+
+/// One ray against M slabs of fixed directions: the projected origin, padded towards each side,
+/// and the reciprocal of the projected direction.
+template <int M>
+struct SlabRay {
+    float near_o[M], far_o[M], inv[M];
+    bool near_hi[M];
+    float tmin;
+
+    SlabRay(const Ray& r, const float (*dirs)[3]) : tmin(r.tmin) {
+        for (int i = 0; i < M; ++i) {
+            const double o = dot3(dirs[i], r.org), den = dot3(dirs[i], r.dir);
+            const double pad = kOriginPad * abs_dot3(dirs[i], r.org) + 1e-37;
+            inv[i] = 1.0f / float(den);  // +-inf for a zero projection, with its sign
+            near_hi[i] = std::signbit(inv[i]);
+            // Near distance: from the far side of the padded origin; far distance: from the near side.
+            near_o[i] = near_hi[i] ? down(o - pad) : up(o + pad);
+            far_o[i] = near_hi[i] ? up(o + pad) : down(o - pad);
+        }
+    }
+
+    /// Slabs `first .. first + count` of the ray against lo[], hi[]: a hit within [tmin, tmax] writes tnear.
+    bool test(int first, int count, const float* lo, const float* hi, float tmax, float& tnear) const {
+        float tn = tmin, tf = tmax;
+        for (int k = 0; k < count; ++k) {
+            const int i = first + k;
+            const float near_plane = near_hi[i] ? hi[k] : lo[k], far_plane = near_hi[i] ? lo[k] : hi[k];
+            tn = bvh::max_ignoring_nan((near_plane - near_o[i]) * inv[i], tn);
+            tf = bvh::min_ignoring_nan((far_plane - far_o[i]) * inv[i], tf);
+        }
+        tnear = tn;
+        return tn <= tf + std::fabs(tf) * kSlabWidening;
+    }
+};
+
+/// The lowest and highest projection of the vertices on a direction, rounded outwards.
+inline void slab_extent(const float* d, std::span<const Vec3> verts, float& lo, float& hi) {
+    double l = INFINITY, h = -INFINITY;
+    for (const Vec3& v : verts) {
+        const double p = dot3(d, v);
+        l = std::min(l, p), h = std::max(h, p);
+    }
+    lo = down(l), hi = up(h);
+}
+
+/// A k-DOP (or the AABB, k = 6) of fixed directions: lo[M] then hi[M].
+template <int M>
+struct Dop {
+    static constexpr uint32_t kStride = 2 * M;
+    static const std::array<std::array<float, 3>, M>& directions();
+    static const float (*dirs())[3] { return reinterpret_cast<const float(*)[3]>(directions().data()); }
+
+    struct RayData {
+        SlabRay<M> slabs;
+        RayData(const Ray& r, double) : slabs(r, dirs()) {}
+    };
+    static bool hit(const RayData& r, const float* v, float tmax, float& tnear) {
+        return r.slabs.test(0, M, v, v + M, tmax, tnear);
+    }
+    static void fit(std::span<const Vec3> verts, float* out) {
+        for (int i = 0; i < M; ++i) slab_extent(dirs()[i], verts, out[i], out[M + i]);
+    }
+};
+
+/// The 32 frames of the discrete-orientation OBB: rotations by 0, 22.5, 45 and 67.5 degrees
+/// about z, then the same about y, then 0 or 45 degrees about x; 3 directions each.
+inline constexpr int kFrames = 32;
+const std::array<std::array<float, 3>, 3 * kFrames>& frame_directions();
+
+/// An oriented box in one of the fixed frames: the frame's index (as bits), lo[3], hi[3], one unused.
+struct DiscreteObb {
+    static constexpr uint32_t kStride = 8;
+    static const float (*dirs())[3] { return reinterpret_cast<const float(*)[3]>(frame_directions().data()); }
+    struct RayData {
+        SlabRay<3 * kFrames> slabs;
+        RayData(const Ray& r, double) : slabs(r, dirs()) {}
+    };
+    static bool hit(const RayData& r, const float* v, float tmax, float& tnear) {
+        uint32_t frame;
+        std::memcpy(&frame, v, sizeof frame);
+        return r.slabs.test(int(3 * frame), 3, v + 1, v + 4, tmax, tnear);
+    }
+    static void fit(std::span<const Vec3> verts, float* out);
+};
+
+/// An oriented box with its own frame: 3 axes (9 floats), lo[3], hi[3], one unused. Tested in double.
+struct Obb {
+    static constexpr uint32_t kStride = 16;
+    struct RayData {
+        double org[3], dir[3];
+        float tmin;
+        RayData(const Ray& r, double) : org{r.org.x, r.org.y, r.org.z}, dir{r.dir.x, r.dir.y, r.dir.z}, tmin(r.tmin) {}
+    };
+    static bool hit(const RayData& r, const float* v, float tmax, float& tnear);
+    static void fit(std::span<const Vec3> verts, float* out);
+};
+
+/// A sphere: centre and radius. Tested in double.
+struct Sphere {
+    static constexpr uint32_t kStride = 4;
+    struct RayData {
+        double org[3], dir[3], dir_len2;
+        float tmin;
+        RayData(const Ray& r, double)
+            : org{r.org.x, r.org.y, r.org.z},
+              dir{r.dir.x, r.dir.y, r.dir.z},
+              dir_len2(dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]),
+              tmin(r.tmin) {}
+    };
+    static bool hit(const RayData& r, const float* v, float tmax, float& tnear);
+    static void fit(std::span<const Vec3> verts, float* out);
+};
+
+using Aabb = Dop<3>;
+using Kdop14 = Dop<7>;
+using Kdop18 = Dop<9>;
+using Kdop26 = Dop<13>;
+
+}  // namespace raysift::bv::detail
