@@ -13,6 +13,8 @@
 #include "raysift/accel/brute_force.h"
 #include "raysift/accel/bsp/bsp.h"
 #include "raysift/accel/bsp/polytope.h"
+#include "raysift/core/error.h"
+#include "raysift/io/mesh.h"
 
 using namespace raysift;
 using namespace raysift::bsp;
@@ -128,4 +130,44 @@ TEST(Bsp, EmptyAndDegenerateScenesMissEverything) {
     std::vector<Hit> hits(1);
     bsp->intersect(rays, hits);
     EXPECT_FALSE(hits[0].is_hit());
+}
+
+TEST(StudyScenes, RotateSuffixTurnsTheSceneAboutItsCentre) {
+    const Scene plain = load_scene("builtin:cornell");
+    const Scene turned = load_scene("builtin:cornell@rotate=z,90");
+    ASSERT_EQ(plain.size(), turned.size());
+    BBox a, b;
+    for (const Vec3& p : plain.positions) a.extend(p);
+    for (const Vec3& p : turned.positions) b.extend(p);
+    // A quarter turn about z swaps the box's x and y extents and keeps its centre and z extent.
+    EXPECT_NEAR(a.diagonal().x, b.diagonal().y, 1e-3);
+    EXPECT_NEAR(a.diagonal().y, b.diagonal().x, 1e-3);
+    EXPECT_NEAR(a.diagonal().z, b.diagonal().z, 1e-3);
+    EXPECT_NEAR(length(a.center() - b.center()), 0.0f, 1e-3);
+    // Lengths are kept for any axis.
+    const Scene slanted = load_scene("builtin:cornell@rotate=1,2,3,30");
+    for (size_t i = 0; i < plain.size(); i += 5)
+        EXPECT_NEAR(length(plain.triangle(i).normal()), length(slanted.triangle(i).normal()),
+                    1e-4 * length(plain.triangle(i).normal()) + 1e-6);
+    EXPECT_EQ(turned.name, "builtin:cornell@rotate=z,90");
+}
+
+TEST(StudyScenes, BadRotationsAreInputErrors) {
+    for (const char* spec : {"builtin:cornell@rotate=w,10", "builtin:cornell@rotate=0,0,0,10",
+                             "builtin:cornell@rotate=x,nan", "builtin:cornell@rotate=x", "builtin:cornell@rotate=1,2,30"})
+        EXPECT_THROW(load_scene(spec), InputError) << spec;
+}
+
+TEST(StudyScenes, PowerLinesRunOffTheAxes) {
+    const Scene s = load_scene("builtin:power-lines");
+    EXPECT_EQ(s.size(), 76800u);
+    // Every wire's long edges point away from all three axes by more than 5 degrees.
+    for (size_t i = 0; i < s.size(); i += 97) {
+        const Triangle t = s.triangle(i);
+        Vec3 longest = t.v1 - t.v0;
+        for (const Vec3& e : {t.v2 - t.v1, t.v0 - t.v2})
+            if (length(e) > length(longest)) longest = e;
+        const Vec3 d = abs(normalize(longest));
+        EXPECT_LT(std::max({d.x, d.y, d.z}), std::cos(5.0f * 3.14159265f / 180.0f)) << "triangle " << i;
+    }
 }

@@ -295,6 +295,41 @@ uint64_t random_count(std::string_view arg, const std::string& name) {
     return uint64_t(n) * scale;
 }
 
+/// Slanted, oblong geometry: 600 sagging power lines between two rows of
+/// masts, each a 4-sided tube 0.02 thick of 16 segments, at headings of 10 to
+/// 50 degrees off the x axis and rising or falling towards the far row, so
+/// no wire runs along an axis (76,800 triangles).
+Scene power_lines() {
+    constexpr int kWires = 600, kSegments = 16, kSides = 4;
+    constexpr float kRadius = 0.01f;
+    Scene s;
+    for (int w = 0; w < kWires; ++w) {
+        const uint64_t c = uint64_t(w) * 8 + 0x5eed;
+        const float heading = (10.0f + 40.0f * uniform01(c)) * std::numbers::pi_v<float> / 180.0f;
+        const Vec3 from{-10.0f, 20.0f * uniform01(c + 1) - 10.0f, 2.0f + 6.0f * uniform01(c + 2)};
+        const Vec3 span{20.0f * std::cos(heading), 20.0f * std::sin(heading), 4.0f * uniform01(c + 3) - 2.0f};
+        const float sag = 0.5f + uniform01(c + 4);
+        const Vec3 dir = normalize(span);
+        const Vec3 side = normalize(cross(dir, Vec3{0, 0, 1})), up = cross(side, dir);
+        const auto first = uint32_t(s.positions.size());
+        for (int k = 0; k <= kSegments; ++k) {
+            const float t = float(k) / kSegments;
+            const Vec3 centre = from + span * t - Vec3{0, 0, 4.0f * sag * t * (1.0f - t)};
+            for (int j = 0; j < kSides; ++j) {
+                const float a = 2.0f * std::numbers::pi_v<float> * float(j) / kSides;
+                s.positions.push_back(centre + (side * std::cos(a) + up * std::sin(a)) * kRadius);
+            }
+        }
+        for (int k = 0; k < kSegments; ++k)
+            for (int j = 0; j < kSides; ++j) {
+                const uint32_t a = first + uint32_t(k * kSides + j), b = first + uint32_t(k * kSides + (j + 1) % kSides);
+                s.indices.push_back({a, b, b + kSides});
+                s.indices.push_back({a, b + kSides, a + kSides});
+            }
+    }
+    return s;
+}
+
 int sphereflake_depth(std::string_view arg, const std::string& name) {
     int64_t d = -1;
     if (arg.size() != 1 || !io::parse_integer(arg, d) || d < 0 || d > kMaxSphereflakeDepth)
@@ -316,6 +351,7 @@ Scene make_builtin(const std::string& name) {
     if (n == "bunny") return shipped_model("bunny.obj");
     if (n == "moving-fast") return moving_scene(6.0f, 1.5f);
     if (n == "moving-slow") return moving_scene(0.4f, 0.1f);
+    if (n == "power-lines") return power_lines();
     if (n.rfind("random-", 0) == 0) return random_triangles(random_count(n.substr(7), name));
     if (n.rfind("sphereflake-", 0) == 0) return Sphereflake(sphereflake_depth(n.substr(12), name)).build();
     throw InputError("unknown builtin scene '" + name + "' (known: " + known_names() + ")");
@@ -340,6 +376,7 @@ std::vector<std::pair<std::string, std::string>> builtin_scene_names() {
         {"moving-fast", "motion blur: 800 spheres crossing a quarter of a 24-wide floor, four spinning teapots "
                         "(5 time steps, 67,970 triangles)"},
         {"moving-slow", "motion blur: moving-fast moving 15 times less (5 time steps, 67,970 triangles)"},
+        {"power-lines", "slanted, oblong geometry: 600 sagging wires at 10 to 50 degrees off the axes (76,800 triangles)"},
     };
 }
 

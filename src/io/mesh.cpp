@@ -12,8 +12,12 @@
 #include <iostream>
 #include <memory>
 #include <mutex>
+#include <numbers>
+#include <string_view>
+#include <utility>
 
 #include "formats.h"
+#include "text.h"
 #include "raysift/core/error.h"
 #include "raysift/io/builtin.h"
 
@@ -126,7 +130,76 @@ Scene load_mesh_file(const std::string& path, MeshAttributes& attributes) {
     return parse_mesh_with(io::read_raw_file(path), path, &attributes);
 }
 
+namespace {
+
+constexpr std::string_view kRotateSuffix = "@rotate=";
+
+/// The rotation of SPEC@rotate=AXIS,DEGREES: AXIS is x, y, z or three numbers (ax,ay,az).
+std::pair<Vec3, double> parse_rotation(std::string_view text, const std::string& spec) {
+    std::vector<double> numbers;
+    Vec3 axis{0, 0, 0};
+    size_t start = 0;
+    for (size_t i = 0; i <= text.size(); ++i) {
+        if (i < text.size() && text[i] != ',') continue;
+        const std::string_view token = text.substr(start, i - start);
+        start = i + 1;
+        if (numbers.empty() && axis == Vec3{0, 0, 0} && (token == "x" || token == "y" || token == "z")) {
+            axis[token[0] - 'x'] = 1;
+            continue;
+        }
+        double v = 0;
+        if (!io::parse_real(token, v) || !std::isfinite(v))
+            throw InputError(spec + ": --rotate wants AXIS,DEGREES (AXIS x, y, z or ax,ay,az), not '" +
+                             std::string(text) + "'");
+        numbers.push_back(v);
+    }
+    const bool named = axis != Vec3{0, 0, 0};
+    if (named ? numbers.size() != 1 : numbers.size() != 4)
+        throw InputError(spec + ": --rotate wants AXIS,DEGREES (AXIS x, y, z or ax,ay,az), not '" + std::string(text) +
+                         "'");
+    if (!named) axis = Vec3{float(numbers[0]), float(numbers[1]), float(numbers[2])};
+    if (!(length(axis) > 0) || !is_finite(axis)) throw InputError(spec + ": the rotation axis must not be zero");
+    return {normalize(axis), numbers.back()};
+}
+
+/// Rotates p about the unit axis through `centre` (Rodrigues' formula, in double).
+Vec3 rotate_point(const Vec3& p, const Vec3& centre, const Vec3& axis, double c, double s) {
+    const double v[3] = {double(p.x) - centre.x, double(p.y) - centre.y, double(p.z) - centre.z};
+    const double k[3] = {axis.x, axis.y, axis.z};
+    const double kv = k[0] * v[0] + k[1] * v[1] + k[2] * v[2];
+    const double kxv[3] = {k[1] * v[2] - k[2] * v[1], k[2] * v[0] - k[0] * v[2], k[0] * v[1] - k[1] * v[0]};
+    Vec3 out;
+    for (int a = 0; a < 3; ++a) out[a] = float(centre[a] + v[a] * c + kxv[a] * s + k[a] * kv * (1 - c));
+    return out;
+}
+
+/// Rotates the scene (every time step, and its view) about the centre of its box.
+void rotate_scene(Scene& scene, const Vec3& axis, double degrees) {
+    BBox box;
+    for (const Vec3& p : scene.positions) box.extend(p);
+    if (box.is_empty()) return;
+    const Vec3 centre = box.center();
+    const double rad = degrees * std::numbers::pi / 180.0, c = std::cos(rad), s = std::sin(rad);
+    for (Vec3& p : scene.positions) p = rotate_point(p, centre, axis, c, s);
+    for (auto& step : scene.time_steps)
+        for (Vec3& p : step) p = rotate_point(p, centre, axis, c, s);
+    if (scene.view) {
+        scene.view->eye = rotate_point(scene.view->eye, centre, axis, c, s);
+        scene.view->look_at = rotate_point(scene.view->look_at, centre, axis, c, s);
+        scene.view->up = rotate_point(scene.view->up, Vec3{0, 0, 0}, axis, c, s);
+    }
+}
+
+}  // namespace
+
 Scene load_scene(const std::string& spec) {
+    if (const size_t at = spec.rfind(kRotateSuffix); at != std::string::npos) {
+        const auto [axis, degrees] = parse_rotation(std::string_view(spec).substr(at + kRotateSuffix.size()), spec);
+        Scene scene = load_scene(spec.substr(0, at));
+        rotate_scene(scene, axis, degrees);
+        scene.name += spec.substr(at);
+        return scene;
+    }
     if (spec.rfind(kBuiltinPrefix, 0) == 0) {
         Scene scene = builtin_scene(spec.substr(kBuiltinPrefix.size()));
         scene.name = spec;
