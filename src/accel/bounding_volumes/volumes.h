@@ -42,23 +42,27 @@ inline double abs_dot3(const float* d, const Vec3& v) {
 }
 
 /// One ray against M slabs of fixed directions: the projected origin, padded towards each side,
-/// and the reciprocal of the projected direction.
+/// and the reciprocal of the projected direction. The pad (kOriginPad of the projection's terms)
+/// is far larger than the float rounding of o +- pad, so the padded values need no directed rounding.
 template <int M>
 struct SlabRay {
     float near_o[M], far_o[M], inv[M];
     bool near_hi[M];
     float tmin;
 
-    SlabRay(const Ray& r, const float (*dirs)[3]) : tmin(r.tmin) {
-        for (int i = 0; i < M; ++i) {
-            const double o = dot3(dirs[i], r.org), den = dot3(dirs[i], r.dir);
-            const double pad = kOriginPad * abs_dot3(dirs[i], r.org) + 1e-37;
-            inv[i] = 1.0f / float(den);  // +-inf for a zero projection, with its sign
-            near_hi[i] = std::signbit(inv[i]);
-            // Near distance: from the far side of the padded origin; far distance: from the near side.
-            near_o[i] = near_hi[i] ? down(o - pad) : up(o + pad);
-            far_o[i] = near_hi[i] ? up(o + pad) : down(o - pad);
-        }
+    SlabRay(const Ray& r, const float (*dirs)[3], bool all = true) : tmin(r.tmin) {
+        if (all)
+            for (int i = 0; i < M; ++i) prepare(i, r, dirs[i]);
+    }
+
+    void prepare(int i, const Ray& r, const float* d) {
+        const double o = dot3(d, r.org), den = dot3(d, r.dir);
+        const double pad = kOriginPad * abs_dot3(d, r.org);
+        inv[i] = 1.0f / float(den);  // +-inf for a zero projection, with its sign
+        near_hi[i] = std::signbit(inv[i]);
+        // Near distance: from the far side of the padded origin; far distance: from the near side.
+        near_o[i] = float(near_hi[i] ? o - pad : o + pad);
+        far_o[i] = float(near_hi[i] ? o + pad : o - pad);
     }
 
     /// Slabs `first .. first + count` of the ray against lo[], hi[]: a hit within [tmin, tmax] writes tnear.
@@ -113,13 +117,20 @@ const std::array<std::array<float, 3>, 3 * kFrames>& frame_directions();
 struct DiscreteObb {
     static constexpr uint32_t kStride = 8;
     static const float (*dirs())[3] { return reinterpret_cast<const float(*)[3]>(frame_directions().data()); }
+    /// The frames' slabs are projected when a node first needs them (a ray meets few frames).
     struct RayData {
-        SlabRay<3 * kFrames> slabs;
-        RayData(const Ray& r, double) : slabs(r, dirs()) {}
+        mutable SlabRay<3 * kFrames> slabs;
+        mutable uint32_t ready = 0;  ///< bit f: frame f's three slabs are prepared
+        const Ray& ray;
+        RayData(const Ray& r, double) : slabs(r, dirs(), false), ray(r) {}
     };
     static bool hit(const RayData& r, const float* v, float tmax, float& tnear) {
         uint32_t frame;
         std::memcpy(&frame, v, sizeof frame);
+        if (!(r.ready >> frame & 1u)) {
+            for (uint32_t i = 3 * frame; i < 3 * frame + 3; ++i) r.slabs.prepare(int(i), r.ray, dirs()[i]);
+            r.ready |= 1u << frame;
+        }
         return r.slabs.test(int(3 * frame), 3, v + 1, v + 4, tmax, tnear);
     }
     static void fit(std::span<const Vec3> verts, float* out);
