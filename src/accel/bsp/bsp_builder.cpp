@@ -165,13 +165,19 @@ private:
             const Triangle t = scene_.triangle(work.refs[k * n / samples].prim);
             const DVec3 v[3] = {to_double(t.v0), to_double(t.v1), to_double(t.v2)};
             for (const DVec3& p : v)
-                for (int a = 0; a < 3; ++a) out.push_back(Candidate(unit_axis(a), p[a], a));
+                for (int a = 0; a < 3; ++a)
+                    if (!has_axis_plane(out, a, float(p[a]))) out.push_back(Candidate(unit_axis(a), p[a], a));
             if (!options_.orientations) continue;
             const DVec3 normal = cross(v[1] - v[0], v[2] - v[0]);
             add_general(normal, v[0], out, orientations);
             for (int e = 0; e < 3; ++e) add_general(cross(v[(e + 1) % 3] - v[e], normal), v[e], out, orientations);
         }
         return out;
+    }
+
+    /// Whether the axis plane is a candidate already (neighbouring triangles share vertices).
+    static bool has_axis_plane(const std::vector<Candidate>& list, int axis, float d) {
+        return std::any_of(list.begin(), list.end(), [&](const Candidate& c) { return c.axis == axis && c.stored[3] == d; });
     }
 
     /// A plane through `p` with normal `n`, unless it is (nearly) axis-aligned, which the axis candidates cover.
@@ -186,21 +192,49 @@ private:
         orientations.push_back(c);
     }
 
-    /// Bin borders of each orientation across the cell.
-    void binned_candidates(const Polytope& cell, const std::vector<Candidate>& orientations,
-                           std::vector<Candidate>& out) const {
-        for (const Candidate& o : orientations) {
-            const auto [lo, hi] = cell.extent(o.plane().n);
-            for (int b = 1; b < kBins; ++b) {
-                out.emplace_back(o.plane().n, lo + (hi - lo) * double(b) / kBins, o.axis);
-            }
+    /// Whether a split with these counts can cost less than `best` whatever its areas: the two
+    /// parts' areas add up to at least the cell's, so the cost is at least traversal + intersection * min(counts).
+    bool could_beat(size_t below, size_t above, double best) const {
+        return options_.traversal_cost + options_.intersection_cost * double(std::min(below, above)) < best;
+    }
+
+    /// The SAH cost of splitting the cell with `below` and `above` references on each side.
+    double split_cost(const Polytope& cell, const Plane& plane, size_t below, size_t above, double area) const {
+        const auto [area_below, area_above] = cell.split_areas(plane);
+        return options_.traversal_cost +
+               options_.intersection_cost * (area_below * double(below) + area_above * double(above)) / area;
+    }
+
+    /// Binned evaluation (Wald 2007's binning, on any orientation): the references' extents along
+    /// the orientation, counted into kBins bins across the cell in one pass, give the counts of
+    /// every bin border at once. The counts are those of the polygons' extents, so they can be a
+    /// reference off where a polygon ends within the margin of a border; the split itself classifies exactly.
+    void binned_best(const Work& work, const Polytope& cell, double area, const Candidate& o, Candidate& best,
+                     double& best_cost) const {
+        const Plane dir = o.plane();
+        const auto [clo, chi] = cell.extent(dir.n);
+        if (!(chi > clo)) return;
+        const double scale = kBins / (chi - clo);
+        size_t lo_count[kBins] = {}, hi_count[kBins] = {};
+        auto bin = [&](double x) { return size_t(std::clamp((x - clo) * scale, 0.0, double(kBins - 1))); };
+        for (const Ref& r : work.refs) {
+            const auto [lo, hi] = range(work, r, {dir.n, 0.0});
+            ++lo_count[bin(lo)], ++hi_count[bin(hi)];
+        }
+        size_t below = 0, above = work.refs.size();
+        for (int b = 1; b < kBins; ++b) {
+            below += lo_count[b - 1];  // extents starting in bins before the border
+            above -= hi_count[b - 1];  // extents ending in bins before it
+            if (below == 0 || above == 0 || !could_beat(below, above, best_cost)) continue;
+            const Candidate c(dir.n, clo + (chi - clo) * double(b) / kBins, o.axis);
+            const double cost = split_cost(cell, c.plane(), below, above, area);
+            if (cost < best_cost) best_cost = cost, best = c;
         }
     }
 
     std::pair<Candidate, double> best_candidate(const Work& work, const Polytope& cell, double area) const {
         std::vector<Candidate> orientations;
-        std::vector<Candidate> candidates = exact_candidates(work, orientations);
-        if (work.refs.size() > kBinnedAbove) binned_candidates(cell, orientations, candidates);
+        const std::vector<Candidate> candidates = exact_candidates(work, orientations);
         Candidate best;
         double best_cost = INFINITY;
         for (const Candidate& c : candidates) {
@@ -210,12 +244,12 @@ private:
                 below += lo <= margin_, above += hi >= -margin_;
             }
             if (below == 0 || above == 0) continue;  // everything on one side: the plane only cuts empty space
-            const auto [area_below, area_above] = cell.split_areas(c.plane());
-            const double cost = options_.traversal_cost + options_.intersection_cost *
-                                                              (area_below * double(below) + area_above * double(above)) /
-                                                              area;
+            if (!could_beat(below, above, best_cost)) continue;
+            const double cost = split_cost(cell, c.plane(), below, above, area);
             if (cost < best_cost) best_cost = cost, best = c;
         }
+        if (work.refs.size() > kBinnedAbove)
+            for (const Candidate& o : orientations) binned_best(work, cell, area, o, best, best_cost);
         return {best, best_cost};
     }
 

@@ -101,7 +101,8 @@ double Polytope::area() const {
 std::pair<double, double> Polytope::split_areas(const Plane& plane) const {
     if (empty()) return {0, 0};
     const DVec3 origin = verts_[0];
-    std::vector<double> s(verts_.size());
+    thread_local std::vector<double> s;  // called for every candidate plane: no allocation per call
+    s.resize(verts_.size());
     for (size_t i = 0; i < verts_.size(); ++i) s[i] = plane.distance(verts_[i]);
     double faces[2] = {0, 0};
     DVec3 caps[2];
