@@ -102,22 +102,24 @@ public:
         for (const Vec3& c : {b.lo, b.hi}) scale_ = std::max(scale_, double(std::fabs(c.x) + std::fabs(c.y) + std::fabs(c.z)));
         scale_ = std::max(scale_, 1e-30);
         margin_ = kMargin * scale_;
-        budget_ = size_t(double(root.refs.size()) * options_.max_refs_per_triangle);
-        refs_ = root.refs.size();
+        const double budget = double(root.refs.size()) * options_.max_refs_per_triangle;
         // The cell is padded a little so that a flat scene still has a cell with volume.
         const Vec3 pad = Vec3(float(1e-4 * length(to_double(b.diagonal())) + 1e-30));
         Polytope cell = Polytope::box({b.lo - pad, b.hi + pad});
         root_area_ = cell.area();
-        build(0, std::move(root), std::move(cell), 0);
+        build(0, std::move(root), std::move(cell), 0, budget);
     }
 
 private:
-    void build(uint32_t node, Work work, Polytope cell, int depth) {
+    /// Builds the subtree of `node`, which may hold at most `budget` references: a split whose
+    /// sides hold more is refused, and the budget is shared between the sides by their counts, so
+    /// the leaves hold at most the root's budget in all, and no subtree spends another's.
+    void build(uint32_t node, Work work, Polytope cell, int depth, double budget) {
         const double area = cell.area();
         const size_t n = work.refs.size();
         const double weight = root_area_ > 0 ? area / root_area_ : 1.0;
         const double leaf_cost = options_.intersection_cost * double(n);
-        if (n <= 1 || depth >= options_.max_depth || refs_ >= budget_ || !(area > 0)) {
+        if (n <= 1 || depth >= options_.max_depth || !(area > 0)) {
             make_leaf(node, work, weight);
             return;
         }
@@ -128,11 +130,12 @@ private:
         }
         Work below, above;
         partition(work, best.plane(), below, above);
-        if (below.refs.size() == n && above.refs.size() == n) {  // no triangle separated: splitting cannot help
+        const size_t nb = below.refs.size(), na = above.refs.size();
+        // No triangle separated (splitting cannot help), or more references than the budget allows.
+        if ((nb == n && na == n) || double(nb + na) > budget) {
             make_leaf(node, work, weight);
             return;
         }
-        refs_ += below.refs.size() + above.refs.size() - n;
         work = {};
         auto [cell_below, cell_above] = cell.split(best.plane());
         cell = {};
@@ -144,8 +147,9 @@ private:
         inner.info = best.axis >= 0 ? uint32_t(best.axis) : BspNode::kGeneral;
         if (best.axis < 0) ++out_.general_nodes;
         out_.sah_cost += weight * options_.traversal_cost;
-        build(child, std::move(below), std::move(cell_below), depth + 1);
-        build(child + 1, std::move(above), std::move(cell_above), depth + 1);
+        const double share = budget / double(nb + na);
+        build(child, std::move(below), std::move(cell_below), depth + 1, share * double(nb));
+        build(child + 1, std::move(above), std::move(cell_above), depth + 1, share * double(na));
     }
 
     void make_leaf(uint32_t node, const Work& work, double weight = 1.0) {
@@ -279,7 +283,6 @@ private:
     const BspOptions& options_;
     BspLayout& out_;
     double scale_ = 0, margin_ = 0, root_area_ = 0;
-    size_t budget_ = 0, refs_ = 0;
 };
 
 }  // namespace

@@ -56,7 +56,8 @@ struct BspOptions {
     uint32_t max_leaf = 16;
     bool orientations = true;  ///< off: axis-aligned candidates only
     bool simd = true;
-    /// References may grow to this many per triangle; beyond it nodes become leaves.
+    /// References may grow to this many per triangle: each subtree gets its share of the budget,
+    /// and a split that would exceed it makes a leaf.
     float max_refs_per_triangle = 4.0f;
 };
 
