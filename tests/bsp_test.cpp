@@ -91,8 +91,8 @@ TEST(Bsp, EveryTriangleIsReferencedAndDuplicationIsBounded) {
     const std::vector<uint32_t> prims = tree.prims();
     const std::set<uint32_t> distinct(prims.begin(), prims.end());
     EXPECT_EQ(distinct.size(), scene.size());
-    // The budget is checked before each split, which may add at most one node's references.
-    EXPECT_LE(prims.size(), size_t(2.0 * double(scene.size())) + 2 * scene.size());
+    // Each subtree holds at most its share of the budget, so the leaves hold at most the root's.
+    EXPECT_LE(prims.size(), size_t(2.0 * double(scene.size())));
 }
 
 TEST(Bsp, HitsAgreeWithBruteForceOnSlantedStrips) {

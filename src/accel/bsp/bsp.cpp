@@ -4,6 +4,7 @@
 // and the registry entry.
 #include "raysift/accel/bsp/bsp.h"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <stdexcept>

@@ -7,7 +7,6 @@
 // part of the triangle that is inside.
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <stdexcept>
 
 #include "raysift/accel/bsp/bsp.h"

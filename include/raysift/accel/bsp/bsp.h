@@ -22,7 +22,8 @@
 // --param keys: traversal_cost=F, intersection_cost=F (SAH costs),
 // max_depth=N (1..60), max_leaf=N (forced split above this size, 1..64),
 // orientations=on|off (off: axis-aligned candidates only, a kd-tree built
-// with the same SAH), kernel=simd|scalar.
+// with the same SAH), max_refs=F (references per triangle at most, 1..16),
+// kernel=simd|scalar.
 #pragma once
 
 #include <cstdint>
