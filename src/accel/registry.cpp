@@ -4,6 +4,7 @@
 // (AccelInfo::add_variant), and the registry puts the default one first.
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
+#include "raysift/accel/directional/directional.h"
 #include "raysift/accel/embree.h"
 #include "raysift/accel/grid/grids.h"
 #include "raysift/accel/octree/octree.h"
@@ -34,6 +35,7 @@ const std::vector<AccelInfo>& accel_registry() {
         register_bvh(r);
         register_kdtree(r);
         motion::register_motion_bvh(r);
+        register_directional(r);
         for (AccelInfo& info : r) add_default_variant(info);
         return r;
     }();

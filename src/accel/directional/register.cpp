@@ -1,0 +1,31 @@
+// Registration of the directional structures: lightbuffer and
+// occluder-cache (Haines and Greenberg 1986) and ray-classification (Arvo
+// and Kirk 1987).
+#include "raysift/accel/directional/directional.h"
+
+#include "raysift/accel/directional/light_buffer.h"
+#include "raysift/accel/directional/occluder_cache.h"
+
+namespace raysift {
+
+void register_directional(std::vector<AccelInfo>& registry) {
+    using namespace directional;
+    registry.push_back(
+        {.name = "lightbuffer",
+         .description = "light buffer: a direction cube per point light listing its occluders, over a base structure",
+         .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+             config.require_known({"base", "light", "res"});
+             return std::make_unique<LightBuffer>(scene, config, int(config.whole_number("res", 64, {1, 1024})));
+         },
+         .capabilities = {.counts_traversal = true, .has_packets = false}});
+    registry.push_back(
+        {.name = "occluder-cache",
+         .description = "last-occluder cache per direction cell of a point light, over a base structure",
+         .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+             config.require_known({"base", "light", "res"});
+             return std::make_unique<OccluderCache>(scene, config, int(config.whole_number("res", 64, {1, 4096})));
+         },
+         .capabilities = {.counts_traversal = true, .has_packets = false}});
+}
+
+}  // namespace raysift
