@@ -283,3 +283,73 @@ TEST(LastOccluderCache, HitsTheCacheOnCoherentShadowRays) {
     expect_occlusion_matches(*accel, ls.scene, rays, "patch");
     EXPECT_GT(figure(*accel, "cache hit %"), 50.0);
 }
+
+namespace {
+
+/// Rays from inside and around the scene in every direction, half aimed at triangles.
+std::vector<Ray> mixed_rays(const Scene& s, size_t n, uint32_t seed) {
+    Rng rng(seed);
+    const BBox b = s.bounds();
+    std::vector<Ray> rays;
+    for (size_t i = 0; i < n; ++i) {
+        const Vec3 org{uniform(rng, b.lo.x - 1, b.hi.x + 1), uniform(rng, b.lo.y - 1, b.hi.y + 1),
+                       uniform(rng, b.lo.z - 1, b.hi.z + 1)};
+        const Triangle t = s.triangle(std::uniform_int_distribution<size_t>(0, s.size() - 1)(rng));
+        rays.push_back({org, i % 5 == 0 ? -0.5f : 0.0f, i % 2 ? random_unit(rng) : points_of(t, rng, 1).back() - org});
+    }
+    return rays;
+}
+
+std::vector<Hit> trace_with(const Accel& accel, Query q, std::span<const Ray> rays, unsigned threads) {
+    std::vector<Hit> hits(rays.size());
+    with_threads(threads, [&] { accel.trace(q, rays, hits); });
+    return hits;
+}
+
+}  // namespace
+
+TEST(RayClassification, SameHitsForAnyBudgetAndThreadCount) {
+    const Scene s = random_triangles(scaled(3000), 17, -2, 2, 0.2f);
+    const std::vector<Ray> rays = mixed_rays(s, scaled(4000), 3);
+    AccelConfig small, large;
+    small.params["memory_mb"] = "1";
+    large.params["memory_mb"] = "4096";
+    const auto tight = build_accel("ray-classification", s, small);
+    const auto roomy = build_accel("ray-classification", s, large);
+    for (Query q : {Query::closest, Query::any}) {
+        const std::vector<Hit> want = trace_with(*roomy, q, rays, 1);
+        for (const Accel* a : {tight.get(), roomy.get()})
+            for (unsigned threads : {1u, 2u}) {
+                const std::vector<Hit> got = trace_with(*a, q, rays, threads);
+                for (size_t i = 0; i < rays.size(); ++i)
+                    ASSERT_TRUE(got[i].prim == want[i].prim && got[i].t == want[i].t)
+                        << "ray " << i << " threads " << threads << ": " << describe(got[i]) << " vs "
+                        << describe(want[i]);
+            }
+    }
+    expect_agrees_with_brute_force(*tight, s, rays, "1 MB budget");
+    EXPECT_GT(figure(*tight, "budget stops"), 0.0) << "the small budget must stop the subdivision";
+    EXPECT_LE(tight->memory_bytes(), uint64_t(1.1 * 1024 * 1024) + 6 * 4 * s.size() + 64 * s.size());
+    EXPECT_GT(figure(*roomy, "hypercubes"), figure(*tight, "hypercubes"));
+}
+
+TEST(RayClassification, RepeatedTrianglesStayBounded) {
+    Scene s;
+    for (int i = 0; i < 2000; ++i) s.add_triangle({0, 0, 0}, {1, 0, 0}, {0, 1, 0});
+    s.append(random_triangles(200, 4));
+    const std::vector<Ray> rays = mixed_rays(s, scaled(3000), 8);
+    const auto accel = build_accel("ray-classification", s);
+    expect_agrees_with_brute_force(*accel, s, rays, "repeated triangles");
+    // Lists that no halving shrinks stop splitting: far below the 512 MB budget.
+    EXPECT_LT(accel->memory_bytes(), uint64_t(64) << 20);
+}
+
+TEST(RayClassification, BadParametersAreRefused) {
+    const Scene s = random_triangles(20, 1);
+    for (const auto& [key, value] : std::vector<std::pair<std::string, std::string>>{
+             {"memory_mb", "0"}, {"memory_mb", "nan"}, {"leaf_size", "0"}, {"max_depth", "1.5"}, {"base", "bvh8"}}) {
+        AccelConfig config;
+        config.params[key] = value;
+        EXPECT_THROW(build_accel("ray-classification", s, config), std::invalid_argument) << key << "=" << value;
+    }
+}

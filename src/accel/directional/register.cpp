@@ -5,6 +5,7 @@
 
 #include "raysift/accel/directional/light_buffer.h"
 #include "raysift/accel/directional/occluder_cache.h"
+#include "raysift/accel/directional/ray_classification.h"
 
 namespace raysift {
 
@@ -26,6 +27,18 @@ void register_directional(std::vector<AccelInfo>& registry) {
              return std::make_unique<OccluderCache>(scene, config, int(config.whole_number("res", 64, {1, 4096})));
          },
          .capabilities = {.counts_traversal = true, .has_packets = false}});
+    registry.push_back(AccelInfo{
+        .name = "ray-classification",
+        .description = "ray classification: lazy 5D subdivision of ray origins and directions with candidate lists",
+        .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+            config.require_known({"memory_mb", "leaf_size", "max_depth"});
+            RayClassification::Config c;
+            c.memory_mb = config.number("memory_mb", c.memory_mb, {1, 1 << 20});
+            c.leaf_size = int(config.whole_number("leaf_size", c.leaf_size, {1, 1 << 24}));
+            c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 60}));
+            return std::make_unique<RayClassification>(scene, c);
+        },
+        .capabilities = {.counts_traversal = true, .has_packets = false}});
 }
 
 }  // namespace raysift
