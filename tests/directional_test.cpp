@@ -12,7 +12,10 @@
 
 #include "adversarial_scenes.h"
 #include "raysift/accel/directional/direction_cube.h"
+#include "raysift/accel/directional/ray_reorder.h"
 #include "raysift/core/parallel.h"
+#include "raysift/io/builtin.h"
+#include "raysift/render/item_buffer.h"
 #include "test_support.h"
 
 using namespace raysift;
@@ -340,8 +343,9 @@ TEST(RayClassification, RepeatedTrianglesStayBounded) {
     const std::vector<Ray> rays = mixed_rays(s, scaled(3000), 8);
     const auto accel = build_accel("ray-classification", s);
     expect_agrees_with_brute_force(*accel, s, rays, "repeated triangles");
-    // Lists that no halving shrinks stop splitting: far below the 512 MB budget.
-    EXPECT_LT(accel->memory_bytes(), uint64_t(64) << 20);
+    // Lists that no halving shrinks stop splitting, far below the 512 MB budget
+    // (without that rule this scene takes over 300 MB).
+    EXPECT_LT(accel->memory_bytes(), uint64_t(160) << 20);
 }
 
 TEST(RayClassification, BadParametersAreRefused) {
@@ -352,4 +356,53 @@ TEST(RayClassification, BadParametersAreRefused) {
         config.params[key] = value;
         EXPECT_THROW(build_accel("ray-classification", s, config), std::invalid_argument) << key << "=" << value;
     }
+}
+
+TEST(ItemBuffer, FirstHitsMatchTheCameraRaysOnNearlyEveryPixel) {
+    for (const char* name : {"cornell", "teapot-stadium"}) {
+        const Scene s = builtin_scene(name);
+        for (bool inside : {false, true}) {
+            // From the scene's own view, and from inside its bounds (triangles cross the near plane).
+            View view = default_view(s);
+            if (inside) view.eye = s.bounds().center(), view.look_at = view.eye + Vec3{0.3f, -0.2f, 1};
+            const Camera camera{view, 96, 72};
+            const std::vector<Ray> rays = primary_rays(camera);
+            std::vector<Hit> want(rays.size());
+            BruteForce(s).intersect(rays, want);
+            const ItemBuffer items = rasterise_items(s, camera);
+            const std::vector<Hit> got = item_buffer_hits(s, items, rays);
+            size_t agree = 0, covered = 0;
+            for (size_t i = 0; i < rays.size(); ++i) {
+                agree += got[i].prim == want[i].prim;
+                covered += items.prim[i] != kInvalidPrim;
+            }
+            EXPECT_GT(covered, rays.size() / 4) << name;
+            // Pixel centres on a shared edge or a depth tie may go either way.
+            EXPECT_GE(double(agree), 0.98 * double(rays.size())) << name << (inside ? " inside" : "");
+            with_threads(2, [&] { EXPECT_EQ(rasterise_items(s, camera).prim, items.prim); });
+        }
+    }
+}
+
+TEST(RayReorder, MortonOrderIsAPermutationThatGroupsNearbyRays) {
+    const Scene s = random_triangles(500, 2, -2, 2);
+    const std::vector<Ray> rays = mixed_rays(s, 5000, 6);
+    const std::vector<uint32_t> order = morton_order(rays, s.bounds());
+    std::vector<uint32_t> sorted_ids(order);
+    std::sort(sorted_ids.begin(), sorted_ids.end());
+    for (size_t i = 0; i < sorted_ids.size(); ++i) ASSERT_EQ(sorted_ids[i], i);
+    for (size_t i = 1; i < order.size(); ++i)
+        ASSERT_LE(morton_key(rays[order[i - 1]], s.bounds()), morton_key(rays[order[i]], s.bounds()));
+    // Traced in Morton order and put back, the hits are the unsorted batch's.
+    const auto accel = build_accel("bvh8", s);
+    std::vector<Hit> direct(rays.size()), sorted_hits(rays.size()), back(rays.size());
+    accel->intersect(rays, direct);
+    accel->intersect(gather(rays, order), sorted_hits);
+    scatter(sorted_hits, order, back);
+    for (size_t i = 0; i < rays.size(); ++i) ASSERT_TRUE(back[i].prim == direct[i].prim && back[i].t == direct[i].t);
+    // Consecutive sorted rays share a cube face and start close together.
+    size_t same_face = 0;
+    for (size_t i = 1; i < order.size(); ++i)
+        same_face += morton_key(rays[order[i - 1]], s.bounds()) >> 60 == morton_key(rays[order[i]], s.bounds()) >> 60;
+    EXPECT_GT(same_face, order.size() - 7);
 }

@@ -15,6 +15,7 @@
 #include <map>
 
 #include "cli.h"
+#include "raysift/accel/directional/ray_reorder.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/ray_files.h"
@@ -34,6 +35,7 @@ struct BenchFlags {
     BuildFlags build;
     uint64_t seed = 1;
     std::vector<std::string> ray_files;
+    std::string reorder = "none";
     OutputChoice output;
 };
 
@@ -98,11 +100,18 @@ Result bench_one(const AccelSpec& spec, const Scene& scene, const std::vector<Wo
              {}};
     for (const Workload& w : workloads) {
         std::vector<Hit> hits(w.rays->size());
-        const TraceTiming t = time_trace(*accel, w.query, *w.rays, *w.times, hits, mode, flags.repeat, [&](int run) {
+        // --reorder morton: the rays in Morton order, the sort's median time added to the trace's.
+        const directional::ReorderTiming reordered =
+            flags.reorder == "morton" ? directional::time_morton_reorder(*w.rays, *w.times, scene.bounds(), flags.repeat)
+                                      : directional::ReorderTiming{};
+        const std::vector<Ray>& rays = flags.reorder == "morton" ? reordered.rays : *w.rays;
+        const std::vector<float>& times = flags.reorder == "morton" ? reordered.times : *w.times;
+        TraceTiming t = time_trace(*accel, w.query, rays, times, hits, mode, flags.repeat, [&](int run) {
             progress.set(label + (run == 0 ? "warming up " + w.name
                                            : "tracing " + w.name + " " + std::to_string(run) + "/" +
                                                  std::to_string(flags.repeat)));
         });
+        t.median_ms += reordered.median_ms;
         r.ms[w.name] = t.median_ms;
         r.mrays[w.name] = t.mrays_per_s();
     }
@@ -254,6 +263,10 @@ void add_bench_command(CLI::App& app, Runner& run) {
                     ".rays files to trace instead of the generated workloads, each named by its stem (light.rays and "
                     "shadow.rays as occlusion rays, the others for closest hits; raysift render --dump-rays writes them)")
         ->check(CLI::ExistingFile);
+    cmd->add_option("--reorder", flags->reorder,
+                    "none, or morton: sort each workload's rays along a 5D Morton curve first (the sort is timed)")
+        ->check(CLI::IsMember({"none", "morton"}))
+        ->capture_default_str();
     cmd->add_flag("--json", flags->output.force_json, "JSON lines even on a terminal");
     cmd->add_flag("--table", flags->output.force_table, "a table even when not on a terminal");
     cmd->callback([&run, flags] { run = [flags] { return run_bench(*flags); }; });

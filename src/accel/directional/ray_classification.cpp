@@ -13,10 +13,11 @@
 namespace raysift::directional {
 
 struct RayClassification::Node {
-    std::vector<uint32_t> prims;     ///< candidates, in the face's key order
+    std::span<const uint32_t> prims; ///< candidates, in the face's key order: own, or the parent's past the budget
+    std::vector<uint32_t> own;
     std::atomic<uint8_t> state{0};   ///< kEmpty until its list is made, kOpen until split, then kSplit or kLeaf
     Node* children = nullptr;        ///< two, once kSplit; each made on its first visit
-    uint8_t stale = 0;               ///< levels above it whose halving kept over 90 % of the candidates
+    uint8_t stale = 0;               ///< levels above it whose halving kept over 99 % of the candidates
 };
 
 namespace {
@@ -65,11 +66,12 @@ RayClassification::RayClassification(const Scene& scene, const Config& config)
             key_[face][i] = std::nextafter(float(k), -INFINITY);
         }
         roots_[face] = std::make_unique<Node>();
-        roots_[face]->prims = live;
-        roots_[face]->state = kOpen;
-        std::sort(roots_[face]->prims.begin(), roots_[face]->prims.end(), [&](uint32_t a, uint32_t c) {
+        roots_[face]->own = live;
+        std::sort(roots_[face]->own.begin(), roots_[face]->own.end(), [&](uint32_t a, uint32_t c) {
             return key_[face][a] < key_[face][c] || (key_[face][a] == key_[face][c] && a < c);
         });
+        roots_[face]->prims = roots_[face]->own;
+        roots_[face]->state = kOpen;
     }
     bytes_ = triangles_.size() * (sizeof(Triangle) + 6 * sizeof(float)) + 6 * (list_bytes(live.size()) + sizeof(Node));
 }
@@ -109,14 +111,12 @@ bool RayClassification::beam_reaches(const Hypercube& c, int face, uint32_t prim
 void RayClassification::split(Node& node) const {
     std::lock_guard lock(expand_mutex_);
     if (node.state.load(std::memory_order_relaxed) != kOpen) return;
-    // The children's lists are at most the parent's each.
-    const uint64_t most = 2 * (sizeof(Node) + list_bytes(node.prims.size()));
-    if (bytes_.load(std::memory_order_relaxed) + most > budget_bytes_) {
+    if (bytes_.load(std::memory_order_relaxed) + 2 * sizeof(Node) > budget_bytes_) {
         budget_stops_.fetch_add(1, std::memory_order_relaxed);
         node.state.store(kLeaf, std::memory_order_release);
         return;
     }
-    bytes_.fetch_add(most, std::memory_order_relaxed);  // fill() gives back what a list leaves unused
+    bytes_.fetch_add(2 * sizeof(Node), std::memory_order_relaxed);
     nodes_.fetch_add(2, std::memory_order_relaxed);
     auto children = std::make_unique<Node[]>(2);
     node.children = children.get();
@@ -128,10 +128,19 @@ void RayClassification::fill(Node& node, const Node& parent, const Hypercube& cu
     std::lock_guard lock(expand_mutex_);
     if (node.state.load(std::memory_order_relaxed) != kEmpty) return;
     for (uint32_t prim : parent.prims)
-        if (beam_reaches(cube, face, prim)) node.prims.push_back(prim);
-    node.prims.shrink_to_fit();
-    node.stale = 10 * node.prims.size() > 9 * parent.prims.size() ? uint8_t(parent.stale + 1) : 0;
-    bytes_.fetch_sub(list_bytes(parent.prims.size() - node.prims.size()), std::memory_order_relaxed);
+        if (beam_reaches(cube, face, prim)) node.own.push_back(prim);
+    if (bytes_.load(std::memory_order_relaxed) + list_bytes(node.own.size()) > budget_bytes_) {
+        // Past the budget the parent's list, a superset in the same order, serves.
+        std::vector<uint32_t>().swap(node.own);
+        node.prims = parent.prims;
+        budget_stops_.fetch_add(1, std::memory_order_relaxed);
+        node.state.store(kLeaf, std::memory_order_release);
+        return;
+    }
+    node.own.shrink_to_fit();
+    node.prims = node.own;
+    node.stale = 100 * node.prims.size() > 99 * parent.prims.size() ? uint8_t(parent.stale + 1) : 0;
+    bytes_.fetch_add(list_bytes(node.own.size()), std::memory_order_relaxed);
     node.state.store(kOpen, std::memory_order_release);
 }
 
@@ -148,10 +157,10 @@ const RayClassification::Node& RayClassification::classify(int face, const doubl
             state = node->state.load(std::memory_order_acquire);
         }
         if (state == kOpen) {
-            // A list that halving every axis in turn left nearly whole (coplanar
+            // A list that halving every axis twice left nearly whole (coplanar
             // or repeated triangles) is not split further.
             if (node->prims.size() <= size_t(config_.leaf_size) || depth >= config_.max_depth ||
-                node->stale >= kAxes)
+                node->stale >= 2 * kAxes)
                 return *node;
             split(*node);
             state = node->state.load(std::memory_order_acquire);
