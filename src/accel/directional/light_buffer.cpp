@@ -7,29 +7,104 @@
 #include <chrono>
 #include <cmath>
 
+#include "raysift/core/parallel.h"
+#include "raysift/geometry/triangle_lanes.h"
+
 namespace raysift::directional {
 
-/// The lists of one light: cell c holds entries[offsets[c] .. offsets[c + 1]).
+/// The lists of one light as blocks of four triangles for the lane kernel:
+/// cell c holds blocks[offsets[c] .. offsets[c + 1]), nearest to the light first.
 struct LightBuffer::Buffer final : LightState {
-    struct Entry {
-        uint32_t prim;
-        float distance;  ///< a lower bound of the triangle's distance from the light
-    };
-    double near = 0;                 ///< radius of the near list
-    std::vector<uint32_t> near_list; ///< triangles nearer than `near` to the light
+    double near = 0;                     ///< radius of the near list
+    std::vector<TriangleBlock> near_list;  ///< triangles nearer than `near` to the light
     std::vector<uint32_t> offsets;
-    std::vector<Entry> entries;
+    std::vector<TriangleBlock> blocks;
+    std::vector<float> distance;         ///< per block: a lower bound of its triangles' distance from the light
+    size_t entries = 0;                  ///< triangles listed, over every cell
     double build_ms = 0;
 
     uint64_t memory_bytes() const override {
-        return near_list.size() * sizeof(uint32_t) + offsets.size() * sizeof(uint32_t) + entries.size() * sizeof(Entry);
+        return (near_list.size() + blocks.size()) * sizeof(TriangleBlock) + offsets.size() * sizeof(uint32_t) +
+               distance.size() * sizeof(float);
     }
 };
+
+namespace {
+
+/// The triangles `prims` (sorted) packed four to a block.
+void append_blocks(std::span<const uint32_t> prims, const std::vector<Triangle>& triangles,
+                   std::vector<TriangleBlock>& out) {
+    for (size_t i = 0; i < prims.size(); i += TriangleBlock::kWidth) {
+        TriangleBlock block = TriangleBlock::empty();
+        for (size_t l = 0; l < TriangleBlock::kWidth && i + l < prims.size(); ++l)
+            block.set(int(l), triangles[prims[i + l]], prims[i + l]);
+        out.push_back(block);
+    }
+}
+
+}  // namespace
 
 LightBuffer::LightBuffer(const Scene& scene, const AccelConfig& config, int res)
     : PointLightAccel(scene, config), grid_{res}, triangles_(scene.size()) {
     for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
     prepare();
+}
+
+LightBuffer::Projected LightBuffer::project_all(const Vec3& light, double near, double margin, double slack) const {
+    constexpr size_t kGrain = 2048;
+    const size_t chunks = (triangles_.size() + kGrain - 1) / kGrain;
+    std::vector<Projected> parts(chunks);
+    Projected all;
+    all.distance.resize(triangles_.size());
+    parallel_for(triangles_.size(), kGrain, [&](size_t lo, size_t hi) {
+        Projected& part = parts[lo / kGrain];
+        for (size_t i = lo; i < hi; ++i) {
+            const Triangle& tri = triangles_[i];
+            if (is_degenerate(tri.v0, tri.v1, tri.v2)) continue;  // never hit
+            const double d = distance_to_box(light, tri.bbox());
+            all.distance[i] = std::nextafter(float(std::max(0.0, d - slack)), -INFINITY);
+            if (d < near) {
+                part.near_list.push_back(uint32_t(i));
+                continue;
+            }
+            project_triangle(tri, light, grid_, margin,
+                             [&](int cell) { part.pairs.emplace_back(uint32_t(cell), uint32_t(i)); });
+        }
+    });
+    for (const Projected& part : parts) {  // in triangle order, whatever the thread count
+        all.pairs.insert(all.pairs.end(), part.pairs.begin(), part.pairs.end());
+        all.near_list.insert(all.near_list.end(), part.near_list.begin(), part.near_list.end());
+    }
+    return all;
+}
+
+void LightBuffer::pack_cells(const Projected& projected, Buffer& buffer) const {
+    // Counting sort by cell, then each list by distance from the light (ties by id), in blocks.
+    const std::vector<float>& distance = projected.distance;
+    std::vector<uint32_t> start_of(size_t(grid_.cell_count()) + 1, 0);
+    for (const auto& [cell, prim] : projected.pairs) ++start_of[cell + 1];
+    for (size_t c = 1; c < start_of.size(); ++c) start_of[c] += start_of[c - 1];
+    std::vector<uint32_t> listed(projected.pairs.size());
+    std::vector<uint32_t> fill(start_of.begin(), start_of.end() - 1);
+    for (const auto& [cell, prim] : projected.pairs) listed[fill[cell]++] = prim;
+    buffer.offsets.assign(start_of.size(), 0);
+    for (size_t c = 0; c + 1 < start_of.size(); ++c)
+        buffer.offsets[c + 1] = buffer.offsets[c] + blocks_for(start_of[c + 1] - start_of[c]);
+    buffer.blocks.assign(buffer.offsets.back(), TriangleBlock::empty());
+    buffer.distance.assign(buffer.offsets.back(), 0.0f);
+    parallel_for(start_of.size() - 1, 256, [&](size_t lo, size_t hi) {
+        for (size_t c = lo; c < hi; ++c) {
+            const auto first = listed.begin() + start_of[c], last = listed.begin() + start_of[c + 1];
+            std::sort(first, last, [&](uint32_t a, uint32_t b) {
+                return distance[a] < distance[b] || (distance[a] == distance[b] && a < b);
+            });
+            for (uint32_t k = 0; k < uint32_t(last - first); ++k) {
+                const uint32_t prim = first[k], block = buffer.offsets[c] + k / TriangleBlock::kWidth;
+                if (k % TriangleBlock::kWidth == 0) buffer.distance[block] = distance[prim];
+                buffer.blocks[block].set(int(k % TriangleBlock::kWidth), triangles_[prim], prim);
+            }
+        }
+    });
 }
 
 std::unique_ptr<PointLightAccel::LightState> LightBuffer::make_state(const Vec3& light) const {
@@ -45,31 +120,10 @@ std::unique_ptr<PointLightAccel::LightState> LightBuffer::make_state(const Vec3&
     // distance from the ray's origin, seen from the light.
     buffer->near = 1e-3 * diag;
     const double margin = 2e-6 * (diag / buffer->near + 1.0);
-    std::vector<std::pair<uint32_t, uint32_t>> pairs;  // (cell, prim)
-    std::vector<float> distance(triangles_.size());
-    for (uint32_t i = 0; i < triangles_.size(); ++i) {
-        const Triangle& tri = triangles_[i];
-        if (is_degenerate(tri.v0, tri.v1, tri.v2)) continue;  // never hit
-        const double d = distance_to_box(light, tri.bbox());
-        distance[i] = std::nextafter(float(std::max(0.0, d - 1e-6 * diag)), -INFINITY);
-        if (d < buffer->near) {
-            buffer->near_list.push_back(i);
-            continue;
-        }
-        project_triangle(tri, light, grid_, margin, [&](int cell) { pairs.emplace_back(uint32_t(cell), i); });
-    }
-    // Counting sort by cell, then each list by distance from the light (ties by id).
-    buffer->offsets.assign(size_t(grid_.cell_count()) + 1, 0);
-    for (const auto& [cell, prim] : pairs) ++buffer->offsets[cell + 1];
-    for (size_t c = 1; c < buffer->offsets.size(); ++c) buffer->offsets[c] += buffer->offsets[c - 1];
-    buffer->entries.resize(pairs.size());
-    std::vector<uint32_t> fill(buffer->offsets.begin(), buffer->offsets.end() - 1);
-    for (const auto& [cell, prim] : pairs) buffer->entries[fill[cell]++] = {prim, distance[prim]};
-    for (size_t c = 0; c + 1 < buffer->offsets.size(); ++c)
-        std::sort(buffer->entries.begin() + buffer->offsets[c], buffer->entries.begin() + buffer->offsets[c + 1],
-                  [](const Buffer::Entry& a, const Buffer::Entry& b) {
-                      return a.distance < b.distance || (a.distance == b.distance && a.prim < b.prim);
-                  });
+    const Projected projected = project_all(light, buffer->near, margin, 1e-6 * diag);
+    append_blocks(projected.near_list, triangles_, buffer->near_list);
+    pack_cells(projected, *buffer);
+    buffer->entries = projected.pairs.size();
     buffer->build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     return buffer;
 }
@@ -78,22 +132,20 @@ template <bool kCount>
 bool LightBuffer::trace_ray(const Buffer& buffer, const Ray& ray, Hit& hit, TraversalCounters* counters) const {
     LightRay lr;
     if (!is_traceable(ray) || !light_ray(ray, buffer.light, buffer.near, grid_, lr)) return false;
-    const WatertightRay wray(ray);
-    TriangleHit th;
-    hit = Hit::miss();
-    const auto test = [&](uint32_t prim) {
-        if constexpr (kCount) ++counters->triangles;
-        if (!intersect_triangle(wray, triangles_[prim], ray.tmin, ray.tmax, th)) return false;
-        hit = {th.t, prim, th.u, th.v};
-        return true;
-    };
-    if constexpr (kCount) ++counters->nodes;
-    for (uint32_t prim : buffer.near_list)
-        if (test(prim)) return true;
-    const auto* e = buffer.entries.data() + buffer.offsets[lr.cell];
-    const auto* end = buffer.entries.data() + buffer.offsets[lr.cell + 1];
-    for (; e != end && double(e->distance) <= lr.far_distance; ++e)
-        if (test(e->prim)) return true;
+    const LaneRay lane(ray);
+    Hit best{ray.tmax, kInvalidPrim, 0.0f, 0.0f};  // the lane epilog reads the window's end from best.t
+    const uint32_t first = buffer.offsets[lr.cell], end = buffer.offsets[lr.cell + 1];
+    uint32_t last = first;  // the blocks near enough to the light to matter
+    while (last < end && double(buffer.distance[last]) <= lr.far_distance) ++last;
+    if constexpr (kCount) {
+        ++counters->nodes;
+        counters->triangles += uint32_t(TriangleBlock::kWidth * (buffer.near_list.size() + last - first));
+    }
+    const bool occluded =
+        intersect_block_run<true, Query::any, true>(buffer.near_list.data(), uint32_t(buffer.near_list.size()), lane,
+                                                    ray.tmin, best) ||
+        intersect_block_run<true, Query::any, true>(buffer.blocks.data() + first, last - first, lane, ray.tmin, best);
+    hit = occluded ? best : Hit::miss();
     return true;
 }
 
@@ -110,8 +162,8 @@ void LightBuffer::add_figures(AccelStats& s) const {
     for (const auto& state : lights()) {
         const Buffer& b = static_cast<const Buffer&>(*state);
         s.figures.emplace_back("light build ms", b.build_ms);
-        s.figures.emplace_back("entries per cell", double(b.entries.size()) / grid_.cell_count());
-        s.figures.emplace_back("near triangles", double(b.near_list.size()));
+        s.figures.emplace_back("entries per cell", double(b.entries) / grid_.cell_count());
+        s.figures.emplace_back("near triangles", double(b.near_list.size() * TriangleBlock::kWidth));
     }
 }
 

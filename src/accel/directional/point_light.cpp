@@ -2,6 +2,8 @@
 // chunk between the wrapper and the base (after Haines and Greenberg 1986).
 #include "raysift/accel/directional/point_light.h"
 
+#include <tbb/task_arena.h>
+
 #include <array>
 
 namespace raysift::directional {
@@ -62,7 +64,9 @@ const PointLightAccel::LightState* PointLightAccel::state_for(std::span<const Ra
     for (size_t i = 0; i < n; ++i)
         if (near(*lights_[i])) return lights_[i].get();
     if (n == kMaxLights) return nullptr;
-    lights_.push_back(make_state(*end));
+    // Isolated: a build that runs in parallel under the lock must not pick up
+    // another chunk of this trace, which would wait for the lock it holds.
+    tbb::this_task_arena::isolate([&] { lights_.push_back(make_state(*end)); });
     light_count_.store(n + 1, std::memory_order_release);
     return lights_.back().get();
 }

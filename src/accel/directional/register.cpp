@@ -16,7 +16,7 @@ void register_directional(std::vector<AccelInfo>& registry) {
          .description = "light buffer: a direction cube per point light listing its occluders, over a base structure",
          .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
              config.require_known({"base", "light", "res"});
-             return std::make_unique<LightBuffer>(scene, config, int(config.whole_number("res", 64, {1, 1024})));
+             return std::make_unique<LightBuffer>(scene, config, int(config.whole_number("res", 128, {1, 1024})));
          },
          .capabilities = {.counts_traversal = true, .has_packets = false}});
     registry.push_back(
@@ -24,7 +24,7 @@ void register_directional(std::vector<AccelInfo>& registry) {
          .description = "last-occluder cache per direction cell of a point light, over a base structure",
          .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
              config.require_known({"base", "light", "res"});
-             return std::make_unique<OccluderCache>(scene, config, int(config.whole_number("res", 64, {1, 4096})));
+             return std::make_unique<OccluderCache>(scene, config, int(config.whole_number("res", 16, {1, 4096})));
          },
          .capabilities = {.counts_traversal = true, .has_packets = false}});
     registry.push_back(AccelInfo{

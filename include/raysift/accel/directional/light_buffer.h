@@ -28,6 +28,16 @@ protected:
 
 private:
     struct Buffer;
+    /// Every triangle's place around a light: (cell, triangle) pairs in
+    /// triangle order, the near list, and each triangle's distance bound.
+    struct Projected {
+        std::vector<std::pair<uint32_t, uint32_t>> pairs;
+        std::vector<uint32_t> near_list;
+        std::vector<float> distance;
+    };
+    Projected project_all(const Vec3& light, double near, double margin, double slack) const;
+    /// The cells' lists, sorted by distance from the light, packed into blocks.
+    void pack_cells(const Projected& projected, Buffer& buffer) const;
     template <bool kCount>
     bool trace_ray(const Buffer& buffer, const Ray& ray, Hit& hit, TraversalCounters* counters) const;
 
