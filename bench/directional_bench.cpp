@@ -16,6 +16,8 @@
 
 #include "raysift/accel/accel.h"
 #include "raysift/accel/directional/direction_cube.h"
+#include "raysift/accel/directional/ray_reorder.h"
+#include "raysift/accel/timing.h"
 #include "raysift/io/mesh.h"
 #include "raysift/io/ray_files.h"
 #include "raysift/render/camera.h"
@@ -103,7 +105,7 @@ void DirectionalRayClassification(benchmark::State& state) {
     }
 }
 BENCHMARK(DirectionalRayClassification)
-    ->ArgsProduct({{16, 64, 256, 1024, 4096}, {0, 1, 2}})
+    ->ArgsProduct({{32, 128, 512, 2048}, {0, 1, 2}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
@@ -132,5 +134,34 @@ void DirectionalItemBuffer(benchmark::State& state) {
     }
 }
 BENCHMARK(DirectionalItemBuffer)->Iterations(3)->Unit(benchmark::kMillisecond);
+
+/// Morton reordering against the unsorted batch, on structure range(0)
+/// (0 bvh8, 1 embree) and the rays of `diffuse-shuffled.rays` (range(1) = 1)
+/// or `diffuse.rays` (0): sorted and unsorted traces interleaved, seven of
+/// each, medians; the sorted time includes the sort, gather and scatter.
+void DirectionalMortonReorder(benchmark::State& state) {
+    if (skip(state)) return;
+    const auto accel = build_accel(state.range(0) == 0 ? "bvh8" : "embree", *bench_scene());
+    const std::vector<Ray>& rays = bench_rays(state.range(1) ? "diffuse-shuffled" : "diffuse");
+    std::vector<Hit> hits(rays.size()), sorted_hits(rays.size());
+    for (auto _ : state) {
+        std::vector<double> plain_ms, sorted_ms;
+        for (int run = 0; run < 8; ++run) {
+            auto start = std::chrono::steady_clock::now();
+            accel->intersect(rays, hits);
+            if (run > 0) plain_ms.push_back(ms_since(start));
+            start = std::chrono::steady_clock::now();
+            const std::vector<uint32_t> order = directional::morton_order(rays, bench_scene()->bounds());
+            const std::vector<Ray> sorted = directional::gather(rays, order);
+            accel->intersect(sorted, sorted_hits);
+            directional::scatter(sorted_hits, order, hits);
+            if (run > 0) sorted_ms.push_back(ms_since(start));
+        }
+        state.counters["unsorted_mrays_s"] = double(rays.size()) / (median(plain_ms) * 1e3);
+        state.counters["sorted_mrays_s"] = double(rays.size()) / (median(sorted_ms) * 1e3);
+        state.counters["speedup"] = median(plain_ms) / median(sorted_ms);
+    }
+}
+BENCHMARK(DirectionalMortonReorder)->ArgsProduct({{0, 1}, {0, 1}})->Iterations(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace

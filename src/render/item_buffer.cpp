@@ -97,8 +97,10 @@ void raster(const FilmTriangle& t, int width, int row0, int row1, std::vector<ui
     if (!(std::fabs(area) > 0)) return;
     const auto [xlo, xhi] = std::minmax({t.x[0], t.x[1], t.x[2]});
     const auto [ylo, yhi] = std::minmax({t.y[0], t.y[1], t.y[2]});
-    const int x0 = std::max(0, int(std::ceil(xlo - 0.5))), x1 = std::min(width - 1, int(std::floor(xhi - 0.5)));
-    const int y0 = std::max(row0, int(std::ceil(ylo - 0.5))), y1 = std::min(row1 - 1, int(std::floor(yhi - 0.5)));
+    // Clamped in double first: a corner near the eye plane projects far off the film.
+    const auto column = [](double c, double lo, double hi) { return int(std::clamp(c, lo, hi)); };
+    const int x0 = column(std::ceil(xlo - 0.5), 0, width), x1 = column(std::floor(xhi - 0.5), -1, width - 1);
+    const int y0 = column(std::ceil(ylo - 0.5), row0, row1), y1 = column(std::floor(yhi - 0.5), row0 - 1, row1 - 1);
     for (int y = y0; y <= y1; ++y)
         for (int x = x0; x <= x1; ++x) {
             const double px = x + 0.5, py = y + 0.5;

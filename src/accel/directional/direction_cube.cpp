@@ -134,10 +134,10 @@ void project_triangle(const Triangle& tri, const Vec3& light, const DirectionGri
         bool at_light = false;
         for (int i = 0; i < poly.count; ++i) {
             const double w = f.sign * poly.vertex[i].p[f.axis];
-            if (!(w > 0)) at_light = true;
             image[i] = {poly.vertex[i].p[f.a] / w, poly.vertex[i].p[f.b] / w};
+            if (!(w > 0) || !std::isfinite(image[i].u) || !std::isfinite(image[i].v)) at_light = true;
         }
-        if (at_light) {  // cannot happen for a triangle away from the light; stay conservative
+        if (at_light) {  // cannot happen for a finite triangle away from the light; stay conservative
             const Point2 whole[4] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
             raster_face(face, whole, grid, margin, cell);
             continue;
