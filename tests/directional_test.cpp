@@ -282,6 +282,7 @@ TEST(LastOccluderCache, HitsTheCacheOnCoherentShadowRays) {
     }
     AccelConfig config;
     config.params["light"] = light_text(ls.light);
+    config.params["res"] = "64";
     const auto accel = build_accel("occluder-cache", ls.scene, config);
     expect_occlusion_matches(*accel, ls.scene, rays, "patch");
     EXPECT_GT(figure(*accel, "cache hit %"), 50.0);
