@@ -6,6 +6,7 @@
 #include "raysift/accel/brute_force.h"
 #include "raysift/accel/bounding_volumes/volume_bvh.h"
 #include "raysift/accel/bsp/bsp.h"
+#include "raysift/accel/directional/directional.h"
 #include "raysift/accel/embree.h"
 #include "raysift/accel/grid/grids.h"
 #include "raysift/accel/octree/octree.h"
@@ -38,6 +39,7 @@ const std::vector<AccelInfo>& accel_registry() {
         register_bsp(r);
         register_bounding_volumes(r);
         motion::register_motion_bvh(r);
+        register_directional(r);
         for (AccelInfo& info : r) add_default_variant(info);
         return r;
     }();
