@@ -6,8 +6,12 @@
 // (embree) must agree on at least its recorded share of each case.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <sstream>
@@ -28,14 +32,65 @@ struct PreparedCase {
     std::vector<Hit> exact;
 };
 
+/// FNV-1a over bytes, continuing from `h`.
+uint64_t fnv1a(const void* data, size_t n, uint64_t h) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 0x100000001b3ull;
+    return h;
+}
+
+/// What the exact answers depend on: every case's triangles and rays.
+uint64_t cases_hash(const std::vector<AdversarialCase>& cases) {
+    uint64_t h = 0xcbf29ce484222325ull;
+    for (const auto& c : cases) {
+        h = fnv1a(c.scene.positions.data(), c.scene.positions.size() * sizeof(Vec3), h);
+        h = fnv1a(c.scene.indices.data(), c.scene.indices.size() * sizeof(c.scene.indices[0]), h);
+        h = fnv1a(c.rays.data(), c.rays.size() * sizeof(Ray), h);
+    }
+    return h;
+}
+
+/// The exact answers of every case. They take seconds to compute and ctest
+/// runs every structure's tests in a process of its own, so the first
+/// process leaves them in a file named by the hash of the cases (written
+/// whole, then renamed) and the others read it.
+std::vector<std::vector<Hit>> exact_answers(const std::vector<AdversarialCase>& cases) {
+    size_t total = 0;
+    for (const auto& c : cases) total += c.rays.size();
+    char name[64];
+    std::snprintf(name, sizeof name, "raysift-adversarial-exact-%016llx.bin", (unsigned long long)cases_hash(cases));
+    const std::filesystem::path cache = std::filesystem::temp_directory_path() / name;
+    std::vector<Hit> all(total);
+    std::ifstream in(cache, std::ios::binary);
+    const bool cached = in && in.read(reinterpret_cast<char*>(all.data()), std::streamsize(total * sizeof(Hit))) &&
+                        in.peek() == std::ifstream::traits_type::eof();
+    std::vector<std::vector<Hit>> out;
+    size_t at = 0;
+    for (const auto& c : cases) {
+        out.push_back(cached ? std::vector<Hit>(all.begin() + ptrdiff_t(at), all.begin() + ptrdiff_t(at + c.rays.size()))
+                             : exact_trace(c.scene, c.rays));
+        at += c.rays.size();
+    }
+    if (!cached) {
+        const std::filesystem::path partial = cache.string() + "." + std::to_string(::getpid());
+        {
+            std::ofstream file(partial, std::ios::binary);
+            for (const auto& hits : out) file.write(reinterpret_cast<const char*>(hits.data()), std::streamsize(hits.size() * sizeof(Hit)));
+        }
+        std::error_code ec;
+        std::filesystem::rename(partial, cache, ec);
+        if (ec) std::filesystem::remove(partial, ec);
+    }
+    return out;
+}
+
 /// The cases and their exact answers, computed once for every structure.
 const std::vector<PreparedCase>& prepared_cases() {
     static const std::vector<PreparedCase> cases = [] {
+        std::vector<AdversarialCase> all = adversarial_cases();
+        std::vector<std::vector<Hit>> exact = exact_answers(all);
         std::vector<PreparedCase> out;
-        for (auto& c : adversarial_cases()) {
-            auto exact = exact_trace(c.scene, c.rays);
-            out.push_back({std::move(c), std::move(exact)});
-        }
+        for (size_t i = 0; i < all.size(); ++i) out.push_back({std::move(all[i]), std::move(exact[i])});
         return out;
     }();
     return cases;
