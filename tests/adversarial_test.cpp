@@ -39,9 +39,13 @@ uint64_t fnv1a(const void* data, size_t n, uint64_t h) {
     return h;
 }
 
-/// What the exact answers depend on: every case's triangles and rays.
+/// What the exact answers depend on: every case's triangles and rays, and
+/// the reference's code (this test binary, by its modification time).
 uint64_t cases_hash(const std::vector<AdversarialCase>& cases) {
     uint64_t h = 0xcbf29ce484222325ull;
+    std::error_code ec;
+    const auto built = std::filesystem::last_write_time("/proc/self/exe", ec).time_since_epoch().count();
+    h = fnv1a(&built, sizeof built, h);
     for (const auto& c : cases) {
         h = fnv1a(c.scene.positions.data(), c.scene.positions.size() * sizeof(Vec3), h);
         h = fnv1a(c.scene.indices.data(), c.scene.indices.size() * sizeof(c.scene.indices[0]), h);
@@ -52,8 +56,8 @@ uint64_t cases_hash(const std::vector<AdversarialCase>& cases) {
 
 /// The exact answers of every case. They take seconds to compute and ctest
 /// runs every structure's tests in a process of its own, so the first
-/// process leaves them in a file named by the hash of the cases (written
-/// whole, then renamed) and the others read it.
+/// process of a build leaves them in a file named by the hash of the cases
+/// and the binary (written whole, then renamed) and the others read it.
 std::vector<std::vector<Hit>> exact_answers(const std::vector<AdversarialCase>& cases) {
     size_t total = 0;
     for (const auto& c : cases) total += c.rays.size();
