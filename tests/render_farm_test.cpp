@@ -212,8 +212,8 @@ void expect_same_hits(const test::Outcome& compare) {
 
 TEST_F(RenderFarm, APartitionedTraceInOneProcessGivesTheWholeScenesHits) {
     ASSERT_EQ(raysift("rays builtin:random-2000 --res 40x30 -o '" + path("rays") + "'").code, 0);
-    for (const std::string& kind : {"primary", "diffuse"}) {
-        const std::string rays = "'" + path("rays/" + kind + ".rays") + "'";
+    for (const char* kind : {"primary", "diffuse"}) {
+        const std::string rays = "'" + path("rays/" + std::string(kind) + ".rays") + "'";
         ASSERT_EQ(
             raysift("trace builtin:random-2000 " + rays + " --accel brute-force -o '" + path("whole.hits") + "'").code,
             0);

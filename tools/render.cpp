@@ -47,7 +47,7 @@ struct RenderFlags {
     float filter_radius = 0.5f, exposure = 0.0f;
     float aperture = kUnset, focus_distance = kUnset;
     // Animations and ranks.
-    int frames = 1, tile = 32;
+    int frames = 1, tile = 64;
     std::string frame_range;
     double rank_timeout = 300;
 };
@@ -197,6 +197,7 @@ std::pair<int, int> frame_range(const RenderFlags& flags) {
 FrameFigures render_frames_here(const World& world, const Accel& accel, const IntegratorOptions& options,
                                 const std::vector<Frame>& frames, const RenderFlags& flags, Progress& progress) {
     FrameFigures figures;
+    const WorldRenderer renderer(world, accel);
     for (const Frame& frame : frames) {
         if (flags.frames > 1 && std::filesystem::exists(frame.path)) {
             ++figures.skipped;
@@ -205,7 +206,7 @@ FrameFigures render_frames_here(const World& world, const Accel& accel, const In
         Camera camera = world.camera;
         camera.shutter_open = frame.shutter_open;
         camera.shutter_close = frame.shutter_close;
-        IntegratorResult result = render_world(world, camera, accel, options);
+        IntegratorResult result = renderer.render(camera, options);
         progress.set("writing " + frame.path);
         write_frame(frame.path, result.image, flags.exposure);
         if (!flags.dump_rays.empty()) write_kept_rays(flags.dump_rays, result);

@@ -31,7 +31,7 @@ std::string partial_path(const std::string& path);
 
 /// How the ranks share the frames.
 struct FarmOptions {
-    int tile_size = 32;
+    int tile_size = 64;
     double rank_timeout = 300;  ///< seconds a rank may hold a unit before it counts as lost
     float exposure = 0;
     bool skip_written = false;  ///< frames whose image exists are not rendered again

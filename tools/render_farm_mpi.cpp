@@ -6,9 +6,10 @@
 // as its last tile arrives. Only rank 0's main thread and the other ranks'
 // main threads call MPI (MPI_THREAD_FUNNELED).
 //
-// Messages, all with rank 0: a worker sends a result header (the unit it
-// rendered, or -1 for its first request, and its figures) followed by the
-// tile's pixels; rank 0 answers with the next unit, or -1 to stop. A rank
+// Messages, all with rank 0: rank 0 keeps two units assigned to each worker
+// (8 bytes each); a worker sends each result as a header (the unit and its
+// figures) followed by the tile's pixels, and rank 0 tops it up again, or
+// sends -1 to stop once every unit is done and the worker holds none. A rank
 // that holds a unit past the timeout is reported and its unit handed to
 // the others; once every frame is written rank 0 ends the job, since the
 // lost rank would never reach MPI_Finalize. A rank that dies makes the MPI
@@ -20,6 +21,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <deque>
 #include <filesystem>
 #include <iostream>
 #include <mutex>
@@ -34,6 +36,8 @@ namespace raysift::cli {
 namespace {
 
 constexpr int kTagResult = 1, kTagPixels = 2, kTagAssign = 3;
+/// Units a worker rank holds at once: one rendering, one waiting, so that it never waits for rank 0.
+constexpr int kInFlight = 2;
 /// A result header: unit, rays and trace seconds per kind, dropped samples, busy seconds.
 constexpr size_t kHeader = 1 + 2 * kRayKinds + 2;
 
@@ -121,7 +125,7 @@ public:
     const PixelRect& tile_of(size_t unit) const { return tiles_[unit % tiles_.size()]; }
     const Frame& frame(size_t f) const { return frames_[f]; }
 
-    UnitResult render(const World& world, const Accel& accel, IntegratorOptions options, size_t unit) const {
+    UnitResult render(const WorldRenderer& renderer, IntegratorOptions options, size_t unit) const {
         const auto start = std::chrono::steady_clock::now();
         Camera camera = camera_;
         const Frame& f = frames_[frame_of(unit)];
@@ -131,7 +135,7 @@ public:
         options.on_pass = {};
         UnitResult r;
         r.unit = (long long)unit;
-        r.result = render_world(world, camera, accel, options);
+        r.result = renderer.render(camera, options);
         r.busy_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         return r;
     }
@@ -175,23 +179,44 @@ private:
     std::vector<size_t> missing_;
 };
 
-/// A worker rank: asks, renders, answers, until told to stop.
+/// A worker rank: renders the units rank 0 assigns, in order, sending each
+/// result back, until told to stop. Rank 0 keeps up to kInFlight units
+/// assigned to each worker, so the next one is here before the last is done.
 void serve_as_worker(int rank, const World& world, const Accel& accel, const IntegratorOptions& options,
                      const UnitPlan& plan, const Fault& fault) {
-    UnitResult done;  // unit -1: the first request
+    const WorldRenderer renderer(world, accel);
+    std::deque<long long> assigned;
+    long long next = -1;
+    MPI_Request request;
+    MPI_Irecv(&next, 1, MPI_LONG_LONG, 0, kTagAssign, MPI_COMM_WORLD, &request);
+    bool stop = false;
     for (long long units = 0;; ++units) {
+        // Take every assignment that has come; wait for one when there is nothing to render.
+        while (!stop) {
+            int arrived = 0;
+            if (assigned.empty()) {
+                wait_gently(request);
+                arrived = 1;
+            } else {
+                MPI_Test(&request, &arrived, MPI_STATUS_IGNORE);
+            }
+            if (!arrived) break;
+            if (next < 0) {
+                stop = true;  // sent only when none of this rank's units is left
+                break;
+            }
+            assigned.push_back(next);
+            MPI_Irecv(&next, 1, MPI_LONG_LONG, 0, kTagAssign, MPI_COMM_WORLD, &request);
+        }
+        if (assigned.empty()) return;
+        const size_t unit = size_t(assigned.front());
+        assigned.pop_front();
+        act_on_fault(fault, rank, units);
+        const UnitResult done = plan.render(renderer, options, unit);
         const auto header = pack_header(done);
         MPI_Send(header.data(), int(kHeader), MPI_DOUBLE, 0, kTagResult, MPI_COMM_WORLD);
-        if (done.unit >= 0)
-            MPI_Send(done.result.image.pixels.data(), int(done.result.image.pixels.size() * 3), MPI_FLOAT, 0,
-                     kTagPixels, MPI_COMM_WORLD);
-        long long next = -1;
-        MPI_Request request;
-        MPI_Irecv(&next, 1, MPI_LONG_LONG, 0, kTagAssign, MPI_COMM_WORLD, &request);
-        wait_gently(request);
-        if (next < 0) return;
-        act_on_fault(fault, rank, units);
-        done = plan.render(world, accel, options, size_t(next));
+        MPI_Send(done.result.image.pixels.data(), int(done.result.image.pixels.size() * 3), MPI_FLOAT, 0, kTagPixels,
+                 MPI_COMM_WORLD);
     }
 }
 
@@ -201,8 +226,7 @@ public:
     Dispatcher(int size, const World& world, const Accel& accel, const IntegratorOptions& options, const UnitPlan& plan,
                const FarmOptions& farm, const Fault& fault)
         : size_(size),
-          world_(world),
-          accel_(accel),
+          renderer_(world, accel),
           options_(options),
           plan_(plan),
           fault_(fault),
@@ -245,7 +269,7 @@ private:
                     continue;
                 }
                 act_on_fault(fault_, 0, units);
-                UnitResult r = plan_.render(world_, accel_, options_, *unit);
+                UnitResult r = plan_.render(renderer_, options_, *unit);
                 std::lock_guard lock(mutex_);
                 finished_.push_back({0, std::move(r)});
             }
@@ -256,7 +280,8 @@ private:
     }
 
     void serve() {
-        std::vector<bool> waiting(size_t(size_), false), stopped(size_t(size_), false);
+        std::vector<int> assigned(size_t(size_), 0);  // units each worker holds
+        std::vector<bool> stopped(size_t(size_), false);
         int live = size_ - 1;
         std::array<double, kHeader> header{};
         MPI_Request request = MPI_REQUEST_NULL;
@@ -270,7 +295,7 @@ private:
                 MPI_Test(&request, &arrived, &status);
                 if (arrived) {
                     receive(status.MPI_SOURCE, unpack_header(header));
-                    waiting[size_t(status.MPI_SOURCE)] = true;
+                    --assigned[size_t(status.MPI_SOURCE)];
                     MPI_Irecv(header.data(), int(kHeader), MPI_DOUBLE, MPI_ANY_SOURCE, kTagResult, MPI_COMM_WORLD,
                               &request);
                     progress = true;
@@ -282,26 +307,12 @@ private:
                 for (const auto& lost : queue_.expire(seconds_now())) {
                     std::cerr << "raysift render: error: rank " << lost.worker << " held tile "
                               << lost.unit % plan_.tiles_per_frame() << " of frame "
-                              << plan_.frame(plan_.frame_of(lost.unit)).index << " for more than " << queue_timeout()
+                              << plan_.frame(plan_.frame_of(lost.unit)).index << " for more than " << farm_timeout_
                               << " s; the other ranks render it\n";
                     if (!stopped[size_t(lost.worker)]) --live;
                     stopped[size_t(lost.worker)] = true;
                 }
-                for (int r = 1; r < size_; ++r) {
-                    if (!waiting[size_t(r)] || stopped[size_t(r)]) continue;
-                    long long next = -1;
-                    if (const auto unit = queue_.next(r, seconds_now()))
-                        next = (long long)*unit;
-                    else if (!queue_.done())
-                        continue;  // others hold the last units: ask again later
-                    else {
-                        stopped[size_t(r)] = true;
-                        --live;
-                    }
-                    waiting[size_t(r)] = false;
-                    MPI_Send(&next, 1, MPI_LONG_LONG, r, kTagAssign, MPI_COMM_WORLD);
-                    progress = true;
-                }
+                for (int r = 1; r < size_; ++r) progress |= feed(r, assigned[size_t(r)], stopped, live);
                 finished.swap(finished_);
             }
             for (auto& [rank, r] : finished) record(rank, r);
@@ -314,16 +325,36 @@ private:
         }
     }
 
+    /// Tops worker r up to kInFlight units, or stops it once every unit is
+    /// done and it holds none; true when a message went out.
+    bool feed(int r, int& assigned, std::vector<bool>& stopped, int& live) {
+        if (stopped[size_t(r)]) return false;
+        bool sent = false;
+        while (assigned < kInFlight) {
+            const auto unit = queue_.next(r, seconds_now());
+            if (!unit) break;
+            const long long next = (long long)*unit;
+            MPI_Send(&next, 1, MPI_LONG_LONG, r, kTagAssign, MPI_COMM_WORLD);
+            ++assigned;
+            sent = true;
+        }
+        if (assigned == 0 && queue_.done()) {
+            const long long stop = -1;
+            MPI_Send(&stop, 1, MPI_LONG_LONG, r, kTagAssign, MPI_COMM_WORLD);
+            stopped[size_t(r)] = true;
+            --live;
+            sent = true;
+        }
+        return sent;
+    }
+
     bool done_locked() {
         std::lock_guard lock(mutex_);
         return queue_.done();
     }
 
-    double queue_timeout() const { return farm_timeout_; }
-
     /// A header (and the pixels after it) from a worker rank.
     void receive(int rank, UnitResult r) {
-        if (r.unit < 0) return;  // a first request
         const PixelRect& tile = plan_.tile_of(size_t(r.unit));
         r.result.image = FloatImage(tile.width(), tile.height());
         MPI_Recv(r.result.image.pixels.data(), int(r.result.image.pixels.size() * 3), MPI_FLOAT, rank, kTagPixels,
@@ -348,8 +379,7 @@ private:
     }
 
     int size_;
-    const World& world_;
-    const Accel& accel_;
+    const WorldRenderer renderer_;
     const IntegratorOptions& options_;
     const UnitPlan& plan_;
     const Fault& fault_;

@@ -350,17 +350,29 @@ struct NextRay {
     RayKind kind = RayKind::camera;
 };
 
+}  // namespace
+
+/// What every render of one world shares: its lights as a sampling distribution and its ray offset.
+struct WorldRenderer::Prepared {
+    explicit Prepared(const World& world) : lights(world), offset(ray_offset(world.scene)) {}
+    LightSet lights;
+    float offset;
+};
+
+namespace {
+
 class Wavefront {
 public:
-    Wavefront(const World& world, const Camera& camera, const Accel& accel, const IntegratorOptions& options)
+    Wavefront(const World& world, const WorldRenderer::Prepared& prepared, const Camera& camera, const Accel& accel,
+              const IntegratorOptions& options)
         : world_(world),
           accel_(accel),
           options_(options),
           sampler_(options.sampler, options.seed, options.spp),
           filter_(options.filter, options.filter_radius),
           camera_(camera),
-          lights_(world),
-          offset_(ray_offset(world.scene)),
+          lights_(prepared.lights),
+          offset_(prepared.offset),
           width_(camera.width),
           height_(camera.height),
           region_(options.region.empty() ? PixelRect{0, 0, width_, height_} : options.region) {
@@ -668,7 +680,7 @@ private:
     Sampler sampler_;
     Filter filter_;
     LensCamera camera_;
-    LightSet lights_;
+    const LightSet& lights_;
     float offset_;
     int width_, height_;
     PixelRect region_;
@@ -727,7 +739,16 @@ IntegratorResult render_world(const World& world, const Accel& accel, const Inte
 
 IntegratorResult render_world(const World& world, const Camera& camera, const Accel& accel,
                               const IntegratorOptions& options) {
-    return Wavefront(world, camera, accel, options).run();
+    return WorldRenderer(world, accel).render(camera, options);
+}
+
+WorldRenderer::WorldRenderer(const World& world, const Accel& accel)
+    : world_(world), accel_(accel), prepared_(std::make_unique<Prepared>(world)) {}
+
+WorldRenderer::~WorldRenderer() = default;
+
+IntegratorResult WorldRenderer::render(const Camera& camera, const IntegratorOptions& options) const {
+    return Wavefront(world_, *prepared_, camera, accel_, options).run();
 }
 
 void write_kept_rays(const std::string& dir, const IntegratorResult& result) {

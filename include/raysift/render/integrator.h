@@ -30,6 +30,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -115,6 +116,26 @@ IntegratorResult render_world(const World& world, const Accel& accel, const Inte
 /// The same through `camera` instead of world.camera (an animation's frame: its own shutter).
 IntegratorResult render_world(const World& world, const Camera& camera, const Accel& accel,
                               const IntegratorOptions& options);
+
+/// A world made ready to render many times — the tiles and frames of a
+/// distributed render — without preparing its lights for every call.
+/// Holds references to the world and the structure.
+class WorldRenderer {
+public:
+    WorldRenderer(const World& world, const Accel& accel);
+    ~WorldRenderer();
+    WorldRenderer(const WorldRenderer&) = delete;
+    WorldRenderer& operator=(const WorldRenderer&) = delete;
+    /// render_world(world, camera, accel, options).
+    IntegratorResult render(const Camera& camera, const IntegratorOptions& options) const;
+
+    struct Prepared;
+
+private:
+    const World& world_;
+    const Accel& accel_;
+    std::unique_ptr<Prepared> prepared_;
+};
 
 /// Writes DIR/camera.rays, light.rays, glossy.rays and bounce.rays from the
 /// kept rays (version 2 files when any time is not 0); InputError naming a
