@@ -1,10 +1,13 @@
 // Bounding volumes over one BVH topology (bvh-sphere, bvh-aabb, bvh-obb,
 // bvh-kdop14/18/26, bvh-dobb): each fitted volume holds its subtree's
 // geometry, tighter kinds waste fewer volume tests on slanted geometry, the
-// study counters are consistent, and parameters are checked. Hits are
+// 14-DOP area is the box's less its cut corners, the 14-DOP SAH build lowers
+// the cost it minimises, the study counters are consistent, and parameters
+// are checked. Hits are
 // checked by the conformance and adversarial suites like every structure.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -96,6 +99,31 @@ TEST(BoundingVolumes, TighterKindsWasteFewerVolumeTestsOnSlantedGeometry) {
     EXPECT_LT(obb.false_positives, aabb.false_positives);
     // Spheres around long sticks are far larger than their boxes.
     EXPECT_GT(sphere.false_positives, aabb.false_positives);
+}
+
+TEST(BoundingVolumes, Kdop14AreaIsTheBoxLessItsCutCorners) {
+    // The unit cube: all 7 slabs touch it (the diagonals at their corners).
+    std::array<float, 14> cube = {0, 0, 0, 0, -1, -1, -1, 1, 1, 1, 3, 2, 2, 2};
+    EXPECT_DOUBLE_EQ(bv::kdop14_area(cube), 6.0);
+    // x + y + z <= 2.5 cuts the (1, 1, 1) corner 0.5 deep: three triangles of 0.125 give way to
+    // an equilateral one of side 0.5 sqrt 2.
+    cube[7 + 3] = 2.5f;
+    EXPECT_NEAR(bv::kdop14_area(cube), 6.0 - 3 * 0.125 + std::sqrt(3.0) / 4 * 0.5, 1e-12);
+    // The same cut of the opposite corner, by the lower slab of the same direction.
+    cube[7 + 3] = 3, cube[3] = 0.5f;
+    EXPECT_NEAR(bv::kdop14_area(cube), 6.0 - 3 * 0.125 + std::sqrt(3.0) / 4 * 0.5, 1e-12);
+}
+
+TEST(BoundingVolumes, KdopSahBuildLowersTheKdopSahOfSlantedGeometry) {
+    const Scene scene = slanted_sticks(2000);
+    const VolumeBvh refitted(scene, VolumeKind::kdop14, 4), optimised(scene, VolumeKind::kdop14, 4, bv::SplitCost::kdop14_sah);
+    // The cost the build minimises, over trees of the same triangles.
+    EXPECT_LT(optimised.kdop14_sah_cost(), 0.95 * refitted.kdop14_sah_cost());
+    const std::vector<Ray> rays = rays_through(scene, 2000);
+    EXPECT_LT(optimised.measure(rays).volume_tests, refitted.measure(rays).volume_tests);
+    EXPECT_THROW(VolumeBvh(scene, VolumeKind::aabb, 4).kdop14_sah_cost(), std::logic_error);
+    EXPECT_THROW(build_accel("bvh-kdop14", scene, {.params = {{"sah", "obb"}}}), std::invalid_argument);
+    EXPECT_THROW(build_accel("bvh-aabb", scene, {.params = {{"sah", "kdop"}}}), std::invalid_argument);
 }
 
 TEST(BoundingVolumes, BytesPerNodeFollowTheVolume) {

@@ -478,6 +478,43 @@ TEST(WorldShadingNormals, ObjVnAreReadPerCorner) {
     EXPECT_EQ(s.indices, w.scene.indices);
 }
 
+TEST(WorldShadingNormals, RotateSuffixTurnsAMeshFilesGeometryNormalsAndCamera) {
+    TempDir dir;
+    const std::string obj = dir.write("turn.obj",
+                                      "v 0 0 0\nv 2 0 0\nv 0 2 0\nvn 1 0 0\nvn 0 1 0\nvn 0 0 1\n"
+                                      "f 1//1 2//2 3//3\n");
+    const World turned = load_world(obj + "@rotate=z,90");
+    // The same spec through load_scene: the same geometry.
+    const Scene scene = load_scene(obj + "@rotate=z,90");
+    EXPECT_EQ(turned.scene.positions, scene.positions);
+    EXPECT_EQ(turned.scene.name, "turn@rotate=z,90");
+    // About the box centre (1, 1, 0): (x, y) -> (2 - y, x).
+    const Vec3 expected[3] = {{2, 0, 0}, {2, 2, 0}, {0, 0, 0}};
+    for (int i = 0; i < 3; ++i) EXPECT_LT(length(turned.scene.positions[size_t(i)] - expected[i]), 1e-6f);
+    ASSERT_EQ(turned.normals.size(), 1u);
+    EXPECT_LT(length(turned.normals[0][0] - Vec3{0, 1, 0}), 1e-6f);
+    EXPECT_LT(length(turned.normals[0][1] - Vec3{-1, 0, 0}), 1e-6f);
+    EXPECT_LT(length(turned.normals[0][2] - Vec3{0, 0, 1}), 1e-6f);
+    EXPECT_NE(input_error([&] { load_world(obj + "@rotate=w,10"); }).find("--rotate wants AXIS,DEGREES"), std::string::npos);
+}
+
+TEST(BuiltinWorld, RotateSuffixTurnsLightsAndCamera) {
+    const World plain = load_world("builtin:cornell"), turned = load_world("builtin:cornell@rotate=y,180");
+    ASSERT_EQ(plain.scene.positions.size(), turned.scene.positions.size());
+    BBox box;
+    for (const Vec3& p : plain.scene.positions) box.extend(p);
+    const Vec3 c = box.center();
+    // Half a turn about y through the box centre: (x, z) -> (2 cx - x, 2 cz - z).
+    const auto half_turn = [&](const Vec3& p) { return Vec3{2 * c.x - p.x, p.y, 2 * c.z - p.z}; };
+    for (size_t i = 0; i < plain.scene.positions.size(); ++i)
+        EXPECT_LT(length(turned.scene.positions[i] - half_turn(plain.scene.positions[i])), 1e-3f);
+    EXPECT_LT(length(turned.camera.view.eye - half_turn(plain.camera.view.eye)), 1e-3f);
+    EXPECT_LT(length(turned.camera.view.look_at - half_turn(plain.camera.view.look_at)), 1e-3f);
+    ASSERT_EQ(plain.lights.size(), turned.lights.size());
+    for (size_t i = 0; i < plain.lights.size(); ++i)
+        EXPECT_LT(length(turned.lights[i].position - half_turn(plain.lights[i].position)), 1e-3f);
+}
+
 TEST(WorldShadingNormals, SceneFileTransformsAndMotionsTurnThem) {
     // builtin:glass's glass sphere squashed (scale [2, 1, 1]) into an
     // ellipsoid: its normals stay perpendicular to it, at (x / 4, y - 1, z)

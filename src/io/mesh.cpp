@@ -162,42 +162,50 @@ std::pair<Vec3, double> parse_rotation(std::string_view text, const std::string&
     return {normalize(axis), numbers.back()};
 }
 
-/// Rotates p about the unit axis through `centre` (Rodrigues' formula, in double).
-Vec3 rotate_point(const Vec3& p, const Vec3& centre, const Vec3& axis, double c, double s) {
+}  // namespace
+
+Vec3 SceneRotation::point(const Vec3& p) const {
     const double v[3] = {double(p.x) - centre.x, double(p.y) - centre.y, double(p.z) - centre.z};
     const double k[3] = {axis.x, axis.y, axis.z};
     const double kv = k[0] * v[0] + k[1] * v[1] + k[2] * v[2];
     const double kxv[3] = {k[1] * v[2] - k[2] * v[1], k[2] * v[0] - k[0] * v[2], k[0] * v[1] - k[1] * v[0]};
     Vec3 out;
-    for (int a = 0; a < 3; ++a) out[a] = float(centre[a] + v[a] * c + kxv[a] * s + k[a] * kv * (1 - c));
+    for (int a = 0; a < 3; ++a) out[a] = float(centre[a] + v[a] * cos + kxv[a] * sin + k[a] * kv * (1 - cos));
     return out;
 }
 
-/// Rotates the scene (every time step, and its view) about the centre of its box.
-void rotate_scene(Scene& scene, const Vec3& axis, double degrees) {
-    BBox box;
-    for (const Vec3& p : scene.positions) box.extend(p);
-    if (box.is_empty()) return;
-    const Vec3 centre = box.center();
-    const double rad = degrees * std::numbers::pi / 180.0, c = std::cos(rad), s = std::sin(rad);
-    for (Vec3& p : scene.positions) p = rotate_point(p, centre, axis, c, s);
-    for (auto& step : scene.time_steps)
-        for (Vec3& p : step) p = rotate_point(p, centre, axis, c, s);
-    if (scene.view) {
-        scene.view->eye = rotate_point(scene.view->eye, centre, axis, c, s);
-        scene.view->look_at = rotate_point(scene.view->look_at, centre, axis, c, s);
-        scene.view->up = rotate_point(scene.view->up, Vec3{0, 0, 0}, axis, c, s);
-    }
+Vec3 SceneRotation::direction(const Vec3& d) const {
+    return SceneRotation{Vec3{0, 0, 0}, axis, cos, sin}.point(d);
 }
 
-}  // namespace
+std::pair<std::string, std::string> split_rotation_suffix(const std::string& spec) {
+    const size_t at = spec.rfind(kRotateSuffix);
+    if (at == std::string::npos) return {spec, ""};
+    return {spec.substr(0, at), spec.substr(at)};
+}
+
+SceneRotation rotate_scene(Scene& scene, const std::string& suffix, const std::string& spec) {
+    const auto [axis, degrees] = parse_rotation(std::string_view(suffix).substr(kRotateSuffix.size()), spec);
+    BBox box;
+    for (const Vec3& p : scene.positions) box.extend(p);
+    const double rad = degrees * std::numbers::pi / 180.0;
+    const SceneRotation r{box.is_empty() ? Vec3{0, 0, 0} : box.center(), axis, std::cos(rad), std::sin(rad)};
+    for (Vec3& p : scene.positions) p = r.point(p);
+    for (auto& step : scene.time_steps)
+        for (Vec3& p : step) p = r.point(p);
+    if (scene.view) {
+        scene.view->eye = r.point(scene.view->eye);
+        scene.view->look_at = r.point(scene.view->look_at);
+        scene.view->up = r.direction(scene.view->up);
+    }
+    scene.name += suffix;
+    return r;
+}
 
 Scene load_scene(const std::string& spec) {
-    if (const size_t at = spec.rfind(kRotateSuffix); at != std::string::npos) {
-        const auto [axis, degrees] = parse_rotation(std::string_view(spec).substr(at + kRotateSuffix.size()), spec);
-        Scene scene = load_scene(spec.substr(0, at));
-        rotate_scene(scene, axis, degrees);
-        scene.name += spec.substr(at);
+    if (const auto [base, suffix] = split_rotation_suffix(spec); !suffix.empty()) {
+        Scene scene = load_scene(base);
+        rotate_scene(scene, suffix, spec);
         return scene;
     }
     if (spec.rfind(kBuiltinPrefix, 0) == 0) {

@@ -263,9 +263,25 @@ bool ends_with_json(const std::string& spec) {
     return spec.size() >= 5 && spec.compare(spec.size() - 5, 5, ".json") == 0;
 }
 
+/// Turns a world as rotate_scene turns its scene: geometry, views, shading normals, lights, camera.
+void rotate_world(World& world, const std::string& suffix, const std::string& spec) {
+    const SceneRotation r = rotate_scene(world.scene, suffix, spec);
+    for (auto& corners : world.normals)
+        for (Vec3& n : corners) n = r.direction(n);
+    for (Light& light : world.lights) light.position = r.point(light.position), light.direction = r.direction(light.direction);
+    View& view = world.camera.view;
+    view.eye = r.point(view.eye), view.look_at = r.point(view.look_at), view.up = r.direction(view.up);
+}
+
 /// One spec's world, and whether its camera was chosen for it (a scene
 /// file's, a builtin world's or a known view) rather than framed around it.
+/// A trailing @rotate= turns whatever the rest of the spec gives.
 World one_world(const std::string& spec, bool& framed) {
+    if (const auto [base, suffix] = split_rotation_suffix(spec); !suffix.empty()) {
+        World world = one_world(base, framed);
+        rotate_world(world, suffix, spec);
+        return world;
+    }
     framed = true;
     if (ends_with_json(spec)) return load_scene_file(spec);
     if (auto builtin = builtin_world(spec)) return std::move(*builtin);

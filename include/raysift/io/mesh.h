@@ -12,6 +12,7 @@
 #include <functional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "raysift/geometry/scene.h"
@@ -84,5 +85,23 @@ Scene load_mesh_file(const std::string& path, MeshAttributes& attributes);
 
 /// Reads a whole file, gunzipping it when its name ends in .gz.
 std::string read_file_bytes(const std::string& path);
+
+/// A rotation about a unit axis through a centre (Rodrigues' formula, in double).
+struct SceneRotation {
+    Vec3 centre{0, 0, 0}, axis{0, 0, 1};
+    double cos = 1, sin = 0;
+    Vec3 point(const Vec3& p) const;
+    /// A direction (or normal) turned the same way.
+    Vec3 direction(const Vec3& d) const;
+};
+
+/// A spec split at a trailing "@rotate=AXIS,DEGREES" (AXIS x, y, z or ax,ay,az): the spec
+/// before it and the suffix, "" where there is none.
+std::pair<std::string, std::string> split_rotation_suffix(const std::string& spec);
+
+/// Rotates the scene (every time step, and its view) as `suffix` (from split_rotation_suffix
+/// of `spec`) asks, about the centre of its box, and returns the rotation, for what else the
+/// scene comes with (normals, lights, cameras). A malformed suffix throws InputError.
+SceneRotation rotate_scene(Scene& scene, const std::string& suffix, const std::string& spec);
 
 }  // namespace raysift

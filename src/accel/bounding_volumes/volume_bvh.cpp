@@ -1,4 +1,5 @@
-// VolumeBvh: one binned SAH topology (Wald 2007) refitted with each kind of
+// VolumeBvh: one binned SAH topology (Wald 2007; for bvh-kdop14 sah=kdop the
+// 14-DOP SAH build of kdop_sah_builder.cpp) refitted with each kind of
 // bounding volume (volume_bvh.h), ordered single-ray traversal as Bvh2's,
 // the counting study pass, and the registry entries.
 #include "raysift/accel/bounding_volumes/volume_bvh.h"
@@ -6,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <stdexcept>
 #include <utility>
 
 #include "raysift/accel/bvh/bvh.h"
@@ -55,12 +57,21 @@ struct StackEntry {
 
 }  // namespace
 
-VolumeBvh::VolumeBvh(const Scene& scene, VolumeKind kind, uint32_t max_leaf)
-    : kind_(kind), scene_triangles_(scene.size()) {
+namespace {
+
+bvh::BinaryBvh build_topology(const Scene& scene, uint32_t max_leaf, SplitCost cost) {
+    if (cost == SplitCost::kdop14_sah) return build_kdop14_sah(scene, max_leaf);
     bvh::BvhOptions options;
     options.builder = bvh::BuilderKind::binned;
     options.max_leaf = max_leaf;
-    const bvh::BinaryBvh tree = bvh::build_binary(scene, options);
+    return bvh::build_binary(scene, options);
+}
+
+}  // namespace
+
+VolumeBvh::VolumeBvh(const Scene& scene, VolumeKind kind, uint32_t max_leaf, SplitCost cost)
+    : kind_(kind), scene_triangles_(scene.size()) {
+    const bvh::BinaryBvh tree = build_topology(scene, max_leaf, cost);
     stride_ = with_volume(kind, [](auto v) { return decltype(v)::kStride; });
     const size_t n = tree.nodes.size();
     topology_.resize(n);
@@ -116,6 +127,17 @@ VolumeBvh::VolumeBvh(const Scene& scene, VolumeKind kind, uint32_t max_leaf)
 uint64_t VolumeBvh::memory_bytes() const {
     return topology_.size() * sizeof(Topology) + volumes_.size() * sizeof(float) +
            blocks_.size() * sizeof(TriangleBlock);
+}
+
+double VolumeBvh::kdop14_sah_cost() const {
+    if (kind_ != VolumeKind::kdop14) throw std::logic_error("kdop14_sah_cost: not a kdop14 tree");
+    if (topology_.empty()) return 0;
+    double sum = 0;
+    for (size_t i = 0; i < topology_.size(); ++i) {
+        const double area = kdop14_area(volume(i).first<14>());
+        sum += area * (topology_[i].count ? double(blocks_for(topology_[i].count)) : 1.0);
+    }
+    return sum / kdop14_area(volume(0).first<14>());
 }
 
 AccelStats VolumeBvh::stats() const {
@@ -253,11 +275,16 @@ void register_bounding_volumes(std::vector<AccelInfo>& registry) {
             .description = std::string("binned SAH BVH topology refitted with ") + bv::to_string(kind) +
                            " bounding volumes, ordered single-ray traversal",
             .factory = [kind](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
-                config.require_known({"max_leaf"});
+                const bool kdop = kind == VolumeKind::kdop14;
+                kdop ? config.require_known({"max_leaf", "sah"}) : config.require_known({"max_leaf"});
                 const auto max_leaf = uint32_t(config.whole_number("max_leaf", 4, {1, 32}));
-                return std::make_unique<bv::VolumeBvh>(scene, kind, max_leaf);
+                const bool kdop_sah = kdop && config.choice("sah", "box", {"box", "kdop"}) == "kdop";
+                return std::make_unique<bv::VolumeBvh>(scene, kind, max_leaf,
+                                                       kdop_sah ? bv::SplitCost::kdop14_sah : bv::SplitCost::box_sah);
             },
             .capabilities = {.counts_traversal = true, .has_packets = false}});
+        // The 14-DOP tree built for its own volumes: the SAH measures each split's 14-DOP.
+        if (kind == VolumeKind::kdop14) registry.back().add_variant("sah-kdop", {.params = {{"sah", "kdop"}}});
     }
 }
 

@@ -14,9 +14,11 @@
 #include <cstring>
 #include <span>
 
+#include "raysift/accel/bvh/binary_bvh.h"
 #include "raysift/accel/bvh/ray_box.h"
 #include "raysift/core/bbox.h"
 #include "raysift/core/ray.h"
+#include "raysift/geometry/scene.h"
 
 namespace raysift::bv::detail {
 
@@ -168,5 +170,8 @@ using Aabb = Dop<3>;
 using Kdop14 = Dop<7>;
 using Kdop18 = Dop<9>;
 using Kdop26 = Dop<13>;
+
+/// The BVH topology of the binned build that minimises the SAH with 14-DOP areas (kdop_sah_builder.cpp).
+bvh::BinaryBvh build_kdop14_sah(const Scene& scene, uint32_t max_leaf);
 
 }  // namespace raysift::bv::detail

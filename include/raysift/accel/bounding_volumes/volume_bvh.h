@@ -9,6 +9,8 @@
 //            Kacerik & Bittner 2024 trace 14-DOP BVHs)
 //   dobb     an oriented box whose frame is one of 32 fixed frames, stored as its index
 //            (the discrete-orientation OBBs of Kern et al. 2025)
+// The topology is the box SAH's, or (SplitCost::kdop14_sah, bvh-kdop14 variant sah=kdop) a binned
+// build whose SAH measures each split's 14-DOP (Kacerik & Bittner 2024; kdop_sah_builder.cpp).
 // Every ray/volume test is conservative: slab distances are padded by a bound on the rounding
 // of the ray's projection and the far distance widened as Ize 2013 widens it; spheres and
 // per-node OBBs are tested in double with padded extents. The figures say what each kind
@@ -28,6 +30,16 @@ namespace raysift::bv {
 enum class VolumeKind { sphere, aabb, obb, kdop14, kdop18, kdop26, dobb };
 const char* to_string(VolumeKind k);
 
+/// The cost function of the build: the box's SAH, or the SAH with each part's 14-DOP area.
+enum class SplitCost { box_sah, kdop14_sah };
+
+/// The surface area of a 14-DOP (lo[7] then hi[7] over the axes and the 4 cube diagonals of the
+/// k-DOP-14 slabs): its box's area less, per diagonal slab, the corner tetrahedron it cuts off
+/// (three right-angled faces replaced by one equilateral triangle). Exact while the 8 corner cuts
+/// do not meet; where they do (cuts deeper than the shortest box edge are clamped to it) it
+/// underestimates the area by the overlap of the cuts.
+double kdop14_area(std::span<const float, 14> dop);
+
 /// What a batch of rays cost in volume tests, per ray.
 struct VolumeCounts {
     double volume_tests = 0;     ///< ray/volume tests per ray
@@ -38,7 +50,7 @@ struct VolumeCounts {
 
 class VolumeBvh final : public Accel {
 public:
-    VolumeBvh(const Scene& scene, VolumeKind kind, uint32_t max_leaf);
+    VolumeBvh(const Scene& scene, VolumeKind kind, uint32_t max_leaf, SplitCost cost = SplitCost::box_sah);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;
@@ -48,6 +60,9 @@ public:
     /// Node i's volume (stride() floats); node 0 is the root.
     std::span<const float> volume(size_t node) const { return {volumes_.data() + node * stride_, stride_}; }
     size_t node_count() const { return topology_.size(); }
+    /// The SAH cost of the tree with every node's 14-DOP area (a kdop14 tree only): traversal 1 per
+    /// inner node, 1 per 4-triangle block of a leaf, over the root's area.
+    double kdop14_sah_cost() const;
     /// Closest-hit traversal of the rays, counting what it tests (one thread, for studies).
     VolumeCounts measure(std::span<const Ray> rays) const;
 
