@@ -145,13 +145,15 @@ AccelStats VolumeBvh::stats() const {
     for (const Topology& t : topology_) leaves += t.count != 0;
     const double tris = double(std::max<size_t>(scene_triangles_, 1));
     const double build_s = build_ms() / 1000.0;
-    return {build_ms(),
-            memory_bytes(),
-            {{"inner_nodes", double(topology_.size() - leaves)},
-             {"leaves", double(leaves)},
-             {"bytes_per_node", double(stride_ * sizeof(float) + sizeof(Topology))},
-             {"bytes_per_triangle", double(memory_bytes()) / tris},
-             {"build_mtris_per_s", build_s > 0 ? double(scene_triangles_) / build_s * 1e-6 : 0.0}}};
+    AccelStats s{build_ms(),
+                 memory_bytes(),
+                 {{"inner_nodes", double(topology_.size() - leaves)},
+                  {"leaves", double(leaves)},
+                  {"bytes_per_node", double(stride_ * sizeof(float) + sizeof(Topology))},
+                  {"bytes_per_triangle", double(memory_bytes()) / tris},
+                  {"build_mtris_per_s", build_s > 0 ? double(scene_triangles_) / build_s * 1e-6 : 0.0}}};
+    if (kind_ == VolumeKind::kdop14) s.figures.push_back({"kdop14_sah", kdop14_sah_cost()});
+    return s;
 }
 
 template <class V, Query kQuery, bool kCount>
