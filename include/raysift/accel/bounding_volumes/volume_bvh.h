@@ -36,8 +36,8 @@ enum class SplitCost { box_sah, kdop14_sah };
 /// The surface area of a 14-DOP (lo[7] then hi[7] over the axes and the 4 cube diagonals of the
 /// k-DOP-14 slabs): its box's area less, per diagonal slab, the corner tetrahedron it cuts off
 /// (three right-angled faces replaced by one equilateral triangle). Exact while the 8 corner cuts
-/// do not meet; where they do (cuts deeper than the shortest box edge are clamped to it) it
-/// underestimates the area by the overlap of the cuts.
+/// do not meet and none is deeper than the shortest box edge; otherwise an estimate (each cut's
+/// depth is clamped to that edge, and overlapping cuts are both subtracted).
 double kdop14_area(std::span<const float, 14> dop);
 
 /// What a batch of rays cost in volume tests, per ray.
@@ -96,7 +96,8 @@ private:
 
 namespace raysift {
 
-/// Adds bvh-sphere, bvh-aabb, bvh-obb, bvh-kdop14, bvh-kdop18, bvh-kdop26 and bvh-dobb to the registry.
+/// Adds bvh-sphere, bvh-aabb, bvh-obb, bvh-kdop14 (and its variant sah-kdop), bvh-kdop18, bvh-kdop26
+/// and bvh-dobb to the registry.
 void register_bounding_volumes(std::vector<AccelInfo>& registry);
 
 }  // namespace raysift
