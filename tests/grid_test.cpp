@@ -470,7 +470,7 @@ TEST_P(GridFamily, UntraceableRaysMiss) {
     for (auto& h : hits) EXPECT_FALSE(h.is_hit());
 }
 
-INSTANTIATE_TEST_SUITE_P(Grids, GridFamily, ::testing::Values("grid", "grid2", "grid-irregular", "octree"),
+INSTANTIATE_TEST_SUITE_P(Grids, GridFamily, ::testing::Values("grid", "grid2", "grid-irregular", "grid-nested", "octree"),
                          [](const auto& info) {
                              std::string s = info.param;
                              for (char& c : s)

@@ -4,6 +4,7 @@
 // the same name always gives the same triangles in the same order.
 #include "raysift/io/builtin.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <numbers>
@@ -281,6 +282,53 @@ Scene moving_scene(float travel, float spin) {
     return s;
 }
 
+// ---------------------------------------------------------------- stadium-S
+
+constexpr int64_t kMaxStadiumScale = 1'000'000;
+
+/// The dense object of a stadium scene: "sphere" (an icosphere of 20,480
+/// triangles), "teapot" (subdivided twice, 15,872) or "bunny" (subdivided
+/// once, 14,696); scaled to a largest extent of 1, centred over the origin
+/// and standing on y = 0.
+Scene stadium_object(std::string_view kind, const std::string& name) {
+    Scene s;
+    if (kind == "sphere") {
+        s = icosphere(5);
+    } else if (kind == "teapot" || kind == "bunny") {
+        s = shipped_model(kind == "teapot" ? "teapot.obj" : "bunny.obj");
+        subdivide(s);
+        if (kind == "teapot") subdivide(s);
+    } else {
+        throw InputError("builtin:" + name + ": the object must be sphere, teapot or bunny (e.g. stadium-1000-teapot)");
+    }
+    const BBox b = s.bounds();
+    const Vec3 d = b.diagonal();
+    const float scale = 1.0f / std::max({d.x, d.y, d.z});
+    const Vec3 base{b.center().x, b.lo.y, b.center().z};
+    for (auto& p : s.positions) p = (p - base) * scale;
+    return s;
+}
+
+/// A dense object of extent 1 on the floor of an open box S times its size
+/// (floor and four walls, 10 triangles), seen from close by: the teapot in a
+/// stadium at any density ratio. "stadium-S" holds the sphere, "stadium-S-OBJECT" the named object.
+Scene stadium(std::string_view arg, const std::string& name) {
+    const size_t dash = arg.find('-');
+    const std::string_view number = arg.substr(0, dash);
+    int64_t scale = 0;
+    if (number.empty() || number[0] == '+' || !io::parse_integer(number, scale) || scale < 1 || scale > kMaxStadiumScale)
+        throw InputError("builtin:" + name + ": S must be a whole number from 1 to 1000000 (e.g. stadium-1000)");
+    Scene s = stadium_object(dash == std::string_view::npos ? "sphere" : arg.substr(dash + 1), name);
+    const float h = 0.5f * float(scale), top = float(scale);
+    add_quad(s, {-h, 0, -h}, {-h, 0, h}, {h, 0, h}, {h, 0, -h});
+    add_quad(s, {-h, 0, -h}, {h, 0, -h}, {h, top, -h}, {-h, top, -h});
+    add_quad(s, {-h, 0, h}, {-h, top, h}, {h, top, h}, {h, 0, h});
+    add_quad(s, {-h, 0, -h}, {-h, top, -h}, {-h, top, h}, {-h, 0, h});
+    add_quad(s, {h, 0, -h}, {h, 0, h}, {h, top, h}, {h, top, -h});
+    s.view = View{{0, 1.0f, -2.0f}, {0, 0.5f, 0}, {0, 1, 0}, 60.0f};
+    return s;
+}
+
 uint64_t random_count(std::string_view arg, const std::string& name) {
     uint64_t scale = 1;
     if (!arg.empty() && (arg.back() == 'k' || arg.back() == 'M')) {
@@ -317,6 +365,7 @@ Scene make_builtin(const std::string& name) {
     if (n == "moving-fast") return moving_scene(6.0f, 1.5f);
     if (n == "moving-slow") return moving_scene(0.4f, 0.1f);
     if (n.rfind("random-", 0) == 0) return random_triangles(random_count(n.substr(7), name));
+    if (n.rfind("stadium-", 0) == 0) return stadium(n.substr(8), name);
     if (n.rfind("sphereflake-", 0) == 0) return Sphereflake(sphereflake_depth(n.substr(12), name)).build();
     throw InputError("unknown builtin scene '" + name + "' (known: " + known_names() + ")");
 }
@@ -334,6 +383,8 @@ std::vector<std::pair<std::string, std::string>> builtin_scene_names() {
         {"teapot-stadium", "a small dense teapot (3,968 triangles) in a stadium 100 times its size"},
         {"cornell", "the Cornell box with its two blocks (32 triangles)"},
         {"random-N", "N random triangles in the unit cube, fixed seed (N up to 50M; k and M suffixes)"},
+        {"stadium-S", "a dense sphere (20,480 triangles) on the floor of an open box S times its size (S 1 to "
+                      "1000000); stadium-S-teapot and stadium-S-bunny hold those models"},
         {"sphereflake-D", "Haines' sphereflake of depth D (0 to 6), spheres as icospheres"},
         {"teapot", "the Utah teapot (992 triangles)"},
         {"bunny", "the Stanford bunny, low resolution (3,674 triangles)"},

@@ -4,6 +4,8 @@
 //                           classic worst case for uniform grids
 //   builtin:cornell         the Cornell box
 //   builtin:random-N        N random triangles in the unit cube (seeded)
+//   builtin:stadium-S       a dense object in an open box S times its size
+//                           (stadium-S-teapot, stadium-S-bunny: other objects)
 //   builtin:sphereflake-D   Haines' sphereflake of recursion depth D
 //   builtin:teapot, builtin:bunny   the shipped models alone
 //   builtin:moving-fast, builtin:moving-slow   moving scenes (motion blur):

@@ -109,6 +109,29 @@ uint64_t bounding_box_references(const GridFrame& frame, std::span<const Triangl
     return sum;
 }
 
+BBox occupied_bounds(const GridFrame& frame, int x, int y, int z, std::span<const Triangle> triangles,
+                     std::span<const uint32_t> ids) {
+    const BBox exact = frame.cell_box(x, y, z);
+    // The cell as the traversal may see it: its DDA may put a ray in the cell
+    // up to the frame's margin beyond its planes, and the cell holds the
+    // triangles within that margin.
+    const BBox cell{exact.lo - Vec3(frame.margin), exact.hi + Vec3(frame.margin)};
+    if (ids.empty()) return cell;
+    BBox occupied;
+    for (uint32_t id : ids) occupied.extend(triangles[id].bbox());
+    const float margin = GridFrame::over(cell, {1, 1, 1}).margin;
+    BBox b = intersection(cell, {occupied.lo - Vec3(margin), occupied.hi + Vec3(margin)});
+    const Vec3 d = cell.diagonal();
+    const float thin = 1e-3f * std::max({d.x, d.y, d.z});
+    for (int a = 0; a < 3; ++a)
+        if (b.hi[a] - b.lo[a] < thin) {
+            const float m = 0.5f * (b.lo[a] + b.hi[a]);
+            b.lo[a] = std::max(cell.lo[a], m - thin);
+            b.hi[a] = std::min(cell.hi[a], m + thin);
+        }
+    return b;
+}
+
 std::array<int, 3> fit_resolution_to_budget(const BBox& box, std::array<int, 3> res, double budget,
                                             std::span<const Triangle> triangles) {
     return fit(box, res, budget, [&](const GridFrame& f) { return bounding_box_references(f, triangles); });

@@ -13,31 +13,6 @@
 
 namespace raysift {
 
-namespace {
-
-// The part of a top cell its triangles occupy (their bounds clipped to the
-// cell, padded by the cell's overlap margin): the leaf grid spans only this,
-// so a small dense object in a big top cell still gets fine leaf cells.
-BBox leaf_grid_bounds(const BBox& cell, std::span<const Triangle> triangles, std::span<const uint32_t> ids) {
-    if (ids.empty()) return cell;
-    BBox occupied;
-    for (uint32_t id : ids) occupied.extend(triangles[id].bbox());
-    const float margin = GridFrame::over(cell, {1, 1, 1}).margin;
-    BBox b = intersection(cell, {occupied.lo - Vec3(margin), occupied.hi + Vec3(margin)});
-    // A flat occupied part (a wall in the cell) keeps a real thickness.
-    const Vec3 d = cell.diagonal();
-    const float thin = 1e-3f * std::max({d.x, d.y, d.z});
-    for (int a = 0; a < 3; ++a)
-        if (b.hi[a] - b.lo[a] < thin) {
-            const float m = 0.5f * (b.lo[a] + b.hi[a]);
-            b.lo[a] = std::max(cell.lo[a], m - thin);
-            b.hi[a] = std::min(cell.hi[a], m + thin);
-        }
-    return b;
-}
-
-}  // namespace
-
 TwoLevelGrid::TwoLevelGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
     parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
@@ -66,7 +41,8 @@ uint32_t TwoLevelGrid::lay_out_leaf_grids(const CellLists& top, double budget) {
                 continue;
             }
             const auto ids = std::span(top.refs).subspan(begin, count);
-            const BBox cell = leaf_grid_bounds(top_.cell_box(x, y, z), triangles_, ids);
+            const BBox cell = config_.fit_leaf_bounds ? occupied_bounds(top_, x, y, z, triangles_, ids)
+                                                       : top_.cell_box(x, y, z);
             // The cell's share of the budget, in proportion to its references.
             const double share = budget * double(count) / double(top.refs.size());
             const auto res = grid_resolution(cell, count, config_.leaf_lambda, 64, 1 << 18);
@@ -167,15 +143,17 @@ void register_two_level_grid(std::vector<AccelInfo>& registry) {
         AccelInfo{.name = "grid2",
                   .description = "two-level grid (Kalojanov et al. 2011): a coarse grid of per-cell grids",
                   .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
-                      config.require_known({"top_lambda", "leaf_lambda", "mailbox", "kernel"});
+                      config.require_known({"top_lambda", "leaf_lambda", "leaf_bounds", "mailbox", "kernel"});
                       TwoLevelGrid::Config c;
                       c.top_lambda = config.number("top_lambda", c.top_lambda, {1e-4, 1e3});
                       c.leaf_lambda = config.number("leaf_lambda", c.leaf_lambda, {1e-3, 1e3});
+                      c.fit_leaf_bounds = config.choice("leaf_bounds", "triangles", {"triangles", "cell"}) == "triangles";
                       read_cell_options(config, c);
                       return std::make_unique<TwoLevelGrid>(scene, c);
                   },
                   .capabilities = {.counts_traversal = true, .has_packets = false}});
     add_cell_variants(info);
+    info.add_variant("cell-bounds", {.params = {{"leaf_bounds", "cell"}}});  // the paper's leaf grids
 }
 
 }  // namespace raysift

@@ -80,6 +80,15 @@ std::array<int, 3> fit_resolution_to_budget(const BBox& box, std::array<int, 3> 
 std::array<int, 3> fit_resolution_to_budget(const BBox& box, std::array<int, 3> res, double budget,
                                             std::span<const Triangle> triangles, std::span<const uint32_t> ids);
 
+/// The part of cell (x, y, z) of `frame` the triangles `ids` occupy: their
+/// bounds clipped to the cell grown by the frame's margin (where the frame's
+/// traversal may see a ray in the cell, and its triangles may lie), padded
+/// by the cell's own overlap margin, a flat part kept 1e-3 of the cell thick.
+/// A grid laid over this rather than the whole cell keeps a small dense
+/// object in a big cell finely divided. The grown cell when ids is empty.
+BBox occupied_bounds(const GridFrame& frame, int x, int y, int z, std::span<const Triangle> triangles,
+                     std::span<const uint32_t> ids);
+
 /// Calls fn(x, y, z) for every cell of the sub-range [first, last] (inclusive)
 /// of `frame` that the triangle overlaps, with the frame's margin.
 template <class Fn>

@@ -1,5 +1,6 @@
 // The grid family's entry in the registry: "grid" (uniform, 3D-DDA),
-// "grid2" (two-level) and "grid-irregular" (merged and expanded cells).
+// "grid2" (two-level), "grid-irregular" (merged and expanded cells) and
+// "grid-nested" (grids in cells, to any depth).
 #pragma once
 
 #include <vector>

@@ -7,9 +7,10 @@
 // Build: the top grid by the density rule with top_lambda, triangles
 // inserted by the SAT test and counting-sorted into (top cell, triangle)
 // pairs; then, in parallel over top cells, each cell's grid by the density
-// rule with leaf_lambda over the cell's own triangles (laid over the part of
-// the cell those triangles occupy, a refinement of the paper that keeps a
-// small object in a big top cell finely divided), both grids lowered where
+// rule with leaf_lambda over the cell's own triangles (by default laid over
+// the part of the cell those triangles occupy, occupied_bounds, a refinement
+// of the paper that keeps a small object in a big top cell finely divided;
+// leaf_bounds=cell lays it over the whole cell), both grids lowered where
 // they would overrun their share of the reference budget
 // (fit_resolution_to_budget); leaf cells are numbered
 // top cell after top cell, and one counting sort of all (leaf cell,
@@ -37,6 +38,10 @@ public:
         /// Leaf cells per triangle inside each top cell: 2 tests fewer triangles per ray but, with
         /// the triangle lanes, traces no faster and builds twice as slowly (docs/grids.md).
         double leaf_lambda = 1.0;
+        /// Each leaf grid over the part of its top cell the cell's triangles
+        /// occupy (leaf_bounds=triangles), or over the whole top cell as in
+        /// the paper (leaf_bounds=cell). docs/grids.md measures both.
+        bool fit_leaf_bounds = true;
         /// References per triangle the grid may make, counted by bounding
         /// boxes (fit_resolution_to_budget): the top grid fits it, and each
         /// leaf grid fits its top cell's share of it, in proportion to the

@@ -1,0 +1,217 @@
+// NestedGrid (Jevans and Wyvill 1989; Klimaszewski and Sederberg 1997):
+// built level by level, each level's grids in parallel; traced by one 3D-DDA
+// per level, nested.
+#include "raysift/geometry/triangle_lanes.h"
+#include "raysift/accel/grid/nested_grid.h"
+
+#include <algorithm>
+
+#include "raysift/accel/grid/cell_lists.h"
+#include "raysift/accel/grid/mailbox.h"
+#include "raysift/core/parallel.h"
+
+namespace raysift {
+
+namespace {
+
+constexpr uint32_t kNoParent = ~0u;
+
+/// Whether `box` is too small to divide: its overlap margin, set by the
+/// float precision of its coordinates, would be over 1 % of it.
+bool too_small_to_divide(const BBox& box) {
+    const Vec3 d = box.diagonal();
+    return GridFrame::over(box, {1, 1, 1}).margin > 0.01f * std::max({d.x, d.y, d.z});
+}
+
+}  // namespace
+
+/// A grid to build: the cell it will replace, and the triangles of that cell.
+struct NestedGrid::Job {
+    BBox box;                   ///< the part of the parent cell its triangles occupy (the root's: the scene's grid bounds)
+    std::vector<uint32_t> ids;  ///< its triangles, ascending (empty for the root: all of them)
+    uint32_t parent = kNoParent;
+    uint32_t depth = 0;
+};
+
+/// A built grid: its frame and cell lists, and whether it separates its triangles.
+struct NestedGrid::Built {
+    GridFrame frame;
+    CellLists lists;
+    bool separates = true;
+};
+
+NestedGrid::NestedGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
+    parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
+    });
+    const double n = double(std::max<size_t>(1, scene.size()));
+    std::vector<Job> jobs(1);
+    jobs[0].box = grid_bounds(scene.bounds());
+    while (!jobs.empty()) {
+        // Each level shares reference_budget x n references, in proportion to each grid's triangles.
+        double triangles = 0;
+        for (const Job& j : jobs) triangles += j.parent == kNoParent ? n : double(j.ids.size());
+        const double budget_per_triangle = config.reference_budget * n / triangles;
+        std::vector<Built> built(jobs.size());
+        parallel_for(jobs.size(), 1, [&](size_t lo, size_t hi) {
+            for (size_t j = lo; j < hi; ++j) built[j] = build_grid(jobs[j], budget_per_triangle);
+        });
+        jobs = place(jobs, built);
+    }
+    make_degenerate_unhittable(triangles_);
+}
+
+NestedGrid::Built NestedGrid::build_grid(const Job& job, double budget_per_triangle) const {
+    Built b;
+    if (job.parent == kNoParent) {
+        const double n = double(triangles_.size());
+        const auto res = grid_resolution(job.box, n, config_.lambda);
+        b.frame = GridFrame::over(job.box, fit_resolution_to_budget(job.box, res, budget_per_triangle * n, triangles_));
+        b.lists = insert_triangles(b.frame, triangles_);
+        return b;
+    }
+    const double count = double(job.ids.size());
+    const BBox& box = job.box;
+    const auto res = grid_resolution(box, count, config_.lambda, 256, size_t(1) << 22);
+    b.frame = GridFrame::over(box, fit_resolution_to_budget(box, res, budget_per_triangle * count, triangles_, job.ids));
+    b.separates = false;
+    if (b.frame.cells() == 1) return b;
+    b.lists = insert_triangles(b.frame, triangles_, job.ids);
+    for (size_t c = 0; c < b.frame.cells() && !b.separates; ++c) {
+        const uint32_t k = b.lists.offsets[c + 1] - b.lists.offsets[c];
+        b.separates = k > 0 && k < job.ids.size();
+    }
+    return b;
+}
+
+// Numbers the level's grids in order, fills their cells, and returns the
+// next level's jobs. A grid that does not separate its triangles is
+// dropped: its parent cell keeps them as a leaf.
+std::vector<NestedGrid::Job> NestedGrid::place(std::vector<Job>& jobs, std::vector<Built>& built) {
+    auto leaf = [this](std::span<const uint32_t> ids) {
+        const Cell c{uint32_t(refs_.size()), uint32_t(ids.size())};
+        refs_.insert(refs_.end(), ids.begin(), ids.end());
+        return c;
+    };
+    std::vector<Job> next;
+    for (size_t j = 0; j < jobs.size(); ++j) {
+        Job& job = jobs[j];
+        Built& b = built[j];
+        if (!b.separates) {
+            cells_[job.parent] = leaf(job.ids);
+            continue;
+        }
+        const uint32_t g = uint32_t(grids_.size());
+        grids_.push_back({b.frame, uint32_t(cells_.size()), job.depth});
+        if (job.parent != kNoParent) cells_[job.parent] = {g, Cell::kSubGrid};
+        const GridFrame& f = b.frame;
+        for (int z = 0; z < f.res[2]; ++z)
+            for (int y = 0; y < f.res[1]; ++y)
+                for (int x = 0; x < f.res[0]; ++x) {
+                    const size_t c = f.index(x, y, z);
+                    const auto ids = std::span(b.lists.refs).subspan(b.lists.offsets[c], b.lists.offsets[c + 1] - b.lists.offsets[c]);
+                    if (ids.size() > config_.max_leaf && int(job.depth) < config_.max_depth &&
+                        !too_small_to_divide(f.cell_box(x, y, z))) {
+                        next.push_back({occupied_bounds(f, x, y, z, triangles_, ids), std::vector<uint32_t>(ids.begin(), ids.end()), uint32_t(cells_.size()),
+                                        job.depth + 1});
+                        cells_.emplace_back();
+                    } else {
+                        cells_.push_back(leaf(ids));
+                    }
+                }
+        b = {};  // its lists are placed: free them before the next level
+    }
+    return next;
+}
+
+uint64_t NestedGrid::memory_bytes() const {
+    return triangles_.size() * sizeof(Triangle) + grids_.size() * sizeof(Grid) + cells_.size() * sizeof(Cell) +
+           refs_.size() * sizeof(uint32_t);
+}
+
+AccelStats NestedGrid::stats() const {
+    size_t empty = 0, leaves = 0;
+    uint32_t depth = 0;
+    for (const Cell& c : cells_) {
+        leaves += !c.is_grid();
+        empty += c.count == 0;
+    }
+    for (const Grid& g : grids_) depth = std::max(depth, g.depth);
+    const double n = std::max<double>(1, double(triangles_.size()));
+    const GridFrame& root = grids_.front().frame;
+    return {build_ms(),
+            memory_bytes(),
+            {{"root_resolution_x", root.res[0]},
+             {"root_resolution_y", root.res[1]},
+             {"root_resolution_z", root.res[2]},
+             {"grids", double(grids_.size())},
+             {"levels", double(depth + 1)},
+             {"cells", double(cells_.size())},
+             {"leaf_cells", double(leaves)},
+             {"empty_cells", double(empty)},
+             {"refs_per_triangle", double(refs_.size()) / n},
+             {"bytes_per_triangle", double(memory_bytes()) / n},
+             {"build_mtris_per_s", build_ms() > 0 ? double(triangles_.size()) / (build_ms() * 1e3) : 0.0}}};
+}
+
+// One level: the 3D-DDA over `grid` from t_start; its last cell accepts hits up to t_last.
+template <Query kQuery, bool kCount, class Box>
+bool NestedGrid::walk(const Grid& grid, const DdaRay& r, float t_start, float t_last, CellRayState<Box>& s,
+                      CounterSink<kCount> sink) const {
+    const Cell* cells = cells_.data() + grid.first_cell;
+    return walk_grid(grid.frame, r, t_start, t_last, [&](const int* idx, float t_enter, float t_exit, float t_accept) {
+        sink.node();
+        const Cell c = cells[grid.frame.index(idx[0], idx[1], idx[2])];
+        if (c.is_grid()) {
+            // The child grid covers only the occupied part of the cell; a ray in
+            // the plane of the cell's face stays in its outer cells (see TwoLevelGrid).
+            const Grid& child = grids_[c.first];
+            float l0, l1;
+            if (clip_to_box(r, child.frame.lo, child.frame.hi(), l0, l1, /*parallel_axes_reject=*/false) &&
+                l1 >= t_enter && l0 <= t_exit && walk<kQuery, kCount>(child, r, std::max(l0, t_enter), t_accept, s, sink))
+                return true;
+        } else if (test_cell_triangles<kQuery, kCount>(refs_.data() + c.first, c.count, triangles_.data(), s, sink)) {
+            return true;
+        }
+        return s.best.is_hit() && s.best.t <= t_accept;
+    });
+}
+
+template <Query kQuery, bool kCount, class Box>
+Hit NestedGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
+    if (!is_traceable(ray) || triangles_.empty()) return Hit::miss();
+    const DdaRay r(ray);
+    const Grid& root = grids_.front();
+    float t0, t1;
+    if (!clip_to_box(r, root.frame.lo, root.frame.hi(), t0, t1)) return Hit::miss();
+    CellRayState<Box> s(ray, config_.simd);
+    walk<kQuery, kCount>(root, r, t0, ray.tmax, s, CounterSink<kCount>{counters});
+    return s.best.is_hit() ? s.best : Hit::miss();
+}
+
+void NestedGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
+                             TraversalCounters* counters) const {
+    trace_cells_chunk(query, config_.mailbox, rays, hits, counters,
+                      [this]<Query kQuery, bool kCount, class Box>(const Ray& ray, TraversalCounters* c) {
+                          return trace_ray<kQuery, kCount, Box>(ray, c);
+                      });
+}
+
+void register_nested_grid(std::vector<AccelInfo>& registry) {
+    AccelInfo& info = registry.emplace_back(
+        AccelInfo{.name = "grid-nested",
+                  .description = "nested grids (Jevans and Wyvill 1989): crowded cells are grids, to any depth",
+                  .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
+                      config.require_known({"lambda", "max_leaf", "max_depth", "mailbox", "kernel"});
+                      NestedGrid::Config c;
+                      c.lambda = config.number("lambda", c.lambda, {1e-2, 1e2});
+                      c.max_leaf = uint32_t(config.whole_number("max_leaf", c.max_leaf, {1, 1000}));
+                      c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 10}));
+                      read_cell_options(config, c);
+                      return std::make_unique<NestedGrid>(scene, c);
+                  },
+                  .capabilities = {.counts_traversal = true, .has_packets = false}});
+    add_cell_variants(info);
+}
+
+}  // namespace raysift

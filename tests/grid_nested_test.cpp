@@ -1,0 +1,187 @@
+// The nested grid (Jevans and Wyvill 1989; Klimaszewski and Sederberg 1997)
+// and the stadium scenes it is made for: levels that follow a small object
+// at any density ratio, the stopping rules that bound the build, the same
+// structure for any thread count, parameters, and brute-force agreement in
+// the stadium; the two-level grid's leaf_bounds choice.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "raysift/accel/grid/nested_grid.h"
+#include "raysift/accel/grid/two_level_grid.h"
+#include "raysift/core/error.h"
+#include "raysift/core/parallel.h"
+#include "raysift/io/builtin.h"
+#include "test_support.h"
+
+using namespace raysift;
+
+namespace {
+
+/// n rays from the stadium's eye towards random points of the object's box (extent 1 on the floor).
+std::vector<Ray> rays_at_object(const Scene& scene, size_t n, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(-0.6f, 0.6f), h(0.0f, 1.1f);
+    std::vector<Ray> rays(n);
+    for (auto& r : rays) {
+        const Vec3 target{u(rng), h(rng), u(rng)};
+        r = {scene.view->eye, 0, target - scene.view->eye, 1e30f};
+    }
+    return rays;
+}
+
+/// Mean triangle tests per ray.
+double triangles_per_ray(const Accel& accel, std::span<const Ray> rays) {
+    std::vector<Hit> hits(rays.size());
+    std::vector<TraversalCounters> c(rays.size());
+    accel.trace(Query::closest, rays, hits, c);
+    double sum = 0;
+    for (const auto& k : c) sum += k.triangles;
+    return sum / double(rays.size());
+}
+
+uint32_t deepest_level(const NestedGrid& g) {
+    uint32_t d = 0;
+    for (const auto& grid : g.grids()) d = std::max(d, grid.depth);
+    return d;
+}
+
+}  // namespace
+
+TEST(StadiumScene, IsAnObjectOfExtentOneInAnOpenBoxSTimesItsSize) {
+    for (const char* name : {"stadium-1000", "stadium-10-teapot", "stadium-10-bunny"}) {
+        const Scene s = builtin_scene(name);
+        const float size = name == std::string("stadium-1000") ? 1000.0f : 10.0f;
+        const BBox b = s.bounds();
+        EXPECT_EQ(b.lo, Vec3(-size / 2, 0, -size / 2)) << name;
+        EXPECT_EQ(b.hi, Vec3(size / 2, size, size / 2)) << name;
+        Scene object = s;
+        object.indices.resize(s.indices.size() - 10);  // the box: floor and four walls, 10 triangles
+        const Vec3 d = object.bounds().diagonal();
+        EXPECT_FLOAT_EQ(std::max({d.x, d.y, d.z}), 1.0f) << name;
+        EXPECT_EQ(object.bounds().lo.y, 0.0f) << name;
+    }
+    EXPECT_EQ(builtin_scene("stadium-10").size(), 20480u + 10u);
+    for (const char* bad : {"stadium-", "stadium-0", "stadium-2000000", "stadium-x", "stadium-10-cow", "stadium-+5"})
+        EXPECT_THROW(builtin_scene(bad), InputError) << bad;
+}
+
+TEST(NestedGrid, LevelsFollowASmallObjectSoItsCellsStayFineAtAnyRoomSize) {
+    // The triangles tested per ray aimed at the sphere stay about the same
+    // from a room 10 times its size to one 100,000 times, the hierarchy
+    // growing deeper instead.
+    std::vector<double> tested;
+    uint32_t previous_depth = 0;
+    for (const char* name : {"stadium-10", "stadium-1000", "stadium-100000"}) {
+        const Scene scene = builtin_scene(name);
+        const NestedGrid grid(scene, {});
+        const auto rays = rays_at_object(scene, test::scaled(2000), 1);
+        tested.push_back(triangles_per_ray(grid, rays));
+        EXPECT_GE(deepest_level(grid), previous_depth) << name;
+        previous_depth = deepest_level(grid);
+        EXPECT_LT(tested.back(), 100.0) << name << ": of " << scene.size() << " triangles";
+    }
+    EXPECT_GE(previous_depth, 2u);
+    EXPECT_LT(tested.back(), 3 * tested.front());
+}
+
+TEST(NestedGrid, AgreesWithBruteForceInAHugeRoom) {
+    const Scene scene = builtin_scene("stadium-100000-teapot");
+    const NestedGrid grid(scene, {});
+    auto rays = rays_at_object(scene, test::scaled(3000), 2);
+    // Rays grazing the floor and running along the walls, from far away.
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-1, 1);
+    for (size_t i = 0; i < test::scaled(1000); ++i)
+        rays.push_back({{50000.0f * u(rng), 0.0f, -49999.0f}, 0, {0.001f * u(rng), 0.0f, 1.0f}, 1e30f});
+    test::expect_agrees_with_brute_force(grid, scene, rays, "stadium-100000-teapot");
+}
+
+TEST(NestedGrid, CellsThatALevelCannotSeparateStayLeaves) {
+    // 1,000 copies of one triangle: every cell any copy overlaps holds them all, at every level.
+    Scene copies;
+    for (int i = 0; i < 1000; ++i) copies.add_triangle({0.1f, 0.2f, 0.3f}, {1.3f, 0.4f, 0.2f}, {0.5f, 1.1f, 0.6f});
+    const NestedGrid grid(copies, {});
+    EXPECT_EQ(grid.grids().size(), 1u);
+    for (const auto& c : grid.cells()) EXPECT_TRUE(c.count == 0 || c.count == 1000);
+    EXPECT_LE(double(grid.refs().size()), NestedGrid::Config{}.reference_budget * 1000);
+}
+
+TEST(NestedGrid, MaxDepthAndMaxLeafBoundTheHierarchy) {
+    const Scene scene = builtin_scene("stadium-1000");
+    NestedGrid::Config flat;
+    flat.max_depth = 0;
+    EXPECT_EQ(NestedGrid(scene, flat).grids().size(), 1u);
+    NestedGrid::Config two;
+    two.max_depth = 2;
+    const NestedGrid capped(scene, two);
+    EXPECT_LE(deepest_level(capped), 2u);
+    // Below the cap, every leaf holds at most max_leaf triangles unless its grid would not separate them.
+    const NestedGrid deep(scene, {});
+    size_t crowded = 0;
+    for (const auto& c : deep.cells()) crowded += !c.is_grid() && c.count > NestedGrid::Config{}.max_leaf;
+    EXPECT_LT(double(crowded), 0.01 * double(deep.cells().size()));
+}
+
+TEST(NestedGrid, SameStructureForOneAndTwoThreads) {
+    const Scene scene = builtin_scene("stadium-100");
+    std::unique_ptr<NestedGrid> one, two;
+    with_threads(1, [&] { one = std::make_unique<NestedGrid>(scene, NestedGrid::Config{}); });
+    with_threads(2, [&] { two = std::make_unique<NestedGrid>(scene, NestedGrid::Config{}); });
+    ASSERT_EQ(one->grids().size(), two->grids().size());
+    ASSERT_EQ(one->cells().size(), two->cells().size());
+    for (size_t i = 0; i < one->cells().size(); ++i)
+        ASSERT_TRUE(one->cells()[i].first == two->cells()[i].first && one->cells()[i].count == two->cells()[i].count);
+    EXPECT_EQ(one->refs(), two->refs());
+}
+
+TEST(NestedGrid, StatsAreConsistent) {
+    const Scene scene = builtin_scene("stadium-100");
+    const NestedGrid grid(scene, {});
+    const AccelStats s = grid.stats();
+    auto figure = [&](const std::string& k) {
+        for (const auto& [name, v] : s.figures)
+            if (name == k) return v;
+        ADD_FAILURE() << k;
+        return 0.0;
+    };
+    EXPECT_EQ(figure("grids"), double(grid.grids().size()));
+    EXPECT_EQ(figure("cells"), double(grid.cells().size()));
+    EXPECT_EQ(figure("leaf_cells") + figure("grids") - 1, figure("cells"));
+    EXPECT_EQ(figure("levels"), double(deepest_level(grid) + 1));
+    EXPECT_GE(figure("refs_per_triangle"), 1.0);
+}
+
+TEST(NestedGrid, RejectsUnknownAndBadParameters) {
+    const Scene scene = test::random_triangles(10, 1);
+    for (auto [key, value] : std::vector<std::pair<std::string, std::string>>{
+             {"lambda", "0"}, {"lambda", "nan"}, {"max_leaf", "0"}, {"max_depth", "11"}, {"max_depth", "-1"},
+             {"maxdepth", "2"}, {"mailbox", "maybe"}}) {
+        AccelConfig c;
+        c.params[key] = value;
+        EXPECT_THROW(build_accel("grid-nested", scene, c), std::invalid_argument) << key << "=" << value;
+    }
+}
+
+TEST(TwoLevelGrid, LeafGridsOverTheirTrianglesOrOverTheWholeCell) {
+    // A sphere on the floor of a room 1,000 times its size: over the whole
+    // top cell (the paper) the sphere falls into a few leaf cells; over the
+    // part the cell's triangles occupy it gets the cell's resolution.
+    const Scene scene = builtin_scene("stadium-1000");
+    TwoLevelGrid::Config paper;
+    paper.fit_leaf_bounds = false;
+    const TwoLevelGrid fitted(scene, {}), whole(scene, paper);
+    for (size_t c = 0; c < whole.top_cells().size(); ++c) {
+        const GridFrame& f = whole.top_cells()[c].frame;
+        const int x = int(c % size_t(whole.top_frame().res[0])),
+                  y = int(c / size_t(whole.top_frame().res[0]) % size_t(whole.top_frame().res[1])),
+                  z = int(c / (size_t(whole.top_frame().res[0]) * size_t(whole.top_frame().res[1])));
+        ASSERT_EQ(f.lo, whole.top_frame().cell_box(x, y, z).lo);
+    }
+    const auto rays = rays_at_object(scene, test::scaled(2000), 4);
+    EXPECT_LT(2 * triangles_per_ray(fitted, rays), triangles_per_ray(whole, rays));
+}
