@@ -167,6 +167,18 @@ TEST(NestedGrid, RejectsUnknownAndBadParameters) {
     }
 }
 
+TEST(StadiumScene, EveryGridBuildsWithinTheBuildBoundsAtEveryRoomSize) {
+    // The bounds of build_bounds_test.cpp: 4 kB per triangle and 4 MB, 10 s a build (release).
+    for (const char* name : {"stadium-10", "stadium-1000", "stadium-100000"}) {
+        const Scene scene = builtin_scene(name);
+        for (const char* grid : {"grid", "grid2", "grid-irregular", "grid-nested"}) {
+            const auto accel = build_accel(grid, scene);
+            EXPECT_LE(double(accel->memory_bytes()), 4096.0 * double(scene.size()) + double(4 << 20)) << grid << " " << name;
+            EXPECT_LE(accel->stats().build_ms, 10e3) << grid << " " << name;
+        }
+    }
+}
+
 TEST(TwoLevelGrid, LeafGridsOverTheirTrianglesOrOverTheWholeCell) {
     // A sphere on the floor of a room 1,000 times its size: over the whole
     // top cell (the paper) the sphere falls into a few leaf cells; over the

@@ -39,10 +39,12 @@ namespace raysift {
 class NestedGrid final : public Accel {
 public:
     struct Config {
-        /// Cells per triangle at every level (the uniform grid's density rule, docs/grids.md).
-        double lambda = 2.0;
-        /// A cell with more triangles than this becomes a grid of its own.
-        uint32_t max_leaf = 8;
+        /// Cells per triangle at every level (the uniform grid's density
+        /// rule); 2 traces no faster and builds 3x as slowly (docs/grids.md).
+        double lambda = 1.0;
+        /// A cell with more triangles than this becomes a grid of its own; 8
+        /// builds 3x as slowly for the same speed (docs/grids.md).
+        uint32_t max_leaf = 16;
         /// Levels below the root grid at most.
         int max_depth = 6;
         /// References per triangle each level may make, counted by bounding
