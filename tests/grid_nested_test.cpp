@@ -158,9 +158,13 @@ TEST(NestedGrid, StatsAreConsistent) {
 
 TEST(NestedGrid, RejectsUnknownAndBadParameters) {
     const Scene scene = test::random_triangles(10, 1);
-    for (auto [key, value] : std::vector<std::pair<std::string, std::string>>{
-             {"lambda", "0"}, {"lambda", "nan"}, {"max_leaf", "0"}, {"max_depth", "11"}, {"max_depth", "-1"},
-             {"maxdepth", "2"}, {"mailbox", "maybe"}}) {
+    for (auto [key, value] : std::vector<std::pair<std::string, std::string>>{{"lambda", "0"},
+                                                                              {"lambda", "nan"},
+                                                                              {"max_leaf", "0"},
+                                                                              {"max_depth", "11"},
+                                                                              {"max_depth", "-1"},
+                                                                              {"maxdepth", "2"},
+                                                                              {"mailbox", "maybe"}}) {
         AccelConfig c;
         c.params[key] = value;
         EXPECT_THROW(build_accel("grid-nested", scene, c), std::invalid_argument) << key << "=" << value;
@@ -173,7 +177,8 @@ TEST(StadiumScene, EveryGridBuildsWithinTheBuildBoundsAtEveryRoomSize) {
         const Scene scene = builtin_scene(name);
         for (const char* grid : {"grid", "grid2", "grid-irregular", "grid-nested"}) {
             const auto accel = build_accel(grid, scene);
-            EXPECT_LE(double(accel->memory_bytes()), 4096.0 * double(scene.size()) + double(4 << 20)) << grid << " " << name;
+            EXPECT_LE(double(accel->memory_bytes()), 4096.0 * double(scene.size()) + double(4 << 20))
+                << grid << " " << name;
             EXPECT_LE(accel->stats().build_ms, 10e3) << grid << " " << name;
         }
     }

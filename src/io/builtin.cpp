@@ -316,7 +316,8 @@ Scene stadium(std::string_view arg, const std::string& name) {
     const size_t dash = arg.find('-');
     const std::string_view number = arg.substr(0, dash);
     int64_t scale = 0;
-    if (number.empty() || number[0] == '+' || !io::parse_integer(number, scale) || scale < 1 || scale > kMaxStadiumScale)
+    if (number.empty() || number[0] == '+' || !io::parse_integer(number, scale) || scale < 1 ||
+        scale > kMaxStadiumScale)
         throw InputError("builtin:" + name + ": S must be a whole number from 1 to 1000000 (e.g. stadium-1000)");
     Scene s = stadium_object(dash == std::string_view::npos ? "sphere" : arg.substr(dash + 1), name);
     const float h = 0.5f * float(scale), top = float(scale);
@@ -383,8 +384,9 @@ std::vector<std::pair<std::string, std::string>> builtin_scene_names() {
         {"teapot-stadium", "a small dense teapot (3,968 triangles) in a stadium 100 times its size"},
         {"cornell", "the Cornell box with its two blocks (32 triangles)"},
         {"random-N", "N random triangles in the unit cube, fixed seed (N up to 50M; k and M suffixes)"},
-        {"stadium-S", "a dense sphere (20,480 triangles) on the floor of an open box S times its size (S 1 to "
-                      "1000000); stadium-S-teapot and stadium-S-bunny hold those models"},
+        // Listed by one concrete size: the family is stadium-S and stadium-S-OBJECT.
+        {"stadium-1000", "a dense sphere (20,480 triangles) on the floor of an open box 1,000 times its size; "
+                         "stadium-S for any S from 1 to 1000000, stadium-S-teapot and stadium-S-bunny with those models"},
         {"sphereflake-D", "Haines' sphereflake of depth D (0 to 6), spheres as icospheres"},
         {"teapot", "the Utah teapot (992 triangles)"},
         {"bunny", "the Stanford bunny, low resolution (3,674 triangles)"},

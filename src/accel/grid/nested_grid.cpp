@@ -1,7 +1,6 @@
 // NestedGrid (Jevans and Wyvill 1989; Klimaszewski and Sederberg 1997):
 // built level by level, each level's grids in parallel; traced by one 3D-DDA
 // per level, nested.
-#include "raysift/geometry/triangle_lanes.h"
 #include "raysift/accel/grid/nested_grid.h"
 
 #include <algorithm>
@@ -9,6 +8,7 @@
 #include "raysift/accel/grid/cell_lists.h"
 #include "raysift/accel/grid/mailbox.h"
 #include "raysift/core/parallel.h"
+#include "raysift/geometry/triangle_lanes.h"
 
 namespace raysift {
 
@@ -27,7 +27,7 @@ bool too_small_to_divide(const BBox& box) {
 
 /// A grid to build: the cell it will replace, and the triangles of that cell.
 struct NestedGrid::Job {
-    BBox box;                   ///< the part of the parent cell its triangles occupy (the root's: the scene's grid bounds)
+    BBox box;  ///< the part of the parent cell its triangles occupy (the root's: the scene's grid bounds)
     std::vector<uint32_t> ids;  ///< its triangles, ascending (empty for the root: all of them)
     uint32_t parent = kNoParent;
     uint32_t depth = 0;
@@ -73,7 +73,8 @@ NestedGrid::Built NestedGrid::build_grid(const Job& job, double budget_per_trian
     const double count = double(job.ids.size());
     const BBox& box = job.box;
     const auto res = grid_resolution(box, count, config_.lambda, 256, size_t(1) << 22);
-    b.frame = GridFrame::over(box, fit_resolution_to_budget(box, res, budget_per_triangle * count, triangles_, job.ids));
+    b.frame =
+        GridFrame::over(box, fit_resolution_to_budget(box, res, budget_per_triangle * count, triangles_, job.ids));
     b.separates = false;
     if (b.frame.cells() == 1) return b;
     b.lists = insert_triangles(b.frame, triangles_, job.ids);
@@ -87,7 +88,7 @@ NestedGrid::Built NestedGrid::build_grid(const Job& job, double budget_per_trian
 // Numbers the level's grids in order, fills their cells, and returns the
 // next level's jobs. A grid that does not separate its triangles is
 // dropped: its parent cell keeps them as a leaf.
-std::vector<NestedGrid::Job> NestedGrid::place(std::vector<Job>& jobs, std::vector<Built>& built) {
+std::vector<NestedGrid::Job> NestedGrid::place(const std::vector<Job>& jobs, std::vector<Built>& built) {
     auto leaf = [this](std::span<const uint32_t> ids) {
         const Cell c{uint32_t(refs_.size()), uint32_t(ids.size())};
         refs_.insert(refs_.end(), ids.begin(), ids.end());
@@ -95,7 +96,7 @@ std::vector<NestedGrid::Job> NestedGrid::place(std::vector<Job>& jobs, std::vect
     };
     std::vector<Job> next;
     for (size_t j = 0; j < jobs.size(); ++j) {
-        Job& job = jobs[j];
+        const Job& job = jobs[j];
         Built& b = built[j];
         if (!b.separates) {
             cells_[job.parent] = leaf(job.ids);
@@ -109,10 +110,12 @@ std::vector<NestedGrid::Job> NestedGrid::place(std::vector<Job>& jobs, std::vect
             for (int y = 0; y < f.res[1]; ++y)
                 for (int x = 0; x < f.res[0]; ++x) {
                     const size_t c = f.index(x, y, z);
-                    const auto ids = std::span(b.lists.refs).subspan(b.lists.offsets[c], b.lists.offsets[c + 1] - b.lists.offsets[c]);
+                    const auto ids = std::span(b.lists.refs)
+                                         .subspan(b.lists.offsets[c], b.lists.offsets[c + 1] - b.lists.offsets[c]);
                     if (ids.size() > config_.max_leaf && int(job.depth) < config_.max_depth &&
                         !too_small_to_divide(f.cell_box(x, y, z))) {
-                        next.push_back({occupied_bounds(f, x, y, z, triangles_, ids), std::vector<uint32_t>(ids.begin(), ids.end()), uint32_t(cells_.size()),
+                        next.push_back({occupied_bounds(f, x, y, z, triangles_, ids),
+                                        std::vector<uint32_t>(ids.begin(), ids.end()), uint32_t(cells_.size()),
                                         job.depth + 1});
                         cells_.emplace_back();
                     } else {
@@ -168,7 +171,8 @@ bool NestedGrid::walk(const Grid& grid, const DdaRay& r, float t_start, float t_
             const Grid& child = grids_[c.first];
             float l0, l1;
             if (clip_to_box(r, child.frame.lo, child.frame.hi(), l0, l1, /*parallel_axes_reject=*/false) &&
-                l1 >= t_enter && l0 <= t_exit && walk<kQuery, kCount>(child, r, std::max(l0, t_enter), t_accept, s, sink))
+                l1 >= t_enter && l0 <= t_exit &&
+                walk<kQuery, kCount>(child, r, std::max(l0, t_enter), t_accept, s, sink))
                 return true;
         } else if (test_cell_triangles<kQuery, kCount>(refs_.data() + c.first, c.count, triangles_.data(), s, sink)) {
             return true;

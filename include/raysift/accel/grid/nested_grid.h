@@ -86,8 +86,8 @@ protected:
 private:
     struct Job;
     struct Built;
-    Built build_grid(const Job& job, double budget) const;
-    std::vector<Job> place(std::vector<Job>& jobs, std::vector<Built>& built);
+    Built build_grid(const Job& job, double budget_per_triangle) const;
+    std::vector<Job> place(const std::vector<Job>& jobs, std::vector<Built>& built);
     template <Query kQuery, bool kCount, class Box>
     Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
     template <Query kQuery, bool kCount, class Box>
