@@ -121,6 +121,7 @@ BBox occupied_bounds(const GridFrame& frame, int x, int y, int z, std::span<cons
     for (uint32_t id : ids) occupied.extend(triangles[id].bbox());
     const float margin = GridFrame::over(cell, {1, 1, 1}).margin;
     BBox b = intersection(cell, {occupied.lo - Vec3(margin), occupied.hi + Vec3(margin)});
+    // A flat occupied part (a wall in the cell) keeps a real thickness.
     const Vec3 d = cell.diagonal();
     const float thin = 1e-3f * std::max({d.x, d.y, d.z});
     for (int a = 0; a < 3; ++a)
