@@ -34,7 +34,10 @@ std::string error_of(const std::string& name) {
 
 TEST(BuiltinScene, EveryListedNameLoadsAWellFormedScene) {
     for (const auto& [name, description] : builtin_scene_names()) {
-        std::string concrete = name == "random-N" ? "random-1000" : name == "sphereflake-D" ? "sphereflake-2" : name;
+        std::string concrete = name == "random-N"        ? "random-1000"
+                               : name == "sphereflake-D" ? "sphereflake-2"
+                               : name == "stadium-S"     ? "stadium-1000"
+                                                         : name;
         Scene s = load_scene("builtin:" + concrete);
         EXPECT_EQ(s.name, "builtin:" + concrete);
         EXPECT_FALSE(description.empty());

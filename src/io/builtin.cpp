@@ -384,9 +384,8 @@ std::vector<std::pair<std::string, std::string>> builtin_scene_names() {
         {"teapot-stadium", "a small dense teapot (3,968 triangles) in a stadium 100 times its size"},
         {"cornell", "the Cornell box with its two blocks (32 triangles)"},
         {"random-N", "N random triangles in the unit cube, fixed seed (N up to 50M; k and M suffixes)"},
-        // Listed by one concrete size: the family is stadium-S and stadium-S-OBJECT.
-        {"stadium-1000", "a dense sphere (20,480 triangles) on the floor of an open box 1,000 times its size; "
-                         "stadium-S for any S from 1 to 1000000, stadium-S-teapot and stadium-S-bunny with those models"},
+        {"stadium-S", "a dense sphere (20,480 triangles) on the floor of an open box S times its size, S from 1 to "
+                      "1000000; stadium-S-teapot and stadium-S-bunny with those models"},
         {"sphereflake-D", "Haines' sphereflake of depth D (0 to 6), spheres as icospheres"},
         {"teapot", "the Utah teapot (992 triangles)"},
         {"bunny", "the Stanford bunny, low resolution (3,674 triangles)"},

@@ -23,12 +23,22 @@ bool too_small_to_divide(const BBox& box) {
     return GridFrame::over(box, {1, 1, 1}).margin > 0.01f * std::max({d.x, d.y, d.z});
 }
 
+/// Whether triangle `t` is large in `cell`: its bounds span the whole cell
+/// on two axes or more (a floor or a wall through the cell). Such a triangle stays in the cell, tested there, and
+/// does not stretch the child grid's box over the whole cell.
+bool large_in(const Triangle& t, const BBox& cell) {
+    const BBox b = intersection(cell, t.bbox());
+    const Vec3 d = cell.diagonal(), e = b.diagonal();
+    return int(e.x >= d.x) + int(e.y >= d.y) + int(e.z >= d.z) >= 2;
+}
+
 }  // namespace
 
 /// A grid to build: the cell it will replace, and the triangles of that cell.
 struct NestedGrid::Job {
     BBox box;  ///< the part of the parent cell its triangles occupy (the root's: the scene's grid bounds)
     std::vector<uint32_t> ids;  ///< its triangles, ascending (empty for the root: all of them)
+    std::vector<uint32_t> large;  ///< the parent cell's large triangles, ascending, kept in that cell
     uint32_t parent = kNoParent;
     uint32_t depth = 0;
 };
@@ -85,6 +95,21 @@ NestedGrid::Built NestedGrid::build_grid(const Job& job, double budget_per_trian
     return b;
 }
 
+// The grid cell (x, y, z) of `f` becomes, or a job with no triangles where it
+// stays a leaf: its small triangles, if more than max_leaf, go into a grid
+// over the part of the cell they occupy; its large ones stay in the cell.
+NestedGrid::Job NestedGrid::divide(const GridFrame& f, int x, int y, int z, std::span<const uint32_t> ids,
+                                   uint32_t depth) const {
+    Job job;
+    const BBox cell = f.cell_box(x, y, z);
+    if (ids.size() <= config_.max_leaf || int(depth) >= config_.max_depth || too_small_to_divide(cell)) return job;
+    for (uint32_t id : ids) (large_in(triangles_[id], cell) ? job.large : job.ids).push_back(id);
+    if (job.ids.size() <= config_.max_leaf) return {};
+    job.box = occupied_bounds(f, x, y, z, triangles_, job.ids);
+    job.depth = depth + 1;
+    return job;
+}
+
 // Numbers the level's grids in order, fills their cells, and returns the
 // next level's jobs. A grid that does not separate its triangles is
 // dropped: its parent cell keeps them as a leaf.
@@ -99,11 +124,14 @@ std::vector<NestedGrid::Job> NestedGrid::place(const std::vector<Job>& jobs, std
         const Job& job = jobs[j];
         Built& b = built[j];
         if (!b.separates) {
-            cells_[job.parent] = leaf(job.ids);
+            std::vector<uint32_t> all(job.ids.size() + job.large.size());
+            std::merge(job.ids.begin(), job.ids.end(), job.large.begin(), job.large.end(), all.begin());
+            cells_[job.parent] = leaf(all);
             continue;
         }
         const uint32_t g = uint32_t(grids_.size());
-        grids_.push_back({b.frame, uint32_t(cells_.size()), job.depth});
+        const Cell large = leaf(job.large);
+        grids_.push_back({b.frame, uint32_t(cells_.size()), job.depth, large.first, large.count});
         if (job.parent != kNoParent) cells_[job.parent] = {g, Cell::kSubGrid};
         const GridFrame& f = b.frame;
         for (int z = 0; z < f.res[2]; ++z)
@@ -112,11 +140,10 @@ std::vector<NestedGrid::Job> NestedGrid::place(const std::vector<Job>& jobs, std
                     const size_t c = f.index(x, y, z);
                     const auto ids = std::span(b.lists.refs)
                                          .subspan(b.lists.offsets[c], b.lists.offsets[c + 1] - b.lists.offsets[c]);
-                    if (ids.size() > config_.max_leaf && int(job.depth) < config_.max_depth &&
-                        !too_small_to_divide(f.cell_box(x, y, z))) {
-                        next.push_back({occupied_bounds(f, x, y, z, triangles_, ids),
-                                        std::vector<uint32_t>(ids.begin(), ids.end()), uint32_t(cells_.size()),
-                                        job.depth + 1});
+                    Job child = divide(f, x, y, z, ids, job.depth);
+                    if (!child.ids.empty()) {
+                        child.parent = uint32_t(cells_.size());
+                        next.push_back(std::move(child));
                         cells_.emplace_back();
                     } else {
                         cells_.push_back(leaf(ids));
@@ -162,13 +189,16 @@ template <Query kQuery, bool kCount, class Box>
 bool NestedGrid::walk(const Grid& grid, const DdaRay& r, float t_start, float t_last, CellRayState<Box>& s,
                       CounterSink<kCount> sink) const {
     const Cell* cells = cells_.data() + grid.first_cell;
-    return walk_grid(grid.frame, r, t_start, t_last, [&](const int* idx, float t_enter, float t_exit, float t_accept) {
+    return walk_grid(grid.frame, r, t_start, t_last, [&](size_t cell, float t_enter, float t_exit, float t_accept) {
         sink.node();
-        const Cell c = cells[grid.frame.index(idx[0], idx[1], idx[2])];
+        const Cell c = cells[cell];
         if (c.is_grid()) {
             // The child grid covers only the occupied part of the cell; a ray in
             // the plane of the cell's face stays in its outer cells (see TwoLevelGrid).
             const Grid& child = grids_[c.first];
+            if (test_cell_triangles<kQuery, kCount>(refs_.data() + child.large_first, child.large_count,
+                                                    triangles_.data(), s, sink))
+                return true;
             float l0, l1;
             if (clip_to_box(r, child.frame.lo, child.frame.hi(), l0, l1, /*parallel_axes_reject=*/false) &&
                 l1 >= t_enter && l0 <= t_exit &&

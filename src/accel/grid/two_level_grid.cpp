@@ -103,9 +103,9 @@ Hit TwoLevelGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     const CounterSink<kCount> sink{counters};
     const uint32_t* offsets = leaf_offsets_.data();
     const uint32_t* refs = refs_.data();
-    walk_grid(top_, dray, t0, ray.tmax, [&](const int* idx, float t_enter, float t_exit, float t_accept_top) {
+    walk_grid(top_, dray, t0, ray.tmax, [&](size_t top_cell, float t_enter, float t_exit, float t_accept_top) {
         sink.node();
-        const TopCell& tc = top_cells_[top_.index(idx[0], idx[1], idx[2])];
+        const TopCell& tc = top_cells_[top_cell];
         if (tc.empty) return false;
         // The leaf grid covers only the occupied part of the top cell. A ray in
         // the plane of the top cell's face is in the top cell, by the DDA's
@@ -117,9 +117,9 @@ Hit TwoLevelGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
             return s.best.is_hit() && s.best.t <= t_accept_top;
         // The leaf grid's last cell accepts what the top cell accepts.
         const bool stopped = walk_grid(
-            tc.frame, dray, std::max(l0, t_enter), t_accept_top, [&](const int* l, float, float, float t_accept) {
+            tc.frame, dray, std::max(l0, t_enter), t_accept_top, [&](size_t l, float, float, float t_accept) {
                 sink.node();
-                const size_t leaf = tc.leaf_begin + tc.frame.index(l[0], l[1], l[2]);
+                const size_t leaf = tc.leaf_begin + l;
                 const uint32_t begin = offsets[leaf], end = offsets[leaf + 1];
                 if (test_cell_triangles<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink))
                     return true;

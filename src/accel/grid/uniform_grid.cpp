@@ -54,9 +54,8 @@ Hit UniformGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     const CounterSink<kCount> sink{counters};
     const uint32_t* offsets = offsets_.data();
     const uint32_t* refs = refs_.data();
-    walk_grid(frame_, dray, t0, ray.tmax, [&](const int* idx, float, float, float t_accept) {
+    walk_grid(frame_, dray, t0, ray.tmax, [&](size_t c, float, float, float t_accept) {
         sink.node();
-        const size_t c = frame_.index(idx[0], idx[1], idx[2]);
         const uint32_t begin = offsets[c], end = offsets[c + 1];
         if (test_cell_triangles<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink)) return true;
         return s.best.is_hit() && s.best.t <= t_accept;

@@ -14,6 +14,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cstddef>
 #include <limits>
 
 #include "raysift/accel/grid/grid_frame.h"
@@ -53,43 +54,49 @@ inline bool clip_to_box(const DdaRay& r, const Vec3& lo, const Vec3& hi, float& 
 }
 
 /// Walks the cells of `g` from the ray's point at t_start. Calls
-/// visit(const int idx[3], float t_enter, float t_exit, float t_accept) -> bool
-/// per cell; a true return stops the walk and is returned. t_accept is the
-/// cell's exit, or `t_last` for the last cell. Returns false when the ray
-/// left the grid or ended without the visitor stopping it.
+/// visit(size_t cell, float t_enter, float t_exit, float t_accept) -> bool
+/// per cell, `cell` the frame's index(x, y, z); a true return stops the walk
+/// and is returned. t_accept is the cell's exit, or `t_last` for the last
+/// cell. Returns false when the ray left the grid or ended without the
+/// visitor stopping it.
+///
+/// A step is branch-free but for the visitor: the axis of the nearest plane
+/// from a table of the three comparisons, the cell index moved by that
+/// axis's precomputed stride, and that axis's next plane crossing from its
+/// plane index.
 template <class Visit>
 inline bool walk_grid(const GridFrame& g, const DdaRay& r, float t_start, float t_last, Visit&& visit) {
     constexpr float kInf = std::numeric_limits<float>::infinity();
+    // The axis of the smallest of t_next[0..2], indexed by (t0 < t1, t0 < t2, t1 < t2); ties as
+    // t0 < t1 ? (t0 < t2 ? 0 : 2) : (t1 < t2 ? 1 : 2).
+    static constexpr int kNearestAxis[8] = {2, 1, 2, 1, 2, 2, 0, 0};
     const Vec3 p = r.org + r.dir * t_start;
-    int idx[3], step[3], stop[3];
+    const ptrdiff_t stride[3] = {1, ptrdiff_t(g.res[0]), ptrdiff_t(g.res[0]) * ptrdiff_t(g.res[1])};
+    ptrdiff_t cell = 0, move[3];
+    int plane[3], step[3], left[3];  // next plane's index; planes left before the grid's side
     float t_next[3], base[3];
     for (int a = 0; a < 3; ++a) {
-        idx[a] = g.clamp_index(a, p[a]);
+        const int i = g.clamp_index(a, p[a]);
+        cell += i * stride[a];
         base[a] = g.lo[a] - r.org[a];
-        if (r.dir[a] > 0.0f) {
-            step[a] = 1;
-            stop[a] = g.res[a];
-            t_next[a] = (base[a] + float(idx[a] + 1) * g.cell[a]) * r.inv_dir[a];
-        } else if (r.dir[a] < 0.0f) {
-            step[a] = -1;
-            stop[a] = -1;
-            t_next[a] = (base[a] + float(idx[a]) * g.cell[a]) * r.inv_dir[a];
-        } else {
-            step[a] = 0;
-            stop[a] = -2;  // never reached
-            t_next[a] = kInf;
-        }
+        step[a] = r.dir[a] > 0.0f ? 1 : (r.dir[a] < 0.0f ? -1 : 0);
+        plane[a] = i + (step[a] > 0);
+        left[a] = step[a] > 0 ? g.res[a] - 1 - i : (step[a] < 0 ? i : -1);  // -1: never stepped
+        move[a] = step[a] * stride[a];
+        t_next[a] = step[a] != 0 ? (base[a] + float(plane[a]) * g.cell[a]) * r.inv_dir[a] : kInf;
     }
     float t_enter = t_start;
     while (true) {
-        const int a = t_next[0] < t_next[1] ? (t_next[0] < t_next[2] ? 0 : 2) : (t_next[1] < t_next[2] ? 1 : 2);
+        const int a = kNearestAxis[int(t_next[0] < t_next[1]) * 4 + int(t_next[0] < t_next[2]) * 2 +
+                                   int(t_next[1] < t_next[2])];
         const float t_exit = t_next[a];
-        const int next = idx[a] + step[a];
-        const bool last = next == stop[a] || t_exit >= r.tmax;
-        if (visit(idx, t_enter, t_exit, last ? t_last : t_exit)) return true;
+        const bool last = left[a] == 0 || t_exit >= r.tmax;
+        if (visit(size_t(cell), t_enter, t_exit, last ? t_last : t_exit)) return true;
         if (last) return false;
-        idx[a] = next;
-        t_next[a] = (base[a] + float(next + (step[a] > 0)) * g.cell[a]) * r.inv_dir[a];
+        cell += move[a];
+        --left[a];
+        plane[a] += step[a];
+        t_next[a] = (base[a] + float(plane[a]) * g.cell[a]) * r.inv_dir[a];
         t_enter = t_exit;
     }
 }

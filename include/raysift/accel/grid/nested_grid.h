@@ -61,6 +61,8 @@ public:
         GridFrame frame;
         uint32_t first_cell = 0;
         uint32_t depth = 0;  ///< 0 for the root
+        /// The parent cell's large triangles, refs()[large_first, + large_count), tested before the grid's cells.
+        uint32_t large_first = 0, large_count = 0;
     };
     /// A cell: a leaf holding refs[first, first + count), or (count == kSubGrid) the grid grids()[first].
     struct Cell {
@@ -87,6 +89,7 @@ private:
     struct Job;
     struct Built;
     Built build_grid(const Job& job, double budget_per_triangle) const;
+    Job divide(const GridFrame& f, int x, int y, int z, std::span<const uint32_t> ids, uint32_t depth) const;
     std::vector<Job> place(const std::vector<Job>& jobs, std::vector<Built>& built);
     template <Query kQuery, bool kCount, class Box>
     Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
