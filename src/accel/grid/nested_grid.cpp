@@ -75,7 +75,7 @@ NestedGrid::Built NestedGrid::build_grid(const Job& job, double budget_per_trian
     Built b;
     if (job.parent == kNoParent) {
         const double n = double(triangles_.size());
-        const auto res = grid_resolution(job.box, n, config_.lambda);
+        const auto res = grid_resolution(job.box, n, config_.root_lambda);
         b.frame = GridFrame::over(job.box, fit_resolution_to_budget(job.box, res, budget_per_triangle * n, triangles_));
         b.lists = insert_triangles(b.frame, triangles_);
         return b;
@@ -236,9 +236,10 @@ void register_nested_grid(std::vector<AccelInfo>& registry) {
         AccelInfo{.name = "grid-nested",
                   .description = "nested grids (Jevans and Wyvill 1989): crowded cells are grids, to any depth",
                   .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
-                      config.require_known({"lambda", "max_leaf", "max_depth", "mailbox", "kernel"});
+                      config.require_known({"lambda", "root_lambda", "max_leaf", "max_depth", "mailbox", "kernel"});
                       NestedGrid::Config c;
                       c.lambda = config.number("lambda", c.lambda, {1e-2, 1e2});
+                      c.root_lambda = config.number("root_lambda", c.root_lambda, {1e-4, 1e2});
                       c.max_leaf = uint32_t(config.whole_number("max_leaf", c.max_leaf, {1, 1000}));
                       c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 10}));
                       read_cell_options(config, c);

@@ -42,6 +42,9 @@ public:
         /// Cells per triangle at every level (the uniform grid's density
         /// rule); 2 traces no faster and builds 3x as slowly (docs/grids.md).
         double lambda = 1.0;
+        /// Cells per triangle of the root grid alone: coarse, so that empty
+        /// space is crossed in few steps (2x faster than 1 on the stadium sweep).
+        double root_lambda = 1.0 / 16;
         /// A cell with more triangles than this becomes a grid of its own; 8
         /// builds 3x as slowly for the same speed (docs/grids.md).
         uint32_t max_leaf = 16;
