@@ -6,9 +6,12 @@
 // room is divided as finely as it would be alone.
 //
 // Build, level by level: the root grid over the scene by the uniform grid's
-// density rule (grid_frame.h) and reference budget; every cell with more
-// than max_leaf triangles becomes a grid over the part of the cell its
-// triangles occupy (occupied_bounds), its resolution by the same rule from
+// density rule (grid_frame.h, root_lambda) and reference budget. A cell's
+// large triangles (spanning it on two axes: a floor, a wall) stay in the
+// cell, as objects sit in the grid of their size in Cazals, Drettakis and
+// Puech, "Filtering, Clustering and Hierarchy Construction", EG 1995; every
+// cell with more than max_leaf small triangles becomes a grid over the part
+// of the cell they occupy (occupied_bounds), its resolution by the same rule from
 // its own count, lowered to its share of the level's reference budget
 // (fit_resolution_to_budget). A child grid is kept only where it separates
 // triangles (some non-empty cell of it holds fewer than all of them);
@@ -18,8 +21,8 @@
 // bounded by max_depth levels on any input. Grids are numbered level after
 // level in cell order, so the structure is the same for any thread count.
 //
-// Traversal: a 3D-DDA (dda.h) over the root; in a cell that is a grid, the
-// ray is clipped to that grid's box and walked by its own 3D-DDA from where
+// Traversal: a 3D-DDA (dda.h) over the root; in a cell that is a grid, its
+// large triangles are tested, then the ray is clipped to that grid's box and walked by its own 3D-DDA from where
 // it entered the cell, the levels nesting on the call stack (at most
 // max_depth + 1 deep); a hit is accepted in a leaf cell up to where the ray
 // leaves it, the last cell of a child grid accepting what its parent cell
@@ -39,7 +42,7 @@ namespace raysift {
 class NestedGrid final : public Accel {
 public:
     struct Config {
-        /// Cells per triangle at every level (the uniform grid's density
+        /// Cells per triangle at every level below the root (the uniform grid's density
         /// rule); 2 traces no faster and builds 3x as slowly (docs/grids.md).
         double lambda = 1.0;
         /// Cells per triangle of the root grid alone: coarse, so that empty
