@@ -201,7 +201,7 @@ TEST_F(Cli, RaysThenTraceThenCompareOfTwoTracersAgree) {
         ASSERT_EQ(b.code, 0) << b.err;
         json tb = json_lines(b).at(0);
         for (const char* key : {"accel", "scene", "triangles", "rays", "hits", "threads", "quality", "params",
-                                "build_ms", "trace_ms", "mrays_s", "memory_bytes", "query", "mode"})
+                                "build_ms", "trace_ms", "mrays_s", "memory_bytes", "query", "mode", "figures"})
             EXPECT_TRUE(tb.contains(key)) << key;
         EXPECT_EQ(tb["threads"], 1);
         EXPECT_EQ(tb["rays"], json_lines(a).at(0)["rays"]);

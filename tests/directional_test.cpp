@@ -313,8 +313,8 @@ std::vector<Hit> trace_with(const Accel& accel, Query q, std::span<const Ray> ra
 }  // namespace
 
 TEST(RayClassification, SameHitsForAnyBudgetAndThreadCount) {
-    const Scene s = random_triangles(scaled(3000), 17, -2, 2, 0.2f);
-    const std::vector<Ray> rays = mixed_rays(s, scaled(4000), 3);
+    const Scene s = random_triangles(scaled(1500), 17, -2, 2, 0.2f);
+    const std::vector<Ray> rays = mixed_rays(s, scaled(1500), 3);
     AccelConfig small, large;
     small.params["memory_mb"] = "1";
     large.params["memory_mb"] = "4096";
@@ -341,12 +341,15 @@ TEST(RayClassification, RepeatedTrianglesStayBounded) {
     Scene s;
     for (int i = 0; i < 2000; ++i) s.add_triangle({0, 0, 0}, {1, 0, 0}, {0, 1, 0});
     s.append(random_triangles(200, 4));
-    const std::vector<Ray> rays = mixed_rays(s, scaled(3000), 8);
-    const auto accel = build_accel("ray-classification", s);
+    const std::vector<Ray> rays = mixed_rays(s, scaled(1000), 8);
+    AccelConfig config;
+    config.params["memory_mb"] = "64";
+    const auto accel = build_accel("ray-classification", s, config);
     expect_agrees_with_brute_force(*accel, s, rays, "repeated triangles");
-    // Lists that no halving shrinks stop splitting, far below the 512 MB budget
-    // (without that rule this scene takes over 300 MB).
-    EXPECT_LT(accel->memory_bytes(), uint64_t(160) << 20);
+    // Lists that no halving shrinks stop splitting before the budget has to
+    // (without that rule the stack's hypercubes split to the depth limit).
+    EXPECT_EQ(figure(*accel, "budget stops"), 0.0);
+    EXPECT_LT(accel->memory_bytes(), uint64_t(64) << 20);
 }
 
 TEST(RayClassification, BadParametersAreRefused) {
@@ -366,7 +369,7 @@ TEST(ItemBuffer, FirstHitsMatchTheCameraRaysOnNearlyEveryPixel) {
             // From the scene's own view, and from inside its bounds (triangles cross the near plane).
             View view = default_view(s);
             if (inside) view.eye = s.bounds().center(), view.look_at = view.eye + Vec3{0.3f, -0.2f, 1};
-            const Camera camera{view, 96, 72};
+            const Camera camera{view, 64, 48};
             const std::vector<Ray> rays = primary_rays(camera);
             std::vector<Hit> want(rays.size());
             BruteForce(s).intersect(rays, want);

@@ -196,6 +196,8 @@ int run_trace(const TraceFlags& flags) {
                 });
             size_t hit_count = 0;
             for (const Hit& h : hits) hit_count += h.is_hit();
+            Json figures = Json::object();  // after the traces: the wrappers count the rays they answered
+            for (const auto& [key, value] : accel->stats().figures) figures[key] = rounded(value, 4);
             record = {{"accel", flags.accel},
                       {"scene", scene.name},
                       {"triangles", scene.size()},
@@ -212,7 +214,8 @@ int run_trace(const TraceFlags& flags) {
                       {"memory_bytes", accel->memory_bytes()},
                       {"query", flags.occluded ? "any" : "closest"},
                       {"mode", to_string(mode)},
-                      {"repeat", flags.repeat}};
+                      {"repeat", flags.repeat},
+                      {"figures", figures}};
         });
         if (!lead) return 0;
         if (!flags.out.empty()) {
