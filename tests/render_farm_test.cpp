@@ -222,7 +222,9 @@ TEST_F(RenderFarm, APartitionedTraceInOneProcessGivesTheWholeScenesHits) {
         ASSERT_EQ(parts.code, 0) << parts.err;
         const auto record = nlohmann::json::parse(parts.out);
         EXPECT_EQ(record["parts"].size(), 5u);
-        EXPECT_GE(record["visits_per_ray"].get<double>(), 1.0);
+        // Every ray that hits was traced in at least one region; one that meets no region's box in none.
+        const double rays_traced = record["rays"].get<double>();
+        EXPECT_GE(record["visits_per_ray"].get<double>() * rays_traced + 0.5, record["hits"].get<double>());
         expect_same_hits(raysift("compare '" + path("whole.hits") + "' '" + path("parts.hits") + "'"));
     }
 }

@@ -67,7 +67,7 @@ DistributedTrace trace_over_ranks(const MpiSession& session, Scene scene, std::s
     std::vector<TravellingRay> held;
     std::vector<Finished> finished;
     for (size_t i = 0; i < rays.size(); ++i) {  // every rank reads the batch and takes the rays that start with it
-        TravellingRay r{rays[i], Hit::miss(), uint32_t(i), 0};
+        TravellingRay r{rays[i], Hit::miss(), uint32_t(i), -1};
         const int p = next_part(bounds, r, query);
         if (p == rank)
             held.push_back(r);
@@ -78,7 +78,7 @@ DistributedTrace trace_over_ranks(const MpiSession& session, Scene scene, std::s
         std::vector<std::vector<TravellingRay>> outgoing(static_cast<size_t>(size));
         if (!held.empty()) {
             const auto t0 = std::chrono::steady_clock::now();
-            trace_in_part(mine, *accel, query, held);
+            trace_in_part(mine, uint32_t(rank), *accel, query, held);
             out.trace_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
             out.visits += held.size();
             for (TravellingRay& r : held) {

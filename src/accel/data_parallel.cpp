@@ -107,33 +107,28 @@ std::vector<ScenePart> partition_scene(const Scene& scene, int parts) {
     return out;
 }
 
-std::vector<uint32_t> ray_route(const std::vector<BBox>& bounds, const Ray& ray) {
-    std::vector<std::pair<float, uint32_t>> met;
-    for (size_t p = 0; p < bounds.size(); ++p) {
-        const float t = entry(bounds[p], ray);
-        if (t <= ray.tmax) met.emplace_back(t, uint32_t(p));
-    }
-    std::sort(met.begin(), met.end());
-    std::vector<uint32_t> route;
-    for (const auto& m : met) route.push_back(m.second);
-    return route;
-}
-
-int next_part(const std::vector<BBox>& bounds, TravellingRay& r, Query query) {
+int next_part(const std::vector<BBox>& bounds, const TravellingRay& r, Query query) {
     if (query == Query::any && r.hit.is_hit()) return -1;
-    // The route over the ray's whole window, so that it is the same at every hop
-    // while tmax shrinks to the best hit.
-    Ray whole = r.ray;
-    whole.tmax = std::numeric_limits<float>::infinity();
-    const std::vector<uint32_t> route = ray_route(bounds, whole);
-    for (; r.next < route.size(); ++r.next) {
-        const uint32_t p = route[r.next];
-        if (entry(bounds[p], r.ray) <= r.ray.tmax) return int(p);
+    // The route's order is (entry, part): the next part is the least such
+    // pair after the last part's whose entry comes before the best hit.
+    const auto inf = std::numeric_limits<float>::infinity();
+    const float after_t = r.part < 0 ? -inf : entry(bounds[size_t(r.part)], r.ray);
+    int best = -1;
+    float best_t = inf;
+    for (size_t p = 0; p < bounds.size(); ++p) {
+        const float t = entry(bounds[p], r.ray);
+        if (!(t <= r.ray.tmax) || std::isinf(t)) continue;
+        const bool later = t > after_t || (t == after_t && int(p) > r.part);
+        if (later && (best < 0 || t < best_t)) {  // parts in order: the first of equal entries wins
+            best = int(p);
+            best_t = t;
+        }
     }
-    return -1;
+    return best;
 }
 
-void trace_in_part(const ScenePart& part, const Accel& accel, Query query, std::span<TravellingRay> rays) {
+void trace_in_part(const ScenePart& part, uint32_t index, const Accel& accel, Query query,
+                   std::span<TravellingRay> rays) {
     std::vector<Ray> batch(rays.size());
     for (size_t i = 0; i < rays.size(); ++i) batch[i] = rays[i].ray;
     std::vector<Hit> hits(rays.size());
@@ -146,7 +141,7 @@ void trace_in_part(const ScenePart& part, const Accel& accel, Query query, std::
             r.hit.prim = part.prim_of[h.prim];
             if (query == Query::closest) r.ray.tmax = h.t;
         }
-        ++r.next;
+        r.part = int32_t(index);
     }
 }
 
@@ -166,7 +161,7 @@ ForwardingFigures DataParallelTracer::trace(Query query, std::span<const Ray> ra
     f.visits_per_part.assign(parts_.size(), 0);
     std::vector<std::vector<TravellingRay>> queues(parts_.size());
     for (size_t i = 0; i < rays.size(); ++i) {
-        TravellingRay r{rays[i], Hit::miss(), uint32_t(i), 0};
+        TravellingRay r{rays[i], Hit::miss(), uint32_t(i), -1};
         const int p = next_part(bounds_, r, query);
         if (p < 0)
             hits[i] = Hit::miss();
@@ -180,7 +175,7 @@ ForwardingFigures DataParallelTracer::trace(Query query, std::span<const Ray> ra
             std::vector<TravellingRay>& q = queues[p];
             if (q.empty()) continue;
             any = true;
-            trace_in_part(parts_[p], *accels_[p], query, q);
+            trace_in_part(parts_[p], uint32_t(p), *accels_[p], query, q);
             f.visits += q.size();
             f.visits_per_part[p] += q.size();
             for (TravellingRay& r : q) {

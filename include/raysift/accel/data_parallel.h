@@ -41,28 +41,28 @@ struct ScenePart {
 std::vector<ScenePart> partition_scene(const Scene& scene, int parts);
 
 /// A ray on its way through the parts: its id in the batch, the ray (its
-/// tmax the best hit so far), the best hit, and where it is on its route.
+/// tmax the best hit so far), the best hit, and the part it was last traced in.
 struct TravellingRay {
     Ray ray;
     Hit hit;  ///< prim in the whole scene's numbering
     uint32_t id = 0;
-    uint32_t next = 0;  ///< index into its route of the part it goes to next
+    int32_t part = -1;  ///< the part it was last traced in; -1 before the first
 };
 static_assert(sizeof(TravellingRay) == 56, "the forwarded record");
 
-/// The parts a ray's segment [tmin, tmax] may meet, nearest entry first
-/// (ties by part number). Conservative: the boxes are slightly grown, so no
-/// part that holds a hit is left out.
-std::vector<uint32_t> ray_route(const std::vector<BBox>& bounds, const Ray& ray);
+/// The part a travelling ray goes to now, or -1 when it is done (any: done
+/// at its first hit). A ray's route is the parts whose boxes its half-line
+/// [tmin, inf) meets, in order of entry (ties by part number): the same at
+/// every hop, since tmin and the direction never change. The ray goes to
+/// the part after its last one on that route that it enters before its best
+/// hit. Conservative: the boxes are slightly grown, so no part that holds a
+/// hit is left out. O(parts), no allocation.
+int next_part(const std::vector<BBox>& bounds, const TravellingRay& ray, Query query);
 
-/// The part a travelling ray goes to now: the first on its route from
-/// `next` on whose box it enters before its best hit, or -1 when it is done
-/// (any: done at its first hit).
-int next_part(const std::vector<BBox>& bounds, TravellingRay& ray, Query query);
-
-/// Traces `rays` (all in `part`) through the part's structure, keeping each
-/// one's best hit (renumbered to the whole scene), and moves each on its route.
-void trace_in_part(const ScenePart& part, const Accel& accel, Query query, std::span<TravellingRay> rays);
+/// Traces `rays` (all in part number `index`) through the part's structure,
+/// keeping each one's best hit (renumbered to the whole scene).
+void trace_in_part(const ScenePart& part, uint32_t index, const Accel& accel, Query query,
+                   std::span<TravellingRay> rays);
 
 /// What forwarding cost, over one batch.
 struct ForwardingFigures {
