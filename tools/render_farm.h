@@ -47,7 +47,6 @@ struct FarmResult {
     FrameFigures frames;
     std::vector<RankFigures> ranks;  ///< on rank 0: one per rank
     std::vector<int> lost_ranks;     ///< ranks that held a unit past the timeout
-    int rank = 0, size = 1;
 };
 
 #ifdef RAYSIFT_HAVE_MPI

@@ -233,7 +233,6 @@ public:
           farm_timeout_(farm.rank_timeout),
           queue_(plan.count(), farm.rank_timeout),
           frames_(plan, world.camera, farm.exposure) {
-        result_.size = size;
         result_.ranks.resize(size_t(size));
     }
 
@@ -424,8 +423,6 @@ FarmResult render_frames_over_ranks(const MpiSession& session, const World& worl
     } else {
         serve_as_worker(session.rank(), world, accel, options, plan, fault);
     }
-    result.rank = session.rank();
-    result.size = session.size();
     return result;
 }
 

@@ -156,12 +156,14 @@ int run_trace(const TraceFlags& flags) {
         const Query query = flags.occluded ? Query::any : Query::closest;
         const bool partitioned = flags.partitions > 0;
         Json record;
+        const std::string scene_name = scene.name;  // the MPI tracer keeps only its region of the scene
+        const size_t triangles = scene.size();
         auto describe = [&](Json figures) {
             size_t hit_count = 0;
             for (const Hit& h : hits) hit_count += h.is_hit();
             Json head = {{"accel", flags.accel},
-                         {"scene", scene.name},
-                         {"triangles", scene.size()},
+                         {"scene", scene_name},
+                         {"triangles", triangles},
                          {"rays", rays.size()},
                          {"hits", hit_count},
                          {"threads", current_threads()},
@@ -172,13 +174,8 @@ int run_trace(const TraceFlags& flags) {
         with_threads(flags.threads, [&] {
 #ifdef RAYSIFT_HAVE_MPI
             if (mpi) {
-                const size_t triangles = scene.size();
-                const std::string name = scene.name;
                 record = trace_on_ranks(*mpi, std::move(scene), rays, query, flags.accel, config, hits);
-                if (!lead) return;
-                scene.name = name;  // for the record: the whole scene's name and size
-                record = describe(record);
-                record["triangles"] = triangles;
+                if (lead) record = describe(record);
                 return;
             }
 #endif

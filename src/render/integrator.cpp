@@ -734,12 +734,7 @@ const char* to_string(RayKind kind) {
 }
 
 IntegratorResult render_world(const World& world, const Accel& accel, const IntegratorOptions& options) {
-    return render_world(world, world.camera, accel, options);
-}
-
-IntegratorResult render_world(const World& world, const Camera& camera, const Accel& accel,
-                              const IntegratorOptions& options) {
-    return WorldRenderer(world, accel).render(camera, options);
+    return WorldRenderer(world, accel).render(world.camera, options);
 }
 
 WorldRenderer::WorldRenderer(const World& world, const Accel& accel)

@@ -113,9 +113,6 @@ struct IntegratorResult {
 /// Renders the world's camera view through `accel` (built over world.scene).
 /// Throws std::invalid_argument for bad options or camera, or a region outside the film.
 IntegratorResult render_world(const World& world, const Accel& accel, const IntegratorOptions& options);
-/// The same through `camera` instead of world.camera (an animation's frame: its own shutter).
-IntegratorResult render_world(const World& world, const Camera& camera, const Accel& accel,
-                              const IntegratorOptions& options);
 
 /// A world made ready to render many times — the tiles and frames of a
 /// distributed render — without preparing its lights for every call.
@@ -126,7 +123,7 @@ public:
     ~WorldRenderer();
     WorldRenderer(const WorldRenderer&) = delete;
     WorldRenderer& operator=(const WorldRenderer&) = delete;
-    /// render_world(world, camera, accel, options).
+    /// Renders through `camera` (world.camera, or an animation frame's with its own shutter).
     IntegratorResult render(const Camera& camera, const IntegratorOptions& options) const;
 
     struct Prepared;
