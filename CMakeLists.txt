@@ -71,7 +71,8 @@ raysift_embed_data(RAYSIFT_DATA_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/data)
 add_library(raysift STATIC ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
 add_library(raysift::raysift ALIAS raysift)
 target_include_directories(raysift PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-                                          $<INSTALL_INTERFACE:include>)
+                                          $<INSTALL_INTERFACE:include>
+                                   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(raysift PUBLIC TBB::tbb PRIVATE $<BUILD_INTERFACE:raysift_options>
                       tinyobjloader::tinyobjloader ZLIB::ZLIB PkgConfig::STB OpenEXR::OpenEXR
                       nlohmann_json::nlohmann_json)
@@ -80,6 +81,12 @@ if(embree_FOUND)
   target_compile_definitions(raysift PUBLIC RAYSIFT_HAVE_EMBREE=1)
 endif()
 set_target_properties(raysift PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# The kernel headers (src/) for the project's own command line, tests,
+# benchmarks and fuzzers; a consumer of the installed package sees include/ only.
+add_library(raysift_internal INTERFACE)
+target_include_directories(raysift_internal INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(raysift_internal INTERFACE raysift)
 
 # The command line; its MPI renderer (tools/*_mpi.cpp) only when MPI is found.
 file(GLOB RAYSIFT_TOOL_SOURCES CONFIGURE_DEPENDS tools/*.cpp)
@@ -93,7 +100,7 @@ else()
 endif()
 add_executable(raysift_cli ${RAYSIFT_TOOL_SOURCES})
 set_target_properties(raysift_cli PROPERTIES OUTPUT_NAME raysift)
-target_link_libraries(raysift_cli PRIVATE raysift raysift_options CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(raysift_cli PRIVATE raysift_internal raysift_options CLI11::CLI11 nlohmann_json::nlohmann_json)
 if(MPI_CXX_FOUND)
   target_link_libraries(raysift_cli PRIVATE MPI::MPI_CXX)
   target_compile_definitions(raysift_cli PRIVATE RAYSIFT_HAVE_MPI=1)

@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "raysift/accel/accel.h"
-#include "raysift/accel/bounding_volumes/volume_bvh.h"
+#include "accel/bounding_volumes/volume_bvh.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/mesh.h"
 #include "raysift/render/camera.h"

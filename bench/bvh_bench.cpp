@@ -12,10 +12,10 @@
 #include <vector>
 
 #include "bench_support.h"
-#include "raysift/accel/bvh/binned_sah_builder.h"
-#include "raysift/accel/bvh/bvh.h"
-#include "raysift/accel/bvh/morton_builder.h"
-#include "raysift/accel/bvh/sweep_sah_builder.h"
+#include "accel/bvh/binned_sah_builder.h"
+#include "accel/bvh/bvh.h"
+#include "accel/bvh/morton_builder.h"
+#include "accel/bvh/sweep_sah_builder.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/mesh.h"
 #include "raysift/render/camera.h"

@@ -15,8 +15,8 @@
 #include <optional>
 
 #include "raysift/accel/accel.h"
-#include "raysift/accel/directional/direction_cube.h"
-#include "raysift/accel/directional/ray_reorder.h"
+#include "accel/directional/direction_cube.h"
+#include "accel/directional/ray_reorder.h"
 #include "raysift/accel/timing.h"
 #include "raysift/io/mesh.h"
 #include "raysift/io/ray_files.h"

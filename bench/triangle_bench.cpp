@@ -4,7 +4,7 @@
 #include <random>
 #include <vector>
 
-#include "raysift/geometry/triangle.h"
+#include "geometry/watertight.h"
 
 using namespace raysift;
 

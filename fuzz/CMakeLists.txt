@@ -14,7 +14,7 @@ file(GLOB RAYSIFT_FUZZ_IO_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/io
 add_library(raysift_io_fuzz STATIC ${RAYSIFT_FUZZ_IO_SOURCES} ${PROJECT_SOURCE_DIR}/src/geometry/scene.cpp
             ${PROJECT_SOURCE_DIR}/src/core/parallel.cpp ${RAYSIFT_DATA_SOURCE} tinyobj_implementation.cpp)
 set_source_files_properties(tinyobj_implementation.cpp PROPERTIES COMPILE_OPTIONS -w)
-target_include_directories(raysift_io_fuzz PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE
+target_include_directories(raysift_io_fuzz PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src PRIVATE
                            $<TARGET_PROPERTY:tinyobjloader::tinyobjloader,INTERFACE_INCLUDE_DIRECTORIES>)
 target_compile_options(raysift_io_fuzz PRIVATE ${RAYSIFT_FUZZ_SANITIZERS} -fsanitize=fuzzer-no-link)
 target_link_libraries(raysift_io_fuzz PUBLIC TBB::tbb ZLIB::ZLIB PRIVATE raysift_options)

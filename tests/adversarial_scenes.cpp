@@ -8,6 +8,7 @@
 #include <random>
 
 #include "test_support.h"
+#include "geometry/watertight.h"
 
 namespace raysift::test {
 namespace {

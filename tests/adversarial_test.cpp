@@ -21,6 +21,7 @@
 #include "raysift/accel/accel.h"
 #include "raysift/accel/agreement.h"
 #include "test_support.h"
+#include "geometry/watertight.h"
 
 using namespace raysift;
 using namespace raysift::test;

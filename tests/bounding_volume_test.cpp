@@ -14,7 +14,7 @@
 #include <random>
 #include <stdexcept>
 
-#include "raysift/accel/bounding_volumes/volume_bvh.h"
+#include "accel/bounding_volumes/volume_bvh.h"
 
 using namespace raysift;
 using bv::VolumeBvh;

@@ -11,8 +11,8 @@
 
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
-#include "raysift/accel/bsp/bsp.h"
-#include "raysift/accel/bsp/polytope.h"
+#include "accel/bsp/bsp.h"
+#include "accel/bsp/polytope.h"
 #include "raysift/core/error.h"
 #include "raysift/io/mesh.h"
 

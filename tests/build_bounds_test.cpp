@@ -18,16 +18,19 @@
 
 #include "adversarial_scenes.h"
 #include "raysift/accel/accel.h"
-#include "raysift/accel/grid/grid_frame.h"
-#include "raysift/accel/grid/irregular_grid.h"
-#include "raysift/accel/grid/two_level_grid.h"
-#include "raysift/accel/grid/uniform_grid.h"
-#include "raysift/accel/kdtree/sah_builder.h"
-#include "raysift/accel/kdtree/simple_builder.h"
-#include "raysift/accel/octree/octree.h"
+#include "accel/grid/grid_frame.h"
+#include "accel/grid/irregular_grid.h"
+#include "accel/grid/two_level_grid.h"
+#include "accel/grid/uniform_grid.h"
+#include "accel/kdtree/sah_builder.h"
+#include "accel/kdtree/simple_builder.h"
+#include "accel/octree/octree.h"
 #include "test_support.h"
+#include "geometry/watertight.h"
 
 using namespace raysift;
+using namespace raysift::grid;
+using raysift::octree::Octree;
 using namespace raysift::test;
 
 namespace {

@@ -17,6 +17,7 @@
 #include "raysift/io/mesh.h"
 #include "raysift/render/camera.h"
 #include "test_support.h"
+#include "geometry/watertight.h"
 
 using namespace raysift;
 

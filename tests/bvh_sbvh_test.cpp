@@ -3,7 +3,7 @@
 // it), the replication budget holds, the trees are the same for one and two
 // threads, reinsertion never raises the SAH, and the `high` preset they make
 // up agrees with brute force on random, camera and adversarial rays.
-#include "raysift/accel/bvh/bvh.h"
+#include "accel/bvh/bvh.h"
 
 #include <gtest/gtest.h>
 
@@ -13,10 +13,10 @@
 #include "adversarial_scenes.h"
 #include "raysift/accel/agreement.h"
 #include "raysift/accel/brute_force.h"
-#include "raysift/accel/bvh/binned_sah_builder.h"
-#include "raysift/accel/bvh/morton_builder.h"
-#include "raysift/accel/bvh/reinsertion.h"
-#include "raysift/accel/bvh/spatial_split_builder.h"
+#include "accel/bvh/binned_sah_builder.h"
+#include "accel/bvh/morton_builder.h"
+#include "accel/bvh/reinsertion.h"
+#include "accel/bvh/spatial_split_builder.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/builtin.h"
 #include "raysift/render/camera.h"

@@ -1,7 +1,7 @@
 // The BVH family: tree invariants of each builder, determinism across thread
 // counts, SAH ranking of the builders, robustness of the traversal on rays
 // that graze boxes and meshes, agreement with brute force, stats and params.
-#include "raysift/accel/bvh/bvh.h"
+#include "accel/bvh/bvh.h"
 
 #include <gtest/gtest.h>
 
@@ -11,11 +11,11 @@
 
 #include "raysift/accel/agreement.h"
 #include "raysift/accel/brute_force.h"
-#include "raysift/accel/bvh/binned_sah_builder.h"
-#include "raysift/accel/bvh/bvh2.h"
-#include "raysift/accel/bvh/morton_builder.h"
-#include "raysift/accel/bvh/sweep_sah_builder.h"
-#include "raysift/accel/bvh/wide_bvh.h"
+#include "accel/bvh/binned_sah_builder.h"
+#include "accel/bvh/bvh2.h"
+#include "accel/bvh/morton_builder.h"
+#include "accel/bvh/sweep_sah_builder.h"
+#include "accel/bvh/wide_bvh.h"
 #include "raysift/core/parallel.h"
 #include "test_support.h"
 

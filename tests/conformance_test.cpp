@@ -27,6 +27,7 @@
 #include "raysift/accel/brute_force.h"
 #include "raysift/core/parallel.h"
 #include "test_support.h"
+#include "geometry/watertight.h"
 
 using namespace raysift;
 using namespace raysift::test;

@@ -2,7 +2,7 @@
 // that hold every triangle overlapping them, balanced and deterministic; rays forwarded through the
 // parts get brute force's answers on the adversarial suite, random scenes
 // and a real scene, for any number of parts; the forwarding figures add up.
-#include "raysift/accel/data_parallel.h"
+#include "accel/data_parallel.h"
 
 #include <gtest/gtest.h>
 

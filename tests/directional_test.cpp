@@ -11,12 +11,13 @@
 #include <set>
 
 #include "adversarial_scenes.h"
-#include "raysift/accel/directional/direction_cube.h"
-#include "raysift/accel/directional/ray_reorder.h"
+#include "accel/directional/direction_cube.h"
+#include "accel/directional/ray_reorder.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/builtin.h"
 #include "raysift/render/item_buffer.h"
 #include "test_support.h"
+#include "geometry/watertight.h"
 
 using namespace raysift;
 using namespace raysift::directional;

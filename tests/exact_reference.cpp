@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "raysift/core/parallel.h"
+#include "geometry/watertight.h"
 
 namespace raysift::test {
 namespace {

@@ -11,14 +11,15 @@
 #include <string>
 #include <vector>
 
-#include "raysift/accel/grid/nested_grid.h"
-#include "raysift/accel/grid/two_level_grid.h"
+#include "accel/grid/nested_grid.h"
+#include "accel/grid/two_level_grid.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/builtin.h"
 #include "test_support.h"
 
 using namespace raysift;
+using namespace raysift::grid;
 
 namespace {
 

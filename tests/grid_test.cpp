@@ -14,16 +14,17 @@
 #include "adversarial_scenes.h"
 #include "raysift/accel/agreement.h"
 #include "raysift/accel/brute_force.h"
-#include "raysift/accel/grid/cell_triangles.h"
-#include "raysift/accel/grid/grid_frame.h"
-#include "raysift/accel/grid/irregular_grid.h"
-#include "raysift/accel/grid/two_level_grid.h"
-#include "raysift/geometry/triangle_box_overlap.h"
-#include "raysift/accel/grid/uniform_grid.h"
+#include "accel/grid/cell_triangles.h"
+#include "accel/grid/grid_frame.h"
+#include "accel/grid/irregular_grid.h"
+#include "accel/grid/two_level_grid.h"
+#include "geometry/triangle_box_overlap.h"
+#include "accel/grid/uniform_grid.h"
 #include "raysift/core/parallel.h"
 #include "test_support.h"
 
 using namespace raysift;
+using namespace raysift::grid;
 
 namespace {
 

@@ -2,7 +2,7 @@
 // brute force on the cases a kd-tree gets wrong when it is careless (rays in
 // split planes, zero direction components, triangles on split planes, rays
 // starting inside the scene), plus the properties of the built trees.
-#include "raysift/accel/kdtree/kdtree.h"
+#include "accel/kdtree/kdtree.h"
 
 #include <gtest/gtest.h>
 
@@ -11,10 +11,10 @@
 
 #include "raysift/accel/agreement.h"
 #include "raysift/accel/brute_force.h"
-#include "raysift/accel/kdtree/clip.h"
-#include "raysift/accel/kdtree/sah_builder.h"
-#include "raysift/accel/kdtree/simple_builder.h"
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/clip.h"
+#include "accel/kdtree/sah_builder.h"
+#include "accel/kdtree/simple_builder.h"
+#include "accel/kdtree/traversal.h"
 #include "raysift/core/parallel.h"
 #include "test_support.h"
 

@@ -11,7 +11,7 @@
 
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
-#include "raysift/geometry/triangle_lanes.h"
+#include "geometry/triangle_lanes.h"
 #include "test_support.h"
 
 using namespace raysift;

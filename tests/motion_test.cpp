@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "raysift/accel/motion_bvh/motion_bvh.h"
+#include "accel/motion_bvh/motion_bvh.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/builtin.h"
 #include "test_support.h"

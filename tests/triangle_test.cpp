@@ -2,7 +2,7 @@
 // and Wald 2013) as a specification: closed meshes never leak and never
 // count a crossing twice, degenerate triangles and rays in a triangle's plane
 // never hit, barycentrics reproduce the hit point, windows are inclusive.
-#include "raysift/geometry/triangle.h"
+#include "geometry/watertight.h"
 
 #include <gtest/gtest.h>
 

@@ -15,7 +15,7 @@
 #include <map>
 
 #include "cli.h"
-#include "raysift/accel/directional/ray_reorder.h"
+#include "accel/directional/ray_reorder.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/ray_files.h"

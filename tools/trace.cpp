@@ -8,7 +8,7 @@
 #include <optional>
 
 #include "cli.h"
-#include "raysift/accel/data_parallel.h"
+#include "accel/data_parallel.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"

@@ -12,7 +12,7 @@
 #include <chrono>
 #include <stdexcept>
 
-#include "raysift/accel/data_parallel.h"
+#include "accel/data_parallel.h"
 
 namespace raysift::cli {
 

@@ -1,6 +1,7 @@
 // BruteForce: every ray against every triangle with the watertight test,
 // at the ray's time over a moving scene.
 #include "raysift/accel/brute_force.h"
+#include "geometry/watertight.h"
 
 #include "raysift/core/ray_time.h"
 

@@ -1,6 +1,6 @@
 // Data-parallel tracing: the partition, the routes and the rounds of ray
 // forwarding (data_parallel.h).
-#include "raysift/accel/data_parallel.h"
+#include "accel/data_parallel.h"
 
 #include <algorithm>
 #include <cmath>

@@ -4,15 +4,15 @@
 // (AccelInfo::add_variant), and the registry puts the default one first.
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
-#include "raysift/accel/bounding_volumes/volume_bvh.h"
-#include "raysift/accel/bsp/bsp.h"
-#include "raysift/accel/directional/directional.h"
+#include "accel/bounding_volumes/volume_bvh.h"
+#include "accel/bsp/bsp.h"
+#include "accel/directional/directional.h"
 #include "raysift/accel/embree.h"
-#include "raysift/accel/grid/grids.h"
-#include "raysift/accel/octree/octree.h"
-#include "raysift/accel/bvh/bvh.h"
-#include "raysift/accel/kdtree/kdtree.h"
-#include "raysift/accel/motion_bvh/motion_bvh.h"
+#include "accel/grid/grids.h"
+#include "accel/octree/octree.h"
+#include "accel/bvh/bvh.h"
+#include "accel/kdtree/kdtree.h"
+#include "accel/motion_bvh/motion_bvh.h"
 
 namespace raysift {
 
@@ -33,7 +33,7 @@ const std::vector<AccelInfo>& accel_registry() {
         register_embree(r);
 #endif
         register_grids(r);
-        register_octree(r);
+        octree::register_octree(r);
         register_bvh(r);
         register_kdtree(r);
         register_bsp(r);

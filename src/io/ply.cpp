@@ -16,6 +16,7 @@
 
 #include "formats.h"
 #include "raysift/core/error.h"
+#include "raysift/core/ray.h"
 #include "text.h"
 
 namespace raysift::io {

@@ -2,6 +2,7 @@
 // projection read off the camera's own rays, triangles clipped to a near
 // plane and binned into bands of rows, each band scan-converted on its own.
 #include "raysift/render/item_buffer.h"
+#include "geometry/watertight.h"
 
 #include <algorithm>
 #include <array>

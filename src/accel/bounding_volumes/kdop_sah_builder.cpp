@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "../bvh/top_down_builder.h"
-#include "raysift/accel/bounding_volumes/volume_bvh.h"
+#include "accel/bounding_volumes/volume_bvh.h"
 #include "volumes.h"
 
 namespace raysift::bv {

@@ -2,7 +2,7 @@
 // 14-DOP SAH build of kdop_sah_builder.cpp) refitted with each kind of
 // bounding volume (volume_bvh.h), ordered single-ray traversal as Bvh2's,
 // the counting study pass, and the registry entries.
-#include "raysift/accel/bounding_volumes/volume_bvh.h"
+#include "accel/bounding_volumes/volume_bvh.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +10,7 @@
 #include <stdexcept>
 #include <utility>
 
-#include "raysift/accel/bvh/bvh.h"
+#include "accel/bvh/bvh.h"
 #include "raysift/core/parallel.h"
 #include "volumes.h"
 

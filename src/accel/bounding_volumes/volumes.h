@@ -14,8 +14,8 @@
 #include <cstring>
 #include <span>
 
-#include "raysift/accel/bvh/binary_bvh.h"
-#include "raysift/accel/bvh/ray_box.h"
+#include "accel/bvh/binary_bvh.h"
+#include "accel/bvh/ray_box.h"
 #include "raysift/core/bbox.h"
 #include "raysift/core/ray.h"
 #include "raysift/geometry/scene.h"

@@ -2,14 +2,14 @@
 // single-ray traversal of arbitrary planes with a bounded plane distance
 // (Ize, Wald and Parker, "Ray Tracing with the BSP Tree", RT 2008), stats,
 // and the registry entry.
-#include "raysift/accel/bsp/bsp.h"
+#include "accel/bsp/bsp.h"
 
 #include <algorithm>
 #include <cmath>
 #include <memory>
 #include <stdexcept>
 
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/traversal.h"
 
 namespace raysift::bsp {
 namespace {

@@ -9,8 +9,9 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "raysift/accel/bsp/bsp.h"
-#include "raysift/accel/bsp/polytope.h"
+#include "accel/bsp/bsp.h"
+#include "geometry/watertight.h"
+#include "accel/bsp/polytope.h"
 
 namespace raysift::bsp {
 namespace {

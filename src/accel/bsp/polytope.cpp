@@ -1,6 +1,6 @@
 // Polytope: clipping a convex cell by a plane, and the areas of its parts
 // (the exact cell areas of Ize, Wald and Parker 2008's BSP SAH).
-#include "raysift/accel/bsp/polytope.h"
+#include "accel/bsp/polytope.h"
 
 #include <algorithm>
 

@@ -1,5 +1,5 @@
 // Whole-tree figures of a BinaryBvh: depth, leaves and SAH cost.
-#include "raysift/accel/bvh/binary_bvh.h"
+#include "accel/bvh/binary_bvh.h"
 
 #include <algorithm>
 

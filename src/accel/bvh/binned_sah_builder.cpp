@@ -5,7 +5,7 @@
 // binned in one pass and swept together (lane = axis), and small nodes use
 // fewer bins, which costs them nothing in quality: with n >= bins centres the
 // borders already separate nearly every pair.
-#include "raysift/accel/bvh/binned_sah_builder.h"
+#include "accel/bvh/binned_sah_builder.h"
 
 #include <immintrin.h>
 

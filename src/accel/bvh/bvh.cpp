@@ -1,16 +1,16 @@
 // The BVH family's options, builder dispatch and registry entries.
-#include "raysift/accel/bvh/bvh.h"
+#include "accel/bvh/bvh.h"
 
 #include <memory>
 #include <stdexcept>
 
-#include "raysift/accel/bvh/binned_sah_builder.h"
-#include "raysift/accel/bvh/bvh2.h"
-#include "raysift/accel/bvh/morton_builder.h"
-#include "raysift/accel/bvh/reinsertion.h"
-#include "raysift/accel/bvh/spatial_split_builder.h"
-#include "raysift/accel/bvh/sweep_sah_builder.h"
-#include "raysift/accel/bvh/wide_bvh.h"
+#include "accel/bvh/binned_sah_builder.h"
+#include "accel/bvh/bvh2.h"
+#include "accel/bvh/morton_builder.h"
+#include "accel/bvh/reinsertion.h"
+#include "accel/bvh/spatial_split_builder.h"
+#include "accel/bvh/sweep_sah_builder.h"
+#include "accel/bvh/wide_bvh.h"
 #include "raysift/core/parallel.h"
 
 namespace raysift::bvh {

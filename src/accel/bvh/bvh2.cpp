@@ -1,7 +1,8 @@
 // Bvh2: ordered single-ray traversal of the binary BVH (closest and any hit).
-#include "raysift/accel/bvh/bvh2.h"
+#include "accel/bvh/bvh2.h"
+#include "geometry/watertight.h"
 
-#include "raysift/accel/bvh/ray_box.h"
+#include "accel/bvh/ray_box.h"
 
 namespace raysift::bvh {
 

@@ -8,7 +8,7 @@
 // n - 1 split positions belongs to exactly one inner node, so the position
 // is the node's index (Karras' numbering). Parallel subtrees therefore write
 // disjoint entries, and the tree is the same for any thread count.
-#include "raysift/accel/bvh/morton_builder.h"
+#include "accel/bvh/morton_builder.h"
 
 #include <tbb/parallel_invoke.h>
 

@@ -11,8 +11,8 @@
 #include <cmath>
 #include <cstdint>
 
-#include "raysift/accel/bvh/wide_bvh.h"
-#include "raysift/geometry/triangle_lanes.h"
+#include "accel/bvh/wide_bvh.h"
+#include "geometry/triangle_lanes.h"
 
 namespace raysift::bvh::detail {
 

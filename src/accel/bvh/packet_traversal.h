@@ -16,7 +16,7 @@
 
 #include <span>
 
-#include "raysift/accel/bvh/wide_bvh.h"
+#include "accel/bvh/wide_bvh.h"
 
 namespace raysift::bvh {
 

@@ -9,7 +9,7 @@
 // area A(x u n) and grows x's ancestors a by A(a u n) - A(a). The search for
 // the best x keeps, per visited node, the growth its ancestors would take
 // (the "induced" cost); a subtree can cost no less than that plus A(n).
-#include "raysift/accel/bvh/reinsertion.h"
+#include "accel/bvh/reinsertion.h"
 
 #include <algorithm>
 #include <functional>

@@ -14,7 +14,7 @@
 // (computed in double, rounded outwards), intersected with the reference's
 // own box. So a reference's box always contains the true part of the
 // triangle it stands for, and the two halves cover the whole of it.
-#include "raysift/accel/bvh/spatial_split_builder.h"
+#include "accel/bvh/spatial_split_builder.h"
 
 #include <tbb/parallel_invoke.h>
 

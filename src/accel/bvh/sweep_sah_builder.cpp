@@ -1,5 +1,5 @@
 // Full sweep SAH: sort by centre per axis, cost every object partition.
-#include "raysift/accel/bvh/sweep_sah_builder.h"
+#include "accel/bvh/sweep_sah_builder.h"
 
 #include <tbb/parallel_sort.h>
 

@@ -26,7 +26,7 @@
 #include <vector>
 
 #include "build_memory.h"
-#include "raysift/accel/bvh/binary_bvh.h"
+#include "accel/bvh/binary_bvh.h"
 #include "raysift/core/parallel.h"
 
 namespace raysift::bvh::detail {

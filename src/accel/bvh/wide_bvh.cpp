@@ -2,7 +2,7 @@
 // one sequential pass lays out the wide nodes and numbers each leaf's
 // blocks, then the blocks are filled in parallel (the gather of the
 // triangles' vertices is most of the work).
-#include "raysift/accel/bvh/wide_bvh.h"
+#include "accel/bvh/wide_bvh.h"
 
 #include <algorithm>
 #include <limits>

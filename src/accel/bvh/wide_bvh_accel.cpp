@@ -4,7 +4,7 @@
 // packet traversal of packet_traversal.h where it is compiled.
 #include <bit>
 
-#include "raysift/accel/bvh/wide_bvh.h"
+#include "accel/bvh/wide_bvh.h"
 #include "packet_traversal.h"
 #include "wide_kernels.h"
 

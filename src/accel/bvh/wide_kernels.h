@@ -10,9 +10,9 @@
 #include <bit>
 #include <cstdint>
 
-#include "raysift/accel/bvh/ray_box.h"
-#include "raysift/accel/bvh/wide_bvh.h"
-#include "raysift/geometry/triangle_lanes.h"
+#include "accel/bvh/ray_box.h"
+#include "accel/bvh/wide_bvh.h"
+#include "geometry/triangle_lanes.h"
 
 namespace raysift::bvh::detail {
 

@@ -1,7 +1,7 @@
 // The direction cube (Haines and Greenberg, "The Light Buffer", 1986): face
 // coordinates, the conservative projection of a triangle by clipping it to
 // each face's pyramid, and the test that a ray runs to a light.
-#include "raysift/accel/directional/direction_cube.h"
+#include "accel/directional/direction_cube.h"
 
 #include <algorithm>
 #include <array>

@@ -1,14 +1,14 @@
 // LightBuffer (Haines and Greenberg, "The Light Buffer", 1986): the cell
 // lists built by conservative projection and the occlusion test of a ray
 // from its cell's list.
-#include "raysift/accel/directional/light_buffer.h"
+#include "accel/directional/light_buffer.h"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 
 #include "raysift/core/parallel.h"
-#include "raysift/geometry/triangle_lanes.h"
+#include "geometry/triangle_lanes.h"
 
 namespace raysift::directional {
 

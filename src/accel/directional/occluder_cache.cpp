@@ -1,7 +1,8 @@
 // OccluderCache (the last-occluder variant of Haines and Greenberg's light
 // buffer, 1986): per chunk, a direct-mapped table from direction cell to
 // the last occluder, tested before the base structure.
-#include "raysift/accel/directional/occluder_cache.h"
+#include "accel/directional/occluder_cache.h"
+#include "geometry/watertight.h"
 
 #include <array>
 #include <cmath>

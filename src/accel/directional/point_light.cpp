@@ -1,6 +1,6 @@
 // PointLightAccel: the base structure, the lights and the split of each
 // chunk between the wrapper and the base (after Haines and Greenberg 1986).
-#include "raysift/accel/directional/point_light.h"
+#include "accel/directional/point_light.h"
 
 #include <tbb/task_arena.h>
 

@@ -1,14 +1,15 @@
 // RayClassification (Arvo and Kirk, "Fast Ray Tracing by Ray
 // Classification", SIGGRAPH 1987): the lazy 5D subdivision, the
 // conservative beam/triangle test and the traversal of a candidate list.
-#include "raysift/accel/directional/ray_classification.h"
+#include "accel/directional/ray_classification.h"
+#include "geometry/watertight.h"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <numeric>
 
-#include "raysift/accel/directional/direction_cube.h"
+#include "accel/directional/direction_cube.h"
 
 namespace raysift::directional {
 

@@ -1,6 +1,6 @@
 // Ray reordering along a 5D Morton curve (Pharr et al. 1997; Moon et al.
 // 2010): keys in parallel, one parallel sort, gather and scatter.
-#include "raysift/accel/directional/ray_reorder.h"
+#include "accel/directional/ray_reorder.h"
 
 #include <tbb/parallel_sort.h>
 
@@ -8,7 +8,7 @@
 #include <chrono>
 #include <cmath>
 
-#include "raysift/accel/directional/direction_cube.h"
+#include "accel/directional/direction_cube.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/parallel.h"
 

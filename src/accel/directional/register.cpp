@@ -1,11 +1,11 @@
 // Registration of the directional structures: lightbuffer and
 // occluder-cache (Haines and Greenberg 1986) and ray-classification (Arvo
 // and Kirk 1987).
-#include "raysift/accel/directional/directional.h"
+#include "accel/directional/directional.h"
 
-#include "raysift/accel/directional/light_buffer.h"
-#include "raysift/accel/directional/occluder_cache.h"
-#include "raysift/accel/directional/ray_classification.h"
+#include "accel/directional/light_buffer.h"
+#include "accel/directional/occluder_cache.h"
+#include "accel/directional/ray_classification.h"
 
 namespace raysift {
 

@@ -1,11 +1,11 @@
 // Counting-sort construction of grid cell lists.
-#include "raysift/accel/grid/cell_lists.h"
+#include "accel/grid/cell_lists.h"
 
 #include <utility>
 
 #include "raysift/core/parallel.h"
 
-namespace raysift {
+namespace raysift::grid {
 
 namespace {
 
@@ -108,4 +108,4 @@ CellLists insert_triangles(const GridFrame& frame, std::span<const Triangle> tri
     return sort_pairs(frame.cells(), std::span<const std::vector<Pair>>(&pairs, 1));
 }
 
-}  // namespace raysift
+}  // namespace raysift::grid

@@ -1,12 +1,12 @@
 // GridFrame construction and the density rule for grid resolutions.
-#include "raysift/accel/grid/grid_frame.h"
+#include "accel/grid/grid_frame.h"
 
 #include <algorithm>
 #include <atomic>
 
 #include "raysift/core/parallel.h"
 
-namespace raysift {
+namespace raysift::grid {
 
 namespace {
 float max_abs_coordinate(const BBox& b) {
@@ -143,4 +143,4 @@ std::array<int, 3> fit_resolution_to_budget(const BBox& box, std::array<int, 3> 
     return fit(box, res, budget, [&](const GridFrame& f) { return bounding_box_references(f, triangles, ids); });
 }
 
-}  // namespace raysift
+}  // namespace raysift::grid

@@ -1,8 +1,8 @@
 // IrregularGrid: base cells from a two-level grid, merged in parallel rounds
 // by cost, expanded over subset neighbours; traversal by voxel lookup and
 // exit-point stepping.
-#include "raysift/geometry/triangle_lanes.h"
-#include "raysift/accel/grid/irregular_grid.h"
+#include "geometry/triangle_lanes.h"
+#include "accel/grid/irregular_grid.h"
 
 #include <algorithm>
 #ifdef __SSE4_1__
@@ -11,13 +11,13 @@
 #include <cmath>
 #include <limits>
 
-#include "raysift/accel/grid/cell_lists.h"
-#include "raysift/accel/grid/cell_triangles.h"
-#include "raysift/accel/grid/dda.h"
-#include "raysift/accel/grid/mailbox.h"
+#include "accel/grid/cell_lists.h"
+#include "accel/grid/cell_triangles.h"
+#include "accel/grid/dda.h"
+#include "accel/grid/mailbox.h"
 #include "raysift/core/parallel.h"
 
-namespace raysift {
+namespace raysift::grid {
 
 using Voxel = std::array<int32_t, 3>;
 
@@ -584,4 +584,4 @@ void register_irregular_grid(std::vector<AccelInfo>& registry) {
     add_cell_variants(info);
 }
 
-}  // namespace raysift
+}  // namespace raysift::grid

@@ -1,16 +1,16 @@
 // NestedGrid (Jevans and Wyvill 1989; Klimaszewski and Sederberg 1997):
 // built level by level, each level's grids in parallel; traced by one 3D-DDA
 // per level, nested.
-#include "raysift/accel/grid/nested_grid.h"
+#include "accel/grid/nested_grid.h"
 
 #include <algorithm>
 
-#include "raysift/accel/grid/cell_lists.h"
-#include "raysift/accel/grid/mailbox.h"
+#include "accel/grid/cell_lists.h"
+#include "accel/grid/mailbox.h"
 #include "raysift/core/parallel.h"
-#include "raysift/geometry/triangle_lanes.h"
+#include "geometry/triangle_lanes.h"
 
-namespace raysift {
+namespace raysift::grid {
 
 namespace {
 
@@ -249,4 +249,4 @@ void register_nested_grid(std::vector<AccelInfo>& registry) {
     add_cell_variants(info);
 }
 
-}  // namespace raysift
+}  // namespace raysift::grid

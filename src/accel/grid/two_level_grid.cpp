@@ -1,17 +1,17 @@
 // TwoLevelGrid: build top grid, then every top cell's leaf grid in parallel;
 // trace by nested 3D-DDA.
-#include "raysift/geometry/triangle_lanes.h"
-#include "raysift/accel/grid/two_level_grid.h"
+#include "geometry/triangle_lanes.h"
+#include "accel/grid/two_level_grid.h"
 
 #include <algorithm>
 
-#include "raysift/accel/grid/cell_lists.h"
-#include "raysift/accel/grid/cell_triangles.h"
-#include "raysift/accel/grid/dda.h"
-#include "raysift/accel/grid/mailbox.h"
+#include "accel/grid/cell_lists.h"
+#include "accel/grid/cell_triangles.h"
+#include "accel/grid/dda.h"
+#include "accel/grid/mailbox.h"
 #include "raysift/core/parallel.h"
 
-namespace raysift {
+namespace raysift::grid {
 
 TwoLevelGrid::TwoLevelGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
     parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
@@ -156,4 +156,4 @@ void register_two_level_grid(std::vector<AccelInfo>& registry) {
     info.add_variant("cell-bounds", {.params = {{"leaf_bounds", "cell"}}});  // the paper's leaf grids
 }
 
-}  // namespace raysift
+}  // namespace raysift::grid

@@ -1,16 +1,16 @@
 // UniformGrid: build by counting sort, trace by 3D-DDA with mailboxing.
-#include "raysift/geometry/triangle_lanes.h"
-#include "raysift/accel/grid/uniform_grid.h"
+#include "geometry/triangle_lanes.h"
+#include "accel/grid/uniform_grid.h"
 
 #include <algorithm>
 #include <stdexcept>
 
-#include "raysift/accel/grid/cell_lists.h"
-#include "raysift/accel/grid/cell_triangles.h"
-#include "raysift/accel/grid/dda.h"
-#include "raysift/accel/grid/mailbox.h"
+#include "accel/grid/cell_lists.h"
+#include "accel/grid/cell_triangles.h"
+#include "accel/grid/dda.h"
+#include "accel/grid/mailbox.h"
 
-namespace raysift {
+namespace raysift::grid {
 
 UniformGrid::UniformGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
     for (size_t i = 0; i < scene.size(); ++i) triangles_[i] = scene.triangle(i);
@@ -86,4 +86,4 @@ void register_uniform_grid(std::vector<AccelInfo>& registry) {
     add_cell_variants(info);
 }
 
-}  // namespace raysift
+}  // namespace raysift::grid

@@ -1,5 +1,5 @@
 // Triangle/box clipping for the perfect splits of the SAH kd-tree builder.
-#include "raysift/accel/kdtree/clip.h"
+#include "accel/kdtree/clip.h"
 
 #include <array>
 #include <cmath>

@@ -1,13 +1,13 @@
 // KdTree: leaf triangles in SIMD blocks in leaf order, the single-ray kernels, stats.
-#include "raysift/accel/kdtree/kdtree.h"
+#include "accel/kdtree/kdtree.h"
 
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <utility>
 
-#include "raysift/accel/kdtree/packet.h"
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/packet.h"
+#include "accel/kdtree/traversal.h"
 
 namespace raysift::kdtree {
 

@@ -1,5 +1,6 @@
 // AVX2 packet traversal of the kd-tree (Wald et al. 2001).
-#include "raysift/accel/kdtree/packet.h"
+#include "accel/kdtree/packet.h"
+#include "geometry/watertight.h"
 
 #ifdef __AVX2__
 #include <immintrin.h>
@@ -7,7 +8,7 @@
 #include <bit>
 #include <optional>
 
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/traversal.h"
 
 namespace raysift::kdtree {
 namespace {

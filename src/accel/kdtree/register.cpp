@@ -2,11 +2,11 @@
 #include <memory>
 #include <stdexcept>
 
-#include "raysift/accel/kdtree/kdtree.h"
-#include "raysift/accel/kdtree/packet.h"
-#include "raysift/accel/kdtree/sah_builder.h"
-#include "raysift/accel/kdtree/simple_builder.h"
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/kdtree.h"
+#include "accel/kdtree/packet.h"
+#include "accel/kdtree/sah_builder.h"
+#include "accel/kdtree/simple_builder.h"
+#include "accel/kdtree/traversal.h"
 
 namespace raysift {
 namespace {

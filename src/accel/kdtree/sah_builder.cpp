@@ -1,5 +1,5 @@
 // Wald & Havran's O(N log N) SAH kd-tree builder with perfect splits.
-#include "raysift/accel/kdtree/sah_builder.h"
+#include "accel/kdtree/sah_builder.h"
 
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_invoke.h>
@@ -10,9 +10,9 @@
 #include <array>
 #include <cmath>
 
-#include "raysift/accel/kdtree/clip.h"
-#include "raysift/accel/kdtree/simple_builder.h"
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/clip.h"
+#include "accel/kdtree/simple_builder.h"
+#include "accel/kdtree/traversal.h"
 
 namespace raysift::kdtree {
 namespace {

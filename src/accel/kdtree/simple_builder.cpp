@@ -1,12 +1,12 @@
 // Median and middle split kd-tree builders.
-#include "raysift/accel/kdtree/simple_builder.h"
+#include "accel/kdtree/simple_builder.h"
 
 #include <tbb/parallel_invoke.h>
 
 #include <algorithm>
 #include <cmath>
 
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/traversal.h"
 
 namespace raysift::kdtree {
 

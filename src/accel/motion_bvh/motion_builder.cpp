@@ -22,7 +22,7 @@
 #include <string>
 #include <utility>
 
-#include "raysift/accel/motion_bvh/motion_bvh.h"
+#include "accel/motion_bvh/motion_bvh.h"
 #include "raysift/core/parallel.h"
 
 namespace raysift::motion {

@@ -7,7 +7,8 @@
 // lane kernel of geometry/triangle_lanes.h. The stack discipline is
 // bvh/wide_kernels.h's (hit children pushed nearest-last, entries behind the
 // current hit dropped when popped).
-#include "raysift/accel/motion_bvh/motion_bvh.h"
+#include "accel/motion_bvh/motion_bvh.h"
+#include "geometry/watertight.h"
 
 #include <algorithm>
 #include <bit>

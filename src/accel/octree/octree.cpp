@@ -1,18 +1,26 @@
 // Octree: depth-first build by SAT insertion, Revelles et al.'s parametric
 // front-to-back traversal.
-#include "raysift/geometry/triangle_lanes.h"
-#include "raysift/accel/octree/octree.h"
+#include "accel/octree/octree.h"
 
 #include <algorithm>
 #include <array>
 #include <limits>
 
-#include "raysift/accel/grid/cell_triangles.h"
-#include "raysift/accel/grid/grid_frame.h"
-#include "raysift/accel/grid/mailbox.h"
-#include "raysift/geometry/triangle_box_overlap.h"
+#include "accel/grid/cell_triangles.h"
+#include "accel/grid/grid_frame.h"
+#include "accel/grid/mailbox.h"
+#include "geometry/triangle_box_overlap.h"
+#include "geometry/triangle_lanes.h"
 
-namespace raysift {
+namespace raysift::octree {
+
+// The octree's cells are tested with the grid family's cell machinery.
+using grid::add_cell_variants;
+using grid::CellRayState;
+using grid::grid_bounds;
+using grid::read_cell_options;
+using grid::test_cell_triangles;
+using grid::trace_cells_chunk;
 
 namespace {
 
@@ -264,4 +272,4 @@ void register_octree(std::vector<AccelInfo>& registry) {
     add_cell_variants(info);
 }
 
-}  // namespace raysift
+}  // namespace raysift::octree

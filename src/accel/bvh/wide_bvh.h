@@ -1,0 +1,92 @@
+// WideBvh<N>: a 4- or 8-wide BVH collapsed from a binary one, with its
+// children's boxes stored as structure-of-arrays so one SIMD test covers a
+// whole node (AVX2: 8 lanes, SSE: 4), and triangles stored in blocks of
+// four (geometry/triangle_lanes.h's TriangleBlock) for the lane kernel.
+//
+// Collapse (as in Wald, Benthin, Boulos, "Getting rid of packets", 2008, and
+// Embree's BVH4/8): a wide node starts from a binary node's two children and
+// repeatedly opens the inner child of largest surface area until it has N
+// children: O(binary nodes). The inner children of a node are numbered
+// together, then their subtrees depth-first, so siblings share pages.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "accel/bvh/binary_bvh.h"
+#include "accel/bvh/bvh.h"
+#include "geometry/triangle_lanes.h"
+
+namespace raysift::bvh {
+
+/// A child reference: an inner node index, or a leaf (top bit set) holding
+/// block_count() blocks from first_block(); kEmptyChild for an unused slot.
+struct ChildRef {
+    static constexpr uint32_t kLeafBit = 0x80000000u;
+    static constexpr uint32_t kEmpty = 0xFFFFFFFFu;
+    static constexpr uint32_t kCountBits = 3;  ///< up to 8 blocks per leaf
+
+    uint32_t bits = kEmpty;
+
+    static ChildRef inner(uint32_t node) { return {node}; }
+    static ChildRef leaf(uint32_t first_block, uint32_t blocks) {
+        return {kLeafBit | (first_block << kCountBits) | (blocks - 1)};
+    }
+    bool is_leaf() const { return bits & kLeafBit; }
+    uint32_t node() const { return bits; }
+    uint32_t first_block() const { return (bits & ~kLeafBit) >> kCountBits; }
+    uint32_t block_count() const { return (bits & ((1u << kCountBits) - 1)) + 1; }
+};
+
+/// A wide node: rows lo.x, hi.x, lo.y, hi.y, lo.z, hi.z of its N children's
+/// boxes (an unused child has an empty box, which no ray hits), then the refs.
+/// Aligned to cache lines (N = 8: 224 bytes padded to 4 lines) so a node
+/// test never touches a line more than it needs.
+template <int N>
+struct alignas(N == 8 ? 64 : 16) WideNode {
+    float bounds[6][N];
+    ChildRef child[N];
+};
+static_assert(sizeof(WideNode<4>) == 112 && sizeof(WideNode<8>) == 256, "wide nodes fill whole lines");
+
+template <int N>
+struct WideBvh {
+    std::vector<WideNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
+    std::vector<TriangleBlock> blocks;
+    size_t leaves = 0;
+    uint32_t depth = 0;
+    double sah_cost = 0;  ///< traversal 1 per node, intersection 1 per triangle, normalised by the root's area
+
+    /// Collapses `binary` (over `scene`'s triangles) into an N-wide tree.
+    static WideBvh collapse(const BinaryBvh& binary, const Scene& scene);
+};
+
+/// The N-wide BVH as a structure: ordered single-ray traversal with SIMD node
+/// and triangle tests (or the scalar path, kernel=scalar), and packets of 8
+/// or 16 coherent rays (TraceMode::packet) where AVX2 or AVX-512 is compiled.
+template <int N>
+class WideBvhAccel final : public Accel {
+public:
+    WideBvhAccel(const Scene& scene, const BvhOptions& options);
+
+    uint64_t memory_bytes() const override;
+    AccelStats stats() const override;
+    bool has_packets() const override;
+    const WideBvh<N>& tree() const { return bvh_; }
+
+protected:
+    void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                     TraversalCounters* counters) const override;
+
+private:
+    BvhOptions options_;
+    double binary_sah_ = 0;
+    size_t scene_triangles_ = 0;  ///< spatial splits reference a triangle from several leaves
+    WideBvh<N> bvh_;
+};
+
+/// Adds bvh4 and bvh8 to the registry.
+void register_wide_bvh(std::vector<AccelInfo>& registry);
+
+}  // namespace raysift::bvh

@@ -1,0 +1,118 @@
+// IrregularGrid: a grid of box-shaped cells of varying sizes over a fine
+// virtual grid, after Pérard-Gayot, Kalojanov and Slusallek, "GPU Ray
+// Tracing using Irregular Grids", Eurographics 2017, here on the CPU.
+//
+// Build, in four steps, each parallel and deterministic for any thread count:
+//  1. base cells: a two-level grid (Kalojanov et al. 2011) whose every top
+//     cell (density rule, top_lambda) is split into 2^d cells per axis, d from
+//     the cell's triangle count (leaf_lambda), at most max_depth and lowered
+//     until the cell fits its share of the reference budget, so every
+//     base cell is aligned to a virtual grid of top resolution x 2^max_depth
+//     voxels per axis; triangles inserted by the SAT test, counting-sorted;
+//  2. merging, axis by axis in rounds: every cell whose neighbour across its
+//     upper face has the same face and whose union costs less (SAH-like,
+//     area x (1 + triangles); empty space always merges) asks to absorb it; a
+//     cell that is itself asked for does not absorb in that round, so no two
+//     merges touch the same cell and every round runs in parallel;
+//  3. expansion: each cell's box is grown, face by face, over neighbouring
+//     cells whose triangles are a subset of its own, so a ray leaving the
+//     grown box has met no triangle the cell did not test, and steps further;
+//  4. the voxel map: per top cell its level d and first base cell, and per
+//     base cell its merged cell: a lookup is two loads.
+// O(n + references + base cells x rounds). Traversal: look the current voxel
+// up, test the cell's triangles, accept a hit up to where the ray leaves the
+// cell's grown box, and step to the voxel beyond that exit point.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "accel/grid/cell_lists.h"
+#include "accel/grid/grid_frame.h"
+
+namespace raysift::grid {
+
+class IrregularGrid final : public Accel {
+public:
+    struct Config {
+        /// Top cells per triangle (docs/grids.md).
+        double top_lambda = 1.0 / 8.0;
+        /// Base cells per triangle inside a top cell, before merging. 1 builds twice as fast and
+        /// traces Sponza as fast, but leaves the teapot in the stadium coarse (docs/grids.md).
+        double leaf_lambda = 2.0;
+        /// Finest level below a top cell: voxels are 2^-max_depth of a top cell per axis.
+        int max_depth = 6;
+        /// References per triangle the base cells may make, counted by
+        /// bounding boxes (fit_resolution_to_budget): the top grid fits it,
+        /// and each top cell's level is lowered until it fits the cell's
+        /// share, in proportion to its references. At 32 the shared scenes
+        /// keep their cells within 1 % of triangle tests (16: 3 % more on
+        /// Crytek Sponza); copies of one triangle made 2,000 per triangle.
+        double reference_budget = 32;
+        bool mailbox = true;
+        /// Cell triangles through the lane kernel (kernel=simd) or the scalar test (kernel=scalar).
+        bool simd = true;
+    };
+
+    /// A merged cell: its grown box in voxels [lo, hi) and its triangles.
+    struct Cell {
+        std::array<int32_t, 3> lo, hi;
+        uint32_t begin, end;  ///< refs[begin, end)
+    };
+
+    IrregularGrid(const Scene& scene, const Config& config);
+
+    uint64_t memory_bytes() const override;
+    AccelStats stats() const override;
+
+    const std::vector<Cell>& cells() const { return cells_; }
+    /// Cell c's triangles are refs()[c.begin, c.end), ascending.
+    const std::vector<uint32_t>& refs() const { return refs_; }
+    /// The cell holding voxel v.
+    uint32_t lookup(const std::array<int32_t, 3>& v) const { return base_to_cell_[base_cell(v)]; }
+
+protected:
+    void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                     TraversalCounters* counters) const override;
+
+private:
+    struct Build;
+    /// A top cell in the voxel map: base cells first .. first + 8^level, 2^level per axis.
+    struct TopEntry {
+        uint32_t first;
+        uint32_t level;
+    };
+    uint32_t base_cell(const std::array<int32_t, 3>& v) const {
+        const TopEntry e = top_map_[top_.index(v[0] >> depth_, v[1] >> depth_, v[2] >> depth_)];
+        const int32_t mask = (1 << depth_) - 1, shift = depth_ - int32_t(e.level);
+        const uint32_t x = uint32_t((v[0] & mask) >> shift), y = uint32_t((v[1] & mask) >> shift),
+                       z = uint32_t((v[2] & mask) >> shift);
+        return e.first + (((z << e.level) + y) << e.level) + x;
+    }
+    CellLists base_cells(const CellLists& top, double budget);
+    /// The base cells of top cell (x, y, z) at `level`: 2^level per axis, on the voxel planes.
+    GridFrame base_frame(int x, int y, int z, int level) const;
+    double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
+    void build_cells(Build& b);
+    template <Query kQuery, bool kCount, class Box>
+    Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
+
+    Config config_;
+    GridFrame top_;
+    int depth_ = 0;                  ///< finest level below the top cells
+    std::array<int32_t, 3> vres_{};  ///< voxels per axis
+    Vec3 voxel_, inv_voxel_;         ///< voxel size and its reciprocal
+    std::vector<Triangle> triangles_;
+    std::vector<TopEntry> top_map_;       ///< voxel map, first level: per top cell
+    std::vector<uint32_t> base_to_cell_;  ///< voxel map, second level: per base cell its merged cell
+    std::vector<Cell> cells_;
+    std::vector<uint32_t> refs_;
+    size_t base_cells_ = 0;  ///< cells before merging
+};
+
+/// Registers "grid-irregular".
+void register_irregular_grid(std::vector<AccelInfo>& registry);
+
+}  // namespace raysift::grid

@@ -1,0 +1,124 @@
+// Front-to-back kd-tree traversal with an explicit stack, the classic inner
+// loop of Havran's thesis ("Heuristic Ray Shooting Algorithms", 2000,
+// TA^B_rec) as Wald and pbrt write it: per inner node one subtraction and
+// one multiply give the distance to the split plane, which decides whether
+// the ray interval [t_near, t_far] visits the near child, the far child or
+// both (the far one pushed with its own interval).
+//
+// Robustness, and why each case is handled the way it is:
+// - a zero (or subnormal) direction component gives an infinite reciprocal,
+//   so the distance to a plane the ray does not lie in is +-inf and only the
+//   side of the origin is visited; a ray lying in the split plane gives NaN,
+//   which fails both cull tests and visits both children over the whole
+//   interval (triangles in the plane may sit on either side);
+// - the near child is chosen by the sign bit of the direction, so -0 and +0
+//   agree with the sign of the infinite reciprocal;
+// - the cull tests are widened by a few ulps of the largest distance along
+//   the ray, so a plane crossing computed a rounding away from a cell corner
+//   never skips a cell the ray grazes;
+// - the search ends when no pending cell starts before the nearest hit so
+//   far: normally that is as soon as a hit lies within the current leaf's
+//   interval, but a ray lying in a split plane visits both children over the
+//   same interval, and a hit found in the first of them must not hide a
+//   nearer one in the second.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+#include "accel/kdtree/node.h"
+#include "raysift/core/bbox.h"
+#include "raysift/core/counters.h"
+#include "raysift/core/ray.h"
+
+namespace raysift::kdtree {
+
+/// Cull tolerance, relative to the largest |t| on the ray inside the scene box:
+/// about 16 ulps, far above the 3 roundings of a plane distance.
+inline constexpr float kCullEpsilon = 1.0f / (1 << 20);
+
+/// Deepest tree the traversal stack holds (each level pushes at most one entry).
+inline constexpr int kMaxDepth = 62;
+
+/// The per-ray part of traversal: reciprocal direction, near-child offsets,
+/// and the ray's interval inside the scene box.
+struct TraversalRay {
+    Vec3 org;
+    Vec3 inv_dir;
+    uint32_t near_offset[3];  ///< 0: the left child comes first along the ray, 1: the right one
+    float t_near, t_far, eps;
+
+    /// Clips the ray to the scene box; false when it misses it.
+    bool setup(const Ray& ray, const BBox& box) {
+        org = ray.org;
+        float tn = ray.tmin, tf = ray.tmax;
+        for (int a = 0; a < 3; ++a) {
+            const float inv = 1.0f / ray.dir[a];
+            inv_dir[a] = inv;
+            near_offset[a] = std::signbit(ray.dir[a]) ? 1u : 0u;
+            if (std::isinf(inv)) {
+                // Parallel to this slab: inside it (closed) or never.
+                if (org[a] < box.lo[a] || org[a] > box.hi[a]) return false;
+                continue;
+            }
+            float t0 = (box.lo[a] - org[a]) * inv, t1 = (box.hi[a] - org[a]) * inv;
+            if (t0 > t1) std::swap(t0, t1);
+            tn = std::max(tn, t0);
+            tf = std::min(tf, t1);
+        }
+        eps = kCullEpsilon * std::max(std::fabs(tn), std::fabs(tf));
+        if (!(tn <= tf + eps)) return false;
+        t_near = tn;
+        t_far = std::max(tn, tf);
+        return true;
+    }
+};
+
+/// Visits the leaves the ray passes through, front to back. `leaf(node,
+/// t_near, t_far)` tests a leaf and returns the distance beyond which nothing
+/// is wanted any more (the nearest hit so far; -inf to end the traversal):
+/// pending cells starting beyond it are skipped.
+template <bool kCount, class Leaf>
+inline void traverse(const KdNode* nodes, const TraversalRay& r, CounterSink<kCount> sink, Leaf&& leaf) {
+    struct Entry {
+        uint32_t node;
+        float t_near, t_far;
+    };
+    Entry stack[kMaxDepth + 2];
+    int top = 0;
+    uint32_t index = 0;
+    float tn = r.t_near, tf = r.t_far;
+    const float eps = r.eps;
+    for (;;) {
+        KdNode n = nodes[index];
+        while (!n.is_leaf()) {
+            sink.node();
+            const int axis = n.axis();
+            const float t = (n.split() - r.org[axis]) * r.inv_dir[axis];
+            const uint32_t near = n.left_child() + r.near_offset[axis];
+            const uint32_t far = n.left_child() + 1 - r.near_offset[axis];
+            if (t > tf + eps) {
+                index = near;  // the plane lies beyond the interval
+            } else if (t < tn - eps) {
+                index = far;  // the plane lies before it
+            } else {
+                // Both; NaN (the ray lies in the plane) lands here with the whole interval.
+                stack[top++] = {far, t > tn ? t : tn, tf};
+                index = near;
+                tf = t < tf ? t : tf;
+            }
+            n = nodes[index];
+        }
+        sink.node();
+        const float cull = leaf(n, tn, tf);
+        do {
+            if (top == 0) return;
+            --top;
+        } while (stack[top].t_near > cull);
+        index = stack[top].node;
+        tn = stack[top].t_near;
+        tf = stack[top].t_far;
+    }
+}
+
+}  // namespace raysift::kdtree
