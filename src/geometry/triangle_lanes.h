@@ -75,6 +75,17 @@ inline uint32_t blocks_for(uint32_t count) {
     return (count + TriangleBlock::kWidth - 1) / TriangleBlock::kWidth;
 }
 
+/// The triangle ids the blocks hold, in block order, empty lanes left out
+/// (a structure's references, for its tests and statistics).
+inline std::vector<uint32_t> block_prims(std::span<const TriangleBlock> blocks, size_t references) {
+    std::vector<uint32_t> out;
+    out.reserve(references);
+    for (const TriangleBlock& b : blocks)
+        for (uint32_t p : b.prim)
+            if (p != kInvalidPrim) out.push_back(p);
+    return out;
+}
+
 /// Makes the zero-area triangles of a structure's own copy of the scene's
 /// triangles (read by id by the gather loader and the scalar test) unhittable:
 /// NaN vertices. Called once the structure is built.

@@ -91,12 +91,7 @@ uint64_t BspTree::memory_bytes() const {
 }
 
 std::vector<uint32_t> BspTree::prims() const {
-    std::vector<uint32_t> out;
-    out.reserve(references_);
-    for (const TriangleBlock& b : blocks_)
-        for (uint32_t p : b.prim)
-            if (p != kInvalidPrim) out.push_back(p);
-    return out;
+    return block_prims(blocks_, references_);
 }
 
 AccelStats BspTree::stats() const {

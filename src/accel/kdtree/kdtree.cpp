@@ -43,12 +43,7 @@ uint64_t KdTree::memory_bytes() const {
 }
 
 std::vector<uint32_t> KdTree::prims() const {
-    std::vector<uint32_t> out;
-    out.reserve(references_);
-    for (const TriangleBlock& b : blocks_)
-        for (uint32_t p : b.prim)
-            if (p != kInvalidPrim) out.push_back(p);
-    return out;
+    return block_prims(blocks_, references_);
 }
 
 TreeShape KdTree::shape() const {
