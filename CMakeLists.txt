@@ -12,6 +12,7 @@ option(RAYSIFT_WITH_EMBREE "Build the embree reference backend when Embree 3 is 
 option(RAYSIFT_WITH_MPI "Build raysift render's MPI renderer when MPI is found" ON)
 option(RAYSIFT_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(RAYSIFT_BUILD_BENCH "Build the Google Benchmark micro-kernels" ON)
+option(RAYSIFT_SHARED "Build libraysift as a shared library (SOVERSION MAJOR.MINOR) instead of a static one" OFF)
 option(RAYSIFT_BUILD_FUZZERS "Build the libFuzzer targets of the loaders (clang only; the fuzz preset)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -68,7 +69,15 @@ endif()
 include(cmake/EmbedData.cmake)
 raysift_embed_data(RAYSIFT_DATA_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
-add_library(raysift STATIC ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
+if(RAYSIFT_SHARED)
+  add_library(raysift SHARED ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
+  # 0.x: every minor version may change the ABI. Nothing of the libraries linked in is re-exported.
+  set_target_properties(raysift PROPERTIES VERSION ${PROJECT_VERSION}
+                        SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+  target_link_options(raysift PRIVATE -Wl,--no-undefined -Wl,--exclude-libs,ALL)
+else()
+  add_library(raysift STATIC ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
+endif()
 add_library(raysift::raysift ALIAS raysift)
 target_include_directories(raysift PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                           $<INSTALL_INTERFACE:include>)
@@ -80,6 +89,10 @@ if(embree_FOUND)
   target_compile_definitions(raysift PUBLIC RAYSIFT_HAVE_EMBREE=1)
 endif()
 set_target_properties(raysift PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# The C API's version (include/raysift/raysift.h) is checked against the project's.
+set_property(SOURCE src/capi/capi.cpp APPEND PROPERTY COMPILE_DEFINITIONS
+             RAYSIFT_PROJECT_VERSION="${PROJECT_VERSION}" RAYSIFT_PROJECT_VERSION_MAJOR=${PROJECT_VERSION_MAJOR}
+             RAYSIFT_PROJECT_VERSION_MINOR=${PROJECT_VERSION_MINOR} RAYSIFT_PROJECT_VERSION_PATCH=${PROJECT_VERSION_PATCH})
 
 # The command line; its MPI renderer (tools/*_mpi.cpp) only when MPI is found.
 file(GLOB RAYSIFT_TOOL_SOURCES CONFIGURE_DEPENDS tools/*.cpp)
