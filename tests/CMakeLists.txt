@@ -16,3 +16,20 @@ if(MPI_CXX_FOUND)
   # The MPI renderer's tests launch the command line under mpirun.
   target_compile_definitions(raysift_tests PRIVATE RAYSIFT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
 endif()
+
+# The installed package, consumed with find_package alone and with pkg-config
+# alone (tests/consumer/). Left out of sanitizer builds: the consumers would
+# need the sanitizer's flags too.
+if(NOT RAYSIFT_SANITIZE)
+  include(CheckLanguage)
+  check_language(C)
+  if(CMAKE_C_COMPILER)
+    add_test(NAME raysift_consumer_test
+             COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumers.sh ${PROJECT_BINARY_DIR}
+                     ${CMAKE_CURRENT_BINARY_DIR}/consumer ${CMAKE_COMMAND} ${CMAKE_CXX_COMPILER} ${CMAKE_C_COMPILER}
+                     ${RAYSIFT_SHARED})
+    set_tests_properties(raysift_consumer_test PROPERTIES TIMEOUT 120)
+  else()
+    message(STATUS "raysift: no C compiler, raysift_consumer_test is left out")
+  endif()
+endif()
