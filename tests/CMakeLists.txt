@@ -5,7 +5,7 @@ include(GoogleTest)
 file(GLOB RAYSIFT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(raysift_tests ${RAYSIFT_TEST_SOURCES})
 target_link_libraries(raysift_tests PRIVATE raysift raysift_options GTest::gtest GTest::gtest_main
-                      nlohmann_json::nlohmann_json ZLIB::ZLIB)
+                      nlohmann_json::nlohmann_json ZLIB::ZLIB PkgConfig::STB)
 target_compile_definitions(raysift_tests PRIVATE
   RAYSIFT_SCENES_DIR="${RAYSIFT_SCENES_DIR}"
   RAYSIFT_CLI_PATH="$<TARGET_FILE:raysift_cli>"

@@ -78,7 +78,9 @@ typedef struct RaysiftHit {
 
 typedef enum RaysiftBufferType {
     RAYSIFT_BUFFER_VERTEX = 0, /* items of 3 floats x, y, z */
-    RAYSIFT_BUFFER_INDEX = 1   /* items of 3 uint32_t vertex indices, one triangle each */
+    RAYSIFT_BUFFER_INDEX = 1,  /* items of 3 uint32_t vertex indices, one triangle each */
+    /* Not a type: keeps the enum 32 bits wide in C++ too, so that any int passed is one of its values (and refused). */
+    RAYSIFT_BUFFER_TYPE_MAX_ENUM = 0x7FFFFFFF
 } RaysiftBufferType;
 
 /* ---- version ---- */

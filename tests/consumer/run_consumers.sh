@@ -13,6 +13,7 @@ prefix=$work/prefix
 rm -rf "$work"
 mkdir -p "$work"
 "$cmake" --install "$build" --prefix "$prefix" > "$work/install.log"
+"$prefix/bin/raysift" list > /dev/null  # the installed command line runs (a shared library: through its rpath)
 
 echo "== C++ consumer: find_package(raysift) from $prefix"
 "$cmake" -S "$here/cpp" -B "$work/cpp" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_COMPILER="$cxx" \
