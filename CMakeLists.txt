@@ -71,10 +71,12 @@ raysift_embed_data(RAYSIFT_DATA_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
 if(RAYSIFT_SHARED)
   add_library(raysift SHARED ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
-  # 0.x: every minor version may change the ABI. Nothing of the libraries linked in is re-exported.
+  # 0.x: every minor version may change the ABI. It exports the C and C++ APIs only (cmake/libraysift.map).
   set_target_properties(raysift PROPERTIES VERSION ${PROJECT_VERSION}
                         SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
-  target_link_options(raysift PRIVATE -Wl,--no-undefined -Wl,--exclude-libs,ALL)
+  target_link_options(raysift PRIVATE -Wl,--no-undefined -Wl,--exclude-libs,ALL
+                      -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cmake/libraysift.map)
+  set_target_properties(raysift PROPERTIES LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmake/libraysift.map)
 else()
   add_library(raysift STATIC ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
 endif()
