@@ -17,6 +17,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "raysift/accel/accel.h"
@@ -317,10 +318,12 @@ void raysiftReleaseDevice(RaysiftDevice device) {
 }
 
 void raysiftSetDeviceErrorFunction(RaysiftDevice device, RaysiftErrorFunction fn, void* user) {
-    ErrorSink& sink = device ? device->errors : deviceless_sink();
-    std::lock_guard lock(sink.mutex);
-    sink.fn = fn;
-    sink.user = user;
+    report_errors(device, "raysiftSetDeviceErrorFunction", [&] {
+        ErrorSink& sink = device ? device->errors : deviceless_sink();
+        std::lock_guard lock(sink.mutex);
+        sink.fn = fn;
+        sink.user = user;
+    });
 }
 
 RaysiftError raysiftGetDeviceError(RaysiftDevice device) {
