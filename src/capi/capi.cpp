@@ -263,8 +263,10 @@ void trace(const char* function, raysift::Query query, RaysiftScene scene, const
             throw ApiError(RAYSIFT_ERROR_INVALID_OPERATION, "the scene is not committed (call raysiftCommitScene)");
         const std::span<const raysift::Ray> ray_span(reinterpret_cast<const raysift::Ray*>(rays), count);
         const std::span<raysift::Hit> hit_span(reinterpret_cast<raysift::Hit*>(hits), count);
-        raysift::with_threads(scene->device->threads,
-                              [&] { scene->accel->trace(query, ray_span, hit_span); });
+        const auto run = [&] { scene->accel->trace(query, ray_span, hit_span); };
+        // One chunk runs on this thread anyway: no task arena to set up for a small batch.
+        if (count <= raysift::Accel::kChunk) run();
+        else raysift::with_threads(scene->device->threads, run);
     });
     if (!ok && hits)
         for (size_t i = 0; i < count; ++i) hits[i] = RaysiftHit{INFINITY, RAYSIFT_INVALID_PRIM, 0.0f, 0.0f};
