@@ -125,11 +125,13 @@ RAYSIFT_API void raysiftReleaseScene(RaysiftScene scene);
 RAYSIFT_API void raysiftSetSceneBuffer(RaysiftScene scene, RaysiftBufferType type, const void* data,
                                        size_t byte_stride, size_t count);
 /* Uses the caller's memory as the buffer without copying it: `count` items,
- * `byte_stride` bytes apart (0: packed, 12 bytes). Lifetime: the memory must
- * stay valid from this call until raysiftCommitScene returns (or the buffer
- * is set again, or the scene is released); what it holds when the commit
- * reads it is the geometry. After the commit the structure holds its own
- * copy, and later changes to the memory are seen only by the next commit. */
+ * `byte_stride` bytes apart (0: packed, 12 bytes; no alignment needed).
+ * Lifetime: every raysiftCommitScene reads the memory, until the buffer is
+ * set again; it must be valid while such a commit runs, and what it holds
+ * then is the geometry. The commit copies the geometry into the structure,
+ * so tracing never reads it: between commits the caller may change it (the
+ * next commit sees the change) or free it (then set the buffer again before
+ * the next commit). */
 RAYSIFT_API void raysiftSetSharedSceneBuffer(RaysiftScene scene, RaysiftBufferType type, const void* data,
                                              size_t byte_stride, size_t count);
 
