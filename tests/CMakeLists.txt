@@ -5,7 +5,7 @@ include(GoogleTest)
 file(GLOB RAYSIFT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(raysift_tests ${RAYSIFT_TEST_SOURCES})
 target_link_libraries(raysift_tests PRIVATE raysift_internal raysift_options GTest::gtest GTest::gtest_main
-                      nlohmann_json::nlohmann_json ZLIB::ZLIB)
+                      nlohmann_json::nlohmann_json ZLIB::ZLIB PkgConfig::STB)
 target_compile_definitions(raysift_tests PRIVATE
   RAYSIFT_SCENES_DIR="${RAYSIFT_SCENES_DIR}"
   RAYSIFT_CLI_PATH="$<TARGET_FILE:raysift_cli>"
@@ -15,4 +15,21 @@ gtest_discover_tests(raysift_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 if(MPI_CXX_FOUND)
   # The MPI renderer's tests launch the command line under mpirun.
   target_compile_definitions(raysift_tests PRIVATE RAYSIFT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()
+
+# The installed package, consumed with find_package alone and with pkg-config
+# alone (tests/consumer/). Left out of sanitizer builds: the consumers would
+# need the sanitizer's flags too.
+if(NOT RAYSIFT_SANITIZE)
+  include(CheckLanguage)
+  check_language(C)
+  if(CMAKE_C_COMPILER)
+    add_test(NAME raysift_consumer_test
+             COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumers.sh ${PROJECT_BINARY_DIR}
+                     ${CMAKE_CURRENT_BINARY_DIR}/consumer ${CMAKE_COMMAND} ${CMAKE_CXX_COMPILER} ${CMAKE_C_COMPILER}
+                     ${RAYSIFT_SHARED})
+    set_tests_properties(raysift_consumer_test PROPERTIES TIMEOUT 120)
+  else()
+    message(STATUS "raysift: no C compiler, raysift_consumer_test is left out")
+  endif()
 endif()
