@@ -20,8 +20,9 @@ foreach(source ${RAYSIFT_PY_SOURCES})
 endforeach()
 add_custom_target(raysift_python ALL DEPENDS _raysift ${RAYSIFT_PY_COPIES})
 
-set(RAYSIFT_PYTHON_INSTALL_DIR "${CMAKE_INSTALL_PREFIX}/lib/python3/dist-packages" CACHE PATH
-    "Where `cmake --install --component python` puts the raysift package (Debian's site folder for /usr/local)")
+set(RAYSIFT_PYTHON_INSTALL_DIR
+    "${CMAKE_INSTALL_PREFIX}/lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/dist-packages" CACHE PATH
+    "Where `cmake --install --component python` puts the raysift package (Debian's site folder under the prefix, on its python3's path)")
 install(TARGETS _raysift LIBRARY DESTINATION ${RAYSIFT_PYTHON_INSTALL_DIR}/raysift COMPONENT python EXCLUDE_FROM_ALL)
 install(FILES ${RAYSIFT_PY_SOURCES} DESTINATION ${RAYSIFT_PYTHON_INSTALL_DIR}/raysift COMPONENT python EXCLUDE_FROM_ALL)
 
