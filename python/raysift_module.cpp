@@ -99,8 +99,10 @@ std::vector<Vec3> read_points(const py::handle& obj, const char* name) {
     return out;
 }
 
-/// Rays from origins and directions (each (N, 3)) and a common window.
-std::vector<Ray> read_rays(const py::handle& origins, const py::handle& directions, double tmin, double tmax) {
+/// Rays from origins and directions (each (N, 3)) and a common window, packed
+/// on `threads` workers (0 = every core).
+std::vector<Ray> read_rays(const py::handle& origins, const py::handle& directions, double tmin, double tmax,
+                           unsigned threads) {
     const py::array o = as_array(origins, "origins"), d = as_array(directions, "directions");
     const size_t n = check_rows(o, "origins", 3, "fiu");
     const size_t nd = check_rows(d, "directions", 3, "fiu");
@@ -115,8 +117,10 @@ std::vector<Ray> read_rays(const py::handle& origins, const py::handle& directio
     const float lo = float(tmin), hi = float(tmax);
     {
         py::gil_scoped_release release;
-        parallel_for(n, 4096, [&](size_t b, size_t e) {
-            for (size_t i = b; i < e; ++i) rays[i] = {ro.vec3(i), lo, rd.vec3(i), hi};
+        with_threads(threads, [&] {
+            parallel_for(n, 4096, [&](size_t b, size_t e) {
+                for (size_t i = b; i < e; ++i) rays[i] = {ro.vec3(i), lo, rd.vec3(i), hi};
+            });
         });
     }
     return rays;
@@ -200,14 +204,14 @@ public:
         accel_name_ = accel;
     }
 
-    py::tuple intersect(const py::handle& origins, const py::handle& directions, double tmin, double tmax,
-                        unsigned threads) const {
-        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax);
+    py::array_t<float> intersect(const py::handle& origins, const py::handle& directions, double tmin, double tmax,
+                                 unsigned threads) const {
+        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax, threads);
         return trace_closest(rays, threads);
     }
 
     /// Traces (N, 8) float32 ray records (org, tmin, dir, tmax): in place when C-contiguous.
-    py::tuple intersect_records(const py::handle& records, unsigned threads) const {
+    py::array_t<float> intersect_records(const py::handle& records, unsigned threads) const {
         const py::array a = as_array(records, "rays");
         check_rows(a, "rays", 8, "f");
         if (a.dtype().kind() != 'f' || a.itemsize() != 4 || !(a.flags() & py::array::c_style))
@@ -218,7 +222,7 @@ public:
 
     py::array_t<bool> occluded(const py::handle& origins, const py::handle& directions, double tmin, double tmax,
                                unsigned threads) const {
-        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax);
+        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax, threads);
         const Accel& accel = built();
         auto out = vector_array<bool>(rays.size());
         bool* o = out.mutable_data();
@@ -233,7 +237,7 @@ public:
 
     py::tuple all_hits(const py::handle& origins, const py::handle& directions, double tmin, double tmax,
                        const py::object& max_hits, unsigned threads) {
-        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax);
+        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax, threads);
         size_t cap = 0;
         if (!max_hits.is_none()) {
             const int64_t m = max_hits.cast<int64_t>();
@@ -252,13 +256,14 @@ public:
         uint32_t* ri = ray_index.mutable_data();
         for (size_t i = 0; i + 1 < list.offsets.size(); ++i)
             for (uint64_t k = list.offsets[i]; k < list.offsets[i + 1]; ++k) ri[k] = uint32_t(i);
-        py::tuple hits = split_hits(list.hits);
-        return py::make_tuple(offsets, ray_index, hits[0], hits[1], hits[2], hits[3], hits[4]);
+        py::array_t<float> hits({py::ssize_t(list.hits.size()), py::ssize_t(4)});
+        std::memcpy(hits.mutable_data(), list.hits.data(), list.hits.size() * sizeof(Hit));
+        return py::make_tuple(offsets, ray_index, hits);
     }
 
     py::array_t<uint32_t> count_intersections(const py::handle& origins, const py::handle& directions, double tmin,
                                               double tmax, unsigned threads) {
-        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax);
+        const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax, threads);
         const SceneQueries& q = queries();
         std::vector<uint32_t> counts;
         {
@@ -308,6 +313,25 @@ public:
         return out;
     }
 
+    /// The unit geometric normal of each triangle id in `prims` (zero for MISS).
+    py::array_t<float> face_normals(
+        const py::array_t<uint32_t, py::array::c_style | py::array::forcecast>& prims) const {
+        const size_t n = size_t(prims.size());
+        auto out = vec3_array(n);
+        const uint32_t* p = prims.data();
+        float* o = out.mutable_data();
+        for (size_t i = 0; i < n; ++i) {
+            if (p[i] != kInvalidPrim && p[i] >= scene_.size())
+                throw py::value_error("prims: triangle " + std::to_string(p[i]) + " is out of range for " +
+                                      std::to_string(scene_.size()) + " triangles");
+            const Vec3 nrm = p[i] == kInvalidPrim ? Vec3{0, 0, 0} : normalize(scene_.triangle(p[i]).normal());
+            o[3 * i] = nrm.x;
+            o[3 * i + 1] = nrm.y;
+            o[3 * i + 2] = nrm.z;
+        }
+        return out;
+    }
+
     py::dict stats() const {
         py::dict d;
         d["triangles"] = scene_.size();
@@ -351,44 +375,16 @@ private:
         return *queries_;
     }
 
-    py::tuple trace_closest(std::span<const Ray> rays, unsigned threads) const {
+    /// The closest hits as an (N, 4) float32 array of Hit records (t, prim's bits, u, v), traced in place.
+    py::array_t<float> trace_closest(std::span<const Ray> rays, unsigned threads) const {
         const Accel& accel = built();
-        std::vector<Hit> hits(rays.size());
+        py::array_t<float> out({py::ssize_t(rays.size()), py::ssize_t(4)});
+        const std::span<Hit> hits(reinterpret_cast<Hit*>(out.mutable_data()), rays.size());
         {
             py::gil_scoped_release release;
             with_threads(threads, [&] { accel.intersect(rays, hits); });
         }
-        return split_hits(hits);
-    }
-
-    /// t, prim, u, v and the unit geometric normal (zero on a miss) of each hit, as arrays.
-    py::tuple split_hits(const std::vector<Hit>& hits) const {
-        const size_t n = hits.size();
-        auto t = vector_array<float>(n), u = vector_array<float>(n), v = vector_array<float>(n);
-        auto prim = vector_array<uint32_t>(n);
-        auto normal = vec3_array(n);
-        float *pt = t.mutable_data(), *pu = u.mutable_data(), *pv = v.mutable_data(), *pn = normal.mutable_data();
-        uint32_t* pp = prim.mutable_data();
-        {
-            py::gil_scoped_release release;
-            parallel_for(n, 4096, [&](size_t b, size_t e) { write_hits(hits, b, e, pt, pp, pu, pv, pn); });
-        }
-        return py::make_tuple(t, prim, u, v, normal);
-    }
-
-    void write_hits(const std::vector<Hit>& hits, size_t b, size_t e, float* pt, uint32_t* pp, float* pu, float* pv,
-                    float* pn) const {
-        for (size_t i = b; i < e; ++i) {
-            const Hit& h = hits[i];
-            pt[i] = h.t;
-            pp[i] = h.prim;
-            pu[i] = h.u;
-            pv[i] = h.v;
-            const Vec3 nrm = h.is_hit() ? normalize(scene_.triangle(h.prim).normal()) : Vec3{0, 0, 0};
-            pn[3 * i] = nrm.x;
-            pn[3 * i + 1] = nrm.y;
-            pn[3 * i + 2] = nrm.z;
-        }
+        return out;
     }
 
     Scene scene_;
@@ -460,6 +456,7 @@ PYBIND11_MODULE(_raysift, m) {
              py::arg("tmin") = 0.0, py::arg("tmax") = inf, py::arg("threads") = 0u)
         .def("closest_points", &PyScene::closest_points, py::arg("points"), py::arg("threads") = 0u)
         .def("contains", &PyScene::contains, py::arg("points"), py::arg("threads") = 0u)
+        .def("face_normals", &PyScene::face_normals, py::arg("prims"))
         .def("stats", &PyScene::stats)
         .def("default_view", [](const PyScene& s) { return view_dict(default_view(s.scene())); })
         .def_property_readonly("vertices", &PyScene::vertices)

@@ -25,15 +25,48 @@ __all__ = ["Scene", "Hits", "AllHits", "ClosestPoints", "camera_rays", "structur
 #: The prim of a miss (0xFFFFFFFF).
 MISS = 0xFFFFFFFF
 
-Hits = namedtuple("Hits", "t prim u v normal")
-Hits.__doc__ = """Closest hits, one per ray: t (inf on a miss), prim (MISS on a miss),
-barycentrics u, v (p = (1-u-v) v0 + u v1 + v v2) and the unit geometric normal
-(right-handed in the face's vertex order; zero on a miss)."""
+class Hits:
+    """Closest hits, one per ray: t (inf on a miss), prim (MISS on a miss),
+    barycentrics u, v (p = (1-u-v) v0 + u v1 + v v2) and normal, the unit
+    geometric normal (right-handed in the face's vertex order; zero on a
+    miss), computed on first use. t, prim, u and v are views of `records`,
+    the (N, 4) float32 array the structure wrote (raysift's .hits layout).
+    Unpacks as t, prim, u, v, normal."""
 
-AllHits = namedtuple("AllHits", "offsets ray t prim u v normal")
-AllHits.__doc__ = """Every hit of every ray, compressed: the hits of ray i are
-offsets[i]:offsets[i + 1] of the arrays ray (the ray's index), t, prim, u, v and
-normal, in (t, prim) order along each ray."""
+    __slots__ = ("records", "t", "prim", "u", "v", "_scene", "_normal")
+
+    def __init__(self, scene, records):
+        self.records, self._scene, self._normal = records, scene, None
+        self.t, self.u, self.v = records[:, 0], records[:, 2], records[:, 3]
+        self.prim = records[:, 1].view(np.uint32)
+
+    @property
+    def normal(self):
+        if self._normal is None:
+            self._normal = self._scene.face_normals(self.prim)
+        return self._normal
+
+    def __iter__(self):
+        return iter((self.t, self.prim, self.u, self.v, self.normal))
+
+    def __len__(self):
+        return len(self.records)
+
+
+class AllHits(Hits):
+    """Every hit of every ray, compressed: the hits of ray i are
+    offsets[i]:offsets[i + 1] of the arrays ray (the ray's index), t, prim, u,
+    v and normal, in (t, prim) order along each ray."""
+
+    __slots__ = ("offsets", "ray")
+
+    def __init__(self, scene, offsets, ray, records):
+        super().__init__(scene, records)
+        self.offsets, self.ray = offsets, ray
+
+    def __iter__(self):
+        return iter((self.offsets, self.ray, self.t, self.prim, self.u, self.v, self.normal))
+
 
 ClosestPoints = namedtuple("ClosestPoints", "point distance prim u v")
 ClosestPoints.__doc__ = """The closest surface point to each query point, its
@@ -63,12 +96,12 @@ class Scene(_raysift.Scene):
 
     def intersect(self, origins, directions, tmin=0.0, tmax=np.inf, threads=0):
         """The closest hit of each ray (origins, directions: (N, 3)) in [tmin, tmax]; see Hits."""
-        return Hits(*super().intersect(origins, directions, tmin, tmax, threads))
+        return Hits(self, super().intersect(origins, directions, tmin, tmax, threads))
 
     def intersect_records(self, rays, threads=0):
         """The closest hits of (N, 8) float32 ray records (ox, oy, oz, tmin, dx, dy, dz, tmax),
         the layout of raysift's .rays files, traced in place when C-contiguous."""
-        return Hits(*super().intersect_records(rays, threads))
+        return Hits(self, super().intersect_records(rays, threads))
 
     def occluded(self, origins, directions, tmin=0.0, tmax=np.inf, threads=0):
         """Whether each ray hits anything in [tmin, tmax] (bool array)."""
@@ -78,7 +111,7 @@ class Scene(_raysift.Scene):
         """Every hit along each ray in [tmin, tmax], found exactly (no hit lost
         or repeated: two triangles meeting at an edge both count, an exact
         duplicate counts twice), at most max_hits per ray (the nearest); see AllHits."""
-        return AllHits(*super().all_hits(origins, directions, tmin, tmax, max_hits, threads))
+        return AllHits(self, *super().all_hits(origins, directions, tmin, tmax, max_hits, threads))
 
     def count_intersections(self, origins, directions, tmin=0.0, tmax=np.inf, threads=0):
         """The number of hits of each ray in [tmin, tmax] (as all_hits counts them)."""
