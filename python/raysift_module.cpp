@@ -48,8 +48,8 @@ size_t check_rows(const py::array& a, const char* name, py::ssize_t cols, const 
     const bool real =
         std::string(kinds).find(kind) != std::string::npos && (kind != 'f' || a.itemsize() == 4 || a.itemsize() == 8);
     if (!real)
-        throw py::type_error(std::string(name) + ": expected a " +
-                             (std::string(kinds) == "iu" ? "integer" : "float32 or float64") + " array, got dtype " +
+        throw py::type_error(std::string(name) + ": expected a" +
+                             (std::string(kinds) == "iu" ? "n integer" : " float32 or float64") + " array, got dtype " +
                              std::string(py::str(a.dtype())));
     if (a.ndim() != 2 || a.shape(1) != cols)
         throw py::value_error(std::string(name) + ": expected an array of shape (N, " + std::to_string(cols) +

@@ -68,6 +68,7 @@ def bench_scene(args, path, workdir):
     subprocess.run([args.raysift, "rays", path, "--res", args.res, "-o", workdir], check=True,
                    capture_output=True)
     scene = raysift.Scene.from_file(path).build(args.accel)
+    embree = raysift.Scene(scene.vertices, scene.faces).build("embree") if "embree" in raysift.structures() else None
     o3d_scene = None
     if o3d is not None:
         o3d_scene = o3d.t.geometry.RaycastingScene()
@@ -87,6 +88,9 @@ def bench_scene(args, path, workdir):
                                                            args.repeat) / 1e6
             row["py_arrays_mrays_s"] = n / median_seconds(lambda: scene.intersect(origins, directions, threads=threads),
                                                           args.repeat) / 1e6
+            if embree is not None:
+                row["py_embree_mrays_s"] = n / median_seconds(
+                    lambda: embree.intersect(origins, directions, threads=threads), args.repeat) / 1e6
             if o3d_scene is not None:
                 row["open3d_mrays_s"] = n / median_seconds(lambda: o3d_scene.cast_rays(o3d_rays, nthreads=threads),
                                                            args.repeat) / 1e6
@@ -95,23 +99,32 @@ def bench_scene(args, path, workdir):
                 t_o3d = theirs["t_hit"].numpy()
                 prim_o3d = theirs["primitive_ids"].numpy()
                 row["agreement_open3d"] = agreement(ours.t, ours.prim, t_o3d, prim_o3d)
+                row["hits_raysift"] = int(np.isfinite(ours.t).sum())
+                row["hits_open3d"] = int(np.isfinite(t_o3d).sum())
             print(json.dumps(row), flush=True)
             rows.append(row)
     return rows
 
 
 def table(rows):
-    lines = ["| scene | workload | rays | threads | CLI trace | Python records | Python arrays | Open3D cast_rays |"
-             " records / CLI | arrays / Open3D | agreement |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    def rate(r, key):
+        return f"{r[key]:.2f}" if key in r else "-"
+
+    def ratio(r, a, b):
+        return f"{r[a] / r[b]:.2f}x" if a in r and b in r else "-"
+
+    lines = ["| scene | workload | rays | threads | CLI trace | Python records | Python arrays | Python embree |"
+             " Open3D cast_rays | records / CLI | arrays / embree | arrays / Open3D | hits raysift / Open3D |"
+             " agreement with Open3D |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        o3d_rate = r.get("open3d_mrays_s")
-        lines.append("| {} | {} | {} | {} | {:.2f} | {:.2f} | {:.2f} | {} | {:.3f} | {} | {} |".format(
-            r["scene"], r["workload"], r["rays"], r["threads"], r["cli_mrays_s"], r["py_records_mrays_s"],
-            r["py_arrays_mrays_s"], f"{o3d_rate:.2f}" if o3d_rate else "-",
-            r["py_records_mrays_s"] / r["cli_mrays_s"],
-            f"{r['py_arrays_mrays_s'] / o3d_rate:.2f}x" if o3d_rate else "-",
-            f"{100 * r['agreement_open3d']:.4f} %" if o3d_rate else "-"))
+        lines.append("| " + " | ".join([
+            r["scene"], r["workload"], str(r["rays"]), str(r["threads"]), rate(r, "cli_mrays_s"),
+            rate(r, "py_records_mrays_s"), rate(r, "py_arrays_mrays_s"), rate(r, "py_embree_mrays_s"),
+            rate(r, "open3d_mrays_s"), ratio(r, "py_records_mrays_s", "cli_mrays_s"),
+            ratio(r, "py_arrays_mrays_s", "py_embree_mrays_s"), ratio(r, "py_arrays_mrays_s", "open3d_mrays_s"),
+            f"{r['hits_raysift']} / {r['hits_open3d']}" if "hits_open3d" in r else "-",
+            f"{100 * r['agreement_open3d']:.2f} %" if "agreement_open3d" in r else "-"]) + " |")
     return "\n".join(lines)
 
 

@@ -234,7 +234,7 @@ def test_bad_input_raises_naming_the_argument():
     vertices, faces = box()
     with pytest.raises(ValueError, match=r"vertices: expected an array of shape \(N, 3\)"):
         raysift.Scene(vertices[:, :2], faces)
-    with pytest.raises(TypeError, match="faces: expected a integer array|faces: expected an? integer"):
+    with pytest.raises(TypeError, match="faces: expected an integer array, got dtype float64"):
         raysift.Scene(vertices, faces.astype(np.float64))
     with pytest.raises(ValueError, match="faces: index 8 .* out of range for 8 vertices"):
         raysift.Scene(vertices, np.vstack([faces, [[0, 1, 8]]]))
