@@ -11,6 +11,7 @@
 #include <pybind11/stl.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -55,6 +56,13 @@ size_t check_rows(const py::array& a, const char* name, py::ssize_t cols, const 
         throw py::value_error(std::string(name) + ": expected an array of shape (N, " + std::to_string(cols) +
                               "), got " + shape_of(a));
     return size_t(a.shape(0));
+}
+
+/// A whole number held in a double, as text.
+std::string whole(double x) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.0f", x);
+    return buf;
 }
 
 /// Element (i, c) of a 2D array of any real dtype, as double (strided, unchecked).
@@ -158,9 +166,8 @@ public:
             for (size_t c = 0; c < 3; ++c) {
                 const double id = rf(i, c);
                 if (!(id >= 0 && id < double(nv)))
-                    throw py::value_error("faces: index " + std::to_string(int64_t(id)) + " in row " +
-                                          std::to_string(i) + " is out of range for " + std::to_string(nv) +
-                                          " vertices");
+                    throw py::value_error("faces: index " + whole(id) + " in row " + std::to_string(i) +
+                                          " is out of range for " + std::to_string(nv) + " vertices");
                 s.indices[i][c] = uint32_t(id);
             }
         return PyScene(std::move(s));

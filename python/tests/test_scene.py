@@ -118,13 +118,16 @@ def test_window_and_occlusion(random_scene):
     occluded = scene.occluded(origins, directions)
     assert occluded.dtype == np.bool_
     assert np.array_equal(occluded, np.isfinite(hits.t))
-    # A window ending just before the closest hit excludes it.
-    t = np.where(np.isfinite(hits.t), hits.t, 1.0).astype(np.float64)
-    short = scene.occluded(origins[:1].repeat(1, 0), directions[:1], tmax=float(t[0]) * 0.999)
-    if np.isfinite(hits.t[0]):
-        later = scene.intersect(origins[:1], directions[:1], tmin=float(hits.t[0]) * 1.0001)
-        assert later.t[0] > hits.t[0]
-    assert short.shape == (1,)
+    # Nothing lies before the closest hit: a window ending just short of it is clear,
+    # and one starting just past it finds a farther hit or none.
+    hit = np.flatnonzero(np.isfinite(hits.t))[:40]
+    assert len(hit) > 10
+    for i in hit:
+        t = float(hits.t[i])
+        assert not scene.occluded(origins[i:i + 1], directions[i:i + 1], tmax=t * 0.999)[0]
+        assert scene.occluded(origins[i:i + 1], directions[i:i + 1], tmax=t)[0]
+        later = scene.intersect(origins[i:i + 1], directions[i:i + 1], tmin=t * 1.001)
+        assert later.t[0] > t
 
 
 def test_threads_do_not_change_hits(random_scene):
@@ -151,10 +154,10 @@ def test_float32_records_are_traced_in_place(random_scene):
 
 
 def brute_all_hits(vertices, faces, o, d):
-    """Every (t, prim) of a ray through lattice-aligned geometry where float64 is exact."""
+    """The triangles a ray through lattice-aligned geometry hits (float64 is exact there), by id."""
     out = []
-    for j, f in enumerate(faces):
-        t, prim = brute_closest(vertices, faces[j:j + 1], o[None], d[None])
+    for j in range(len(faces)):
+        t, _ = brute_closest(vertices, faces[j:j + 1], o[None], d[None])
         if np.isfinite(t[0]):
             out.append(j)
     return out
@@ -168,7 +171,7 @@ def test_all_hits_through_shared_edges_and_duplicates():
     scene = raysift.Scene(vertices, faces).build("bvh8")
     # Vertical rays through every lattice vertex and edge midpoint, and through square centres.
     xs, ys = np.meshgrid(np.arange(0, 4.01, 0.5), np.arange(0, 4.01, 0.5))
-    origins = np.column_stack([xs.ravel() + 0.25 * 0, ys.ravel(), np.full(xs.size, -1.0)])
+    origins = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, -1.0)])
     directions = np.tile([0.0, 0.0, 1.0], (len(origins), 1))
     hits = scene.all_hits(origins, directions)
     assert hits.offsets.shape == (len(origins) + 1,) and hits.offsets[-1] == len(hits.t)
