@@ -196,19 +196,17 @@ public:
             else
                 config.params[py::str(key)] = std::string(py::str(v));
         }
-        std::unique_ptr<Accel> built;
+        auto built = std::make_shared<Built>();
+        built->name = accel;
         try {
             py::gil_scoped_release release;
-            queries_.reset();
-            accel_.reset();
-            with_threads(threads, [&] { built = build_accel(accel, scene_, config); });
+            with_threads(threads, [&] { built->accel = build_accel(accel, scene_, config); });
         } catch (const std::invalid_argument& e) {
             throw py::value_error(std::string("build: ") + e.what());
         } catch (const InputError& e) {
             throw py::value_error(std::string("build: ") + e.what());
         }
-        accel_ = std::move(built);
-        accel_name_ = accel;
+        built_ = std::move(built);  // under the GIL; a trace still running keeps the old one alive
     }
 
     py::array_t<float> intersect(const py::handle& origins, const py::handle& directions, double tmin, double tmax,
@@ -230,7 +228,8 @@ public:
     py::array_t<bool> occluded(const py::handle& origins, const py::handle& directions, double tmin, double tmax,
                                unsigned threads) const {
         const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax, threads);
-        const Accel& accel = built();
+        const std::shared_ptr<Built> b = built();
+        const Accel& accel = *b->accel;
         auto out = vector_array<bool>(rays.size());
         bool* o = out.mutable_data();
         {
@@ -251,7 +250,8 @@ public:
             if (m < 1) throw py::value_error("max_hits: expected None or a positive integer, got " + std::to_string(m));
             cap = size_t(m);
         }
-        const SceneQueries& q = queries();
+        const std::shared_ptr<Built> b = built();
+        const SceneQueries& q = queries(*b);
         HitList list;
         {
             py::gil_scoped_release release;
@@ -271,7 +271,8 @@ public:
     py::array_t<uint32_t> count_intersections(const py::handle& origins, const py::handle& directions, double tmin,
                                               double tmax, unsigned threads) {
         const std::vector<Ray> rays = read_rays(origins, directions, tmin, tmax, threads);
-        const SceneQueries& q = queries();
+        const std::shared_ptr<Built> b = built();
+        const SceneQueries& q = queries(*b);
         std::vector<uint32_t> counts;
         {
             py::gil_scoped_release release;
@@ -284,7 +285,8 @@ public:
 
     py::tuple closest_points(const py::handle& points, unsigned threads) {
         const std::vector<Vec3> p = read_points(points, "points");
-        const SceneQueries& q = queries();
+        const std::shared_ptr<Built> b = built();
+        const SceneQueries& q = queries(*b);
         std::vector<SurfacePoint> found;
         {
             py::gil_scoped_release release;
@@ -309,7 +311,8 @@ public:
 
     py::array_t<bool> contains(const py::handle& points, unsigned threads) {
         const std::vector<Vec3> p = read_points(points, "points");
-        const SceneQueries& q = queries();
+        const std::shared_ptr<Built> b = built();
+        const SceneQueries& q = queries(*b);
         std::vector<uint8_t> inside;
         {
             py::gil_scoped_release release;
@@ -343,9 +346,9 @@ public:
         py::dict d;
         d["triangles"] = scene_.size();
         d["vertices"] = scene_.positions.size();
-        d["accel"] = accel_ ? py::object(py::str(accel_name_)) : py::none();
-        if (accel_) {
-            const AccelStats s = accel_->stats();
+        d["accel"] = built_ ? py::object(py::str(built_->name)) : py::none();
+        if (built_) {
+            const AccelStats s = built_->accel->stats();
             d["build_ms"] = s.build_ms;
             d["memory_bytes"] = s.memory_bytes;
             py::dict figures;
@@ -369,22 +372,29 @@ public:
     const Scene& scene() const { return scene_; }
 
 private:
-    const Accel& built() const {
-        if (!accel_) throw py::value_error("scene: not built; call scene.build(accel=...) first");
-        return *accel_;
+    /// A built structure and, made on first use, its queries. Calls hold it by a
+    /// shared_ptr taken under the GIL, so that build() from another Python thread
+    /// replaces it without pulling it from under a running trace.
+    struct Built {
+        std::string name;
+        std::unique_ptr<Accel> accel;
+        std::unique_ptr<SceneQueries> queries;
+    };
+
+    std::shared_ptr<Built> built() const {
+        if (!built_) throw py::value_error("scene: not built; call scene.build(accel=...) first");
+        return built_;
     }
-    const SceneQueries& queries() {
-        const Accel& accel = built();
-        if (!queries_) {
-            py::gil_scoped_release release;
-            queries_ = std::make_unique<SceneQueries>(scene_, accel);
-        }
-        return *queries_;
+    /// Made under the GIL, so once per structure.
+    const SceneQueries& queries(Built& b) const {
+        if (!b.queries) b.queries = std::make_unique<SceneQueries>(scene_, *b.accel);
+        return *b.queries;
     }
 
     /// The closest hits as an (N, 4) float32 array of Hit records (t, prim's bits, u, v), traced in place.
     py::array_t<float> trace_closest(std::span<const Ray> rays, unsigned threads) const {
-        const Accel& accel = built();
+        const std::shared_ptr<Built> b = built();
+        const Accel& accel = *b->accel;
         py::array_t<float> out({py::ssize_t(rays.size()), py::ssize_t(4)});
         const std::span<Hit> hits(reinterpret_cast<Hit*>(out.mutable_data()), rays.size());
         {
@@ -395,9 +405,7 @@ private:
     }
 
     Scene scene_;
-    std::unique_ptr<Accel> accel_;
-    std::unique_ptr<SceneQueries> queries_;
-    std::string accel_name_;
+    std::shared_ptr<Built> built_;
 };
 
 /// Pinhole camera rays through pixel centres, row-major from the top-left.

@@ -6,9 +6,10 @@ raysift's spatial index structures (BVHs, kd-trees, grids, octree, ...).
     scene.build("bvh8")
     hits = scene.intersect(origins, directions)  # hits.t, hits.prim, hits.u, hits.v, hits.normal
 
-Every query takes numpy arrays (float32 read in place, float64 and strided
-arrays converted once) and releases the GIL while it runs; `threads=0`
-uses every core. Bad input raises TypeError (wrong dtype) or ValueError
+Every query takes numpy arrays of any real dtype and strides, read where
+they lie into the ray records the structures trace (intersect_records
+traces (N, 8) float32 records in place), and releases the GIL while it
+runs; `threads=0` uses every core. Bad input raises TypeError (wrong dtype) or ValueError
 (wrong shape, index out of range, unknown structure or parameter, missing
 file) naming the argument. docs/python.md has the details and examples.
 """
@@ -20,7 +21,7 @@ import numpy as np
 from . import _raysift
 from ._raysift import camera_rays, structures
 
-__all__ = ["Scene", "Hits", "AllHits", "ClosestPoints", "camera_rays", "structures", "MISS"]
+__all__ = ["Scene", "Hits", "AllHits", "ClosestPoints", "camera_rays", "structures", "MISS", "trimesh_adapter"]
 
 #: The prim of a miss (0xFFFFFFFF).
 MISS = 0xFFFFFFFF
@@ -133,3 +134,6 @@ class Scene(_raysift.Scene):
         look_at, up, fov as default_view() gives) or the scene's default view."""
         v = view or self.default_view()
         return camera_rays(v["eye"], v["look_at"], v.get("up", (0, 1, 0)), v.get("fov", 60.0), width, height)
+
+
+from . import trimesh_adapter  # last: it imports Scene from here

@@ -306,3 +306,27 @@ def test_bunny_contains_agrees_with_winding_numbers():
     agree = inside[clear] == (np.abs(winding[clear]) > 0.5)
     assert clear.sum() > 300
     assert agree.mean() >= 0.99, agree.mean()
+
+
+def test_rebuilding_while_other_threads_trace(random_scene):
+    import threading
+    vertices, faces, _ = random_scene
+    scene = raysift.Scene(vertices, faces).build("bvh8")
+    origins, directions = random_rays(20000, 8)
+    want = scene.intersect(origins, directions).t.copy()
+    errors = []
+
+    def trace():
+        for _ in range(10):
+            if not np.array_equal(scene.intersect(origins, directions).t, want):
+                errors.append("hits changed")
+            scene.count_intersections(origins[:500], directions[:500])
+
+    threads = [threading.Thread(target=trace) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for accel in ["grid", "kdtree-sah", "bvh4", "bvh8"]:
+        scene.build(accel)  # the GIL is released while building: the tracers run on
+    for t in threads:
+        t.join()
+    assert not errors
