@@ -52,6 +52,9 @@ size_t check_rows(const py::array& a, const char* name, py::ssize_t cols, const 
         throw py::type_error(std::string(name) + ": expected a" +
                              (std::string(kinds) == "iu" ? "n integer" : " float32 or float64") + " array, got dtype " +
                              std::string(py::str(a.dtype())));
+    if (a.dtype().byteorder() == '>')
+        throw py::type_error(std::string(name) + ": expected an array in the machine's byte order, got dtype " +
+                             std::string(py::str(a.dtype())));
     if (a.ndim() != 2 || a.shape(1) != cols)
         throw py::value_error(std::string(name) + ": expected an array of shape (N, " + std::to_string(cols) +
                               "), got " + shape_of(a));

@@ -247,6 +247,8 @@ def test_bad_input_raises_naming_the_argument():
         raysift.Scene(np.vstack([[np.nan, 0, 0], vertices]), faces)
     with pytest.raises(TypeError, match="vertices"):
         raysift.Scene(np.array([["a", "b", "c"]]), faces)
+    with pytest.raises(TypeError, match="vertices: expected an array in the machine's byte order"):
+        raysift.Scene(vertices.astype(">f8"), faces)
     scene = raysift.Scene(vertices, faces)
     with pytest.raises(ValueError, match="not built"):
         scene.intersect([[0, 0, 0]], [[1, 0, 0]])
@@ -304,8 +306,8 @@ def test_bunny_contains_agrees_with_winding_numbers():
     clear = np.abs(np.abs(winding) - 0.5) > 0.3  # the mesh's holes make some points ambiguous
     inside = scene.contains(points)
     agree = inside[clear] == (np.abs(winding[clear]) > 0.5)
-    assert clear.sum() > 300
-    assert agree.mean() >= 0.99, agree.mean()
+    assert clear.sum() > 450
+    assert agree.all(), f"{np.count_nonzero(~agree)} of {clear.sum()} points disagree"
 
 
 def test_rebuilding_while_other_threads_trace(random_scene):
