@@ -4,7 +4,8 @@
 # (PYTHONPATH=<build>/python), tested there by ctest (python/tests, pytest)
 # and installed into Debian's site folder by
 # `cmake --install <build> --component python`.
-pybind11_add_module(_raysift MODULE raysift_module.cpp)
+# NO_EXTRAS: no link-time optimisation of the module (the hot loops are in the library, built as usual).
+pybind11_add_module(_raysift MODULE NO_EXTRAS raysift_module.cpp)
 target_link_libraries(_raysift PRIVATE raysift raysift_options)
 set(RAYSIFT_PY_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/raysift)
 set_target_properties(_raysift PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${RAYSIFT_PY_PACKAGE_DIR})
