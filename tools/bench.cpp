@@ -9,12 +9,16 @@
 // configurations of one structure run side by side with embree. With
 // --rays, the workloads are .rays files instead (for example the camera,
 // light, glossy and bounce rays `raysift render --dump-rays` writes), each
-// named by its file's stem and traced with its times.
+// named by its file's stem and traced with its times. On an instanced scene
+// each structure is the bottom level of the two-level one (embree: Embree's
+// instancing), or with --flatten one flat structure over its world triangles.
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <optional>
 
 #include "cli.h"
+#include "instanced.h"
 #include "raysift/accel/directional/ray_reorder.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/parallel.h"
@@ -36,7 +40,17 @@ struct BenchFlags {
     uint64_t seed = 1;
     std::vector<std::string> ray_files;
     std::string reorder = "none";
+    bool flatten = false;
     OutputChoice output;
+};
+
+/// The scene being benchmarked: flat, or instanced with its flat stand-in.
+struct BenchScene {
+    Scene flat;  ///< the scene, the flattened instanced one, or its bounds proxy
+    std::optional<InstancedScene> instanced;
+    bool flattened = false;  ///< an instanced scene benchmarked flat (--flatten)
+    bool two_level() const { return instanced && !flattened; }
+    uint64_t triangles() const { return instanced ? instanced->unique_triangles() : flat.size(); }
 };
 
 struct Workload {
@@ -87,15 +101,17 @@ std::vector<AccelSpec> parse_accel_specs(const std::string& text, const AccelCon
     return specs;
 }
 
-Result bench_one(const AccelSpec& spec, const Scene& scene, const std::vector<Workload>& workloads,
+Result bench_one(const AccelSpec& spec, const BenchScene& bench_scene, const std::vector<Workload>& workloads,
                  const BenchFlags& flags, TraceMode mode, Progress& progress) {
+    const Scene& scene = bench_scene.flat;
     const std::string label = scene.name + " " + spec.label + ": ";
     progress.set(label + "building");
-    auto accel = build_accel(spec.name, scene, spec.config);
+    auto accel = bench_scene.two_level() ? build_instanced(*bench_scene.instanced, spec.name, spec.config)
+                                                           : build_accel(spec.name, scene, spec.config);
     Result r{spec.label,
              accel->build_ms(),
              double(accel->memory_bytes()),
-             double(accel->memory_bytes()) / double(std::max<size_t>(1, scene.size())),
+             double(accel->memory_bytes()) / double(std::max<uint64_t>(1, bench_scene.triangles())),
              {},
              {}};
     for (const Workload& w : workloads) {
@@ -125,9 +141,10 @@ std::string cell(double value, int digits, const Json& ratio) {
     return s;
 }
 
-void report_scene(const Scene& scene, const Camera& camera, const std::vector<Result>& results,
+void report_scene(const BenchScene& bench_scene, const Camera& camera, const std::vector<Result>& results,
                   const std::vector<Workload>& workloads, const BenchFlags& flags, const AccelConfig& config,
                   const Machine& machine) {
+    const Scene& scene = bench_scene.flat;
     const Result* embree = nullptr;
     for (const auto& r : results)
         if (r.accel == "embree") embree = &r;
@@ -138,7 +155,7 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
     std::vector<Json> records;
     for (const Result& r : results) {
         Json j{{"scene", scene.name},
-               {"triangles", scene.size()},
+               {"triangles", bench_scene.triangles()},
                {"time_steps", scene.time_step_count()},
                {"accel", r.accel},
                {"repeat", flags.repeat},
@@ -150,6 +167,12 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
         if (flags.ray_files.empty()) {
             j["width"] = camera.width;
             j["height"] = camera.height;
+        }
+        if (bench_scene.instanced) {
+            j["instances"] = bench_scene.instanced->instance_count();
+            j["virtual_triangles"] = bench_scene.instanced->virtual_triangles();
+            j["flattened"] = !bench_scene.two_level();
+            j["bytes_per_instance"] = rounded(r.memory_bytes / double(bench_scene.instanced->instance_count()), 2);
         }
         j["build_ms"] = rounded(r.build_ms, 3);
         j["memory_bytes"] = uint64_t(r.memory_bytes);
@@ -172,7 +195,11 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
         for (const auto& j : records) print_json_line(j);
         return;
     }
-    std::cout << scene.name << ": " << scene.size() << " triangles, "
+    std::cout << scene.name << ": " << bench_scene.triangles() << " triangles, "
+              << (bench_scene.instanced ? std::to_string(bench_scene.instanced->instance_count()) + " instances (" +
+                                              std::to_string(bench_scene.instanced->virtual_triangles()) +
+                                              " virtual triangles" + (bench_scene.two_level() ? "), " : ", flattened), ")
+                                        : std::string())
               << (scene.moving() ? std::to_string(scene.time_step_count()) + " time steps, rays at random times, "
                                  : std::string())
               << (flags.ray_files.empty() ? std::to_string(camera.width) + "x" + std::to_string(camera.height)
@@ -204,7 +231,16 @@ int run_bench(const BenchFlags& flags) {
         if (flags.output.table()) std::cout << "machine: " << machine.cpu << ", " << machine.threads << " threads\n\n";
         for (const auto& spec : flags.scenes) {
             Progress progress("bench");
-            Scene scene = load_scenes({spec}, &progress);
+            BenchScene bench_scene;
+            if (is_instanced_spec(spec)) {
+                progress.set("loading " + spec);
+                bench_scene.instanced = load_instanced_scene(spec);
+                bench_scene.flat = flat_scene_for(*bench_scene.instanced, flags.flatten);
+                bench_scene.flattened = flags.flatten;
+            } else {
+                bench_scene.flat = load_scenes({spec}, &progress);
+            }
+            const Scene& scene = bench_scene.flat;
             CameraFlags camera_flags;
             camera_flags.res = flags.res;
             const Camera camera = camera_flags.make(scene);
@@ -218,6 +254,15 @@ int run_bench(const BenchFlags& flags) {
                     const std::string stem = std::filesystem::path(flags.ray_files[i]).stem().string();
                     workloads.push_back({stem, ray_file_query(stem), &files[i].rays, &files[i].times});
                 }
+            } else if (bench_scene.two_level()) {
+                // The workloads of the world triangles the primary rays hit, as flattening would give them.
+                progress.set(scene.name + ": making the workloads with the two-level bvh8");
+                const auto tracer = build_instanced_accel(*bench_scene.instanced, {"bvh8"});
+                const Scene surface = surface_proxy(*bench_scene.instanced, *tracer, primary_rays(camera));
+                w = make_workloads(surface, *build_accel("bvh8", surface), camera, flags.seed);
+                workloads = {{"primary", Query::closest, &w.primary, &times.primary},
+                             {"shadow", Query::any, &w.shadow, &times.shadow},
+                             {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};
             } else {
                 const std::string tracer_name = best_tracer_name(scene);
                 progress.set(scene.name + ": making the workloads with " + tracer_name);
@@ -233,9 +278,9 @@ int run_bench(const BenchFlags& flags) {
             if (specs.empty())
                 for (const auto& name : default_accels(scene)) specs.push_back({name, name, config});
             for (const AccelSpec& spec : specs)
-                results.push_back(bench_one(spec, scene, workloads, flags, mode, progress));
+                results.push_back(bench_one(spec, bench_scene, workloads, flags, mode, progress));
             progress.clear();
-            report_scene(scene, camera, results, workloads, flags, config, machine);
+            report_scene(bench_scene, camera, results, workloads, flags, config, machine);
         }
     });
     return 0;
@@ -267,6 +312,7 @@ void add_bench_command(CLI::App& app, Runner& run) {
                     "none, or morton: sort each workload's rays along a 5D Morton curve first (the sort is timed)")
         ->check(CLI::IsMember({"none", "morton"}))
         ->capture_default_str();
+    add_flatten_flag(*cmd, flags->flatten);
     cmd->add_flag("--json", flags->output.force_json, "JSON lines even on a terminal");
     cmd->add_flag("--table", flags->output.force_table, "a table even when not on a terminal");
     cmd->callback([&run, flags] { run = [flags] { return run_bench(*flags); }; });

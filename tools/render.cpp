@@ -18,6 +18,7 @@
 #include "raysift/core/parallel.h"
 #include "raysift/render/integrator.h"
 #include "raysift/render/world.h"
+#include "instanced.h"
 #include "render_farm.h"
 
 namespace raysift::cli {
@@ -50,6 +51,7 @@ struct RenderFlags {
     int frames = 1, tile = 64;
     std::string frame_range;
     double rank_timeout = 300;
+    bool flatten = false;
 };
 
 HeatmapMetric parse_metric(const std::string& s) {
@@ -112,12 +114,14 @@ void add_area_light(World& world, const std::string& text) {
     if (!world.vertex_colours.empty()) world.vertex_colours.resize(world.scene.positions.size(), Vec3(1.0f));
 }
 
-/// The world of the scene specs with the command line's camera.
-World load_render_world(const RenderFlags& flags, Progress& progress) {
+/// The world of the scene specs with the command line's camera; an
+/// instanced scene's world is flattened for shading and the scene kept in `instanced`.
+World load_render_world(const RenderFlags& flags, Progress& progress, std::optional<InstancedScene>& instanced) {
     std::string list;
     for (const auto& spec : flags.scenes) list += (list.empty() ? "" : " ") + spec;
     progress.set("loading " + list);
-    World world = load_world(flags.scenes);
+    if (flags.scenes.size() == 1 && is_instanced_spec(flags.scenes[0])) instanced = load_instanced_scene(flags.scenes[0]);
+    World world = instanced ? instanced_world(*instanced) : load_world(flags.scenes);
     if (world.scene.empty()) throw InputError(list + ": the scene has no triangles");
     if (world.scene.name.empty()) world.scene.name = flags.scenes.front();
     const CameraFlags& c = flags.camera;
@@ -290,7 +294,8 @@ int run_integrator(const RenderFlags& flags) {
 #endif
     try {
         Progress progress("render");
-        World world = load_render_world(flags, progress);
+        std::optional<InstancedScene> instanced;
+        World world = load_render_world(flags, progress, instanced);
         apply_integrator_flags(world, flags);
         LensCamera check(world.camera);  // a bad lens or shutter fails before the build
         const std::vector<Frame> frames = animation_frames(flags.out, flags.frames, first, last, world.camera);
@@ -298,7 +303,8 @@ int run_integrator(const RenderFlags& flags) {
         with_threads(flags.threads, [&] {
             const std::string name = flags.accel.empty() ? default_render_accel(world.scene) : flags.accel;
             progress.set(world.scene.name + ": building " + name);
-            std::unique_ptr<Accel> accel = build_accel(name, world.scene, config);
+            std::unique_ptr<Accel> accel =
+                build_render_accel(instanced ? &*instanced : nullptr, flags.flatten, name, world, config);
             const size_t pixels = size_t(world.camera.width) * size_t(world.camera.height);
             const auto start = std::chrono::steady_clock::now();
             auto elapsed = [&] {
@@ -359,14 +365,16 @@ int run_render(const RenderFlags& flags) {
         throw InputError::at(flags.out, "cannot write here: no folder " + folder.string());
 
     Progress progress("render");
-    const World world = load_render_world(flags, progress);
+    std::optional<InstancedScene> instanced;
+    const World world = load_render_world(flags, progress, instanced);
     const Scene& scene = world.scene;
     const Camera& camera = world.camera;
     Json record;
     with_threads(flags.threads, [&] {
         const std::string name = flags.accel.empty() ? default_render_accel(scene) : flags.accel;
         progress.set(scene.name + ": building " + name);
-        std::unique_ptr<Accel> accel = build_accel(name, scene, config);
+        std::unique_ptr<Accel> accel =
+            build_render_accel(instanced ? &*instanced : nullptr, flags.flatten, name, world, config);
         progress.set(scene.name + " " + name + ": rendering " + flags.mode);
         RenderResult result = render(scene, *accel, camera, options);
         progress.set("writing " + flags.out);
@@ -457,6 +465,7 @@ void add_render_command(CLI::App& app, Runner& run) {
     cmd->add_option("--seed", flags->seed, "seed of the samples")->capture_default_str();
     add_integrator_flags(*cmd, *flags);
     add_threads_flag(*cmd, flags->threads);
+    add_flatten_flag(*cmd, flags->flatten);
     cmd->add_option("-o,--output", flags->out, "the image to write (.png; .exr with --integrator)")->required();
     cmd->callback([&run, flags] { run = [flags] { return run_render(*flags); }; });
 }

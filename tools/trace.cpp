@@ -2,12 +2,16 @@
 // through it (closest hit or occlusion) by the timing protocol of
 // accel/timing.h, prints one JSON record of the build and trace figures and
 // optionally writes the .hits file. Rays of a version-2 file are traced at
-// their times (a static scene ignores them).
+// their times (a static scene ignores them). On an instanced scene the
+// structure is the two-level one over it (--flatten: flat over its world
+// triangles), and the .hits file is version 2 with each hit's instance and
+// geometry (shared/spec/ray-files.md).
 #include <algorithm>
 #include <chrono>
 #include <optional>
 
 #include "cli.h"
+#include "instanced.h"
 #include "raysift/accel/data_parallel.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/error.h"
@@ -28,6 +32,7 @@ struct TraceFlags {
     unsigned threads = 0;
     int repeat = 1;
     int partitions = 0;
+    bool flatten = false;
     std::string out;
 };
 
@@ -148,7 +153,24 @@ int run_trace(const TraceFlags& flags) {
 #endif
     try {
         Progress progress("trace");
-        Scene scene = load_scenes(scenes, &progress);
+        std::optional<InstancedScene> instanced;
+        Scene scene;
+        if (scenes.size() == 1 && is_instanced_spec(scenes[0])) {
+            progress.set("loading " + scenes[0]);
+            instanced = load_instanced_scene(scenes[0]);
+            scene = flat_scene_for(*instanced, flags.flatten);
+        } else {
+            scene = load_scenes(scenes, &progress);
+        }
+        const bool two_level = instanced && !flags.flatten;
+#ifdef RAYSIFT_HAVE_MPI
+        const bool distributed = mpi.has_value();
+#else
+        const bool distributed = false;
+#endif
+        if (two_level && (flags.partitions > 0 || distributed))
+            throw std::invalid_argument("an instanced scene is traced in one process, without --partitions");
+        std::vector<HitIds> ids;
         progress.set("reading " + rays_path);
         const TimedRays timed = read_timed_rays(rays_path);
         const std::vector<Ray>& rays = timed.rays;
@@ -157,7 +179,7 @@ int run_trace(const TraceFlags& flags) {
         const bool partitioned = flags.partitions > 0;
         Json record;
         const std::string scene_name = scene.name;  // the MPI tracer keeps only its region of the scene
-        const size_t triangles = scene.size();
+        const size_t triangles = two_level ? instanced->unique_triangles() : scene.size();
         auto describe = [&](Json figures) {
             size_t hit_count = 0;
             for (const Hit& h : hits) hit_count += h.is_hit();
@@ -184,7 +206,7 @@ int run_trace(const TraceFlags& flags) {
                 return;
             }
             progress.set(scene.name + ": building " + flags.accel);
-            auto accel = build_accel(flags.accel, scene, config);
+            auto accel = two_level ? build_instanced(*instanced, flags.accel, config) : build_accel(flags.accel, scene, config);
             const TraceTiming timing =
                 time_trace(*accel, query, rays, timed.times, hits, mode, flags.repeat, [&](int run) {
                     progress.set(scene.name + " " + flags.accel + ": " +
@@ -195,9 +217,16 @@ int run_trace(const TraceFlags& flags) {
             for (const Hit& h : hits) hit_count += h.is_hit();
             Json figures = Json::object();  // after the traces: the wrappers count the rays they answered
             for (const auto& [key, value] : accel->stats().figures) figures[key] = rounded(value, 4);
+            if (const auto* two = dynamic_cast<const InstancedAccel*>(accel.get()); two && !flags.out.empty()) {
+                ids.resize(rays.size());
+                two->trace_instanced(query, rays, hits, ids);
+            } else if (two_level && !flags.out.empty()) {
+                throw std::invalid_argument("--output on an instanced scene needs a raysift structure (" +
+                                            flags.accel + " reports no instance ids)");
+            }
             record = {{"accel", flags.accel},
                       {"scene", scene.name},
-                      {"triangles", scene.size()},
+                      {"triangles", triangles},
                       {"time_steps", scene.time_step_count()},
                       {"rays", rays.size()},
                       {"timed_rays", !timed.times.empty()},
@@ -217,7 +246,7 @@ int run_trace(const TraceFlags& flags) {
         if (!lead) return 0;
         if (!flags.out.empty()) {
             progress.set("writing " + flags.out);
-            write_hits(flags.out, hits);
+            write_hits(flags.out, hits, ids);
         }
         progress.clear();
         print_json_line(record);
@@ -246,6 +275,7 @@ void add_trace_command(CLI::App& app, Runner& run) {
                     "trace as N ranks of a data-parallel renderer would, in this process: the scene cut into N "
                     "parts, one structure each, rays forwarded between them (under mpirun: one part per rank)")
         ->check(CLI::Range(1, 4096));
+    add_flatten_flag(*cmd, flags->flatten);
     cmd->add_option("-o,--output", flags->out, "write the hits to this .hits file");
     cmd->callback([&run, flags] { run = [flags] { return run_trace(*flags); }; });
 }

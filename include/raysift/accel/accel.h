@@ -94,6 +94,13 @@ public:
                std::span<TraversalCounters> counters = {}, TraceMode mode = TraceMode::single) const;
     void intersect(std::span<const Ray> rays, std::span<Hit> hits) const { trace(Query::closest, rays, hits); }
     void occluded(std::span<const Ray> rays, std::span<Hit> hits) const { trace(Query::any, rays, hits); }
+    /// Traces a few rays (at most kChunk) on the calling thread, without
+    /// counters, single-ray mode: how a structure serves as the bottom level
+    /// of another (the two-level instancing structure calls it per ray and
+    /// placement). The hits are trace()'s.
+    void trace_serial(Query query, std::span<const Ray> rays, std::span<Hit> hits) const {
+        trace_chunk(query, TraceMode::single, rays, hits, nullptr);
+    }
 
     /// Whether trace() with counters reports real figures for this structure
     /// (as its registry entry's capabilities say; tested).

@@ -7,12 +7,17 @@
 // sets and what each quality preset builds.
 #pragma once
 
+#include <memory>
 #include <vector>
 
 #include "raysift/accel/accel.h"
+#include "raysift/geometry/instances.h"
 
 namespace raysift {
 
 void register_embree(std::vector<AccelInfo>& registry);
+/// Embree's own instancing over an instanced scene (one instance level: each
+/// leaf placement's composed map), timed; hits carry the triangle within its geometry.
+std::unique_ptr<Accel> build_embree_instanced(const InstancedScene& scene, const AccelConfig& config);
 
 }  // namespace raysift

@@ -5,6 +5,11 @@
 // its own device, so the device's memory monitor measures this structure
 // alone. See docs/embree.md for what each quality preset sets.
 //
+// An instanced scene (geometry/instances.h) becomes Embree's instancing:
+// one Embree scene per geometry, and one RTC_GEOMETRY_TYPE_INSTANCE per leaf
+// placement (its composed object-to-world map), with geometry id = inst, in
+// a top scene: one instance level, as Embree is built by default.
+//
 // A moving scene becomes Embree's motion blur: one vertex buffer per time
 // step (rtcSetGeometryTimeStepCount, buffer slot k for step k), and every
 // ray carries its time, which Embree interpolates the vertices at.
@@ -15,6 +20,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
@@ -157,6 +163,7 @@ void set_lane(PacketRay& p, int lane, const EmbreeRay& r, float time) {
 class EmbreeAccel final : public Accel {
 public:
     EmbreeAccel(const Scene& scene, const AccelConfig& config);
+    EmbreeAccel(const InstancedScene& scene, const AccelConfig& config);
     ~EmbreeAccel() override;
     EmbreeAccel(const EmbreeAccel&) = delete;
     EmbreeAccel& operator=(const EmbreeAccel&) = delete;
@@ -179,8 +186,11 @@ protected:
                         std::span<Hit> hits, TraversalCounters* counters) const override;
 
 private:
+    /// Opens the device; the public constructors build on it.
+    EmbreeAccel(const AccelConfig& config, size_t triangles);
     static bool monitor(void* self, ssize_t bytes, bool post);
     void build(const Scene& scene);
+    void build_instanced(const InstancedScene& scene);
     /// `times` has a time per ray, or is empty for time 0.
     void trace_single(Query query, std::span<const Ray> rays, std::span<const float> times,
                       std::span<Hit> hits) const;
@@ -199,6 +209,10 @@ private:
     // x y z per vertex, plus the padding float Embree reads past the end: one array per time step
     std::vector<std::vector<float>> vertices_;
     std::vector<uint32_t> indices_;  // three per triangle
+    // An instanced scene's geometries: one Embree scene each, over these shared arrays.
+    std::vector<RTCScene> mesh_scenes_;
+    std::vector<std::vector<float>> mesh_vertices_;
+    std::vector<std::vector<uint32_t>> mesh_indices_;
     std::atomic<int64_t> live_bytes_{0};
     std::atomic<int64_t> peak_bytes_{0};
 };
@@ -212,8 +226,16 @@ bool EmbreeAccel::monitor(void* self, ssize_t bytes, bool) {
     return true;  // never refuse: raysift does not cap Embree's memory
 }
 
-EmbreeAccel::EmbreeAccel(const Scene& scene, const AccelConfig& config)
-    : quality_(config.quality), triangles_(scene.size()) {
+EmbreeAccel::EmbreeAccel(const Scene& scene, const AccelConfig& config) : EmbreeAccel(config, scene.size()) {
+    build(scene);
+}
+
+EmbreeAccel::EmbreeAccel(const InstancedScene& scene, const AccelConfig& config)
+    : EmbreeAccel(config, scene.unique_triangles()) {
+    build_instanced(scene);
+}
+
+EmbreeAccel::EmbreeAccel(const AccelConfig& config, size_t triangles) : quality_(config.quality), triangles_(triangles) {
     // No "threads=N" in the config: Embree's TBB build runs in the caller's
     // task arena, so raysift::with_threads already caps it, while threads=N
     // would install a process-wide TBB limit for the device's lifetime.
@@ -226,7 +248,6 @@ EmbreeAccel::EmbreeAccel(const Scene& scene, const AccelConfig& config)
         rtcSetDeviceErrorFunction(device_, record_error, nullptr);
         rtcSetDeviceMemoryMonitorFunction(device_, monitor, this);
         packet_width_ = rtcGetDeviceProperty(device_, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED) ? 16 : 8;
-        build(scene);
     } catch (...) {
         if (scene_) rtcReleaseScene(scene_);
         rtcReleaseDevice(device_);
@@ -236,6 +257,7 @@ EmbreeAccel::EmbreeAccel(const Scene& scene, const AccelConfig& config)
 
 EmbreeAccel::~EmbreeAccel() {
     if (scene_) rtcReleaseScene(scene_);
+    for (RTCScene mesh : mesh_scenes_) rtcReleaseScene(mesh);
     rtcReleaseDevice(device_);
 }
 
@@ -284,6 +306,52 @@ void EmbreeAccel::build(const Scene& scene) {
     }
     rtcCommitScene(scene_);
     check(device_, "building the scene");
+}
+
+void EmbreeAccel::build_instanced(const InstancedScene& scene) {
+    scene.validate();
+    scene_ = rtcNewScene(device_);
+    check(device_, "creating the scene");
+    rtcSetSceneBuildQuality(scene_, to_embree(quality_));
+    const size_t n = scene.geometries.size();
+    mesh_scenes_.assign(n, nullptr);
+    mesh_vertices_.resize(n);
+    mesh_indices_.resize(n);
+    for (size_t g = 0; g < n; ++g) {
+        const Scene& mesh = scene.geometries[g];
+        if (mesh.empty()) continue;
+        std::vector<float>& v = mesh_vertices_[g];
+        v.resize(mesh.positions.size() * 3 + 1, 0.0f);  // the padding float Embree reads past the end
+        for (size_t i = 0; i < mesh.positions.size(); ++i)
+            for (int k = 0; k < 3; ++k) v[3 * i + size_t(k)] = mesh.positions[i][k];
+        std::vector<uint32_t>& idx = mesh_indices_[g];
+        for (const auto& t : mesh.indices) idx.insert(idx.end(), t.begin(), t.end());
+        mesh_scenes_[g] = rtcNewScene(device_);
+        rtcSetSceneBuildQuality(mesh_scenes_[g], to_embree(quality_));
+        RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+        rtcSetGeometryBuildQuality(geom, to_embree(quality_));
+        rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, v.data(), 0,
+                                   3 * sizeof(float), mesh.positions.size());
+        rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, idx.data(), 0,
+                                   3 * sizeof(uint32_t), mesh.size());
+        rtcCommitGeometry(geom);
+        rtcAttachGeometryByID(mesh_scenes_[g], geom, 0);
+        rtcReleaseGeometry(geom);
+        rtcCommitScene(mesh_scenes_[g]);
+        check(device_, "building a geometry's scene");
+    }
+    scene.for_each_instance([&](uint32_t inst, uint32_t g, const Affine& to_world) {
+        if (!mesh_scenes_[g]) return;
+        RTCGeometry instance = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_INSTANCE);
+        rtcSetGeometryInstancedScene(instance, mesh_scenes_[g]);
+        rtcSetGeometryTransform(instance, 0, RTC_FORMAT_FLOAT3X4_ROW_MAJOR, &to_world.m[0][0]);
+        rtcCommitGeometry(instance);
+        rtcAttachGeometryByID(scene_, instance, inst);
+        rtcReleaseGeometry(instance);
+    });
+    check(device_, "setting up the instances");
+    rtcCommitScene(scene_);
+    check(device_, "building the instanced scene");
 }
 
 AccelStats EmbreeAccel::stats() const {
@@ -398,6 +466,14 @@ void EmbreeAccel::trace_packet(Query query, std::span<const Ray> rays, std::span
 }
 
 }  // namespace
+
+std::unique_ptr<Accel> build_embree_instanced(const InstancedScene& scene, const AccelConfig& config) {
+    config.require_known({});
+    const auto start = std::chrono::steady_clock::now();
+    auto accel = std::make_unique<EmbreeAccel>(scene, config);
+    accel->set_build_ms(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    return accel;
+}
 
 void register_embree(std::vector<AccelInfo>& registry) {
     AccelInfo& info = registry.emplace_back(

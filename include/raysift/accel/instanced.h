@@ -1,0 +1,117 @@
+// InstancedAccel: the two-level (multi-level) structure over an
+// InstancedScene, as in Wald, Benthin and Slusallek, "Distributed
+// interactive ray tracing of dynamic scenes" (PVG 2003) and Embree's and
+// OptiX's TLAS/BLAS: any registered structure as the bottom level of each
+// geometry, a binned SAH BVH (Wald 2007) over the placements' boxes at each
+// group, nested to the scene's depth.
+//
+// A ray reaching a placement is carried into its object space by the
+// inverse affine map without renormalising the direction, so t is the same
+// in every level; the bottom structure is called through
+// Accel::trace_serial with tmax shrunk to the best hit so far. A
+// placement's box in its parent is the union of its object's cover boxes
+// transformed (a geometry's eight octant boxes, a group's BVH nodes at
+// depth 3), tighter than its transformed root box. Of equal t the hit with
+// the smaller (inst, prim) wins, so hits do not depend on traversal order.
+#pragma once
+
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "raysift/accel/accel.h"
+#include "raysift/accel/bvh/binary_bvh.h"
+#include "raysift/geometry/instances.h"
+#include "raysift/io/ray_files.h"
+
+namespace raysift {
+
+/// What a hit on an instanced scene adds to Hit: the .hits v2 ids (io/ray_files.h),
+/// inst the leaf placement (depth first), geom the geometry; Hit::prim is the triangle within it.
+using InstanceHit = HitIds;
+
+struct InstancedOptions {
+    std::string bottom = "bvh8";  ///< the registered structure built per geometry
+    AccelConfig bottom_config{};
+    uint32_t top_max_leaf = 4;    ///< placements per top-level leaf (1..16)
+    /// trace() reports Hit::prim as the triangle's id in InstancedScene::flatten()
+    /// (for a renderer that shades a flattened copy); trace_instanced is unchanged.
+    bool flat_prim_ids = false;
+};
+
+class InstancedAccel final : public Accel {
+public:
+    /// Validates the scene (InputError) and builds; the scene must outlive the structure.
+    InstancedAccel(const InstancedScene& scene, const InstancedOptions& options);
+
+    /// trace() with the instance and geometry of every hit.
+    void trace_instanced(Query query, std::span<const Ray> rays, std::span<Hit> hits,
+                         std::span<InstanceHit> instance_hits) const;
+
+    bool counts_traversal() const override { return false; }
+    uint64_t memory_bytes() const override;
+    /// Bytes of the top levels alone: nodes and placement records of every group.
+    uint64_t top_level_bytes() const;
+    AccelStats stats() const override;
+
+    /// A placement record: 48 bytes of inverse map, the object, the first leaf placement id below it.
+    struct Record {
+        Affine to_object;
+        uint32_t object;       ///< geometry index, or kGroupBit | group index
+        uint32_t leaf_offset;  ///< inst of its first leaf placement, relative to the group
+    };
+    static constexpr uint32_t kGroupBit = 0x80000000u;
+
+protected:
+    void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                     TraversalCounters* counters) const override;
+
+private:
+    /// One group's top level: a binary BVH whose leaves index the records directly (stored in leaf order).
+    struct Level {
+        std::vector<bvh::Bvh2Node> nodes;
+        std::vector<Record> records;
+        std::vector<BBox> cover;  ///< a few boxes covering the group in its own space
+    };
+    struct Best {
+        Hit hit;
+        InstanceHit ids;
+    };
+
+    void build_level(uint32_t group, std::vector<uint8_t>& built);
+    Best trace_ray(Query query, const Ray& ray) const;
+    /// Traverses level `group` in its own space; true when an any-hit query is done.
+    bool trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const;
+
+    const InstancedScene& scene_;
+    InstancedOptions options_;
+    std::vector<std::unique_ptr<Accel>> bottoms_;     ///< per geometry (null for an empty one)
+    std::vector<std::vector<BBox>> geometry_cover_;  ///< per geometry, in object space
+    std::vector<Level> levels_;                      ///< per group
+    std::vector<uint64_t> group_leaves_;             ///< leaf placements under each group
+    std::vector<uint64_t> first_flat_prim_;          ///< per inst, with flat_prim_ids
+};
+static_assert(sizeof(InstancedAccel::Record) == 56, "a placement record is 56 bytes");
+
+/// Builds the two-level structure, timing the build (stats().build_ms).
+std::unique_ptr<InstancedAccel> build_instanced_accel(const InstancedScene& scene, const InstancedOptions& options);
+
+/// A flat scene standing in for an instanced one where only its name, view
+/// and bounds are read (cameras, lights): one degenerate triangle, never
+/// hit, spanning the world bounds.
+Scene bounds_proxy(const InstancedScene& scene);
+/// The bounds proxy plus the world triangle of every primary ray's hit, in
+/// ray order: a small flat scene in which the standard workloads
+/// (render/workloads.h) find the same surface points as in the instanced one.
+Scene surface_proxy(const InstancedScene& scene, const InstancedAccel& accel, std::span<const Ray> primary);
+/// Every leaf placement's object-to-world map, by inst.
+std::vector<Affine> instance_transforms(const InstancedScene& scene);
+
+/// The ground truth for instanced scenes: every leaf placement of every ray,
+/// the ray carried down the instance graph exactly as InstancedAccel carries
+/// it, every triangle of the geometry tested by brute force.
+void trace_instanced_reference(const InstancedScene& scene, Query query, std::span<const Ray> rays,
+                               std::span<Hit> hits, std::span<InstanceHit> instance_hits);
+
+}  // namespace raysift

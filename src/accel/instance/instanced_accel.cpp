@@ -1,0 +1,317 @@
+// InstancedAccel (accel/instanced.h): the two-level structure after Wald,
+// Benthin and Slusallek (PVG 2003), top levels built with the binned SAH
+// builder of Wald (IEEE RT 2007), boxes tested with Ize's robust slab test
+// (JCGT 2013); and the brute-force-over-placements reference.
+#include "raysift/accel/instanced.h"
+
+#include <algorithm>
+#include <functional>
+#include <numeric>
+#include <stdexcept>
+
+#include "raysift/accel/brute_force.h"
+#include "raysift/accel/bvh/binned_sah_builder.h"
+#include "raysift/accel/bvh/ray_box.h"
+#include "raysift/core/error.h"
+#include "raysift/core/parallel.h"
+
+namespace raysift {
+
+namespace {
+
+/// Deeper than any top-level tree (the builder splits at the median beyond depth 48).
+constexpr int kStackSize = 128;
+/// Depth of the BVH nodes that cover a group in its parent (up to 2^3 boxes).
+constexpr int kCoverDepth = 3;
+
+/// The order of instanced hits: nearer, or as near with a smaller (inst, prim).
+bool instance_precedes(float t, uint32_t inst, uint32_t prim, const Hit& best, const InstanceHit& best_ids) {
+    if (t != best.t) return t < best.t;
+    if (inst != best_ids.inst) return inst < best_ids.inst;
+    return prim < best.prim;
+}
+
+/// Eight boxes covering a mesh: its triangles split by the octant of their centroid in the mesh's box.
+std::vector<BBox> octant_cover(const Scene& mesh) {
+    const BBox all = mesh.bounds();
+    const Vec3 mid = all.center();
+    std::vector<BBox> boxes(8);
+    for (size_t i = 0; i < mesh.size(); ++i) {
+        const Triangle t = mesh.triangle(i);
+        const Vec3 c = (t.v0 + t.v1 + t.v2) * (1.0f / 3.0f);
+        const int octant = (c.x > mid.x ? 1 : 0) | (c.y > mid.y ? 2 : 0) | (c.z > mid.z ? 4 : 0);
+        boxes[octant].extend(BBox::of_point(t.v0)).extend(t.v1).extend(t.v2);
+    }
+    std::erase_if(boxes, [](const BBox& b) { return b.is_empty(); });
+    return boxes;
+}
+
+/// The nodes of a binary BVH at depth kCoverDepth (or leaves above it).
+std::vector<BBox> tree_cover(const std::vector<bvh::Bvh2Node>& nodes) {
+    std::vector<BBox> boxes;
+    if (nodes.empty()) return boxes;
+    std::function<void(uint32_t, int)> visit = [&](uint32_t n, int depth) {
+        if (nodes[n].is_leaf() || depth == kCoverDepth) {
+            boxes.push_back(nodes[n].bbox());
+            return;
+        }
+        visit(nodes[n].index, depth + 1);
+        visit(nodes[n].index + 1, depth + 1);
+    };
+    visit(0, 0);
+    return boxes;
+}
+
+BBox placed_box(const Affine& m, const std::vector<BBox>& cover) {
+    BBox out;
+    for (const BBox& b : cover) out.extend(m.box(b));
+    return out;
+}
+
+}  // namespace
+
+InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptions& options)
+    : scene_(scene), options_(options) {
+    if (options_.top_max_leaf < 1 || options_.top_max_leaf > 16)
+        throw std::invalid_argument("instancing: top_max_leaf must be 1..16");
+    scene.validate();
+    const size_t geometries = scene.geometries.size();
+    bottoms_.resize(geometries);
+    geometry_cover_.resize(geometries);
+    // Only the geometries that something places are built.
+    std::vector<uint8_t> placed(geometries, 0);
+    for (const InstanceGroup& g : scene.groups)
+        for (const Placement& p : g.placements)
+            if (p.object.kind == ObjectRef::Kind::geometry) placed[p.object.index] = 1;
+    for (size_t i = 0; i < geometries; ++i) {
+        if (!placed[i] || scene.geometries[i].empty()) continue;
+        bottoms_[i] = build_accel(options_.bottom, scene.geometries[i], options_.bottom_config);
+        geometry_cover_[i] = octant_cover(scene.geometries[i]);
+    }
+    levels_.resize(scene.groups.size());
+    for (uint32_t g = 0; g < scene.groups.size(); ++g) group_leaves_.push_back(scene.leaf_count(g));
+    std::vector<uint8_t> built(scene.groups.size(), 0);
+    build_level(scene.root, built);
+    if (options_.flat_prim_ids) {
+        if (scene.virtual_triangles() >= kInvalidPrim)
+            throw InputError(scene.name + ": too many triangles to number them flat (flat_prim_ids)");
+        uint64_t next = 0;
+        scene.for_each_instance([&](uint32_t, uint32_t geom, const Affine&) {
+            first_flat_prim_.push_back(next);
+            next += scene.geometries[geom].size();
+        });
+    }
+}
+
+void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
+    if (built[group]) return;
+    built[group] = 1;
+    const std::vector<Placement>& placements = scene_.groups[group].placements;
+    for (const Placement& p : placements)
+        if (p.object.kind == ObjectRef::Kind::group) build_level(p.object.index, built);
+
+    // Records of the placements that hold any triangle, with their leaf offsets.
+    std::vector<Record> records;
+    std::vector<uint32_t> source;  // placement index of each record
+    uint32_t offset = 0;
+    for (size_t i = 0; i < placements.size(); ++i) {
+        const Placement& p = placements[i];
+        const bool is_group = p.object.kind == ObjectRef::Kind::group;
+        const bool has_triangles = is_group ? !levels_[p.object.index].nodes.empty() : bool(bottoms_[p.object.index]);
+        if (has_triangles) {
+            records.push_back({p.transform.inverse(), is_group ? (kGroupBit | p.object.index) : p.object.index, offset});
+            source.push_back(uint32_t(i));
+        }
+        offset += is_group ? uint32_t(group_leaves_[p.object.index]) : 1u;
+    }
+    std::vector<BBox> boxes(records.size());
+    std::vector<Vec3> centres(records.size());
+    parallel_for(records.size(), 4096, [&](size_t lo, size_t hi) {
+        for (size_t r = lo; r < hi; ++r) {
+            const Placement& p = placements[source[r]];
+            const bool is_group = p.object.kind == ObjectRef::Kind::group;
+            boxes[r] = placed_box(p.transform, is_group ? levels_[p.object.index].cover : geometry_cover_[p.object.index]);
+            centres[r] = boxes[r].center();
+        }
+    });
+    Level& level = levels_[group];
+    if (records.empty()) return;
+    bvh::BinnedSahBuilder::Config config;
+    config.max_leaf = options_.top_max_leaf;
+    bvh::BinaryBvh tree = bvh::BinnedSahBuilder::build({boxes, centres}, config);
+    level.records.reserve(records.size());
+    for (uint32_t r : tree.prims) level.records.push_back(records[r]);
+    level.nodes = std::move(tree.nodes);
+    level.cover = tree_cover(level.nodes);
+}
+
+bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const {
+    const Level& level = levels_[group];
+    if (level.nodes.empty()) return false;
+    const bvh::BoxRay box_ray(ray);
+    const bvh::Bvh2Node* nodes = level.nodes.data();
+    float tnear;
+    if (!bvh::intersect_box(box_ray, nodes[0].lo, nodes[0].hi, best.hit.t, tnear)) return false;
+    struct Entry {
+        uint32_t node;
+        float tnear;
+    };
+    Entry stack[kStackSize];
+    int sp = 0;
+    uint32_t cur = 0;
+    while (true) {
+        const bvh::Bvh2Node& node = nodes[cur];
+        if (node.is_leaf()) {
+            for (uint32_t i = node.index, end = node.index + node.count; i < end; ++i) {
+                const Record& rec = level.records[i];
+                Ray local = rec.to_object.ray(ray);
+                local.tmax = std::min(ray.tmax, best.hit.t);
+                const uint32_t inst = leaf_base + rec.leaf_offset;
+                if (rec.object & kGroupBit) {
+                    if (trace_level(rec.object & ~kGroupBit, query, local, inst, best)) return true;
+                    continue;
+                }
+                Hit h;
+                bottoms_[rec.object]->trace_serial(query, {&local, 1}, {&h, 1});
+                if (h.is_hit() && (query == Query::any || instance_precedes(h.t, inst, h.prim, best.hit, best.ids))) {
+                    best = {h, {inst, rec.object}};
+                    if (query == Query::any) return true;
+                }
+            }
+        } else {
+            const bvh::Bvh2Node& left = nodes[node.index];
+            const bvh::Bvh2Node& right = nodes[node.index + 1];
+            float tl, tr;
+            const bool hl = bvh::intersect_box(box_ray, left.lo, left.hi, best.hit.t, tl);
+            const bool hr = bvh::intersect_box(box_ray, right.lo, right.hi, best.hit.t, tr);
+            if (hl && hr) {
+                const bool left_first = tl <= tr;
+                cur = left_first ? node.index : node.index + 1;
+                stack[sp++] = {left_first ? node.index + 1 : node.index, left_first ? tr : tl};
+                continue;
+            }
+            if (hl || hr) {
+                cur = hl ? node.index : node.index + 1;
+                continue;
+            }
+        }
+        while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
+        if (sp == 0) return false;
+        cur = stack[--sp].node;
+    }
+}
+
+InstancedAccel::Best InstancedAccel::trace_ray(Query query, const Ray& ray) const {
+    Best best;
+    if (!is_traceable(ray)) return best;
+    best.hit.t = ray.tmax;  // the window's end: a first hit at exactly tmax is taken (its prim beats kInvalidPrim)
+    trace_level(scene_.root, query, ray, 0, best);
+    if (!best.hit.is_hit()) best = Best{};
+    return best;
+}
+
+void InstancedAccel::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
+                                 TraversalCounters*) const {
+    for (size_t i = 0; i < rays.size(); ++i) {
+        const Best b = trace_ray(query, rays[i]);
+        hits[i] = b.hit;
+        if (options_.flat_prim_ids && b.hit.is_hit()) hits[i].prim = uint32_t(first_flat_prim_[b.ids.inst] + b.hit.prim);
+    }
+}
+
+void InstancedAccel::trace_instanced(Query query, std::span<const Ray> rays, std::span<Hit> hits,
+                                     std::span<InstanceHit> instance_hits) const {
+    if (hits.size() != rays.size() || instance_hits.size() != rays.size())
+        throw std::invalid_argument("trace_instanced: hits and rays differ in size");
+    parallel_for(rays.size(), kChunk, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) {
+            const Best b = trace_ray(query, rays[i]);
+            hits[i] = b.hit;
+            instance_hits[i] = b.ids;
+        }
+    });
+}
+
+uint64_t InstancedAccel::top_level_bytes() const {
+    uint64_t bytes = 0;
+    for (const Level& l : levels_)
+        bytes += l.nodes.size() * sizeof(bvh::Bvh2Node) + l.records.size() * sizeof(Record);
+    return bytes;
+}
+
+uint64_t InstancedAccel::memory_bytes() const {
+    uint64_t bytes = top_level_bytes();
+    for (const auto& b : bottoms_)
+        if (b) bytes += b->memory_bytes();
+    return bytes;
+}
+
+AccelStats InstancedAccel::stats() const {
+    AccelStats s{build_ms(), memory_bytes(), {}};
+    const double instances = double(scene_.instance_count());
+    uint64_t records = 0;
+    for (const Level& l : levels_) records += l.records.size();
+    s.figures = {{"instances", instances},
+                 {"geometries", double(scene_.geometries.size())},
+                 {"unique triangles", double(scene_.unique_triangles())},
+                 {"virtual triangles", double(scene_.virtual_triangles())},
+                 {"top-level bytes", double(top_level_bytes())},
+                 {"top-level bytes per placement", records ? double(top_level_bytes()) / double(records) : 0.0},
+                 {"bottom-level bytes", double(memory_bytes() - top_level_bytes())},
+                 {"bytes per instance", instances > 0 ? double(memory_bytes()) / instances : 0.0}};
+    return s;
+}
+
+namespace {
+
+struct ReferenceWalk {
+    const InstancedScene& scene;
+    const std::vector<std::unique_ptr<BruteForce>>& brute;
+    const std::vector<uint64_t>& leaves;  // per group
+    Query query;
+
+    void group(uint32_t g, const Ray& ray, uint32_t leaf_base, Hit& best, InstanceHit& ids) const {
+        uint32_t offset = 0;
+        for (const Placement& p : scene.groups[g].placements) {
+            Ray local = p.transform.inverse().ray(ray);
+            local.tmax = std::min(ray.tmax, best.is_hit() ? best.t : ray.tmax);
+            const uint32_t inst = leaf_base + offset;
+            if (p.object.kind == ObjectRef::Kind::group) {
+                group(p.object.index, local, inst, best, ids);
+                offset += uint32_t(leaves[p.object.index]);
+                continue;
+            }
+            ++offset;
+            if (!brute[p.object.index]) continue;
+            Hit h;
+            brute[p.object.index]->trace_serial(query, {&local, 1}, {&h, 1});
+            if (!h.is_hit()) continue;
+            const bool better = !best.is_hit() || instance_precedes(h.t, inst, h.prim, best, ids);
+            if (better && (query == Query::closest || !best.is_hit())) best = h, ids = {inst, p.object.index};
+        }
+    }
+};
+
+}  // namespace
+
+void trace_instanced_reference(const InstancedScene& scene, Query query, std::span<const Ray> rays,
+                               std::span<Hit> hits, std::span<InstanceHit> instance_hits) {
+    scene.validate();
+    std::vector<std::unique_ptr<BruteForce>> brute(scene.geometries.size());
+    for (size_t i = 0; i < brute.size(); ++i)
+        if (!scene.geometries[i].empty()) brute[i] = std::make_unique<BruteForce>(scene.geometries[i]);
+    std::vector<uint64_t> leaves(scene.groups.size());
+    for (uint32_t g = 0; g < leaves.size(); ++g) leaves[g] = scene.leaf_count(g);
+    const ReferenceWalk walk{scene, brute, leaves, query};
+    parallel_for(rays.size(), 64, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) {
+            Hit best;
+            InstanceHit ids;
+            if (is_traceable(rays[i])) walk.group(scene.root, rays[i], 0, best, ids);
+            hits[i] = best;
+            instance_hits[i] = ids;
+        }
+    });
+}
+
+}  // namespace raysift

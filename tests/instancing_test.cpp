@@ -1,0 +1,314 @@
+// Instancing: the scene model (geometry/instances.h) and the two-level
+// structure (accel/instanced.h) over several bottom structures, against the
+// brute-force walk over every placement, on scenes with non-uniform scale,
+// mirroring, large translations and nesting; and the graph's errors.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "raysift/accel/instanced.h"
+#include "raysift/core/error.h"
+#include "raysift/io/instanced.h"
+#include "test_support.h"
+
+namespace raysift {
+namespace {
+
+using test::random_triangles;
+
+Placement place(ObjectRef::Kind kind, uint32_t index, const Affine& m, std::string name = {}) {
+    return {{kind, index}, m, std::move(name)};
+}
+
+/// A random map with non-uniform scale, a random rotation and, where asked, a mirror.
+Affine random_map(std::mt19937& rng, float spread, bool mirror) {
+    std::uniform_real_distribution<float> u(-1, 1), scale(0.3f, 3.0f);
+    const Vec3 axis = normalize(Vec3{u(rng), u(rng), u(rng)} + Vec3{0, 0, 0.01f});
+    Vec3 s{scale(rng), scale(rng), scale(rng)};
+    if (mirror) s.x = -s.x;
+    return Affine::translation(Vec3{u(rng), u(rng), u(rng)} * spread) * Affine::rotation(axis, u(rng) * 180.0f) *
+           Affine::scaling(s);
+}
+
+/// Three random meshes placed `n` times (every third mirrored), and, when
+/// nested, groups of them placed again: leaf placements in three levels.
+InstancedScene random_instanced(uint32_t seed, size_t n, bool nested, float spread = 6.0f) {
+    std::mt19937 rng(seed);
+    InstancedScene s;
+    s.name = "random-instanced";
+    for (uint32_t g = 0; g < 3; ++g) s.geometries.push_back(random_triangles(60 + 40 * g, seed + g));
+    s.groups.push_back({"root", {}});
+    for (size_t i = 0; i < n; ++i)
+        s.groups[0].placements.push_back(
+            place(ObjectRef::Kind::geometry, uint32_t(i % 3), random_map(rng, spread, i % 3 == 0)));
+    if (nested) {
+        // A group of four meshes, and a group placing that group twice, each placed at the root.
+        s.groups.push_back({"inner", {}});
+        for (uint32_t i = 0; i < 4; ++i)
+            s.groups[1].placements.push_back(place(ObjectRef::Kind::geometry, i % 3, random_map(rng, 2.0f, i == 1)));
+        s.groups.push_back({"outer", {}});
+        for (uint32_t i = 0; i < 2; ++i)
+            s.groups[2].placements.push_back(place(ObjectRef::Kind::group, 1, random_map(rng, 3.0f, i == 0)));
+        for (uint32_t i = 0; i < 3; ++i)
+            s.groups[0].placements.push_back(place(ObjectRef::Kind::group, 2, random_map(rng, spread, i == 2)));
+        s.groups[0].placements.push_back(place(ObjectRef::Kind::group, 1, random_map(rng, spread, false)));
+    }
+    return s;
+}
+
+/// Rays from around the scene's box towards random points inside it, some with a finite window.
+std::vector<Ray> rays_through(const BBox& box, size_t n, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(0, 1);
+    const Vec3 d = box.diagonal();
+    auto inside = [&] { return box.lo + Vec3{u(rng) * d.x, u(rng) * d.y, u(rng) * d.z}; };
+    std::vector<Ray> rays;
+    for (size_t i = 0; i < n; ++i) {
+        const Vec3 from = box.center() + (inside() - box.center()) * 2.5f;
+        Ray r{from, 0.0f, inside() - from};
+        if (i % 5 == 0) r.tmax = 0.8f;
+        rays.push_back(r);
+    }
+    return rays;
+}
+
+/// Instanced agreement (shared/spec/ray-files.md v2): both miss, or both hit with
+/// equal (inst, prim) or t within the tolerance; for occlusion only hit or miss.
+bool instanced_agree(const Hit& a, const InstanceHit& ia, const Hit& b, const InstanceHit& ib, Query q) {
+    if (a.is_hit() != b.is_hit()) return false;
+    if (!a.is_hit() || q == Query::any) return true;
+    if (ia.inst == ib.inst && a.prim == b.prim) return ia.geom == ib.geom;
+    return hits_agree(a, b, q);
+}
+
+void expect_matches_reference(const InstancedScene& scene, const InstancedAccel& accel, std::span<const Ray> rays,
+                              const std::string& what) {
+    for (Query q : {Query::closest, Query::any}) {
+        std::vector<Hit> want(rays.size()), got(rays.size());
+        std::vector<InstanceHit> want_ids(rays.size()), got_ids(rays.size());
+        trace_instanced_reference(scene, q, rays, want, want_ids);
+        accel.trace_instanced(q, rays, got, got_ids);
+        size_t hits = 0, bad = 0, other_ids = 0;
+        for (size_t i = 0; i < rays.size(); ++i) {
+            hits += want[i].is_hit();
+            if (!instanced_agree(got[i], got_ids[i], want[i], want_ids[i], q) && bad++ < 3)
+                ADD_FAILURE() << what << " ray " << i << " " << test::describe(rays[i]) << ": got "
+                              << test::describe(got[i]) << " inst " << got_ids[i].inst << ", want "
+                              << test::describe(want[i]) << " inst " << want_ids[i].inst;
+            // The rule above forgives another (inst, prim) at the same t; the same
+            // arithmetic must find the same one but for near-ties between kernels.
+            if (q == Query::closest && want[i].is_hit() &&
+                (got_ids[i].inst != want_ids[i].inst || got[i].prim != want[i].prim))
+                ++other_ids;
+        }
+        EXPECT_EQ(bad, 0u) << what;
+        EXPECT_LE(other_ids, hits / 200) << what << ": hits on another instance or triangle";
+        EXPECT_GT(hits, rays.size() / 10) << what << ": too few rays hit to test anything";
+    }
+}
+
+TEST(InstancingAffine, InverseUndoesTheMapAndNormalsStayPerpendicular) {
+    std::mt19937 rng(3);
+    for (int k = 0; k < 20; ++k) {
+        const Affine m = random_map(rng, 1000.0f, k % 2 == 1);
+        const Affine inv = m.inverse();
+        const Vec3 p{0.3f, -1.2f, 2.5f};
+        const Vec3 back = inv.point(m.point(p));
+        EXPECT_NEAR(length(back - p), 0.0f, 1e-2f) << k;  // translations up to 1000
+        // A tangent and the normal carried to the placed surface stay perpendicular; mirrors keep the side.
+        const Vec3 e1{1, 0, 0}, e2{0, 1, 0}, n{0, 0, 1};
+        const Vec3 placed_n = m.normal(n);
+        EXPECT_NEAR(dot(normalize(placed_n), normalize(m.vector(e1))), 0.0f, 1e-4f);
+        EXPECT_GT(dot(placed_n, cross(m.vector(e1), m.vector(e2))) * float(m.determinant() > 0 ? 1 : -1), 0.0f);
+    }
+}
+
+TEST(InstancingScene, CountsInstancesAndVirtualTriangles) {
+    const InstancedScene s = random_instanced(1, 9, true);
+    // Root: 9 meshes, 3 x outer (2 x inner of 4) and 1 x inner: 9 + 24 + 4 leaves.
+    EXPECT_EQ(s.instance_count(), 37u);
+    uint64_t tris = 0;
+    std::vector<uint32_t> seen;
+    s.for_each_instance([&](uint32_t inst, uint32_t geom, const Affine&) {
+        seen.push_back(inst);
+        tris += s.geometries[geom].size();
+    });
+    EXPECT_EQ(s.virtual_triangles(), tris);
+    EXPECT_EQ(s.unique_triangles(), 60u + 100u + 140u);
+    for (uint32_t i = 0; i < seen.size(); ++i) EXPECT_EQ(seen[i], i);
+    std::vector<uint64_t> first;
+    EXPECT_EQ(s.flatten(&first).size(), tris);
+    EXPECT_EQ(first.size(), 37u);
+}
+
+class InstancingBottom : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(InstancingBottom, MatchesTheBruteForceWalkOverEveryPlacement) {
+    for (bool nested : {false, true}) {
+        const InstancedScene scene = random_instanced(7, 24, nested);
+        const InstancedAccel accel(scene, {GetParam(), {}, 4});
+        const auto rays = rays_through(scene.bounds(), test::scaled(1500), 11);
+        expect_matches_reference(scene, accel, rays, std::string(GetParam()) + (nested ? " nested" : " flat"));
+    }
+}
+
+TEST_P(InstancingBottom, LargeTranslationsAndExtremeScales) {
+    // Copies far from the origin (1e5) at scales from 1e-3 to 1e3, all mirrored along one axis.
+    InstancedScene s;
+    s.name = "far";
+    s.geometries.push_back(random_triangles(80, 5));
+    s.groups.push_back({"root", {}});
+    std::mt19937 rng(9);
+    for (int i = 0; i < 12; ++i) {
+        const float scale = std::pow(10.0f, float(i % 7) - 3.0f);
+        const Vec3 at{1e5f + float(i) * 2e3f, -1e5f, 3e4f};
+        s.groups[0].placements.push_back(place(ObjectRef::Kind::geometry, 0,
+                                               Affine::translation(at) * Affine::scaling({-scale, scale, 0.5f * scale})));
+    }
+    const InstancedAccel accel(s, {GetParam(), {}, 2});
+    // Rays aimed at each copy from near it, so small copies are hit too.
+    std::vector<Ray> rays;
+    std::uniform_real_distribution<float> u(-0.5f, 0.5f);
+    s.for_each_instance([&](uint32_t, uint32_t, const Affine& m) {
+        for (int k = 0; k < 60; ++k) {
+            const Vec3 target = m.point({u(rng), u(rng), u(rng)});
+            const Vec3 from = m.point(Vec3{u(rng), u(rng), u(rng)} * 8.0f + Vec3{0, 0, 6});
+            rays.push_back({from, 0.0f, target - from});
+        }
+    });
+    expect_matches_reference(s, accel, rays, GetParam());
+}
+
+INSTANTIATE_TEST_SUITE_P(Bottoms, InstancingBottom,
+                         ::testing::Values("bvh8", "bvh2", "kdtree-sah", "grid", "grid2", "octree", "brute-force"),
+                         [](const auto& info) {
+                             std::string n = info.param;
+                             for (char& c : n)
+                                 if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                             return n;
+                         });
+
+TEST(InstancingAccel, AgreesWithTheFlattenedSceneUnderBruteForce) {
+    const InstancedScene scene = random_instanced(21, 30, true);
+    std::vector<uint64_t> first;
+    const Scene flat = scene.flatten(&first);
+    const InstancedAccel accel(scene, {});
+    BruteForce brute(flat);
+    const auto rays = rays_through(scene.bounds(), test::scaled(2000), 4);
+    std::vector<Hit> got(rays.size()), want(rays.size());
+    std::vector<InstanceHit> ids(rays.size());
+    accel.trace_instanced(Query::closest, rays, got, ids);
+    brute.trace(Query::closest, rays, want);
+    size_t agree = 0, hits = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+        hits += want[i].is_hit();
+        Hit mapped = got[i];
+        if (got[i].is_hit()) mapped.prim = uint32_t(first[ids[i].inst] + got[i].prim);
+        agree += hits_agree(mapped, want[i], Query::closest);
+    }
+    // The flattened triangles are rounded once in world space, the placed ones
+    // meet rays rounded into object space: edge rays may differ, rarely.
+    EXPECT_GE(double(agree), 0.995 * double(rays.size())) << agree << " of " << rays.size();
+    EXPECT_GT(hits, rays.size() / 5);
+}
+
+TEST(InstancingAccel, TraceGivesTheSameHitsAsTraceInstanced) {
+    const InstancedScene scene = random_instanced(2, 16, true);
+    const InstancedAccel accel(scene, {"bvh8", {}, 4});
+    const auto rays = rays_through(scene.bounds(), 500, 8);
+    std::vector<Hit> a(rays.size()), b(rays.size());
+    std::vector<InstanceHit> ids(rays.size());
+    accel.trace(Query::closest, rays, a);
+    accel.trace_instanced(Query::closest, rays, b, ids);
+    for (size_t i = 0; i < rays.size(); ++i) {
+        EXPECT_EQ(a[i].prim, b[i].prim);
+        EXPECT_EQ(a[i].t, b[i].t);
+        EXPECT_EQ(b[i].is_hit(), ids[i].inst != kInvalidPrim);
+    }
+}
+
+TEST(InstancingAccel, UntraceableRaysMissAndStatsCountInstances) {
+    const InstancedScene scene = random_instanced(4, 10, false);
+    const InstancedAccel accel(scene, {});
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    std::vector<Ray> rays{{{nan, 0, 0}, 0, {1, 0, 0}}, {{0, 0, 0}, 0, {0, 0, 0}}, {{0, 0, 0}, 1, {1, 0, 0}, 0}};
+    std::vector<Hit> hits(rays.size());
+    std::vector<InstanceHit> ids(rays.size());
+    accel.trace_instanced(Query::closest, rays, hits, ids);
+    for (size_t i = 0; i < rays.size(); ++i) EXPECT_FALSE(hits[i].is_hit()) << i;
+    const AccelStats s = accel.stats();
+    auto figure = [&](const std::string& name) {
+        for (const auto& [k, v] : s.figures)
+            if (k == name) return v;
+        ADD_FAILURE() << "no figure " << name;
+        return 0.0;
+    };
+    EXPECT_EQ(figure("instances"), 10.0);
+    EXPECT_EQ(figure("virtual triangles"), double(scene.virtual_triangles()));
+    EXPECT_GT(figure("top-level bytes per placement"), double(sizeof(InstancedAccel::Record)));
+    EXPECT_LE(figure("top-level bytes per placement"), 120.0);
+}
+
+InstancedScene two_groups() {
+    InstancedScene s;
+    s.name = "graph";
+    s.geometries.push_back(random_triangles(10, 1));
+    s.groups.push_back({"root", {place(ObjectRef::Kind::group, 1, Affine::identity(), "tree")}});
+    s.groups.push_back({"tree", {place(ObjectRef::Kind::geometry, 0, Affine::identity(), "leaf")}});
+    return s;
+}
+
+void expect_input_error(const InstancedScene& s, const std::string& fragment) {
+    try {
+        s.validate();
+        ADD_FAILURE() << "no error, expected one naming '" << fragment << "'";
+    } catch (const InputError& e) {
+        EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+}
+
+TEST(InstancingScene, RejectsCyclesDanglingIdsSingularMapsAndDeepNesting) {
+    InstancedScene cycle = two_groups();
+    cycle.groups[1].placements.push_back(place(ObjectRef::Kind::group, 0, Affine::identity(), "back-to-root"));
+    expect_input_error(cycle, "tree/back-to-root");
+
+    InstancedScene dangling = two_groups();
+    dangling.groups[1].placements[0].object.index = 5;
+    expect_input_error(dangling, "tree/leaf: geometry 5 does not exist");
+
+    InstancedScene singular = two_groups();
+    singular.groups[1].placements[0].transform = Affine::scaling({1, 0, 1});
+    expect_input_error(singular, "singular");
+
+    InstancedScene nan = two_groups();
+    nan.groups[0].placements[0].transform.m[1][3] = std::numeric_limits<float>::quiet_NaN();
+    expect_input_error(nan, "root/tree: the transform is not finite");
+
+    // A chain of groups deeper than the limit: every level is counted, the error names the first one too deep.
+    InstancedScene deep = two_groups();
+    deep.max_depth = 2;
+    EXPECT_NO_THROW(deep.validate());
+    deep.groups[1].placements[0] = place(ObjectRef::Kind::group, 2, Affine::identity(), "branch");
+    deep.groups.push_back({"twig", {place(ObjectRef::Kind::geometry, 0, Affine::identity(), "bud")}});
+    expect_input_error(deep, "twig/bud: instances nested deeper than the maximum depth 2");
+    EXPECT_THROW(InstancedAccel(deep, {}), InputError);
+}
+
+TEST(InstancingBuiltin, ForestsAreDeterministicAndNested) {
+    const InstancedScene a = load_instanced_scene("builtin:forest-50");
+    const InstancedScene b = load_instanced_scene("builtin:forest-50");
+    ASSERT_EQ(a.groups[a.root].placements.size(), b.groups[b.root].placements.size());
+    EXPECT_EQ(a.instance_count(), 51u);  // 50 models and the ground
+    EXPECT_EQ(a.groups[a.root].placements[7].transform.m, b.groups[b.root].placements[7].transform.m);
+    const InstancedScene nested = load_instanced_scene("builtin:forest-nested-3");
+    EXPECT_EQ(nested.instance_count(), 3u * 16u + 1u);
+    EXPECT_NO_THROW(nested.validate());
+    EXPECT_THROW(load_instanced_scene("builtin:forest-0"), InputError);
+    EXPECT_THROW(load_instanced_scene("builtin:forest-x"), InputError);
+    const InstancedAccel accel(nested, {});
+    const auto rays = rays_through(nested.bounds(), test::scaled(200), 2);
+    expect_matches_reference(nested, accel, rays, "forest-nested-3");
+}
+
+}  // namespace
+}  // namespace raysift

@@ -1,0 +1,35 @@
+// The command line over instanced scenes (builtin:forest-N, .gltf, .pbrt):
+// --flatten, and building a named structure as the bottom level of the
+// two-level structure (embree: Embree's own instancing).
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <memory>
+#include <string>
+
+#include "raysift/accel/instanced.h"
+#include "raysift/io/instanced.h"
+#include "raysift/render/world.h"
+
+namespace raysift::cli {
+
+/// Flattened scenes larger than this are refused (about 36 bytes a triangle before any structure).
+inline constexpr uint64_t kMaxFlattenedTriangles = 200'000'000;
+
+void add_flatten_flag(CLI::App& cmd, bool& flatten);
+/// The flat scene a command works on: the world triangles with --flatten
+/// (InputError when they would not fit), else the bounds proxy.
+Scene flat_scene_for(const InstancedScene& scene, bool flatten);
+/// `name` built over the instanced scene: embree's instancing, or the two-level structure over `name`.
+std::unique_ptr<Accel> build_instanced(const InstancedScene& scene, const std::string& name, const AccelConfig& config);
+
+/// The renderer's world of an instanced scene: its triangles flattened for
+/// shading, one material per geometry from its base colour, the default light.
+World instanced_world(const InstancedScene& scene);
+/// The structure a renderer traces an instanced scene's world with: the
+/// two-level one over `name` reporting flattened triangle ids (or with
+/// --flatten the flat structure over the world's triangles).
+std::unique_ptr<Accel> build_render_accel(const InstancedScene* scene, bool flatten, const std::string& name,
+                                          const World& world, const AccelConfig& config);
+
+}  // namespace raysift::cli
