@@ -50,7 +50,8 @@ struct BenchScene {
     std::optional<InstancedScene> instanced;
     bool flattened = false;  ///< an instanced scene benchmarked flat (--flatten)
     bool two_level() const { return instanced && !flattened; }
-    uint64_t triangles() const { return instanced ? instanced->unique_triangles() : flat.size(); }
+    /// Unique triangles of a two-level scene, else the flat scene's.
+    uint64_t triangles() const { return two_level() ? instanced->unique_triangles() : flat.size(); }
 };
 
 struct Workload {

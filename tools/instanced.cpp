@@ -25,7 +25,7 @@ std::unique_ptr<Accel> build_instanced(const InstancedScene& scene, const std::s
 #ifdef RAYSIFT_HAVE_EMBREE
     if (name == "embree") return build_embree_instanced(scene, config);
 #endif
-    return build_instanced_accel(scene, {name, config});
+    return build_instanced_accel(scene, instanced_options(name, config));
 }
 
 World instanced_world(const InstancedScene& scene) {
@@ -48,7 +48,7 @@ World instanced_world(const InstancedScene& scene) {
 std::unique_ptr<Accel> build_render_accel(const InstancedScene* scene, bool flatten, const std::string& name,
                                           const World& world, const AccelConfig& config) {
     if (!scene || flatten) return build_accel(name, world.scene, config);
-    InstancedOptions options{name, config};
+    InstancedOptions options = instanced_options(name, config);
     options.flat_prim_ids = true;
     return build_instanced_accel(*scene, options);
 }

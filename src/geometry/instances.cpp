@@ -36,11 +36,19 @@ Affine Affine::rotation(const Vec3& axis, float degrees) {
 }
 
 BBox Affine::box(const BBox& b) const {
+    if (b.is_empty()) return {};
+    // Arvo's box transform (Graphics Gems, 1990): the centre mapped, the half
+    // extent by |L|; widened by the rounding of both, so it holds every corner.
+    const Vec3 c = b.center(), e = b.diagonal() * 0.5f;
     BBox out;
-    if (b.is_empty()) return out;
-    for (int corner = 0; corner < 8; ++corner) {
-        const Vec3 p{(corner & 1) ? b.hi.x : b.lo.x, (corner & 2) ? b.hi.y : b.lo.y, (corner & 4) ? b.hi.z : b.lo.z};
-        out.extend(point(p));
+    for (int r = 0; r < 3; ++r) {
+        const float centre = m[r][0] * c.x + m[r][1] * c.y + m[r][2] * c.z + m[r][3];
+        const float half = std::fabs(m[r][0]) * e.x + std::fabs(m[r][1]) * e.y + std::fabs(m[r][2]) * e.z;
+        const float magnitude = std::fabs(m[r][0] * c.x) + std::fabs(m[r][1] * c.y) + std::fabs(m[r][2] * c.z) +
+                                std::fabs(m[r][3]) + half;
+        const float pad = 8.0f * std::numeric_limits<float>::epsilon() * magnitude;
+        out.lo[r] = centre - half - pad;
+        out.hi[r] = centre + half + pad;
     }
     return out;
 }
@@ -63,11 +71,12 @@ Affine Affine::inverse() const {
     const double det = determinant();
     const auto& a = m;
     // The adjugate of L over the determinant, then t' = -L^-1 t.
+    const double scale = 1.0 / det;
     double inv[3][3];
     for (int r = 0; r < 3; ++r) {
         for (int c = 0; c < 3; ++c) {
             const int r1 = (c + 1) % 3, r2 = (c + 2) % 3, c1 = (r + 1) % 3, c2 = (r + 2) % 3;
-            inv[r][c] = (double(a[r1][c1]) * a[r2][c2] - double(a[r1][c2]) * a[r2][c1]) / det;
+            inv[r][c] = (double(a[r1][c1]) * a[r2][c2] - double(a[r1][c2]) * a[r2][c1]) * scale;
         }
     }
     Affine out;
@@ -125,21 +134,19 @@ void check_group(const InstancedScene& s, uint32_t g, uint32_t depth, std::vecto
     const InstanceGroup& group = s.groups[g];
     for (size_t i = 0; i < group.placements.size(); ++i) {
         const Placement& p = group.placements[i];
-        const std::string label = placement_label(s, group, i);
-        if (!p.transform.is_finite()) throw InputError(label + ": the transform is not finite");
+        auto fail = [&](const std::string& what) { return InputError(placement_label(s, group, i) + ": " + what); };
+        if (!p.transform.is_finite()) throw fail("the transform is not finite");
         const double det = p.transform.determinant();
-        if (!(std::fabs(det) > 1e-30)) throw InputError(label + ": the transform is singular (determinant 0)");
+        if (!(std::fabs(det) > 1e-30)) throw fail("the transform is singular (determinant 0)");
         if (depth + 1 > s.max_depth)
-            throw InputError(label + ": instances nested deeper than the maximum depth " +
-                             std::to_string(s.max_depth));
+            throw fail("instances nested deeper than the maximum depth " + std::to_string(s.max_depth));
         if (p.object.kind == ObjectRef::Kind::geometry) {
             if (p.object.index >= s.geometries.size())
-                throw InputError(label + ": geometry " + std::to_string(p.object.index) + " does not exist");
+                throw fail("geometry " + std::to_string(p.object.index) + " does not exist");
             continue;
         }
-        if (p.object.index >= s.groups.size())
-            throw InputError(label + ": group " + std::to_string(p.object.index) + " does not exist");
-        if (on_path[p.object.index]) throw InputError(label + ": the instance graph has a cycle here");
+        if (p.object.index >= s.groups.size()) throw fail("group " + std::to_string(p.object.index) + " does not exist");
+        if (on_path[p.object.index]) throw fail("the instance graph has a cycle here");
         check_group(s, p.object.index, depth + 1, on_path, checked_depth);
     }
     on_path[g] = 0;

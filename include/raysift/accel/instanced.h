@@ -35,6 +35,7 @@ struct InstancedOptions {
     std::string bottom = "bvh8";  ///< the registered structure built per geometry
     AccelConfig bottom_config{};
     uint32_t top_max_leaf = 4;    ///< placements per top-level leaf (1..16)
+    bool top_morton = false;      ///< the top levels by the Morton builder (LBVH) instead of binned SAH
     /// trace() reports Hit::prim as the triangle's id in InstancedScene::flatten()
     /// (for a renderer that shades a flattened copy); trace_instanced is unchanged.
     bool flat_prim_ids = false;
@@ -80,6 +81,7 @@ private:
     };
 
     void build_level(uint32_t group, std::vector<uint8_t>& built);
+    bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> centres) const;
     Best trace_ray(Query query, const Ray& ray) const;
     /// Traverses level `group` in its own space; true when an any-hit query is done.
     bool trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const;
@@ -94,6 +96,10 @@ private:
 };
 static_assert(sizeof(InstancedAccel::Record) == 56, "a placement record is 56 bytes");
 
+/// The options of `bottom` under `config`: the keys top_leaf=N (1..16) and
+/// top_builder=binned|morton are the top level's (std::invalid_argument on
+/// a bad value), every other key the bottom structure's.
+InstancedOptions instanced_options(const std::string& bottom, const AccelConfig& config);
 /// Builds the two-level structure, timing the build (stats().build_ms).
 std::unique_ptr<InstancedAccel> build_instanced_accel(const InstancedScene& scene, const InstancedOptions& options);
 

@@ -11,6 +11,7 @@
 
 #include "raysift/accel/brute_force.h"
 #include "raysift/accel/bvh/binned_sah_builder.h"
+#include "raysift/accel/bvh/morton_builder.h"
 #include "raysift/accel/bvh/ray_box.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
@@ -110,23 +111,24 @@ void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
     for (const Placement& p : placements)
         if (p.object.kind == ObjectRef::Kind::group) build_level(p.object.index, built);
 
-    // Records of the placements that hold any triangle, with their leaf offsets.
-    std::vector<Record> records;
-    std::vector<uint32_t> source;  // placement index of each record
+    // The placements that hold any triangle, with their leaf offsets.
+    std::vector<uint32_t> source, offsets;
+    source.reserve(placements.size());
+    offsets.reserve(placements.size());
     uint32_t offset = 0;
     for (size_t i = 0; i < placements.size(); ++i) {
-        const Placement& p = placements[i];
-        const bool is_group = p.object.kind == ObjectRef::Kind::group;
-        const bool has_triangles = is_group ? !levels_[p.object.index].nodes.empty() : bool(bottoms_[p.object.index]);
-        if (has_triangles) {
-            records.push_back({p.transform.inverse(), is_group ? (kGroupBit | p.object.index) : p.object.index, offset});
+        const ObjectRef& object = placements[i].object;
+        const bool is_group = object.kind == ObjectRef::Kind::group;
+        if (is_group ? !levels_[object.index].nodes.empty() : bool(bottoms_[object.index])) {
             source.push_back(uint32_t(i));
+            offsets.push_back(offset);
         }
-        offset += is_group ? uint32_t(group_leaves_[p.object.index]) : 1u;
+        offset += is_group ? uint32_t(group_leaves_[object.index]) : 1u;
     }
-    std::vector<BBox> boxes(records.size());
-    std::vector<Vec3> centres(records.size());
-    parallel_for(records.size(), 4096, [&](size_t lo, size_t hi) {
+    if (source.empty()) return;
+    std::vector<BBox> boxes(source.size());
+    std::vector<Vec3> centres(source.size());
+    parallel_for(source.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t r = lo; r < hi; ++r) {
             const Placement& p = placements[source[r]];
             const bool is_group = p.object.kind == ObjectRef::Kind::group;
@@ -134,15 +136,35 @@ void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
             centres[r] = boxes[r].center();
         }
     });
+    bvh::BinaryBvh tree = build_top(boxes, centres);
+    boxes = {};
+    centres = {};
+    // The records in leaf order, so that a leaf indexes them directly.
     Level& level = levels_[group];
-    if (records.empty()) return;
-    bvh::BinnedSahBuilder::Config config;
-    config.max_leaf = options_.top_max_leaf;
-    bvh::BinaryBvh tree = bvh::BinnedSahBuilder::build({boxes, centres}, config);
-    level.records.reserve(records.size());
-    for (uint32_t r : tree.prims) level.records.push_back(records[r]);
+    level.records.resize(tree.prims.size());
+    parallel_for(tree.prims.size(), 4096, [&](size_t lo, size_t hi) {
+        for (size_t k = lo; k < hi; ++k) {
+            const uint32_t r = tree.prims[k];
+            const Placement& p = placements[source[r]];
+            const uint32_t object = p.object.kind == ObjectRef::Kind::group ? (kGroupBit | p.object.index) : p.object.index;
+            level.records[k] = {p.transform.inverse(), object, offsets[r]};
+        }
+    });
     level.nodes = std::move(tree.nodes);
     level.cover = tree_cover(level.nodes);
+}
+
+bvh::BinaryBvh InstancedAccel::build_top(std::span<const BBox> boxes, std::span<const Vec3> centres) const {
+    if (options_.top_morton) {
+        bvh::MortonBuilder::Config config;
+        config.max_leaf = options_.top_max_leaf;
+        return bvh::MortonBuilder::build({boxes, centres}, config);
+    }
+    bvh::BinnedSahBuilder::Config config;
+    config.max_leaf = options_.top_max_leaf;
+    config.bins = 16;  // Wald's count
+    config.leaf_block = options_.top_max_leaf;  // leaves costed whole: fewer nodes, more placements per leaf
+    return bvh::BinnedSahBuilder::build({boxes, centres}, config);
 }
 
 bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const {

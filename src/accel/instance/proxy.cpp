@@ -15,6 +15,15 @@ std::unique_ptr<InstancedAccel> build_instanced_accel(const InstancedScene& scen
     return accel;
 }
 
+InstancedOptions instanced_options(const std::string& bottom, const AccelConfig& config) {
+    InstancedOptions options{bottom, config};
+    options.top_max_leaf = uint32_t(config.whole_number("top_leaf", options.top_max_leaf, {1, 16}));
+    options.top_morton = config.choice("top_builder", "binned", {"binned", "morton"}) == "morton";
+    options.bottom_config.params.erase("top_leaf");
+    options.bottom_config.params.erase("top_builder");
+    return options;
+}
+
 std::vector<Affine> instance_transforms(const InstancedScene& scene) {
     std::vector<Affine> out;
     out.reserve(scene.instance_count());
