@@ -93,6 +93,29 @@ TEST(Gltf, MeshesPrimitivesNodesAndBaseColours) {
     expect_near(flat.triangle(2).v2, {-2, 0, 0});
 }
 
+TEST(Gltf, TheSampleSceneLoadsAndTracesAsItsReference) {
+    // tests/data/instancing/row.gltf: a ground and a two-primitive tetrahedron placed by three child nodes
+    // of one parent (a turn, a stretch, and a mirroring matrix).
+    const InstancedScene s = load_instanced_scene(std::string(RAYSIFT_SOURCE_DIR) + "/tests/data/instancing/row.gltf");
+    EXPECT_EQ(s.instance_count(), 7u);
+    EXPECT_EQ(s.virtual_triangles(), 2u + 3u * 4u);
+    const InstancedAccel accel(s, {"kdtree-sah"});
+    std::vector<Ray> rays;
+    for (int i = 0; i < 20; ++i)
+        for (int j = 0; j < 20; ++j) rays.push_back({{-4.0f + 0.4f * float(i), 5, -2.0f + 0.3f * float(j)}, 0, {0.1f, -1, 0.05f}});
+    std::vector<Hit> got(rays.size()), want(rays.size());
+    std::vector<InstanceHit> got_ids(rays.size()), want_ids(rays.size());
+    accel.trace_instanced(Query::closest, rays, got, got_ids);
+    trace_instanced_reference(s, Query::closest, rays, want, want_ids);
+    size_t on_tetrahedra = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+        EXPECT_EQ(got_ids[i].inst, want_ids[i].inst) << i;
+        EXPECT_EQ(got[i].prim, want[i].prim) << i;
+        on_tetrahedra += got[i].is_hit() && got_ids[i].geom != 2;
+    }
+    EXPECT_GT(on_tetrahedra, 20u);
+}
+
 TEST(Gltf, ABrokenFileNamesWhatIsWrong) {
     test::TempDir dir;
     auto error_of = [&](const std::string& from, const std::string& to) -> std::string {

@@ -6,6 +6,7 @@
 
 #include <random>
 
+#include "raysift/accel/embree.h"
 #include "raysift/accel/instanced.h"
 #include "raysift/core/error.h"
 #include "raysift/io/instanced.h"
@@ -150,6 +151,22 @@ TEST_P(InstancingBottom, MatchesTheBruteForceWalkOverEveryPlacement) {
         const auto rays = rays_through(scene.bounds(), test::scaled(1500), 11);
         expect_matches_reference(scene, accel, rays, std::string(GetParam()) + (nested ? " nested" : " flat"));
     }
+}
+
+TEST(InstancingAccel, CollapsedNestingAndOtherTopLevelsGiveTheSameHits) {
+    // nesting=collapse (one level over the composed maps), the Morton top level and larger leaves.
+    const InstancedScene scene = random_instanced(13, 20, true);
+    const auto rays = rays_through(scene.bounds(), test::scaled(800), 3);
+    for (const char* param : {"nesting=collapse", "top_builder=morton", "top_leaf=16"}) {
+        AccelConfig config;
+        const std::string kv = param;
+        config.params[kv.substr(0, kv.find('='))] = kv.substr(kv.find('=') + 1);
+        const InstancedAccel accel(scene, instanced_options("bvh8", config));
+        expect_matches_reference(scene, accel, rays, param);
+    }
+    AccelConfig bad;
+    bad.params["nesting"] = "flat";
+    EXPECT_THROW(instanced_options("bvh8", bad), std::invalid_argument);
 }
 
 TEST_P(InstancingBottom, LargeTranslationsAndExtremeScales) {
@@ -309,6 +326,28 @@ TEST(InstancingBuiltin, ForestsAreDeterministicAndNested) {
     const auto rays = rays_through(nested.bounds(), test::scaled(200), 2);
     expect_matches_reference(nested, accel, rays, "forest-nested-3");
 }
+
+#ifdef RAYSIFT_HAVE_EMBREE
+TEST(InstancingEmbree, EmbreesInstancingFindsTheSameHits) {
+    for (const char* spec : {"builtin:forest-40", "builtin:forest-nested-4"}) {
+        const InstancedScene scene = load_instanced_scene(spec);
+        const auto embree = build_embree_instanced(scene, {});
+        const InstancedAccel ours(scene, {});
+        const auto rays = rays_through(scene.bounds(), 2000, 5);
+        for (Query q : {Query::closest, Query::any}) {
+            std::vector<Hit> a(rays.size()), b(rays.size());
+            embree->trace(q, rays, a);
+            ours.trace(q, rays, b);
+            const Agreement agreement = compare_hits(a, b, q);
+            size_t hits = 0;
+            for (const Hit& h : b) hits += h.is_hit();
+            EXPECT_GT(hits, rays.size() / 10) << spec;
+            // Embree is not watertight: a few edge rays may differ.
+            EXPECT_GE(agreement.fraction(), 0.995) << spec << (q == Query::closest ? " closest" : " any");
+        }
+    }
+}
+#endif
 
 }  // namespace
 }  // namespace raysift

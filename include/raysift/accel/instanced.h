@@ -36,6 +36,9 @@ struct InstancedOptions {
     AccelConfig bottom_config{};
     uint32_t top_max_leaf = 4;    ///< placements per top-level leaf (1..16)
     bool top_morton = false;      ///< the top levels by the Morton builder (LBVH) instead of binned SAH
+    /// One top level over every leaf placement with its composed map, as
+    /// Embree's one instance level, instead of one level per group.
+    bool collapse_nesting = false;
     /// trace() reports Hit::prim as the triangle's id in InstancedScene::flatten()
     /// (for a renderer that shades a flattened copy); trace_instanced is unchanged.
     bool flat_prim_ids = false;
@@ -80,7 +83,15 @@ private:
         InstanceHit ids;
     };
 
+    /// A placement of a level being built: its map, object (kGroupBit for a group) and leaf offset.
+    struct Entry {
+        const Affine* to_parent;
+        uint32_t object;
+        uint32_t offset;
+    };
     void build_level(uint32_t group, std::vector<uint8_t>& built);
+    void build_collapsed_root();
+    void fill_level(Level& level, std::span<const Entry> entries);
     bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> centres) const;
     Best trace_ray(Query query, const Ray& ray) const;
     /// Traverses level `group` in its own space; true when an any-hit query is done.
@@ -96,9 +107,9 @@ private:
 };
 static_assert(sizeof(InstancedAccel::Record) == 56, "a placement record is 56 bytes");
 
-/// The options of `bottom` under `config`: the keys top_leaf=N (1..16) and
-/// top_builder=binned|morton are the top level's (std::invalid_argument on
-/// a bad value), every other key the bottom structure's.
+/// The options of `bottom` under `config`: the keys top_leaf=N (1..16),
+/// top_builder=binned|morton and nesting=keep|collapse are the top level's
+/// (std::invalid_argument on a bad value), every other key the bottom structure's.
 InstancedOptions instanced_options(const std::string& bottom, const AccelConfig& config);
 /// Builds the two-level structure, timing the build (stats().build_ms).
 std::unique_ptr<InstancedAccel> build_instanced_accel(const InstancedScene& scene, const InstancedOptions& options);
@@ -107,8 +118,8 @@ std::unique_ptr<InstancedAccel> build_instanced_accel(const InstancedScene& scen
 /// and bounds are read (cameras, lights): one degenerate triangle, never
 /// hit, spanning the world bounds.
 Scene bounds_proxy(const InstancedScene& scene);
-/// The bounds proxy plus the world triangle of every primary ray's hit, in
-/// ray order: a small flat scene in which the standard workloads
+/// The bounds proxy plus the world triangle of every primary ray's hit
+/// (each once, in ray order): a small flat scene in which the standard workloads
 /// (render/workloads.h) find the same surface points as in the instanced one.
 Scene surface_proxy(const InstancedScene& scene, const InstancedAccel& accel, std::span<const Ray> primary);
 /// Every leaf placement's object-to-world map, by inst.

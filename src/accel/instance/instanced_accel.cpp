@@ -91,8 +91,12 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
     }
     levels_.resize(scene.groups.size());
     for (uint32_t g = 0; g < scene.groups.size(); ++g) group_leaves_.push_back(scene.leaf_count(g));
-    std::vector<uint8_t> built(scene.groups.size(), 0);
-    build_level(scene.root, built);
+    if (options_.collapse_nesting) {
+        build_collapsed_root();
+    } else {
+        std::vector<uint8_t> built(scene.groups.size(), 0);
+        build_level(scene.root, built);
+    }
     if (options_.flat_prim_ids) {
         if (scene.virtual_triangles() >= kInvalidPrim)
             throw InputError(scene.name + ": too many triangles to number them flat (flat_prim_ids)");
@@ -112,27 +116,40 @@ void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
         if (p.object.kind == ObjectRef::Kind::group) build_level(p.object.index, built);
 
     // The placements that hold any triangle, with their leaf offsets.
-    std::vector<uint32_t> source, offsets;
-    source.reserve(placements.size());
-    offsets.reserve(placements.size());
+    std::vector<Entry> entries;
+    entries.reserve(placements.size());
     uint32_t offset = 0;
-    for (size_t i = 0; i < placements.size(); ++i) {
-        const ObjectRef& object = placements[i].object;
-        const bool is_group = object.kind == ObjectRef::Kind::group;
-        if (is_group ? !levels_[object.index].nodes.empty() : bool(bottoms_[object.index])) {
-            source.push_back(uint32_t(i));
-            offsets.push_back(offset);
-        }
-        offset += is_group ? uint32_t(group_leaves_[object.index]) : 1u;
+    for (const Placement& p : placements) {
+        const bool is_group = p.object.kind == ObjectRef::Kind::group;
+        if (is_group ? !levels_[p.object.index].nodes.empty() : bool(bottoms_[p.object.index]))
+            entries.push_back({&p.transform, is_group ? (kGroupBit | p.object.index) : p.object.index, offset});
+        offset += is_group ? uint32_t(group_leaves_[p.object.index]) : 1u;
     }
-    if (source.empty()) return;
-    std::vector<BBox> boxes(source.size());
-    std::vector<Vec3> centres(source.size());
-    parallel_for(source.size(), 4096, [&](size_t lo, size_t hi) {
+    fill_level(levels_[group], entries);
+}
+
+void InstancedAccel::build_collapsed_root() {
+    // Every leaf placement with its composed map, in one level (Embree's one instance level).
+    std::vector<Affine> to_world;
+    std::vector<Entry> entries;
+    scene_.for_each_instance([&](uint32_t inst, uint32_t geom, const Affine& m) {
+        if (!bottoms_[geom]) return;
+        to_world.push_back(m);
+        entries.push_back({nullptr, geom, inst});
+    });
+    for (size_t i = 0; i < entries.size(); ++i) entries[i].to_parent = &to_world[i];
+    fill_level(levels_[scene_.root], entries);
+}
+
+void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
+    if (entries.empty()) return;
+    std::vector<BBox> boxes(entries.size());
+    std::vector<Vec3> centres(entries.size());
+    parallel_for(entries.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t r = lo; r < hi; ++r) {
-            const Placement& p = placements[source[r]];
-            const bool is_group = p.object.kind == ObjectRef::Kind::group;
-            boxes[r] = placed_box(p.transform, is_group ? levels_[p.object.index].cover : geometry_cover_[p.object.index]);
+            const Entry& e = entries[r];
+            const bool is_group = e.object & kGroupBit;
+            boxes[r] = placed_box(*e.to_parent, is_group ? levels_[e.object & ~kGroupBit].cover : geometry_cover_[e.object]);
             centres[r] = boxes[r].center();
         }
     });
@@ -140,14 +157,11 @@ void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
     boxes = {};
     centres = {};
     // The records in leaf order, so that a leaf indexes them directly.
-    Level& level = levels_[group];
     level.records.resize(tree.prims.size());
     parallel_for(tree.prims.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t k = lo; k < hi; ++k) {
-            const uint32_t r = tree.prims[k];
-            const Placement& p = placements[source[r]];
-            const uint32_t object = p.object.kind == ObjectRef::Kind::group ? (kGroupBit | p.object.index) : p.object.index;
-            level.records[k] = {p.transform.inverse(), object, offsets[r]};
+            const Entry& e = entries[tree.prims[k]];
+            level.records[k] = {e.to_parent->inverse(), e.object, e.offset};
         }
     });
     level.nodes = std::move(tree.nodes);

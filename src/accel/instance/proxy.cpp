@@ -3,6 +3,7 @@
 // so that cameras, lights and the benchmark workloads written for flat
 // scenes serve instanced ones without flattening them.
 #include <chrono>
+#include <unordered_set>
 
 #include "raysift/accel/instanced.h"
 
@@ -19,6 +20,8 @@ InstancedOptions instanced_options(const std::string& bottom, const AccelConfig&
     InstancedOptions options{bottom, config};
     options.top_max_leaf = uint32_t(config.whole_number("top_leaf", options.top_max_leaf, {1, 16}));
     options.top_morton = config.choice("top_builder", "binned", {"binned", "morton"}) == "morton";
+    options.collapse_nesting = config.choice("nesting", "keep", {"keep", "collapse"}) == "collapse";
+    options.bottom_config.params.erase("nesting");
     options.bottom_config.params.erase("top_leaf");
     options.bottom_config.params.erase("top_builder");
     return options;
@@ -46,8 +49,9 @@ Scene surface_proxy(const InstancedScene& scene, const InstancedAccel& accel, st
     accel.trace_instanced(Query::closest, primary, hits, ids);
     const std::vector<Affine> to_world = instance_transforms(scene);
     Scene proxy = bounds_proxy(scene);
+    std::unordered_set<uint64_t> added;  // (inst, prim): each world triangle once
     for (size_t i = 0; i < hits.size(); ++i) {
-        if (!hits[i].is_hit()) continue;
+        if (!hits[i].is_hit() || !added.insert(uint64_t(ids[i].inst) << 32 | hits[i].prim).second) continue;
         const Triangle t = scene.geometries[ids[i].geom].triangle(hits[i].prim);
         const Affine& m = to_world[ids[i].inst];
         proxy.add_triangle(m.point(t.v0), m.point(t.v1), m.point(t.v2));
