@@ -30,6 +30,7 @@ std::unique_ptr<Accel> build_instanced(const InstancedScene& scene, const std::s
 
 World instanced_world(const InstancedScene& scene) {
     World world = world_of(flat_scene_for(scene, true));
+    world.scene.name = scene.name;  // traced two-level unless --flatten; flattened only for shading
     world.materials.clear();
     for (size_t g = 0; g < scene.geometries.size(); ++g) {
         Material m;
