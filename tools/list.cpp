@@ -5,6 +5,7 @@
 
 #include "cli.h"
 #include "raysift/io/builtin.h"
+#include "raysift/io/instanced.h"
 #include "raysift/render/builtin_worlds.h"
 
 namespace raysift::cli {
@@ -77,6 +78,8 @@ int run_list(const ListFlags& flags) {
     std::vector<Json> scenes;
     for (const auto& [name, description] : builtin_scene_names())
         scenes.push_back({{"kind", "scene"}, {"name", "builtin:" + name}, {"description", description}});
+    for (const auto& [name, description] : instanced_scene_names())
+        scenes.push_back({{"kind", "scene"}, {"name", "builtin:" + name}, {"description", description}, {"instanced", true}});
     // The worlds: scenes with materials, lights and a camera, for raysift render --integrator.
     for (const auto& [name, description] : builtin_world_names())
         scenes.push_back({{"kind", "world"}, {"name", "builtin:" + name}, {"description", description}});

@@ -52,8 +52,11 @@ struct GltfReader {
         if (component <= 0 || components <= 0) throw error(name + ": unknown component type");
         const size_t element = size_t(component) * size_t(components);
         const size_t stride = view.byteStride ? view.byteStride : element;
-        const size_t end = a.count == 0 ? 0 : a.byteOffset + stride * (a.count - 1) + element;
-        if (end > view.byteLength || view.byteOffset + view.byteLength > buffer.size())
+        // Checked without overflow: the view inside its buffer, the last element inside the view.
+        const bool view_fits = view.byteOffset <= buffer.size() && view.byteLength <= buffer.size() - view.byteOffset;
+        const bool elements_fit = a.count == 0 || (a.byteOffset <= view.byteLength && element <= view.byteLength - a.byteOffset &&
+                                                   (a.count - 1) <= (view.byteLength - a.byteOffset - element) / stride);
+        if (!view_fits || !elements_fit)
             throw error(name + ": reads past the end of its buffer (missing or short buffer?)");
         const unsigned char* base = buffer.data() + view.byteOffset + a.byteOffset;
         for (size_t i = 0; i < a.count; ++i) visit(base + i * stride, a.componentType, i);

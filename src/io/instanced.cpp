@@ -134,6 +134,12 @@ InstancedScene builtin_instanced_scene(const std::string& name) {
     return s;
 }
 
+std::vector<std::pair<std::string, std::string>> instanced_scene_names() {
+    return {{"forest-N", "instanced: N placements of the teapot and bunny on a ground (seeded), e.g. forest-1000"},
+            {"forest-N:MESHES", "instanced: the same with the given mesh files, e.g. forest-1000000:dragon.ply.gz"},
+            {"forest-nested-N", "instanced, two levels: N placements of a grove of 16 models"}};
+}
+
 bool is_instanced_spec(const std::string& spec) {
     return spec.rfind("builtin:forest-", 0) == 0 || ends_with(spec, ".gltf") || ends_with(spec, ".glb") ||
            ends_with(spec, ".pbrt");

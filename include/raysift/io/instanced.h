@@ -11,6 +11,8 @@
 #pragma once
 
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "raysift/geometry/instances.h"
 
@@ -21,6 +23,8 @@ bool is_instanced_spec(const std::string& spec);
 /// Loads and validates an instanced scene.
 InstancedScene load_instanced_scene(const std::string& spec);
 
+/// The instanced built-in scenes' name patterns and descriptions, for `raysift list`.
+std::vector<std::pair<std::string, std::string>> instanced_scene_names();
 /// The instanced built-in scene NAME (without "builtin:").
 InstancedScene builtin_instanced_scene(const std::string& name);
 /// glTF 2.0, .gltf (JSON, buffers embedded as data: URIs or beside it) or .glb.
