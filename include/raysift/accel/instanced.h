@@ -21,7 +21,6 @@
 #include <vector>
 
 #include "raysift/accel/accel.h"
-#include "raysift/accel/bvh/binary_bvh.h"
 #include "raysift/geometry/instances.h"
 #include "raysift/io/ray_files.h"
 
@@ -48,6 +47,7 @@ class InstancedAccel final : public Accel {
 public:
     /// Validates the scene (InputError) and builds; the scene must outlive the structure.
     InstancedAccel(const InstancedScene& scene, const InstancedOptions& options);
+    ~InstancedAccel() override;
 
     /// trace() with the instance and geometry of every hit.
     void trace_instanced(Query query, std::span<const Ray> rays, std::span<Hit> hits,
@@ -72,12 +72,8 @@ protected:
                      TraversalCounters* counters) const override;
 
 private:
-    /// One group's top level: a binary BVH whose leaves index the records directly (stored in leaf order).
-    struct Level {
-        std::vector<bvh::Bvh2Node> nodes;
-        std::vector<Record> records;
-        std::vector<BBox> cover;  ///< a few boxes covering the group in its own space
-    };
+    /// One group's top level (src/accel/instance/): a binary BVH whose leaves index its records.
+    struct Level;
     struct Best {
         Hit hit;
         InstanceHit ids;
@@ -92,7 +88,6 @@ private:
     void build_level(uint32_t group, std::vector<uint8_t>& built);
     void build_collapsed_root();
     void fill_level(Level& level, std::span<const Entry> entries);
-    bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> centres) const;
     Best trace_ray(Query query, const Ray& ray) const;
     /// Traverses level `group` in its own space; true when an any-hit query is done.
     bool trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const;

@@ -69,7 +69,29 @@ BBox placed_box(const Affine& m, const std::vector<BBox>& cover) {
     return out;
 }
 
+/// The top level over placement boxes: binned SAH (16 bins, Wald's count) or Morton.
+bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> centres, const InstancedOptions& options) {
+    if (options.top_morton) {
+        bvh::MortonBuilder::Config config;
+        config.max_leaf = options.top_max_leaf;
+        return bvh::MortonBuilder::build({boxes, centres}, config);
+    }
+    bvh::BinnedSahBuilder::Config config;
+    config.max_leaf = options.top_max_leaf;
+    config.bins = 16;  // Wald's count
+    config.leaf_block = options.top_max_leaf;  // leaves costed whole: fewer nodes, more placements per leaf
+    return bvh::BinnedSahBuilder::build({boxes, centres}, config);
+}
+
 }  // namespace
+
+struct InstancedAccel::Level {
+    std::vector<bvh::Bvh2Node> nodes;
+    std::vector<Record> records;  ///< in leaf order: a leaf's range indexes them directly
+    std::vector<BBox> cover;      ///< a few boxes covering the group in its own space
+};
+
+InstancedAccel::~InstancedAccel() = default;
 
 InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptions& options)
     : scene_(scene), options_(options) {
@@ -153,7 +175,7 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
             centres[r] = boxes[r].center();
         }
     });
-    bvh::BinaryBvh tree = build_top(boxes, centres);
+    bvh::BinaryBvh tree = build_top(boxes, centres, options_);
     boxes = {};
     centres = {};
     // The records in leaf order, so that a leaf indexes them directly.
@@ -166,19 +188,6 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
     });
     level.nodes = std::move(tree.nodes);
     level.cover = tree_cover(level.nodes);
-}
-
-bvh::BinaryBvh InstancedAccel::build_top(std::span<const BBox> boxes, std::span<const Vec3> centres) const {
-    if (options_.top_morton) {
-        bvh::MortonBuilder::Config config;
-        config.max_leaf = options_.top_max_leaf;
-        return bvh::MortonBuilder::build({boxes, centres}, config);
-    }
-    bvh::BinnedSahBuilder::Config config;
-    config.max_leaf = options_.top_max_leaf;
-    config.bins = 16;  // Wald's count
-    config.leaf_block = options_.top_max_leaf;  // leaves costed whole: fewer nodes, more placements per leaf
-    return bvh::BinnedSahBuilder::build({boxes, centres}, config);
 }
 
 bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const {
