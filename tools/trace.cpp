@@ -12,7 +12,7 @@
 
 #include "cli.h"
 #include "instanced.h"
-#include "raysift/accel/data_parallel.h"
+#include "accel/data_parallel.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"

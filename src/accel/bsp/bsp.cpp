@@ -2,14 +2,14 @@
 // single-ray traversal of arbitrary planes with a bounded plane distance
 // (Ize, Wald and Parker, "Ray Tracing with the BSP Tree", RT 2008), stats,
 // and the registry entry.
-#include "raysift/accel/bsp/bsp.h"
+#include "accel/bsp/bsp.h"
 
 #include <algorithm>
 #include <cmath>
 #include <memory>
 #include <stdexcept>
 
-#include "raysift/accel/kdtree/traversal.h"
+#include "accel/kdtree/traversal.h"
 
 namespace raysift::bsp {
 namespace {
@@ -91,12 +91,7 @@ uint64_t BspTree::memory_bytes() const {
 }
 
 std::vector<uint32_t> BspTree::prims() const {
-    std::vector<uint32_t> out;
-    out.reserve(references_);
-    for (const TriangleBlock& b : blocks_)
-        for (uint32_t p : b.prim)
-            if (p != kInvalidPrim) out.push_back(p);
-    return out;
+    return block_prims(blocks_, references_);
 }
 
 AccelStats BspTree::stats() const {

@@ -10,9 +10,9 @@
 #include <stdexcept>
 
 #include "raysift/accel/brute_force.h"
-#include "raysift/accel/bvh/binned_sah_builder.h"
-#include "raysift/accel/bvh/morton_builder.h"
-#include "raysift/accel/bvh/ray_box.h"
+#include "accel/bvh/binned_sah_builder.h"
+#include "accel/bvh/morton_builder.h"
+#include "accel/bvh/ray_box.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 
