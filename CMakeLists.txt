@@ -6,7 +6,8 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
-option(RAYSIFT_NATIVE "Compile for the building machine's ISA (-march=native); OFF gives a portable x86-64-v2 build" ON)
+option(RAYSIFT_NATIVE "Compile for the building machine's ISA (-march=native), one kernel set, no dispatch" OFF)
+option(RAYSIFT_DISPATCH "Compile the kernels at x86-64-v2, v3 and v4 and choose at run time (off: v2 only; ignored when RAYSIFT_NATIVE)" ON)
 option(RAYSIFT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(RAYSIFT_WITH_EMBREE "Build the embree reference backend when Embree 3 is found" ON)
 option(RAYSIFT_WITH_MPI "Build raysift render's MPI renderer when MPI is found" ON)
@@ -34,24 +35,33 @@ if(RAYSIFT_WITH_MPI)
   find_package(MPI COMPONENTS CXX QUIET)
 endif()
 
-add_library(raysift_options INTERFACE)
-target_compile_options(raysift_options INTERFACE -Wall -Wextra -Wno-unused-parameter)
+# raysift_flags: what every translation unit is compiled with, whatever its ISA;
+# raysift_options adds the baseline ISA, raysift_march (the kernel sets of
+# cmake/IsaKernels.cmake add their own).
+add_library(raysift_flags INTERFACE)
+target_compile_options(raysift_flags INTERFACE -Wall -Wextra -Wno-unused-parameter)
 # No fused multiply-add contraction: the watertight triangle test relies on a*b - c*d being exactly
 # antisymmetric under swapping its operands (GCC contracts by default even in ISO mode), and SIMD
 # transcriptions of it must round the same way.
-target_compile_options(raysift_options INTERFACE -ffp-contract=off)
-if(RAYSIFT_NATIVE)
-  target_compile_options(raysift_options INTERFACE -march=native)
-else()
-  # The lane kernel's 8- and 16-lane vectors exist in every build (as pairs of SSE registers here);
+target_compile_options(raysift_flags INTERFACE -ffp-contract=off)
+if(NOT RAYSIFT_NATIVE)
+  # The lane kernel's 8- and 16-lane vectors exist in every build (as pairs of SSE registers at v2);
   # GCC warns that passing them would change the ABI, which no inlined kernel does.
-  target_compile_options(raysift_options INTERFACE -march=x86-64-v2 -Wno-psabi)
+  target_compile_options(raysift_flags INTERFACE -Wno-psabi)
 endif()
 if(RAYSIFT_SANITIZE)
-  target_compile_options(raysift_options INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
-                                                   -fno-sanitize-recover=undefined)
-  target_link_options(raysift_options INTERFACE -fsanitize=address,undefined)
+  target_compile_options(raysift_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                                 -fno-sanitize-recover=undefined)
+  target_link_options(raysift_flags INTERFACE -fsanitize=address,undefined)
 endif()
+add_library(raysift_march INTERFACE)
+if(RAYSIFT_NATIVE)
+  target_compile_options(raysift_march INTERFACE -march=native)
+else()
+  target_compile_options(raysift_march INTERFACE -march=x86-64-v2)
+endif()
+add_library(raysift_options INTERFACE)
+target_link_libraries(raysift_options INTERFACE raysift_flags raysift_march)
 
 # The library: every .cpp under src/ (one folder per structure), the embree
 # backend only when Embree is found.
@@ -68,14 +78,24 @@ endif()
 include(cmake/EmbedData.cmake)
 raysift_embed_data(RAYSIFT_DATA_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
-add_library(raysift STATIC ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE})
+# The private dependencies of the library's sources, kernel sets included.
+set(RAYSIFT_PRIVATE_DEPS tinyobjloader::tinyobjloader ZLIB::ZLIB PkgConfig::STB OpenEXR::OpenEXR
+                         nlohmann_json::nlohmann_json TBB::tbb)
+include(cmake/IsaKernels.cmake)
+raysift_kernel_sets(RAYSIFT_KERNEL_OBJECTS)
+
+add_library(raysift STATIC ${RAYSIFT_SOURCES} ${RAYSIFT_DATA_SOURCE} ${RAYSIFT_KERNEL_OBJECTS})
 add_library(raysift::raysift ALIAS raysift)
 target_include_directories(raysift PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                           $<INSTALL_INTERFACE:include>
                                    PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(raysift PUBLIC TBB::tbb PRIVATE $<BUILD_INTERFACE:raysift_options>
-                      tinyobjloader::tinyobjloader ZLIB::ZLIB PkgConfig::STB OpenEXR::OpenEXR
-                      nlohmann_json::nlohmann_json)
+target_link_libraries(raysift PUBLIC TBB::tbb PRIVATE $<BUILD_INTERFACE:raysift_options> ${RAYSIFT_PRIVATE_DEPS})
+# Only the dispatch needs to know the levels: toggling RAYSIFT_DISPATCH recompiles it alone.
+set(RAYSIFT_ISA_DEFINITIONS "RAYSIFT_BASE_ISA=\"${RAYSIFT_BASE_ISA}\"")
+if(RAYSIFT_KERNEL_OBJECTS)
+  list(APPEND RAYSIFT_ISA_DEFINITIONS RAYSIFT_DISPATCH=1)
+endif()
+set_source_files_properties(src/accel/isa/dispatch.cpp PROPERTIES COMPILE_DEFINITIONS "${RAYSIFT_ISA_DEFINITIONS}")
 if(embree_FOUND)
   target_link_libraries(raysift PRIVATE embree)
   target_compile_definitions(raysift PUBLIC RAYSIFT_HAVE_EMBREE=1)

@@ -1,18 +1,15 @@
-// The registry: every structure raysift ships, in display order. A new
-// structure adds its register_* call here; its registration says what it
-// can do (AccelCapabilities) and which configurations are worth selecting
-// (AccelInfo::add_variant), and the registry puts the default one first.
+// The registry: every structure raysift ships, in display order. The
+// references (brute force, embree) come first, then the structures of the
+// kernel set chosen for this CPU (accel/isa/dispatch.h): a new structure
+// adds its register_* call to src/accel/isa/kernels_entry.cpp. A
+// registration says what it can do (AccelCapabilities) and which
+// configurations are worth selecting (AccelInfo::add_variant), and the
+// registry puts the default one first.
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
-#include "accel/bounding_volumes/volume_bvh.h"
-#include "accel/bsp/bsp.h"
-#include "accel/directional/directional.h"
 #include "raysift/accel/embree.h"
-#include "accel/grid/grids.h"
-#include "accel/octree/octree.h"
-#include "accel/bvh/bvh.h"
-#include "accel/kdtree/kdtree.h"
-#include "accel/motion_bvh/motion_bvh.h"
+#include "raysift/accel/isa.h"
+#include "accel/isa/dispatch.h"
 
 namespace raysift {
 
@@ -32,14 +29,7 @@ const std::vector<AccelInfo>& accel_registry() {
 #ifdef RAYSIFT_HAVE_EMBREE
         register_embree(r);
 #endif
-        register_grids(r);
-        octree::register_octree(r);
-        register_bvh(r);
-        register_kdtree(r);
-        register_bsp(r);
-        register_bounding_volumes(r);
-        motion::register_motion_bvh(r);
-        register_directional(r);
+        isa::register_kernels(kernel_isa(), r);
         for (AccelInfo& info : r) add_default_variant(info);
         return r;
     }();
