@@ -16,6 +16,7 @@
 
 #include "cli.h"
 #include "accel/directional/ray_reorder.h"
+#include "raysift/accel/isa.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/ray_files.h"
@@ -146,6 +147,7 @@ void report_scene(const Scene& scene, const Camera& camera, const std::vector<Re
                {"quality", to_string(config.quality)},
                {"params", params_json(config)},
                {"cpu", machine.cpu},
+               {"isa", kernel_isa()},
                {"threads", machine.threads}};
         if (flags.ray_files.empty()) {
             j["width"] = camera.width;
@@ -201,7 +203,8 @@ int run_bench(const BenchFlags& flags) {
     parse_resolution(flags.res);  // a bad --res fails before any loading
     with_threads(flags.threads, [&] {
         const Machine machine = this_machine();
-        if (flags.output.table()) std::cout << "machine: " << machine.cpu << ", " << machine.threads << " threads\n\n";
+        if (flags.output.table()) std::cout << "machine: " << machine.cpu << ", " << machine.threads << " threads, " << kernel_isa()
+                      << " kernels\n\n";
         for (const auto& spec : flags.scenes) {
             Progress progress("bench");
             Scene scene = load_scenes({spec}, &progress);

@@ -1,9 +1,11 @@
-// raysift list: the registered accelerators, what each can do and the
-// configurations worth selecting (all from the registry, nothing is built),
-// and the builtin scenes.
+// raysift list: the kernel level this CPU runs (docs/isa.md), the
+// registered accelerators, what each can do and the configurations worth
+// selecting (all from the registry, nothing is built), and the builtin scenes.
 #include <iostream>
 
+#include "accel/isa/dispatch.h"
 #include "cli.h"
+#include "raysift/accel/isa.h"
 #include "raysift/io/builtin.h"
 #include "raysift/render/builtin_worlds.h"
 
@@ -49,6 +51,22 @@ Json accel_json(const AccelInfo& info) {
     return j;
 }
 
+/// The chosen kernel level, the levels compiled in and those this CPU supports.
+Json isa_json() {
+    Json compiled = Json::array(), supported = Json::array();
+    for (const std::string& level : isa::compiled_levels()) {
+        compiled.push_back(level);
+        if (isa::cpu_supports(level)) supported.push_back(level);
+    }
+    return {{"kind", "isa"}, {"name", kernel_isa()}, {"compiled", compiled}, {"supported", supported}};
+}
+
+std::string join_names(const Json& names) {
+    std::string list;
+    for (const auto& n : names) list += (list.empty() ? "" : ", ") + n.get<std::string>();
+    return list;
+}
+
 std::string yes_no(bool b) {
     return b ? "yes" : "no";
 }
@@ -80,11 +98,15 @@ int run_list(const ListFlags& flags) {
     // The worlds: scenes with materials, lights and a camera, for raysift render --integrator.
     for (const auto& [name, description] : builtin_world_names())
         scenes.push_back({{"kind", "world"}, {"name", "builtin:" + name}, {"description", description}});
+    const Json isa = isa_json();
     if (!flags.output.table()) {
+        print_json_line(isa);
         for (const auto& info : accel_registry()) print_json_line(accel_json(info));
         for (const auto& j : scenes) print_json_line(j);
         return 0;
     }
+    std::cout << "kernels: " << kernel_isa() << " (compiled: " << join_names(isa["compiled"])
+              << "; this CPU supports: " << join_names(isa["supported"]) << ")\n\n";
     print_accel_tables();
     Table scene_table({"scene", "kind", "description"});
     for (const auto& j : scenes) scene_table.add({j["name"], j["kind"], j["description"]});

@@ -9,6 +9,7 @@
 
 #include "cli.h"
 #include "accel/data_parallel.h"
+#include "raysift/accel/isa.h"
 #include "raysift/accel/timing.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
@@ -167,6 +168,7 @@ int run_trace(const TraceFlags& flags) {
                          {"rays", rays.size()},
                          {"hits", hit_count},
                          {"threads", current_threads()},
+                         {"isa", kernel_isa()},
                          {"query", flags.occluded ? "any" : "closest"}};
             head.update(figures);
             return head;
@@ -203,6 +205,7 @@ int run_trace(const TraceFlags& flags) {
                       {"timed_rays", !timed.times.empty()},
                       {"hits", hit_count},
                       {"threads", current_threads()},
+                      {"isa", kernel_isa()},
                       {"quality", to_string(config.quality)},
                       {"params", params_json(config)},
                       {"build_ms", rounded(accel->build_ms(), 3)},
