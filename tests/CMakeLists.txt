@@ -16,3 +16,21 @@ if(MPI_CXX_FOUND)
   # The MPI renderer's tests launch the command line under mpirun.
   target_compile_definitions(raysift_tests PRIVATE RAYSIFT_MPIEXEC="${MPIEXEC_EXECUTABLE}")
 endif()
+if(RAYSIFT_KERNEL_OBJECTS)
+  # A dispatching build: the gtest entries above run at the most capable level
+  # this CPU has; these run the conformance and adversarial suites at the
+  # others, at half the rays (RAYSIFT_TEST_SCALE), in shards that ctest runs
+  # in parallel.
+  target_compile_definitions(raysift_tests PRIVATE RAYSIFT_TEST_DISPATCH=1)
+  set(RAYSIFT_ISA_SHARDS 6)
+  math(EXPR last_shard "${RAYSIFT_ISA_SHARDS} - 1")
+  foreach(level v2 v3)
+    foreach(shard RANGE ${last_shard})
+      set(name isa_${level}_conformance_and_adversarial_${shard})
+      add_test(NAME ${name}
+               COMMAND raysift_tests "--gtest_filter=Registry/Conformance.*:Registry/Adversarial.*:Isa.DefaultIs*")
+      set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT
+                           "RAYSIFT_ISA=${level};RAYSIFT_TEST_SCALE=0.5;GTEST_TOTAL_SHARDS=${RAYSIFT_ISA_SHARDS};GTEST_SHARD_INDEX=${shard}")
+    endforeach()
+  endforeach()
+endif()

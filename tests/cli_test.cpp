@@ -106,9 +106,11 @@ TEST_F(Cli, CommandsLoadTheBuiltinWorldsTriangles) {
 TEST_F(Cli, ListNamesTheAcceleratorsAndTheBuiltinScenes) {
     Outcome r = raysift("list --json");
     ASSERT_EQ(r.code, 0) << r.err;
-    bool brute_force = false, cornell = false, motion_world = false;
+    bool brute_force = false, cornell = false, motion_world = false, isa = false;
     for (const json& j : json_lines(r)) {
-        if (j["kind"] == "accel") {
+        if (j["kind"] == "isa") {
+            isa = j["name"].is_string();  // the kernel level (docs/isa.md)
+        } else if (j["kind"] == "accel") {
             for (const char* key : {"reference", "watertight", "counts_traversal", "has_packets", "motion"})
                 EXPECT_TRUE(j[key].is_boolean()) << j["name"] << " " << key;
             brute_force |= j["name"] == "brute-force" && j["reference"].get<bool>();
@@ -122,6 +124,7 @@ TEST_F(Cli, ListNamesTheAcceleratorsAndTheBuiltinScenes) {
     EXPECT_TRUE(brute_force);
     EXPECT_TRUE(cornell);
     EXPECT_TRUE(motion_world);
+    EXPECT_TRUE(isa);
 }
 
 TEST_F(Cli, ListGivesEachAcceleratorsVariantsDefaultFirst) {
