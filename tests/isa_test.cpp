@@ -61,8 +61,12 @@ TEST(Isa, DefaultIsTheMostCapableLevelTheCpuSupports) {
     EXPECT_EQ(isa::choose_level(nullptr), levels.back());
     EXPECT_EQ(isa::choose_level(""), levels.back());
     // A level is supported only when the one below it is.
-    for (size_t i = 1; i < isa::compiled_levels().size(); ++i)
-        if (isa::cpu_supports(isa::compiled_levels()[i])) EXPECT_TRUE(isa::cpu_supports(isa::compiled_levels()[i - 1]));
+    const std::vector<std::string>& compiled = isa::compiled_levels();
+    for (size_t i = 1; i < compiled.size(); ++i) {
+        if (isa::cpu_supports(compiled[i])) {
+            EXPECT_TRUE(isa::cpu_supports(compiled[i - 1])) << compiled[i];
+        }
+    }
     // This process runs the level its environment asks for (the per-level test runs set RAYSIFT_ISA).
     EXPECT_EQ(kernel_isa(), isa::choose_level(std::getenv("RAYSIFT_ISA")));
 }
@@ -98,10 +102,13 @@ TEST(Isa, ExceptionsThrownInAKernelSetReachTheCommonHandlers) {
     AccelConfig bad;
     bad.params["light"] = "not-a-point";  // refused by the direction cube's own parsing, inside the set
     for (const std::string& level : runnable_levels()) {
+        size_t tried = 0;
         for (const AccelInfo& info : kernels_of(level)) {
             if (info.name != "lightbuffer") continue;
             EXPECT_THROW(info.factory(scene, bad), std::invalid_argument) << level;
+            ++tried;
         }
+        EXPECT_EQ(tried, 1u) << level;
     }
 }
 
