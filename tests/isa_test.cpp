@@ -5,6 +5,7 @@
 // configuration gives bit-identical hits at every level.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -129,14 +130,17 @@ TEST(Isa, EveryConfigurationGivesBitIdenticalHitsAtEveryLevel) {
     const Batch batches[] = {{"primary", Query::closest, &w.primary},
                              {"shadow", Query::any, &w.shadow},
                              {"diffuse", Query::closest, &w.diffuse}};
-    const std::vector<AccelInfo> base = kernels_of(levels.front());
+    // Each level against the one below it.
     for (size_t l = 1; l < levels.size(); ++l) {
-        const std::vector<AccelInfo> other = kernels_of(levels[l]);
+        const std::vector<AccelInfo> base = kernels_of(levels[l - 1]), other = kernels_of(levels[l]);
         ASSERT_EQ(other.size(), base.size());
         for (size_t s = 0; s < base.size(); ++s) {
             ASSERT_EQ(other[s].name, base[s].name);
-            ASSERT_EQ(other[s].variants.size(), base[s].variants.size());
+            // A level may offer more variants (a packet kernel's), never fewer.
             for (const AccelVariant& variant : base[s].variants) {
+                const bool offered = std::any_of(other[s].variants.begin(), other[s].variants.end(),
+                                                 [&](const AccelVariant& v) { return v.name == variant.name; });
+                EXPECT_TRUE(offered) << base[s].name << "/" << variant.name << " at " << levels[l];
                 const auto a = base[s].factory(scene, variant.config);
                 const auto b = other[s].factory(scene, variant.config);
                 for (const Batch& batch : batches) {
@@ -144,7 +148,7 @@ TEST(Isa, EveryConfigurationGivesBitIdenticalHitsAtEveryLevel) {
                     a->trace(batch.query, *batch.rays, ha);
                     b->trace(batch.query, *batch.rays, hb);
                     EXPECT_TRUE(bit_identical(ha, hb)) << base[s].name << "/" << variant.name << " " << batch.name
-                                                       << ": " << levels.front() << " and " << levels[l] << " differ";
+                                                       << ": " << levels[l - 1] << " and " << levels[l] << " differ";
                 }
             }
         }
