@@ -124,12 +124,9 @@ std::vector<Ray> camera_rays_of(const Scene& s, int n) {
     return primary_rays(Camera{default_view(s), side(n), side(n) * 3 / 4});
 }
 
+/// Whether the kernel level the registry runs (docs/isa.md) has the packet kernel.
 bool packets_compiled() {
-#if defined(__AVX2__)
-    return true;
-#else
-    return false;
-#endif
+    return find_accel("bvh8").capabilities.has_packets;
 }
 
 #define REQUIRE_PACKETS() \
