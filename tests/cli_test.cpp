@@ -168,11 +168,13 @@ TEST_F(Cli, ListTableNamesEveryVariantWithoutBuilding) {
     for (const json& j : json_lines(raysift("list --json"))) {
         if (j["kind"] != "accel") continue;
         EXPECT_NE(r.out.find(j["name"].get<std::string>()), std::string::npos) << j["name"];
-        for (const json& v : j["variants"])
-            if (v["name"] != "default")
+        for (const json& v : j["variants"]) {
+            if (v["name"] != "default") {
                 EXPECT_NE(r.out.find(j["name"].get<std::string>() + "/" + v["name"].get<std::string>()),
                           std::string::npos)
                     << v;
+            }
+        }
     }
 }
 
@@ -286,7 +288,9 @@ TEST_F(Cli, RenderWritesAPngOfTheAskedSize) {
         EXPECT_EQ(be32(16), 160u);  // IHDR width
         EXPECT_EQ(be32(20), 120u);  // IHDR height
         json j = json_lines(r).at(0);
-        if (std::string(mode) == "heatmap") EXPECT_GT(j["heat_mean"].get<double>(), 0);
+        if (std::string(mode) == "heatmap") {
+            EXPECT_GT(j["heat_mean"].get<double>(), 0);
+        }
     }
 }
 
