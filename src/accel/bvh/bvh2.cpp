@@ -31,15 +31,6 @@ AccelStats Bvh2::stats() const {
     return s;
 }
 
-namespace {
-/// Deeper than any tree the builders make (they split at the median beyond depth 48).
-constexpr int kStackSize = 128;
-struct StackEntry {
-    uint32_t node;
-    float tnear;
-};
-}  // namespace
-
 template <Query kQuery, bool kCount>
 Hit Bvh2::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     Hit hit;
@@ -50,11 +41,9 @@ Hit Bvh2::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     float tmax = ray.tmax, tnear;
     const Bvh2Node* nodes = bvh_.nodes.data();
     if (!intersect_box(box_ray, nodes[0].lo, nodes[0].hi, tmax, tnear)) return hit;
-    StackEntry stack[kStackSize];
-    int sp = 0;
-    uint32_t cur = 0;
+    Bvh2Walk walk;
     while (true) {
-        const Bvh2Node& node = nodes[cur];
+        const Bvh2Node& node = nodes[walk.cur];
         sink.node();
         if (node.is_leaf()) {
             TriangleHit th{};
@@ -67,27 +56,11 @@ Hit Bvh2::trace_ray(const Ray& ray, TraversalCounters* counters) const {
                     if constexpr (kQuery == Query::any) return hit;
                 }
             }
-        } else {
-            const Bvh2Node& left = nodes[node.index];
-            const Bvh2Node& right = nodes[node.index + 1];
-            float tl, tr;
-            const bool hl = intersect_box(box_ray, left.lo, left.hi, tmax, tl);
-            const bool hr = intersect_box(box_ray, right.lo, right.hi, tmax, tr);
-            if (hl && hr) {
-                const bool left_first = tl <= tr;
-                cur = left_first ? node.index : node.index + 1;
-                stack[sp++] = {left_first ? node.index + 1 : node.index, left_first ? tr : tl};
-                continue;
-            }
-            if (hl || hr) {
-                cur = hl ? node.index : node.index + 1;
-                continue;
-            }
+        } else if (walk.descend(nodes, node, box_ray, tmax)) {
+            continue;
         }
-        // Pop the next subtree that may still hold a nearer hit.
-        while (sp > 0 && stack[sp - 1].tnear > tmax) --sp;
-        if (sp == 0) break;
-        cur = stack[--sp].node;
+        // The next subtree that may still hold a nearer hit.
+        if (!walk.pop(tmax)) break;
     }
     return hit;
 }

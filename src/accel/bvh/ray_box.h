@@ -12,8 +12,10 @@
 #pragma once
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
+#include "accel/bvh/binary_bvh.h"
 #include "raysift/core/ray.h"
 
 namespace raysift::bvh {
@@ -65,5 +67,47 @@ inline bool intersect_box(const BoxRay& r, const Vec3& lo, const Vec3& hi, float
     tnear = tn;
     return tn <= widen_far(tf);
 }
+
+/// Front-to-back descent of a binary BVH for one ray: the node at hand and a
+/// stack of the farther children still to visit, with their entry distances.
+struct Bvh2Walk {
+    /// Deeper than any tree the builders make (they split at the median beyond depth 48).
+    static constexpr int kStackSize = 128;
+    struct Entry {
+        uint32_t node;
+        float tnear;
+    };
+    uint32_t cur = 0;  ///< the node to visit next (the root first)
+    int sp = 0;
+    Entry stack[kStackSize];
+
+    /// At the inner node `node`: moves to the nearer child the ray enters
+    /// before `tmax`, pushing the other when it enters both. False when it
+    /// enters neither.
+    bool descend(const Bvh2Node* nodes, const Bvh2Node& node, const BoxRay& r, float tmax) {
+        const Bvh2Node& left = nodes[node.index];
+        const Bvh2Node& right = nodes[node.index + 1];
+        float tl, tr;
+        const bool hl = intersect_box(r, left.lo, left.hi, tmax, tl);
+        const bool hr = intersect_box(r, right.lo, right.hi, tmax, tr);
+        if (hl && hr) {
+            const bool left_first = tl <= tr;
+            cur = left_first ? node.index : node.index + 1;
+            stack[sp++] = {left_first ? node.index + 1 : node.index, left_first ? tr : tl};
+            return true;
+        }
+        if (!hl && !hr) return false;
+        cur = hl ? node.index : node.index + 1;
+        return true;
+    }
+    /// Moves to the next subtree that may still hold a hit nearer than
+    /// `tmax`; false when none is left.
+    bool pop(float tmax) {
+        while (sp > 0 && stack[sp - 1].tnear > tmax) --sp;
+        if (sp == 0) return false;
+        cur = stack[--sp].node;
+        return true;
+    }
+};
 
 }  // namespace raysift::bvh

@@ -20,8 +20,6 @@ namespace raysift {
 
 namespace {
 
-/// Deeper than any top-level tree (the builder splits at the median beyond depth 48).
-constexpr int kStackSize = 128;
 /// Depth of the BVH nodes that cover a group in its parent (up to 2^3 boxes).
 constexpr int kCoverDepth = 3;
 
@@ -197,15 +195,9 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, ui
     const bvh::Bvh2Node* nodes = level.nodes.data();
     float tnear;
     if (!bvh::intersect_box(box_ray, nodes[0].lo, nodes[0].hi, best.hit.t, tnear)) return false;
-    struct Entry {
-        uint32_t node;
-        float tnear;
-    };
-    Entry stack[kStackSize];
-    int sp = 0;
-    uint32_t cur = 0;
+    bvh::Bvh2Walk walk;
     while (true) {
-        const bvh::Bvh2Node& node = nodes[cur];
+        const bvh::Bvh2Node& node = nodes[walk.cur];
         if (node.is_leaf()) {
             for (uint32_t i = node.index, end = node.index + node.count; i < end; ++i) {
                 const Record& rec = level.records[i];
@@ -223,26 +215,10 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, ui
                     if (query == Query::any) return true;
                 }
             }
-        } else {
-            const bvh::Bvh2Node& left = nodes[node.index];
-            const bvh::Bvh2Node& right = nodes[node.index + 1];
-            float tl, tr;
-            const bool hl = bvh::intersect_box(box_ray, left.lo, left.hi, best.hit.t, tl);
-            const bool hr = bvh::intersect_box(box_ray, right.lo, right.hi, best.hit.t, tr);
-            if (hl && hr) {
-                const bool left_first = tl <= tr;
-                cur = left_first ? node.index : node.index + 1;
-                stack[sp++] = {left_first ? node.index + 1 : node.index, left_first ? tr : tl};
-                continue;
-            }
-            if (hl || hr) {
-                cur = hl ? node.index : node.index + 1;
-                continue;
-            }
+        } else if (walk.descend(nodes, node, box_ray, best.hit.t)) {
+            continue;
         }
-        while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
-        if (sp == 0) return false;
-        cur = stack[--sp].node;
+        if (!walk.pop(best.hit.t)) return false;
     }
 }
 
