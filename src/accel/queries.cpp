@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 
+#include "accel/bvh/binned_sah_builder.h"
 #include "geometry/watertight.h"
 #include "raysift/core/parallel.h"
 
@@ -14,7 +15,6 @@ namespace raysift {
 
 namespace {
 
-constexpr uint32_t kLeafSize = 4;
 constexpr size_t kGrain = 1024;
 
 /// Squared distance from p to the box (0 inside).
@@ -86,83 +86,87 @@ const std::array<Vec3, 9>& vote_directions() {
 
 }  // namespace
 
-TriangleBoxTree::TriangleBoxTree(const Scene& scene) {
-    const size_t n = scene.size();
-    if (n == 0) return;
-    std::vector<BBox> boxes = scene.triangle_bounds();
-    std::vector<Vec3> centres(n);
-    prims_.resize(n);
-    for (size_t i = 0; i < n; ++i) {
-        prims_[i] = uint32_t(i);
-        centres[i] = boxes[i].center();
-    }
-    nodes_.reserve(2 * (n / kLeafSize + 1));
-    build(boxes, centres, 0, uint32_t(n));
-}
+/// The scene's triangles in the binned SAH BVH every BVH structure builds on.
+/// Its queries' answers do not depend on the tree's shape: closest points
+/// visit every box at most as far as the best point found and settle equal
+/// distances by triangle id; overlapping boxes are found all.
+struct SceneQueries::TriangleTree {
+    /// Deeper than any tree the builder makes (it splits at the median beyond depth 48).
+    static constexpr int kStackSize = 128;
+    bvh::BinaryBvh bvh;
 
-/// Median split on the centres' largest axis: depth at most log2(n) + 1 whatever the geometry.
-uint32_t TriangleBoxTree::build(std::vector<BBox>& boxes, std::vector<Vec3>& centres, uint32_t begin, uint32_t end) {
-    const uint32_t self = uint32_t(nodes_.size());
-    nodes_.push_back({});
-    BBox box, centre_box;
-    for (uint32_t i = begin; i < end; ++i) {
-        box.extend(boxes[prims_[i]]);
-        centre_box.extend(centres[prims_[i]]);
+    explicit TriangleTree(const Scene& scene) {
+        if (scene.empty()) return;
+        const std::vector<BBox> boxes = scene.triangle_bounds();
+        const std::vector<Vec3> centres = scene.triangle_centroids();
+        bvh = bvh::BinnedSahBuilder::build({boxes, centres});
     }
-    nodes_[self].box = box;
-    if (end - begin <= kLeafSize) {
-        nodes_[self].first = begin;
-        nodes_[self].count = end - begin;
-        return self;
-    }
-    const int axis = centre_box.largest_axis();
-    const uint32_t mid = begin + (end - begin) / 2;
-    std::nth_element(prims_.begin() + begin, prims_.begin() + mid, prims_.begin() + end, [&](uint32_t a, uint32_t b) {
-        const float ca = centres[a][axis], cb = centres[b][axis];
-        return ca < cb || (ca == cb && a < b);
-    });
-    build(boxes, centres, begin, mid);
-    const uint32_t right = build(boxes, centres, mid, end);
-    nodes_[self].first = right;
-    return self;
-}
 
-SurfacePoint TriangleBoxTree::closest_point(const Scene& scene, const Vec3& p) const {
-    SurfacePoint best;
-    if (nodes_.empty() || !is_finite(p)) return best;
-    float best_d2 = std::numeric_limits<float>::infinity();
-    uint32_t stack[64];
-    int top = 0;
-    stack[top++] = 0;
-    while (top) {
-        const Node& node = nodes_[stack[--top]];
-        if (box_distance2(node.box, p) > best_d2) continue;
-        if (node.count) {
-            for (uint32_t i = 0; i < node.count; ++i) {
-                const uint32_t prim = prims_[node.first + i];
-                const Triangle tri = scene.triangle(prim);
-                if (is_degenerate(tri.v0, tri.v1, tri.v2)) continue;
-                SurfacePoint s = closest_on_triangle(p, tri.v0, tri.v1, tri.v2);
-                const Vec3 d = s.point - p;
-                const float d2 = dot(d, d);
-                if (d2 < best_d2 || (d2 == best_d2 && prim < best.prim)) {
-                    best_d2 = d2;
-                    best = s;
-                    best.prim = prim;
+    /// The closest point of any non-degenerate triangle to p.
+    SurfacePoint closest_point(const Scene& scene, const Vec3& p) const {
+        SurfacePoint best;
+        if (bvh.empty() || !is_finite(p)) return best;
+        float best_d2 = std::numeric_limits<float>::infinity();
+        uint32_t stack[kStackSize];
+        int top = 0;
+        stack[top++] = 0;
+        while (top) {
+            const bvh::Bvh2Node& node = bvh.nodes[stack[--top]];
+            if (box_distance2(node.bbox(), p) > best_d2) continue;
+            if (node.is_leaf()) {
+                for (uint32_t i = node.index; i < node.index + node.count; ++i) {
+                    const uint32_t prim = bvh.prims[i];
+                    const Triangle tri = scene.triangle(prim);
+                    if (is_degenerate(tri.v0, tri.v1, tri.v2)) continue;
+                    SurfacePoint s = closest_on_triangle(p, tri.v0, tri.v1, tri.v2);
+                    const Vec3 d = s.point - p;
+                    const float d2 = dot(d, d);
+                    if (d2 < best_d2 || (d2 == best_d2 && prim < best.prim)) {
+                        best_d2 = d2;
+                        best = s;
+                        best.prim = prim;
+                    }
                 }
+                continue;
             }
-            continue;
+            const uint32_t left = node.index, right = node.index + 1;
+            const bool left_first =
+                box_distance2(bvh.nodes[left].bbox(), p) <= box_distance2(bvh.nodes[right].bbox(), p);
+            stack[top++] = left_first ? right : left;  // the nearer child is visited first
+            stack[top++] = left_first ? left : right;
         }
-        const uint32_t left = uint32_t(&node - nodes_.data()) + 1, right = node.first;
-        const bool left_first = box_distance2(nodes_[left].box, p) <= box_distance2(nodes_[right].box, p);
-        stack[top++] = left_first ? right : left;  // the nearer child is visited first
-        stack[top++] = left_first ? left : right;
+        if (best.prim != kInvalidPrim) best.distance = std::sqrt(best_d2);
+        return best;
     }
-    if (best.prim != kInvalidPrim) best.distance = std::sqrt(best_d2);
-    return best;
-}
 
-SceneQueries::SceneQueries(const Scene& scene, const Accel& accel) : scene_(scene), accel_(accel), tree_(scene) {}
+    /// Calls fn(prim) for every triangle whose box overlaps `box` (closed).
+    template <class Fn>
+    void for_each_overlapping(const BBox& box, Fn&& fn) const {
+        if (bvh.empty()) return;
+        auto overlaps = [&](const bvh::Bvh2Node& n) {
+            return n.lo.x <= box.hi.x && n.hi.x >= box.lo.x && n.lo.y <= box.hi.y && n.hi.y >= box.lo.y &&
+                   n.lo.z <= box.hi.z && n.hi.z >= box.lo.z;
+        };
+        uint32_t stack[kStackSize];
+        int top = 0;
+        stack[top++] = 0;
+        while (top) {
+            const bvh::Bvh2Node& node = bvh.nodes[stack[--top]];
+            if (!overlaps(node)) continue;
+            if (node.is_leaf()) {
+                for (uint32_t i = node.index; i < node.index + node.count; ++i) fn(bvh.prims[i]);
+                continue;
+            }
+            stack[top++] = node.index + 1;
+            stack[top++] = node.index;
+        }
+    }
+};
+
+SceneQueries::SceneQueries(const Scene& scene, const Accel& accel)
+    : scene_(scene), accel_(accel), tree_(std::make_unique<const TriangleTree>(scene)) {}
+
+SceneQueries::~SceneQueries() = default;
 
 void SceneQueries::hits_at(const Ray& ray, const Hit& hit, std::vector<Hit>& out) const {
     const size_t first = out.size();
@@ -172,7 +176,7 @@ void SceneQueries::hits_at(const Ray& ray, const Hit& hit, std::vector<Hit>& out
     const float eps = 1e-4f * (max_abs(p) + max_abs(ray.org)) + std::numeric_limits<float>::min();
     const BBox around{p - Vec3{eps, eps, eps}, p + Vec3{eps, eps, eps}};
     const WatertightRay wray(ray);
-    tree_.for_each_overlapping(around, [&](uint32_t prim) {
+    tree_->for_each_overlapping(around, [&](uint32_t prim) {
         if (prim <= hit.prim) return;  // the structure's hit is the least id at this t
         TriangleHit th;
         if (intersect_triangle(wray, scene_.triangle(prim), hit.t, hit.t, th)) out.push_back({th.t, prim, th.u, th.v});
@@ -251,7 +255,7 @@ std::vector<uint32_t> SceneQueries::count_hits(std::span<const Ray> rays) const 
 std::vector<SurfacePoint> SceneQueries::closest_points(std::span<const Vec3> points) const {
     std::vector<SurfacePoint> out(points.size());
     parallel_for(points.size(), kGrain, [&](size_t lo, size_t hi) {
-        for (size_t i = lo; i < hi; ++i) out[i] = tree_.closest_point(scene_, points[i]);
+        for (size_t i = lo; i < hi; ++i) out[i] = tree_->closest_point(scene_, points[i]);
     });
     return out;
 }

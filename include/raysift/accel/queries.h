@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -40,32 +41,11 @@ struct SurfacePoint {
     float u = 0.0f, v = 0.0f;
 };
 
-/// A bounding-box tree over a scene's triangles for point and box queries.
-class TriangleBoxTree {
-public:
-    explicit TriangleBoxTree(const Scene& scene);
-    /// The closest point of any non-degenerate triangle to p.
-    SurfacePoint closest_point(const Scene& scene, const Vec3& p) const;
-    /// Calls fn(prim) for every triangle whose box overlaps `box` (closed).
-    template <class Fn>
-    void for_each_overlapping(const BBox& box, Fn&& fn) const;
-    uint64_t memory_bytes() const { return nodes_.size() * sizeof(Node) + prims_.size() * sizeof(uint32_t); }
-
-private:
-    struct Node {
-        BBox box;
-        uint32_t first = 0;  ///< leaf: first index into prims_; inner: the right child (the left is next)
-        uint32_t count = 0;  ///< leaf: triangle count; inner: 0
-    };
-    uint32_t build(std::vector<BBox>& boxes, std::vector<Vec3>& centres, uint32_t begin, uint32_t end);
-    std::vector<Node> nodes_;
-    std::vector<uint32_t> prims_;
-};
-
 /// The queries of one built structure over its scene (both must outlive it).
 class SceneQueries {
 public:
     SceneQueries(const Scene& scene, const Accel& accel);
+    ~SceneQueries();
 
     /// Every hit of each ray in its [tmin, tmax], at most max_hits per ray
     /// (the nearest ones; 0 = no limit). Untraceable rays have none.
@@ -77,38 +57,15 @@ public:
     /// Whether each point is inside the closed mesh (1) or not (0). A non-finite point is outside.
     std::vector<uint8_t> contains(std::span<const Vec3> points) const;
 
-    const TriangleBoxTree& tree() const { return tree_; }
-
 private:
     /// Appends to `out` the hits of `ray` at exactly hit.t (hit first, then larger ids).
     void hits_at(const Ray& ray, const Hit& hit, std::vector<Hit>& out) const;
 
+    struct TriangleTree;  ///< the scene's triangles in a BVH, for the point and box queries
+
     const Scene& scene_;
     const Accel& accel_;
-    TriangleBoxTree tree_;
+    std::unique_ptr<const TriangleTree> tree_;
 };
-
-template <class Fn>
-void TriangleBoxTree::for_each_overlapping(const BBox& box, Fn&& fn) const {
-    if (nodes_.empty()) return;
-    auto overlaps = [&](const BBox& b) {
-        return b.lo.x <= box.hi.x && b.hi.x >= box.lo.x && b.lo.y <= box.hi.y && b.hi.y >= box.lo.y &&
-               b.lo.z <= box.hi.z && b.hi.z >= box.lo.z;
-    };
-    uint32_t stack[64];
-    int top = 0;
-    stack[top++] = 0;
-    while (top) {
-        const Node& node = nodes_[stack[--top]];
-        if (!overlaps(node.box)) continue;
-        if (node.count) {
-            for (uint32_t i = 0; i < node.count; ++i) fn(prims_[node.first + i]);
-            continue;
-        }
-        const uint32_t self = uint32_t(&node - nodes_.data());
-        stack[top++] = node.first;
-        stack[top++] = self + 1;
-    }
-}
 
 }  // namespace raysift
