@@ -1,0 +1,69 @@
+// Polygon2: convex polygons in the plane of a beam's cross-section, in
+// double, and the few operations exact beam tracing needs: clipping by a
+// half-plane (one stage of Sutherland and Hodgman, "Reentrant Polygon
+// Clipping", CACM 1974), area and centroid, and the split of a convex
+// polygon by another into the part inside and the convex parts outside (the
+// beam splitting of Heckbert and Hanrahan, "Beam Tracing Polygonal
+// Objects", SIGGRAPH 1984).
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+namespace raysift::bundle::beam {
+
+struct Point2 {
+    double x = 0, y = 0;
+};
+
+/// The half-plane a x + b y + c >= 0.
+struct HalfPlane {
+    double a = 0, b = 0, c = 0;
+    double eval(const Point2& p) const { return a * p.x + b * p.y + c; }
+    HalfPlane flipped() const { return {-a, -b, -c}; }
+};
+
+/// A convex polygon, counter-clockwise, of at most kMaxVertices vertices.
+/// Clipping a convex polygon by a half-plane adds at most one vertex and
+/// merges repeated ones, so a piece of a pixel cut by n lines has at most
+/// 4 + n; a clip that would pass the capacity keeps the polygon's first
+/// kMaxVertices vertices and counts as an overflow (Polygon2::overflowed).
+struct Polygon2 {
+    static constexpr int kMaxVertices = 48;
+    int size = 0;
+    bool overflowed = false;
+    std::array<Point2, kMaxVertices> v;
+
+    bool empty() const { return size < 3; }
+    void push(const Point2& p);
+};
+
+/// The part of `in` where h >= 0, in `out` (which must not be `in`).
+void clip(const Polygon2& in, const HalfPlane& h, Polygon2& out);
+/// Twice the signed area (positive for counter-clockwise).
+double twice_area(const Polygon2& p);
+/// The centroid of a polygon of non-zero area.
+Point2 centroid(const Polygon2& p);
+/// The half-plane left of the directed edge a -> b (inside a counter-clockwise polygon).
+HalfPlane left_of(const Point2& a, const Point2& b);
+
+/// Splits convex `piece` by convex `cutter` (whose edges are `cutter_edges`,
+/// `count` of them): each part of `piece` outside the cutter, one convex
+/// polygon per edge, goes to emit_outside(polygon); the part inside is
+/// left in `inside` (empty when they do not overlap). Parts of area below
+/// `min_twice_area` are dropped.
+template <class EmitOutside>
+void split_by(const Polygon2& piece, const HalfPlane* cutter_edges, int count, double min_twice_area,
+              Polygon2& inside, EmitOutside&& emit_outside) {
+    Polygon2 rest = piece, outside;
+    for (int e = 0; e < count; ++e) {
+        clip(rest, cutter_edges[e].flipped(), outside);
+        if (!outside.empty() && twice_area(outside) > min_twice_area) emit_outside(outside);
+        clip(rest, cutter_edges[e], inside);
+        if (inside.empty()) return;
+        rest = inside;
+    }
+    inside = rest;
+}
+
+}  // namespace raysift::bundle::beam
