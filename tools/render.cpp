@@ -18,6 +18,7 @@
 #include "raysift/core/parallel.h"
 #include "raysift/render/integrator.h"
 #include "raysift/render/world.h"
+#include "bundle/coverage_render.h"
 #include "instanced.h"
 #include "render_farm.h"
 
@@ -52,6 +53,9 @@ struct RenderFlags {
     std::string frame_range;
     double rank_timeout = 300;
     bool flatten = false;
+    // The coverage renderer (--visibility, --shadows).
+    std::string visibility, shadows, compare;
+    int shadow_rays = 16;
 };
 
 HeatmapMetric parse_metric(const std::string& s) {
@@ -349,7 +353,68 @@ int run_integrator(const RenderFlags& flags) {
     }
 }
 
+/// --visibility or --shadows: the coverage renderer (bundle/coverage_render.h),
+/// timed, and with --compare its RMSE against a reference OpenEXR picture.
+int run_coverage(const RenderFlags& flags) {
+    bundle::CoverageOptions options;
+    options.visibility = flags.visibility.empty() ? "rays" : flags.visibility;
+    options.shadows = flags.shadows.empty() ? "none" : flags.shadows;
+    options.samples = flags.spp;
+    options.shadow_rays = flags.shadow_rays;
+    options.seed = flags.seed;
+    bundle::check_coverage_options(options);
+    const bool vis_bundle = options.visibility != "rays", shadow_bundle = options.shadows != "rays" && options.shadows != "none";
+    if (vis_bundle && shadow_bundle && options.visibility != options.shadows)
+        throw InputError("--shadows: one bundle tracer per picture (--visibility " + options.visibility + ", --shadows " +
+                         options.shadows + ")");
+    const std::string tracer_name = vis_bundle ? options.visibility : (shadow_bundle ? options.shadows : "");
+    if (!flags.accel.empty()) find_accel(flags.accel);
+    check_image_path(flags.out);
+    const FloatImage reference = flags.compare.empty() ? FloatImage{} : read_exr(flags.compare);
+    Progress progress("render");
+    std::optional<InstancedScene> instanced;
+    World world = load_render_world(flags, progress, instanced);
+    apply_integrator_flags(world, flags);
+    Json record;
+    with_threads(flags.threads, [&] {
+        const std::string name = flags.accel.empty() ? default_render_accel(world.scene) : flags.accel;
+        progress.set(world.scene.name + ": building " + name);
+        std::unique_ptr<Accel> accel =
+            build_render_accel(instanced ? &*instanced : nullptr, flags.flatten, name, world, {});
+        auto start = std::chrono::steady_clock::now();
+        auto seconds = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+        std::unique_ptr<bundle::BundleTracer> tracer;
+        if (!tracer_name.empty()) tracer = bundle::make_bundle_tracer(tracer_name, world.scene);
+        const double tracer_build = seconds();
+        progress.set(world.scene.name + ": rendering by " + options.visibility + ", shadows " + options.shadows);
+        start = std::chrono::steady_clock::now();
+        bundle::CoverageStats stats;
+        const FloatImage image = bundle::render_coverage(world, *accel, tracer.get(), options, &stats);
+        const double render_seconds = seconds();
+        write_image(flags.out, image, flags.exposure);
+        record = {{"scene", world.scene.name},
+                  {"triangles", world.scene.size()},
+                  {"accel", name},
+                  {"visibility", options.visibility},
+                  {"shadows", options.shadows},
+                  {"spp", options.visibility == "rays" ? options.samples : 0},
+                  {"shadow_rays", options.shadows == "rays" ? options.shadow_rays : 0},
+                  {"width", world.camera.width},
+                  {"height", world.camera.height},
+                  {"threads", current_threads()},
+                  {"build_ms", rounded(accel->build_ms() + 1e3 * tracer_build, 3)},
+                  {"seconds", rounded(render_seconds, 4)},
+                  {"fragments_per_pixel", rounded(stats.fragments_per_pixel, 3)},
+                  {"output", flags.out}};
+        if (!flags.compare.empty()) record["rmse"] = bundle::rmse(image, reference);
+    });
+    progress.clear();
+    print_json_line(record);
+    return 0;
+}
+
 int run_render(const RenderFlags& flags) {
+    if (!flags.visibility.empty() || !flags.shadows.empty()) return run_coverage(flags);
     if (!flags.integrator.empty()) return run_integrator(flags);
     RenderOptions options;
     options.mode = parse_render_mode(flags.mode);
@@ -464,6 +529,16 @@ void add_render_command(CLI::App& app, Runner& run) {
         ->check(CLI::Range(1, 1024));
     cmd->add_option("--seed", flags->seed, "seed of the samples")->capture_default_str();
     add_integrator_flags(*cmd, *flags);
+    cmd->add_option("--visibility", flags->visibility,
+                    "rays or beam: a pixel by --spp stratified film samples through the structure, or by its exact "
+                    "visible fragments (the coverage renderer, flat shading unless --shadows)");
+    cmd->add_option("--shadows", flags->shadows,
+                    "none, rays or beam: the area lights' visibility by --shadow-rays shadow rays per point, or "
+                    "exactly (the coverage renderer)");
+    cmd->add_option("--shadow-rays", flags->shadow_rays, "shadow rays per point and area light with --shadows rays")
+        ->capture_default_str();
+    cmd->add_option("--compare", flags->compare,
+                    "with --visibility or --shadows: a reference OpenEXR picture; the JSON line gets the RMSE");
     add_threads_flag(*cmd, flags->threads);
     add_flatten_flag(*cmd, flags->flatten);
     cmd->add_option("-o,--output", flags->out, "the image to write (.png; .exr with --integrator)")->required();
