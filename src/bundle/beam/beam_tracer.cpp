@@ -50,7 +50,7 @@ struct Affine {
 struct Pyramid {
     D3 apex, rx, ry, rw, ux, uy, uw;
     Polygon2 section;
-    std::array<HalfPlane, Polygon2::kMaxVertices> edges{};
+    std::array<HalfPlane, Polygon2::kMaxVertices> edges;
     std::array<D3, Polygon2::kMaxVertices> sides{};  ///< the edges' planes through the apex: inside when side . q >= 0
     int edge_count = 0;
     double w_near = 0, w_far = kInf;
@@ -144,6 +144,11 @@ bool project_triangle(const Pyramid& p, const Triangle& tri, Polygon2& out) {
     a[0] = p.homogeneous(d3(tri.v0) - p.apex);
     a[1] = p.homogeneous(d3(tri.v1) - p.apex);
     a[2] = p.homogeneous(d3(tri.v2) - p.apex);
+    for (int e = 0; e < p.edge_count; ++e) {  // wholly outside one side of the pyramid
+        const HalfPlane& h = p.edges[e];
+        auto out = [&](const H3& q) { return h.a * q.x + h.b * q.y + h.c * q.z < 0; };
+        if (out(a[0]) && out(a[1]) && out(a[2])) return false;
+    }
     auto clip_w = [&](double limit, double sign) {  // keeps sign * (W - limit) >= 0
         int m = 0;
         for (int i = 0, j = n - 1; i < n; j = i++) {
@@ -216,6 +221,11 @@ struct Piece {
     Polygon2 poly;
     Affine g;
     uint32_t prim = kInvalidPrim;
+    double g_min = 0;  ///< the least inverse depth over the piece: its farthest point
+
+    Piece(const Polygon2& p, const Affine& a, uint32_t id) : poly(p), g(a), prim(id), g_min(kInf) {
+        for (int i = 0; i < poly.size; ++i) g_min = std::min(g_min, g.at(poly.v[i]));
+    }
 };
 
 /// Whether a triangle (prim_t, g_t) is nearer than (prim_p, g_p) over a
@@ -236,14 +246,34 @@ int nearer(const Polygon2& region, const Affine& g_t, uint32_t prim_t, const Aff
     return 0;
 }
 
+struct Box2 {
+    double x0 = kInf, y0 = kInf, x1 = -kInf, y1 = -kInf;
+};
+Box2 box_of(const Polygon2& poly) {
+    Box2 b;
+    for (int i = 0; i < poly.size; ++i) {
+        b.x0 = std::min(b.x0, poly.v[i].x), b.x1 = std::max(b.x1, poly.v[i].x);
+        b.y0 = std::min(b.y0, poly.v[i].y), b.y1 = std::max(b.y1, poly.v[i].y);
+    }
+    return b;
+}
+bool overlaps(const Box2& a, const Box2& b) { return a.x0 <= b.x1 && b.x0 <= a.x1 && a.y0 <= b.y1 && b.y0 <= a.y1; }
+
 /// Inserts a triangle's projection `tri` (inverse depth g) into the pixel's subdivision.
 void insert(const Pyramid& p, const Polygon2& tri, const Affine& g, uint32_t prim, std::vector<Piece>& pieces,
             std::vector<Piece>& next) {
-    std::array<HalfPlane, Polygon2::kMaxVertices> edges{};
+    std::array<HalfPlane, Polygon2::kMaxVertices> edges;
     for (int i = 0; i < tri.size; ++i) edges[i] = left_of(tri.v[i], tri.v[(i + 1) % tri.size]);
     next.clear();
+    const Box2 tri_box = box_of(tri);
+    double g_max = -kInf;  // the triangle's nearest point
+    for (int i = 0; i < tri.size; ++i) g_max = std::max(g_max, g.at(tri.v[i]));
     Polygon2 inter, tmp;
     for (const Piece& piece : pieces) {
+        if (g_max < piece.g_min || !overlaps(tri_box, box_of(piece.poly))) {  // wholly behind it, or beside it
+            next.push_back(piece);
+            continue;
+        }
         inter = piece.poly;
         for (int e = 0; e < tri.size && !inter.empty(); ++e) {
             clip(inter, edges[e], tmp);
@@ -276,7 +306,7 @@ double farthest(const std::vector<Piece>& pieces) {
     double w = 0;
     for (const Piece& piece : pieces) {
         if (piece.prim == kInvalidPrim) return kInf;
-        for (int i = 0; i < piece.poly.size; ++i) w = std::max(w, 1.0 / piece.g.at(piece.poly.v[i]));
+        w = std::max(w, 1.0 / piece.g_min);
     }
     return w;
 }
@@ -313,7 +343,7 @@ void BeamTracer::pixel_coverage(const PixelBeam& pixel, std::vector<Fragment>& o
         bvh_, p,
         [&](uint32_t prim) {
             const Triangle tri = scene_.triangle(prim);
-            if (is_degenerate(tri.v0, tri.v1, tri.v2) || !inverse_depth(p, tri, g) || !project_triangle(p, tri, poly))
+            if (is_degenerate(tri.v0, tri.v1, tri.v2) || !project_triangle(p, tri, poly) || !inverse_depth(p, tri, g))
                 return true;
             insert(p, poly, g, prim, pieces, next);
             return true;
@@ -369,7 +399,7 @@ float BeamTracer::light_visibility(const Vec3& point, std::span<const Vec3> ligh
     // The open part of the light: convex pieces, each occluder's projection cut out.
     std::vector<Polygon2> open{p.section}, next;
     Polygon2 poly, inside;
-    std::array<HalfPlane, Polygon2::kMaxVertices> edges{};
+    std::array<HalfPlane, Polygon2::kMaxVertices> edges;
     walk(
         bvh_, p,
         [&](uint32_t prim) {

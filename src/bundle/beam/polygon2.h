@@ -7,18 +7,19 @@
 // Objects", SIGGRAPH 1984).
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 
 namespace raysift::bundle::beam {
 
 struct Point2 {
-    double x = 0, y = 0;
+    double x, y;  // left uninitialised: a polygon reads only the vertices it holds
 };
 
 /// The half-plane a x + b y + c >= 0.
 struct HalfPlane {
-    double a = 0, b = 0, c = 0;
+    double a, b, c;  // left uninitialised, as Point2
     double eval(const Point2& p) const { return a * p.x + b * p.y + c; }
     HalfPlane flipped() const { return {-a, -b, -c}; }
 };
@@ -29,10 +30,22 @@ struct HalfPlane {
 /// 4 + n; a clip that would pass the capacity keeps the polygon's first
 /// kMaxVertices vertices and counts as an overflow (Polygon2::overflowed).
 struct Polygon2 {
-    static constexpr int kMaxVertices = 48;
+    static constexpr int kMaxVertices = 32;
     int size = 0;
     bool overflowed = false;
     std::array<Point2, kMaxVertices> v;
+
+    Polygon2() = default;
+    /// Copies only the vertices in use.
+    Polygon2(const Polygon2& o) : size(o.size), overflowed(o.overflowed) {
+        std::copy(o.v.begin(), o.v.begin() + o.size, v.begin());
+    }
+    Polygon2& operator=(const Polygon2& o) {
+        size = o.size;
+        overflowed = o.overflowed;
+        std::copy(o.v.begin(), o.v.begin() + o.size, v.begin());
+        return *this;
+    }
 
     bool empty() const { return size < 3; }
     void push(const Point2& p);
