@@ -261,19 +261,20 @@ bool overlaps(const Box2& a, const Box2& b) { return a.x0 <= b.x1 && b.x0 <= a.x
 
 /// Inserts a triangle's projection `tri` (inverse depth g) into the pixel's subdivision.
 void insert(const Pyramid& p, const Polygon2& tri, const Affine& g, uint32_t prim, std::vector<Piece>& pieces,
-            std::vector<Piece>& next) {
+            std::vector<Piece>& parts) {
     std::array<HalfPlane, Polygon2::kMaxVertices> edges;
     for (int i = 0; i < tri.size; ++i) edges[i] = left_of(tri.v[i], tri.v[(i + 1) % tri.size]);
-    next.clear();
     const Box2 tri_box = box_of(tri);
     double g_max = -kInf;  // the triangle's nearest point
     for (int i = 0; i < tri.size; ++i) g_max = std::max(g_max, g.at(tri.v[i]));
     Polygon2 inter, tmp;
-    for (const Piece& piece : pieces) {
-        if (g_max < piece.g_min || !overlaps(tri_box, box_of(piece.poly))) {  // wholly behind it, or beside it
-            next.push_back(piece);
-            continue;
-        }
+    bool dropped = false;
+    // Pieces the triangle does not change stay where they are; a changed one is replaced by its first part,
+    // the other parts appended (and not visited again).
+    const size_t count = pieces.size();
+    for (size_t k = 0; k < count; ++k) {
+        const Piece& piece = pieces[k];
+        if (g_max < piece.g_min || !overlaps(tri_box, box_of(piece.poly))) continue;  // wholly behind it, or beside it
         inter = piece.poly;
         for (int e = 0; e < tri.size && !inter.empty(); ++e) {
             clip(inter, edges[e], tmp);
@@ -282,23 +283,28 @@ void insert(const Pyramid& p, const Polygon2& tri, const Affine& g, uint32_t pri
         const int order = inter.empty() || !(twice_area(inter) > p.min_twice_area)
                               ? -1
                               : nearer(inter, g, prim, piece.g, piece.prim);
-        if (order < 0) {
-            next.push_back(piece);
-            continue;
-        }
+        if (order < 0) continue;
+        parts.clear();
         split_by(piece.poly, edges.data(), tri.size, p.min_twice_area, inter,
-                 [&](const Polygon2& outside) { next.push_back({outside, piece.g, piece.prim}); });
+                 [&](const Polygon2& outside) { parts.push_back({outside, piece.g, piece.prim}); });
         if (order > 0) {
-            next.push_back({inter, g, prim});
+            parts.push_back({inter, g, prim});
+        } else {
+            const HalfPlane front{g.a - piece.g.a, g.b - piece.g.b, g.c - piece.g.c};
+            clip(inter, front, tmp);
+            if (twice_area(tmp) > p.min_twice_area) parts.push_back({tmp, g, prim});
+            clip(inter, front.flipped(), tmp);
+            if (twice_area(tmp) > p.min_twice_area) parts.push_back({tmp, piece.g, piece.prim});
+        }
+        if (parts.empty()) {
+            pieces[k].poly.size = 0;  // every part below the least area: dropped below
+            dropped = true;
             continue;
         }
-        const HalfPlane front{g.a - piece.g.a, g.b - piece.g.b, g.c - piece.g.c};
-        clip(inter, front, tmp);
-        if (twice_area(tmp) > p.min_twice_area) next.push_back({tmp, g, prim});
-        clip(inter, front.flipped(), tmp);
-        if (twice_area(tmp) > p.min_twice_area) next.push_back({tmp, piece.g, piece.prim});
+        pieces[k] = parts[0];
+        pieces.insert(pieces.end(), parts.begin() + 1, parts.end());
     }
-    pieces.swap(next);
+    if (dropped) std::erase_if(pieces, [](const Piece& piece) { return piece.poly.empty(); });
 }
 
 /// The farthest depth W seen through the subdivision (infinity while some background shows).
@@ -310,6 +316,81 @@ double farthest(const std::vector<Piece>& pieces) {
     }
     return w;
 }
+
+/// The open part of a light's section: convex pieces, filed in a grid of
+/// cells over the section's box so that an occluder meets only the pieces
+/// of the cells under its own box (without it, n occluders that tile the
+/// light cost n^2 piece tests).
+class OpenRegion {
+public:
+    static constexpr int kGrid = 8;
+
+    void reset(const Polygon2& section) {
+        box_ = box_of(section);
+        cell_w_ = (box_.x1 - box_.x0) / kGrid;
+        cell_h_ = (box_.y1 - box_.y0) / kGrid;
+        count_ = 0;
+        Polygon2 column, cell, tmp;
+        for (int i = 0; i < kGrid; ++i) {
+            const double x0 = box_.x0 + i * cell_w_, x1 = i + 1 == kGrid ? box_.x1 : x0 + cell_w_;
+            clip(section, {1, 0, -x0}, tmp);
+            clip(tmp, {-1, 0, x1}, column);
+            for (int j = 0; j < kGrid; ++j) {
+                std::vector<Polygon2>& pieces = cells_[size_t(j * kGrid + i)];
+                pieces.clear();
+                const double y0 = box_.y0 + j * cell_h_, y1 = j + 1 == kGrid ? box_.y1 : y0 + cell_h_;
+                clip(column, {0, 1, -y0}, tmp);
+                clip(tmp, {0, -1, y1}, cell);
+                if (!cell.empty()) pieces.push_back(cell), ++count_;
+            }
+        }
+    }
+
+    /// Cuts the convex polygon `occluder` (counter-clockwise) out of the open pieces.
+    void cut(const Polygon2& occluder, double min_twice_area) {
+        std::array<HalfPlane, Polygon2::kMaxVertices> edges;
+        for (int i = 0; i < occluder.size; ++i) edges[i] = left_of(occluder.v[i], occluder.v[(i + 1) % occluder.size]);
+        const Box2 b = box_of(occluder);
+        const int i0 = cell_of(b.x0, box_.x0, cell_w_), i1 = cell_of(b.x1, box_.x0, cell_w_);
+        const int j0 = cell_of(b.y0, box_.y0, cell_h_), j1 = cell_of(b.y1, box_.y0, cell_h_);
+        Polygon2 inside;
+        for (int j = j0; j <= j1; ++j)
+            for (int i = i0; i <= i1; ++i) {
+                std::vector<Polygon2>& pieces = cells_[size_t(j * kGrid + i)];
+                next_.clear();
+                for (const Polygon2& piece : pieces) {
+                    if (!overlaps(b, box_of(piece))) {
+                        next_.push_back(piece);
+                        continue;
+                    }
+                    split_by(piece, edges.data(), occluder.size, min_twice_area, inside,
+                             [&](const Polygon2& outside) { next_.push_back(outside); });
+                }
+                count_ = count_ - pieces.size() + next_.size();
+                pieces.swap(next_);
+            }
+    }
+
+    bool empty() const { return count_ == 0; }
+    double twice_area() const {
+        double a = 0;
+        for (const auto& pieces : cells_)
+            for (const Polygon2& piece : pieces) a += beam::twice_area(piece);
+        return a;
+    }
+
+private:
+    static int cell_of(double v, double origin, double size) {
+        const double c = size > 0 ? std::floor((v - origin) / size) : 0.0;
+        return int(std::clamp(c, 0.0, double(kGrid - 1)));
+    }
+
+    Box2 box_;
+    double cell_w_ = 0, cell_h_ = 0;
+    size_t count_ = 0;
+    std::array<std::vector<Polygon2>, kGrid * kGrid> cells_;
+    std::vector<Polygon2> next_;
+};
 
 }  // namespace
 
@@ -396,26 +477,19 @@ float BeamTracer::light_visibility(const Vec3& point, std::span<const Vec3> ligh
     p.w_near = kShadowMargin;
     p.w_far = 1.0 - kShadowMargin;
 
-    // The open part of the light: convex pieces, each occluder's projection cut out.
-    std::vector<Polygon2> open{p.section}, next;
-    Polygon2 poly, inside;
-    std::array<HalfPlane, Polygon2::kMaxVertices> edges;
+    thread_local OpenRegion open;  // reused: no allocation per shading point once warm
+    open.reset(p.section);
+    Polygon2 poly;
     walk(
         bvh_, p,
         [&](uint32_t prim) {
             const Triangle tri = scene_.triangle(prim);
             if (is_degenerate(tri.v0, tri.v1, tri.v2) || !project_triangle(p, tri, poly)) return true;
-            for (int i = 0; i < poly.size; ++i) edges[i] = left_of(poly.v[i], poly.v[(i + 1) % poly.size]);
-            next.clear();
-            for (const Polygon2& piece : open)
-                split_by(piece, edges.data(), poly.size, p.min_twice_area, inside,
-                         [&](const Polygon2& outside) { next.push_back(outside); });
-            open.swap(next);
+            open.cut(poly, p.min_twice_area);
             return !open.empty();
         },
         [] { return kInf; });
-    double area = 0;
-    for (const Polygon2& piece : open) area += twice_area(piece);
+    const double area = open.twice_area();
     return float(std::clamp(area / twice_area(p.section), 0.0, 1.0));
 }
 
