@@ -42,7 +42,8 @@ TEST(BeamPolygon, ClipAndSplitKeepArea) {
     // A triangle cutting a corner off: inside plus outside parts is the square.
     Polygon2 tri;
     for (Point2 p : {Point2{0.5, -1}, Point2{2, 0.5}, Point2{0.5, 0.5}}) tri.push(p);
-    std::array<HalfPlane, 3> edges{left_of(tri.v[0], tri.v[1]), left_of(tri.v[1], tri.v[2]), left_of(tri.v[2], tri.v[0])};
+    std::array<HalfPlane, 3> edges{left_of(tri.v[0], tri.v[1]), left_of(tri.v[1], tri.v[2]),
+                                   left_of(tri.v[2], tri.v[0])};
     Polygon2 inside;
     double outside = 0;
     split_by(square, edges.data(), 3, 0.0, inside, [&](const Polygon2& p) { outside += twice_area(p); });
@@ -162,7 +163,8 @@ TEST(BeamCoverage, AgreesWithSupersamplingOnRandomScenes) {
             std::vector<Ray> rays;
             for (int i = 0; i < n; ++i)
                 for (int j = 0; j < n; ++j)
-                    rays.push_back({{0, 0, 0}, 0.0f,
+                    rays.push_back({{0, 0, 0},
+                                    0.0f,
                                     {cx - 0.01f + 0.02f * (i + u(rng)) / n, cy - 0.01f + 0.02f * (j + u(rng)) / n, 1}});
             std::vector<Hit> hits(rays.size());
             brute->intersect(rays, hits);
@@ -181,11 +183,13 @@ TEST(BeamCoverage, AgreesWithSupersamplingOnRandomScenes) {
 }
 
 /// A square light of side 2 at height 10 above the origin.
-std::vector<Vec3> square_light() { return {{-1, 10, -1}, {1, 10, -1}, {1, 10, 1}, {-1, 10, 1}}; }
+std::vector<Vec3> square_light() {
+    return {{-1, 10, -1}, {1, 10, -1}, {1, 10, 1}, {-1, 10, 1}};
+}
 
 TEST(BeamShadows, NothingBetweenSeesAllOfTheLight) {
     Scene s;
-    s.add_triangle({5, 5, 5}, {6, 5, 5}, {5, 6, 5});       // off to the side
+    s.add_triangle({5, 5, 5}, {6, 5, 5}, {5, 6, 5});        // off to the side
     s.add_triangle({-3, 12, -3}, {3, 12, -3}, {0, 12, 3});  // beyond the light
     const BeamTracer tracer(s);
     EXPECT_EQ(tracer.light_visibility({0, 0, 0}, square_light()), 1.0f);

@@ -1,9 +1,16 @@
 // The coverage renderer (bundle/coverage_render.h): exact beam coverage and
 // exact soft shadows against supersampling and shadow rays, the same
 // picture for any thread count, and its bad input.
-#include <gtest/gtest.h>
-
 #include "bundle/coverage_render.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "command_runner.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/render/builtin_worlds.h"
@@ -90,6 +97,30 @@ TEST(CoverageRender, BadOptionsAreInputErrors) {
     dark.materials.assign(1, Material{});
     dark.material_of.clear();
     EXPECT_THROW(render(dark, *accel, beam.get(), "rays", "beam", 1), InputError);  // no area light
+}
+
+TEST(CoverageRender, CommandLineComparesAndRejectsBadFlags) {
+    const auto dir = std::filesystem::temp_directory_path() / ("raysift_coverage_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    const std::string cli = std::string("'") + RAYSIFT_CLI_PATH + "' render builtin:cornell --res 12x10 ";
+    auto run = [&](const std::string& args) { return test::run_captured(cli + args, dir); };
+    const std::string ref = (dir / "ref.exr").string(), beam = (dir / "beam.exr").string();
+    ASSERT_EQ(run("--visibility rays --spp 256 -o '" + ref + "'").code, 0);
+    const test::Outcome ok = run("--visibility beam --compare '" + ref + "' -o '" + beam + "'");
+    ASSERT_EQ(ok.code, 0) << ok.err;
+    const auto record = nlohmann::json::parse(ok.out);
+    EXPECT_EQ(record["visibility"], "beam");
+    EXPECT_LT(record["rmse"].get<double>(), 0.01);
+    EXPECT_GT(record["fragments_per_pixel"].get<double>(), 0.5);
+    for (const std::string& bad :
+         std::vector<std::string>{"--visibility pyramid", "--shadows soft", "--shadows rays --shadow-rays 0",
+                                  "--visibility beam --compare '" + (dir / "none.exr").string() + "'"}) {
+        const test::Outcome r = run(bad + " -o '" + beam + "'");
+        EXPECT_NE(r.code, 0) << bad;
+        EXPECT_NE(r.err.find("error"), std::string::npos) << bad << ": " << r.err;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << bad << ": " << r.err;  // one line
+    }
+    std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -363,10 +363,11 @@ int run_coverage(const RenderFlags& flags) {
     options.shadow_rays = flags.shadow_rays;
     options.seed = flags.seed;
     bundle::check_coverage_options(options);
-    const bool vis_bundle = options.visibility != "rays", shadow_bundle = options.shadows != "rays" && options.shadows != "none";
+    const bool vis_bundle = options.visibility != "rays";
+    const bool shadow_bundle = options.shadows != "rays" && options.shadows != "none";
     if (vis_bundle && shadow_bundle && options.visibility != options.shadows)
-        throw InputError("--shadows: one bundle tracer per picture (--visibility " + options.visibility + ", --shadows " +
-                         options.shadows + ")");
+        throw InputError("--shadows: one bundle tracer per picture (--visibility " + options.visibility +
+                         ", --shadows " + options.shadows + ")");
     const std::string tracer_name = vis_bundle ? options.visibility : (shadow_bundle ? options.shadows : "");
     if (!flags.accel.empty()) find_accel(flags.accel);
     check_image_path(flags.out);

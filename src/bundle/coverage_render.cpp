@@ -17,7 +17,9 @@ namespace raysift::bundle {
 
 namespace {
 
-bool names_tracer(const std::string& method) { return method != "rays" && method != "none"; }
+bool names_tracer(const std::string& method) {
+    return method != "rays" && method != "none";
+}
 
 /// The flat eye-light colour of every triangle (see coverage_render.h).
 std::vector<Vec3> flat_colours(const World& world) {
@@ -118,8 +120,14 @@ struct Shading {
     Sampler light_sampler;
 
     Shading(const World& w, const Accel& a, const BundleTracer* t, const CoverageOptions& o)
-        : world(w), accel(a), tracer(t), options(o), flat(flat_colours(w)), offset(ray_offset(w.scene)),
-          shadows(o.shadows != "none"), light_sampler(SamplerKind::stratified, o.seed ^ 0x5eed, o.shadow_rays) {
+        : world(w),
+          accel(a),
+          tracer(t),
+          options(o),
+          flat(flat_colours(w)),
+          offset(ray_offset(w.scene)),
+          shadows(o.shadows != "none"),
+          light_sampler(SamplerKind::stratified, o.seed ^ 0x5eed, o.shadow_rays) {
         if (shadows) lights = area_lights(w);
         if (shadows && lights.empty())
             throw InputError("--shadows: the world has no polygonal area light (emissive triangles; see --area-light)");
@@ -156,16 +164,16 @@ struct Shading {
         for (size_t l = 0; l < lights.size(); ++l) {
             const float e = unoccluded_irradiance(lights[l].polygon, x, n);
             if (!(e > 0)) continue;
-            colour += m.diffuse * lights[l].radiance * (e * std::numbers::inv_pi_v<float>) *
-                      visibility(l, x, key * 31 + l, rays, hits);
+            colour += m.diffuse * lights[l].radiance *
+                      (e * std::numbers::inv_pi_v<float>)*visibility(l, x, key * 31 + l, rays, hits);
         }
         return colour;
     }
 };
 
 /// Pixel (px, py) by supersampling: stratified film samples, box filter.
-Vec3 supersampled_pixel(const Shading& s, const LensCamera& camera, const Sampler& film, int px, int py,
-                        uint64_t key, std::vector<Ray>& rays, std::vector<Hit>& hits, std::vector<Ray>& shadow_rays,
+Vec3 supersampled_pixel(const Shading& s, const LensCamera& camera, const Sampler& film, int px, int py, uint64_t key,
+                        std::vector<Ray>& rays, std::vector<Hit>& hits, std::vector<Ray>& shadow_rays,
                         std::vector<Hit>& shadow_hits) {
     const auto n = size_t(s.options.samples);
     rays.resize(n);
@@ -177,9 +185,8 @@ Vec3 supersampled_pixel(const Shading& s, const LensCamera& camera, const Sample
     s.accel.intersect(rays, hits);
     Vec3 sum{};
     for (uint32_t i = 0; i < n; ++i)
-        sum += hits[i].is_hit()
-                   ? s.shade(hits[i].prim, rays[i].at(hits[i].t), key * 1024 + i, shadow_rays, shadow_hits)
-                   : s.world.environment;
+        sum += hits[i].is_hit() ? s.shade(hits[i].prim, rays[i].at(hits[i].t), key * 1024 + i, shadow_rays, shadow_hits)
+                                : s.world.environment;
     return sum * (1.0f / float(n));
 }
 
@@ -221,10 +228,11 @@ void check_count(int n, const std::string& flag) {
 
 }  // namespace
 
-std::vector<std::string> bundle_tracer_names() { return {"beam"}; }
+std::vector<std::string> bundle_tracer_names() {
+    return {"beam"};
+}
 
-std::unique_ptr<BundleTracer> make_bundle_tracer(const std::string& name, const Scene& scene,
-                                                 const std::string& flag) {
+std::unique_ptr<BundleTracer> make_bundle_tracer(const std::string& name, const Scene& scene, const std::string& flag) {
     if (name == "beam") return std::make_unique<beam::BeamTracer>(scene);
     check_method(name, flag, false);
     throw InputError(flag + ": '" + name + "' is not a bundle tracer");
@@ -302,8 +310,8 @@ FloatImage render_coverage(const World& world, const Accel& accel, const BundleT
 double rmse(const FloatImage& a, const FloatImage& b) {
     if (a.width != b.width || a.height != b.height)
         throw InputError("rmse: the images differ in size (" + std::to_string(a.width) + "x" +
-                         std::to_string(a.height) + " and " + std::to_string(b.width) + "x" +
-                         std::to_string(b.height) + ")");
+                         std::to_string(a.height) + " and " + std::to_string(b.width) + "x" + std::to_string(b.height) +
+                         ")");
     double sum = 0;
     for (size_t i = 0; i < a.pixels.size(); ++i) {
         const Vec3 d = a.pixels[i] - b.pixels[i];

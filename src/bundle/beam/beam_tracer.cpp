@@ -27,13 +27,27 @@ constexpr int kStackSize = 128;
 struct D3 {
     double x = 0, y = 0, z = 0;
 };
-D3 d3(const Vec3& v) { return {v.x, v.y, v.z}; }
-D3 operator-(const D3& a, const D3& b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-D3 operator+(const D3& a, const D3& b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-D3 operator*(const D3& a, double s) { return {a.x * s, a.y * s, a.z * s}; }
-double dot(const D3& a, const D3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-D3 cross(const D3& a, const D3& b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
-double norm(const D3& a) { return std::sqrt(dot(a, a)); }
+D3 d3(const Vec3& v) {
+    return {v.x, v.y, v.z};
+}
+D3 operator-(const D3& a, const D3& b) {
+    return {a.x - b.x, a.y - b.y, a.z - b.z};
+}
+D3 operator+(const D3& a, const D3& b) {
+    return {a.x + b.x, a.y + b.y, a.z + b.z};
+}
+D3 operator*(const D3& a, double s) {
+    return {a.x * s, a.y * s, a.z * s};
+}
+double dot(const D3& a, const D3& b) {
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+D3 cross(const D3& a, const D3& b) {
+    return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+double norm(const D3& a) {
+    return std::sqrt(dot(a, a));
+}
 
 /// An affine function g(s, t) = a s + b t + c of the cross-section: a
 /// plane's inverse depth 1 / W, W the depth along the section's normal in
@@ -257,7 +271,9 @@ Box2 box_of(const Polygon2& poly) {
     }
     return b;
 }
-bool overlaps(const Box2& a, const Box2& b) { return a.x0 <= b.x1 && b.x0 <= a.x1 && a.y0 <= b.y1 && b.y0 <= a.y1; }
+bool overlaps(const Box2& a, const Box2& b) {
+    return a.x0 <= b.x1 && b.x0 <= a.x1 && a.y0 <= b.y1 && b.y0 <= a.y1;
+}
 
 /// Inserts a triangle's projection `tri` (inverse depth g) into the pixel's subdivision.
 void insert(const Pyramid& p, const Polygon2& tri, const Affine& g, uint32_t prim, std::vector<Piece>& pieces,
@@ -280,13 +296,13 @@ void insert(const Pyramid& p, const Polygon2& tri, const Affine& g, uint32_t pri
             clip(inter, edges[e], tmp);
             inter = tmp;
         }
-        const int order = inter.empty() || !(twice_area(inter) > p.min_twice_area)
-                              ? -1
-                              : nearer(inter, g, prim, piece.g, piece.prim);
+        const int order =
+            inter.empty() || !(twice_area(inter) > p.min_twice_area) ? -1 : nearer(inter, g, prim, piece.g, piece.prim);
         if (order < 0) continue;
         parts.clear();
-        split_by(piece.poly, edges.data(), tri.size, p.min_twice_area, inter,
-                 [&](const Polygon2& outside) { parts.push_back({outside, piece.g, piece.prim}); });
+        split_by(piece.poly, edges.data(), tri.size, p.min_twice_area, inter, [&](const Polygon2& outside) {
+            parts.push_back({outside, piece.g, piece.prim});
+        });
         if (order > 0) {
             parts.push_back({inter, g, prim});
         } else {
@@ -311,7 +327,7 @@ void insert(const Pyramid& p, const Polygon2& tri, const Affine& g, uint32_t pri
 double farthest(const std::vector<Piece>& pieces) {
     double w = 0;
     for (const Piece& piece : pieces) {
-        if (piece.prim == kInvalidPrim) return kInf;
+        if (piece.prim == kInvalidPrim || !(piece.g_min > 0)) return kInf;  // open, or too far to bound
         w = std::max(w, 1.0 / piece.g_min);
     }
     return w;

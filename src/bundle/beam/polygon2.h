@@ -66,8 +66,8 @@ HalfPlane left_of(const Point2& a, const Point2& b);
 /// left in `inside` (empty when they do not overlap). Parts of area below
 /// `min_twice_area` are dropped.
 template <class EmitOutside>
-void split_by(const Polygon2& piece, const HalfPlane* cutter_edges, int count, double min_twice_area,
-              Polygon2& inside, EmitOutside&& emit_outside) {
+void split_by(const Polygon2& piece, const HalfPlane* cutter_edges, int count, double min_twice_area, Polygon2& inside,
+              EmitOutside&& emit_outside) {
     Polygon2 rest = piece, outside;
     for (int e = 0; e < count; ++e) {
         clip(rest, cutter_edges[e].flipped(), outside);
