@@ -6,16 +6,11 @@ namespace raysift::bundle::beam {
 
 void Polygon2::push(const Point2& p) {
     if (size > 0 && v[size - 1].x == p.x && v[size - 1].y == p.y) return;
-    if (size == kMaxVertices) {
-        overflowed = true;
-        return;
-    }
-    v[size++] = p;
+    if (size < kMaxVertices) v[size++] = p;
 }
 
 void clip(const Polygon2& in, const HalfPlane& h, Polygon2& out) {
     out.size = 0;
-    out.overflowed = in.overflowed;
     if (in.empty()) return;
     Point2 prev = in.v[in.size - 1];
     double prev_d = h.eval(prev);

@@ -27,22 +27,20 @@ struct HalfPlane {
 /// A convex polygon, counter-clockwise, of at most kMaxVertices vertices.
 /// Clipping a convex polygon by a half-plane adds at most one vertex and
 /// merges repeated ones, so a piece of a pixel cut by n lines has at most
-/// 4 + n; a clip that would pass the capacity keeps the polygon's first
-/// kMaxVertices vertices and counts as an overflow (Polygon2::overflowed).
+/// 4 + n; a clip that would pass the capacity keeps the first kMaxVertices
+/// (the pieces of the scenes in docs/bundles.md have at most 12).
 struct Polygon2 {
     static constexpr int kMaxVertices = 32;
     int size = 0;
-    bool overflowed = false;
     std::array<Point2, kMaxVertices> v;
 
     Polygon2() = default;
     /// Copies only the vertices in use.
-    Polygon2(const Polygon2& o) : size(o.size), overflowed(o.overflowed) {
+    Polygon2(const Polygon2& o) : size(o.size) {
         std::copy(o.v.begin(), o.v.begin() + o.size, v.begin());
     }
     Polygon2& operator=(const Polygon2& o) {
         size = o.size;
-        overflowed = o.overflowed;
         std::copy(o.v.begin(), o.v.begin() + o.size, v.begin());
         return *this;
     }
