@@ -9,14 +9,23 @@ void Polygon2::push(const Point2& p) {
     if (size < kMaxVertices) v[size++] = p;
 }
 
-void clip(const Polygon2& in, const HalfPlane& h, Polygon2& out) {
+namespace {
+
+/// The part of `in` where sign * d >= 0, d[i] the half-plane's value at vertex i.
+void clip_by_values(const Polygon2& in, const double* d, double sign, Polygon2& out) {
     out.size = 0;
-    if (in.empty()) return;
+    int inside = 0;
+    for (int i = 0; i < in.size; ++i) inside += sign * d[i] >= 0;
+    if (inside == 0) return;
+    if (inside == in.size) {  // wholly inside: nothing to cut
+        out = in;
+        return;
+    }
     Point2 prev = in.v[in.size - 1];
-    double prev_d = h.eval(prev);
+    double prev_d = sign * d[in.size - 1];
     for (int i = 0; i < in.size; ++i) {
         const Point2 cur = in.v[i];
-        const double cur_d = h.eval(cur);
+        const double cur_d = sign * d[i];
         if ((prev_d >= 0) != (cur_d >= 0)) {
             const double w = prev_d / (prev_d - cur_d);
             out.push({prev.x + (cur.x - prev.x) * w, prev.y + (cur.y - prev.y) * w});
@@ -27,6 +36,25 @@ void clip(const Polygon2& in, const HalfPlane& h, Polygon2& out) {
     }
     if (out.size > 1 && out.v[0].x == out.v[out.size - 1].x && out.v[0].y == out.v[out.size - 1].y) --out.size;
     if (out.size < 3) out.size = 0;
+}
+
+}  // namespace
+
+void clip(const Polygon2& in, const HalfPlane& h, Polygon2& out) {
+    out.size = 0;
+    if (in.empty()) return;
+    std::array<double, Polygon2::kMaxVertices> d;
+    for (int i = 0; i < in.size; ++i) d[i] = h.eval(in.v[i]);
+    clip_by_values(in, d.data(), 1.0, out);
+}
+
+void split(const Polygon2& in, const HalfPlane& h, Polygon2& inside, Polygon2& outside) {
+    inside.size = outside.size = 0;
+    if (in.empty()) return;
+    std::array<double, Polygon2::kMaxVertices> d;
+    for (int i = 0; i < in.size; ++i) d[i] = h.eval(in.v[i]);
+    clip_by_values(in, d.data(), 1.0, inside);
+    clip_by_values(in, d.data(), -1.0, outside);
 }
 
 double twice_area(const Polygon2& p) {

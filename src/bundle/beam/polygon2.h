@@ -51,6 +51,8 @@ struct Polygon2 {
 
 /// The part of `in` where h >= 0, in `out` (which must not be `in`).
 void clip(const Polygon2& in, const HalfPlane& h, Polygon2& out);
+/// clip(in, h, inside) and clip(in, h.flipped(), outside) at once (the same polygons).
+void split(const Polygon2& in, const HalfPlane& h, Polygon2& inside, Polygon2& outside);
 /// Twice the signed area (positive for counter-clockwise).
 double twice_area(const Polygon2& p);
 /// The centroid of a polygon of non-zero area.
@@ -68,9 +70,8 @@ void split_by(const Polygon2& piece, const HalfPlane* cutter_edges, int count, d
               EmitOutside&& emit_outside) {
     Polygon2 rest = piece, outside;
     for (int e = 0; e < count; ++e) {
-        clip(rest, cutter_edges[e].flipped(), outside);
+        split(rest, cutter_edges[e], inside, outside);
         if (!outside.empty() && twice_area(outside) > min_twice_area) emit_outside(outside);
-        clip(rest, cutter_edges[e], inside);
         if (inside.empty()) return;
         rest = inside;
     }
