@@ -2,7 +2,8 @@
 // and the stadium scenes it is made for: levels that follow a small object
 // at any density ratio, the stopping rules that bound the build, the same
 // structure for any thread count, parameters, and brute-force agreement in
-// the stadium; the two-level grid's leaf_bounds choice.
+// the stadium; the irregular grid's base refined in octants there; the
+// two-level grid's leaf_bounds choice.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -11,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "accel/grid/irregular_grid.h"
 #include "accel/grid/nested_grid.h"
 #include "accel/grid/two_level_grid.h"
 #include "raysift/core/error.h"
@@ -49,6 +51,14 @@ uint32_t deepest_level(const NestedGrid& g) {
     uint32_t d = 0;
     for (const auto& grid : g.grids()) d = std::max(d, grid.depth);
     return d;
+}
+
+/// A figure of an AccelStats, by name.
+double stat_figure(const AccelStats& s, const std::string& key) {
+    for (const auto& [name, v] : s.figures)
+        if (name == key) return v;
+    ADD_FAILURE() << key;
+    return 0.0;
 }
 
 }  // namespace
@@ -169,6 +179,71 @@ TEST(NestedGrid, RejectsUnknownAndBadParameters) {
         AccelConfig c;
         c.params[key] = value;
         EXPECT_THROW(build_accel("grid-nested", scene, c), std::invalid_argument) << key << "=" << value;
+    }
+}
+
+TEST(IrregularGrid, RefinedBaseFollowsASmallObjectInAHugeRoom) {
+    // Without octants the sphere at S = 1,000 falls into a few base cells of
+    // one top cell and a ray tests thousands of triangles; with them the
+    // base cells fit the sphere and a ray tests a few dozen.
+    const Scene scene = builtin_scene("stadium-1000");
+    const auto rays = rays_at_object(scene, test::scaled(1000), 4);
+    IrregularGrid::Config uniform;
+    uniform.refine_depth = 0;
+    const IrregularGrid flat(scene, uniform), refined(scene, {});
+    EXPECT_EQ(stat_figure(flat.stats(), "octant_splits"), 0.0);
+    EXPECT_GT(stat_figure(refined.stats(), "octant_splits"), 0.0);
+    const double before = triangles_per_ray(flat, rays), after = triangles_per_ray(refined, rays);
+    EXPECT_GT(before, 1000.0);
+    EXPECT_LT(after, 100.0);
+    test::expect_agrees_with_brute_force(refined, scene, rays, "stadium-1000");
+}
+
+TEST(IrregularGrid, RefinedBaseAgreesWithBruteForceInAHugeRoom) {
+    const Scene scene = builtin_scene("stadium-100000-teapot");
+    const IrregularGrid grid(scene, {});
+    EXPECT_GT(stat_figure(grid.stats(), "octant_splits"), 0.0);
+    auto rays = rays_at_object(scene, test::scaled(3000), 5);
+    std::mt19937 rng(6);
+    std::uniform_real_distribution<float> u(-1, 1);
+    for (size_t i = 0; i < test::scaled(1000); ++i)
+        rays.push_back({{50000.0f * u(rng), 0.0f, -49999.0f}, 0, {0.001f * u(rng), 0.0f, 1.0f}, 1e30f});
+    test::expect_agrees_with_brute_force(grid, scene, rays, "stadium-100000-teapot");
+}
+
+TEST(IrregularGrid, RefinedBaseIsTheSameForOneAndTwoThreads) {
+    const Scene scene = builtin_scene("stadium-1000-bunny");
+    std::unique_ptr<IrregularGrid> one, two;
+    with_threads(1, [&] { one = std::make_unique<IrregularGrid>(scene, IrregularGrid::Config{}); });
+    with_threads(2, [&] { two = std::make_unique<IrregularGrid>(scene, IrregularGrid::Config{}); });
+    ASSERT_GT(stat_figure(one->stats(), "octant_splits"), 0.0);
+    ASSERT_EQ(one->cells().size(), two->cells().size());
+    for (size_t i = 0; i < one->cells().size(); ++i) {
+        const auto &a = one->cells()[i], &b = two->cells()[i];
+        ASSERT_TRUE(a.lo == b.lo && a.hi == b.hi && a.begin == b.begin && a.end == b.end) << "cell " << i;
+    }
+    EXPECT_EQ(one->refs(), two->refs());
+}
+
+TEST(IrregularGrid, OctantsStopWhereTheyDoNotSeparateTriangles) {
+    // 1,000 copies of one small triangle: every octant that holds one holds
+    // all, so splitting never reduces a cell's count; the refinement stops
+    // at the precision and level caps with its references bounded.
+    Scene copies;
+    for (int i = 0; i < 1000; ++i) copies.add_triangle({0.1f, 0.2f, 0.3f}, {0.13f, 0.24f, 0.32f}, {0.15f, 0.21f, 0.36f});
+    copies.add_triangle({-100, -100, -100}, {100, -100, -100}, {0, 100, 100});
+    const IrregularGrid grid(copies, {});
+    EXPECT_LE(double(grid.refs().size()), IrregularGrid::Config{}.reference_budget * double(copies.size()));
+    EXPECT_LE(double(grid.memory_bytes()), 4096.0 * double(copies.size()));
+}
+
+TEST(IrregularGrid, RejectsBadRefinementParameters) {
+    const Scene scene = test::random_triangles(10, 1);
+    for (auto [key, value] : std::vector<std::pair<std::string, std::string>>{
+             {"refine_depth", "17"}, {"refine_depth", "-1"}, {"refine_leaf", "0"}, {"refine_leaf", "nan"}}) {
+        AccelConfig c;
+        c.params[key] = value;
+        EXPECT_THROW(build_accel("grid-irregular", scene, c), std::invalid_argument) << key << "=" << value;
     }
 }
 

@@ -58,11 +58,18 @@ size_t union_size(std::span<const uint32_t> a, std::span<const uint32_t> b) {
 
 }  // namespace
 
+/// The base cells before merging: their triangles, and their boxes (a corner and a size in voxels).
+struct IrregularGrid::BaseCells {
+    CellLists lists;
+    std::vector<Voxel> lo;
+    std::vector<int32_t> size;
+};
+
 struct IrregularGrid::Build {
-    Build(const IrregularGrid& grid, CellLists base_lists) : g(grid), base(std::move(base_lists)) {}
+    Build(const IrregularGrid& grid, BaseCells base_cells) : g(grid), base(std::move(base_cells)) {}
 
     const IrregularGrid& g;
-    CellLists base;                // base cells' triangles
+    BaseCells base;                // base cells' triangles and boxes
     std::vector<MergeCell> cells;  // one per base cell; merged ones die
     std::vector<uint32_t> owner;   // per base cell: the cell holding it (or one that merged on, see into)
     std::vector<uint32_t> into;    // per cell: the cell that absorbed it, kNone while it lives
@@ -80,7 +87,7 @@ struct IrregularGrid::Build {
         return c;
     }
     /// The live cell holding voxel v.
-    uint32_t cell_at(const Voxel& v) const { return live_cell(owner[g.base_cell(v)]); }
+    uint32_t cell_at(const Voxel& v) const { return live_cell(owner[g.slot_at(v)]); }
 
     /// The neighbour c may absorb across its upper face on `axis`, or kNone.
     uint32_t wanted_neighbour(uint32_t c, int axis) {
@@ -208,29 +215,19 @@ struct IrregularGrid::Build {
 
     /// One cell per base cell, in the order of the voxel map, each its own owner.
     void lay_out_base_cells() {
-        const size_t n = base.offsets.size() - 1;
+        const size_t n = base.size.size();
         cells.resize(n);
         owner.resize(n);
         live.resize(n);
-        const int depth = g.depth_;
-        parallel_for(g.top_map_.size(), 64, [&](size_t lo, size_t hi) {
-            for (size_t t = lo; t < hi; ++t) {
-                const TopEntry e = g.top_map_[t];
-                const int32_t side = 1 << e.level, size = 1 << (depth - int32_t(e.level));
-                const Voxel corner{int32_t(t % size_t(g.top_.res[0])) << depth,
-                                   int32_t(t / size_t(g.top_.res[0]) % size_t(g.top_.res[1])) << depth,
-                                   int32_t(t / (size_t(g.top_.res[0]) * size_t(g.top_.res[1]))) << depth};
-                for (int32_t z = 0; z < side; ++z)
-                    for (int32_t y = 0; y < side; ++y)
-                        for (int32_t x = 0; x < side; ++x) {
-                            const uint32_t id = e.first + uint32_t((z * side + y) * side + x);
-                            MergeCell& m = cells[id];
-                            m.lo = {corner[0] + x * size, corner[1] + y * size, corner[2] + z * size};
-                            m.hi = {m.lo[0] + size, m.lo[1] + size, m.lo[2] + size};
-                            m.tris = base.refs.data() + base.offsets[id];
-                            m.count = base.offsets[id + 1] - base.offsets[id];
-                            owner[id] = live[id] = id;
-                        }
+        parallel_for(n, 4096, [&](size_t lo, size_t hi) {
+            for (size_t id = lo; id < hi; ++id) {
+                MergeCell& m = cells[id];
+                const int32_t size = base.size[id];
+                m.lo = base.lo[id];
+                m.hi = {m.lo[0] + size, m.lo[1] + size, m.lo[2] + size};
+                m.tris = base.lists.refs.data() + base.lists.offsets[id];
+                m.count = base.lists.offsets[id + 1] - base.lists.offsets[id];
+                owner[id] = live[id] = uint32_t(id);
             }
         });
     }
@@ -282,6 +279,20 @@ struct IrregularGrid::Build {
     }
 };
 
+namespace {
+
+/// The voxel lattice's levels below a top cell: max_depth + refine_depth, as
+/// far as voxel coordinates stay exact in float (2^24 per axis).
+int lattice_depth(const IrregularGrid::Config& config, const std::array<int, 3>& top_res) {
+    constexpr int64_t kMaxVoxelsPerAxis = int64_t(1) << 24;
+    const int64_t res = std::max({top_res[0], top_res[1], top_res[2]});
+    int depth = config.max_depth + config.refine_depth;
+    while (depth > config.max_depth && (res << depth) > kMaxVoxelsPerAxis) --depth;
+    return depth;
+}
+
+}  // namespace
+
 IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
     parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
@@ -290,14 +301,15 @@ IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_
     const double budget = config.reference_budget * double(std::max<size_t>(1, scene.size()));
     const auto res = grid_resolution(box, double(scene.size()), config.top_lambda, 256, 1 << 20);
     top_ = GridFrame::over(box, fit_resolution_to_budget(box, res, budget, triangles_));
-    depth_ = config.max_depth;
+    depth_ = lattice_depth(config, top_.res);
+    coordinate_margin_ = coordinate_margin({top_.lo, top_.hi()});
     for (int a = 0; a < 3; ++a) {
         vres_[a] = top_.res[a] << depth_;
         voxel_[a] = top_.cell[a] / float(1 << depth_);  // a power of two: voxel planes fall on the top cells' planes
         inv_voxel_[a] = 1.0f / voxel_[a];
     }
-    Build b(*this, base_cells(insert_triangles(top_, triangles_), budget));
-    base_cells_ = b.base.offsets.size() - 1;
+    Build b(*this, refine(base_cells(insert_triangles(top_, triangles_), budget)));
+    base_cells_ = b.base.size.size();
     b.lay_out_base_cells();
     b.merge();
     build_cells(b);
@@ -346,7 +358,7 @@ CellLists IrregularGrid::base_cells(const CellLists& top, double budget) {
             const int x = int(t % size_t(top_.res[0])), y = int(t / size_t(top_.res[0]) % size_t(top_.res[1])),
                       z = int(t / (size_t(top_.res[0]) * size_t(top_.res[1])));
             const double per_axis = std::cbrt(config_.leaf_lambda * double(n)) * occupancy_zoom(top, t, x, y, z);
-            int level = n == 0 ? 0 : std::clamp(int(std::lround(std::log2(std::max(1.0, per_axis)))), 0, depth_);
+            int level = n == 0 ? 0 : std::clamp(int(std::lround(std::log2(std::max(1.0, per_axis)))), 0, config_.max_depth);
             const auto ids = std::span(top.refs).subspan(top.offsets[t], n);
             const double share = budget * double(n) / double(std::max<size_t>(1, top.refs.size()));
             while (level > 0 && double(bounding_box_references(base_frame(x, y, z, level), triangles_, ids)) > share)
@@ -376,6 +388,147 @@ GridFrame IrregularGrid::base_frame(int x, int y, int z, int level) const {
     return f;
 }
 
+/// The base cells of one chunk of uniform base cells after refinement, numbered within the chunk.
+struct IrregularGrid::Refinement {
+    std::vector<uint32_t> refs, counts;  ///< per base cell its triangles
+    std::vector<Voxel> lo;
+    std::vector<int32_t> size;
+    std::vector<uint32_t> octants;  ///< 8 slots per split cell: a base cell, or kOctants | a split cell
+    std::vector<uint32_t> roots;    ///< per uniform base cell its slot
+};
+
+namespace {
+
+/// A base cell is split in octants only while an octant is at least this
+/// many overlap margins wide: below that the float precision of the whole
+/// grid's coordinates, not the triangles, would decide what a cell holds.
+constexpr float kMarginsPerOctant = 8;
+/// A split is kept only where the octants hold at most twice the cell's
+/// references: where triangles are as large as the octants, splitting no
+/// longer separates them (copies of one triangle, coplanar overlaps).
+constexpr double kMaxOctantGrowth = 2;
+/// The references a uniform base cell's octant tree may hold in all, per triangle of the cell.
+constexpr double kRefineBudget = 4;
+
+}  // namespace
+
+// Step 1, continued: every uniform base cell with more than refine_leaf
+// triangles split in octants, recursively (refine_cell), in parallel over
+// fixed chunks of uniform cells; the chunks' base cells and octants are then
+// numbered in order, so the result is the same for any thread count.
+IrregularGrid::BaseCells IrregularGrid::refine(const CellLists& uniform) {
+    const size_t n = uniform.offsets.size() - 1;
+    std::vector<Voxel> lo(n);
+    std::vector<int32_t> size(n);
+    parallel_for(top_map_.size(), 64, [&](size_t first, size_t last) {
+        for (size_t t = first; t < last; ++t) {
+            const TopEntry e = top_map_[t];
+            const int32_t side = 1 << e.level, cell = 1 << (depth_ - int32_t(e.level));
+            const Voxel corner{int32_t(t % size_t(top_.res[0])) << depth_,
+                               int32_t(t / size_t(top_.res[0]) % size_t(top_.res[1])) << depth_,
+                               int32_t(t / (size_t(top_.res[0]) * size_t(top_.res[1]))) << depth_};
+            for (int32_t z = 0, id = int32_t(e.first); z < side; ++z)
+                for (int32_t y = 0; y < side; ++y)
+                    for (int32_t x = 0; x < side; ++x, ++id) {
+                        lo[size_t(id)] = {corner[0] + x * cell, corner[1] + y * cell, corner[2] + z * cell};
+                        size[size_t(id)] = cell;
+                    }
+        }
+    });
+    constexpr size_t kChunk = 256;
+    std::vector<Refinement> parts((n + kChunk - 1) / kChunk);
+    const int levels = depth_ - config_.max_depth;
+    parallel_for(n, kChunk, [&](size_t first, size_t last) {
+        Refinement& out = parts[first / kChunk];
+        out.roots.resize(last - first);
+        for (size_t c = first; c < last; ++c) {
+            const auto ids = std::span(uniform.refs).subspan(uniform.offsets[c], uniform.offsets[c + 1] - uniform.offsets[c]);
+            refine_cell(out, lo[c], size[c], ids, levels, kRefineBudget * double(ids.size()), out.roots[c - first]);
+        }
+    });
+    // Number every chunk's base cells and octants after those of the chunks before it.
+    std::vector<size_t> cell_base(parts.size() + 1, 0), ref_base(parts.size() + 1, 0), slot_base(parts.size() + 1, n);
+    for (size_t k = 0; k < parts.size(); ++k) {
+        cell_base[k + 1] = cell_base[k] + parts[k].counts.size();
+        ref_base[k + 1] = ref_base[k] + parts[k].refs.size();
+        slot_base[k + 1] = slot_base[k] + parts[k].octants.size();
+    }
+    BaseCells base;
+    base.lists.offsets.resize(cell_base.back() + 1);
+    base.lists.refs.resize(ref_base.back());
+    base.lo.resize(cell_base.back());
+    base.size.resize(cell_base.back());
+    slots_.resize(slot_base.back());
+    octant_nodes_ = (slot_base.back() - n) / 8;
+    parallel_for(parts.size(), 1, [&](size_t first, size_t last) {
+        for (size_t k = first; k < last; ++k) {
+            const Refinement& part = parts[k];
+            const auto global = [&](uint32_t s) {
+                return s & kOctants ? kOctants | uint32_t(slot_base[k] + size_t(s & ~kOctants) * 8)
+                                    : uint32_t(cell_base[k] + s);
+            };
+            for (size_t i = 0; i < part.roots.size(); ++i) slots_[k * kChunk + i] = global(part.roots[i]);
+            for (size_t i = 0; i < part.octants.size(); ++i) slots_[slot_base[k] + i] = global(part.octants[i]);
+            uint32_t offset = uint32_t(ref_base[k]);
+            for (size_t i = 0; i < part.counts.size(); ++i) {
+                base.lists.offsets[cell_base[k] + i] = offset;
+                offset += part.counts[i];
+            }
+            std::copy(part.refs.begin(), part.refs.end(), base.lists.refs.begin() + ptrdiff_t(ref_base[k]));
+            std::copy(part.lo.begin(), part.lo.end(), base.lo.begin() + ptrdiff_t(cell_base[k]));
+            std::copy(part.size.begin(), part.size.end(), base.size.begin() + ptrdiff_t(cell_base[k]));
+        }
+    });
+    base.lists.offsets.back() = uint32_t(ref_base.back());
+    return base;
+}
+
+// A base cell of `size` voxels at lo, with triangles ids: a base cell of its
+// own, or split in octants (each refined in turn, with its share of the
+// budget) where that separates the triangles within the budget.
+void IrregularGrid::refine_cell(Refinement& out, const Voxel& lo, int32_t size, std::span<const uint32_t> ids,
+                                int levels, double budget, uint32_t& slot) const {
+    if (ids.size() > config_.refine_leaf && levels > 0 && size > 1) {
+        const GridFrame f = octant_frame(lo, size);
+        if (std::min({f.cell.x, f.cell.y, f.cell.z}) >= kMarginsPerOctant * f.margin) {
+            const CellLists octants = insert_triangles(f, triangles_, ids);
+            const double total = double(octants.refs.size());
+            if (total <= kMaxOctantGrowth * double(ids.size()) && total <= budget) {
+                const size_t node = out.octants.size() / 8;
+                out.octants.resize(out.octants.size() + 8);
+                const int32_t half = size / 2;
+                for (uint32_t k = 0; k < 8; ++k) {
+                    const Voxel corner{lo[0] + int32_t(k & 1) * half, lo[1] + int32_t((k >> 1) & 1) * half,
+                                       lo[2] + int32_t(k >> 2) * half};
+                    const auto part = std::span(octants.refs).subspan(octants.offsets[k], octants.offsets[k + 1] - octants.offsets[k]);
+                    uint32_t s = 0;
+                    refine_cell(out, corner, half, part, levels - 1, budget * double(part.size()) / total, s);
+                    out.octants[node * 8 + k] = s;
+                }
+                slot = kOctants | uint32_t(node);
+                return;
+            }
+        }
+    }
+    slot = uint32_t(out.counts.size());
+    out.counts.push_back(uint32_t(ids.size()));
+    out.refs.insert(out.refs.end(), ids.begin(), ids.end());
+    out.lo.push_back(lo);
+    out.size.push_back(size);
+}
+
+GridFrame IrregularGrid::octant_frame(const Voxel& lo, int32_t size) const {
+    GridFrame f;
+    f.res = {2, 2, 2};
+    for (int a = 0; a < 3; ++a) {
+        f.lo[a] = top_.lo[a] + float(lo[a]) * voxel_[a];  // the voxel planes, as base_frame
+        f.cell[a] = voxel_[a] * float(size / 2);
+        f.inv_cell[a] = 1.0f / f.cell[a];
+    }
+    f.margin = std::max(GridFrame::over({f.lo, f.hi()}, f.res).margin, coordinate_margin_);
+    return f;
+}
+
 // Steps 3 and 4: every live cell expanded and numbered in order, its
 // references copied into place, and the voxel map pointed at the merged cells.
 void IrregularGrid::build_cells(Build& b) {
@@ -401,15 +554,15 @@ void IrregularGrid::build_cells(Build& b) {
             std::copy(tris.begin(), tris.end(), refs_.begin() + cells_[i].begin);
         }
     });
-    base_to_cell_.resize(b.owner.size());
-    parallel_for(b.owner.size(), 4096, [&](size_t lo, size_t hi) {
-        for (size_t c = lo; c < hi; ++c) base_to_cell_[c] = final_id[b.owner[c]];
+    parallel_for(slots_.size(), 4096, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i)
+            if (!(slots_[i] & kOctants)) slots_[i] = final_id[b.owner[slots_[i]]];
     });
 }
 
 uint64_t IrregularGrid::memory_bytes() const {
     return triangles_.size() * sizeof(Triangle) + top_map_.size() * sizeof(TopEntry) +
-           base_to_cell_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) + refs_.size() * sizeof(uint32_t);
+           slots_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) + refs_.size() * sizeof(uint32_t);
 }
 
 AccelStats IrregularGrid::stats() const {
@@ -424,7 +577,9 @@ AccelStats IrregularGrid::stats() const {
              {"virtual_resolution_x", vres_[0]},
              {"virtual_resolution_y", vres_[1]},
              {"virtual_resolution_z", vres_[2]},
+             {"lattice_depth", double(depth_)},
              {"base_cells", double(base_cells_)},
+             {"octant_splits", double(octant_nodes_)},
              {"cells", double(cells_.size())},
              {"empty_cells", double(empty)},
              {"refs_per_triangle", double(refs_.size()) / n},
@@ -572,11 +727,14 @@ void register_irregular_grid(std::vector<AccelInfo>& registry) {
         AccelInfo{.name = "grid-irregular",
                   .description = "irregular grid (Pérard-Gayot et al. 2017): merged and expanded cells",
                   .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
-                      config.require_known({"top_lambda", "leaf_lambda", "max_depth", "mailbox", "kernel"});
+                      config.require_known(
+                          {"top_lambda", "leaf_lambda", "max_depth", "refine_depth", "refine_leaf", "mailbox", "kernel"});
                       IrregularGrid::Config c;
                       c.top_lambda = config.number("top_lambda", c.top_lambda, {1e-4, 1e2});
                       c.leaf_lambda = config.number("leaf_lambda", c.leaf_lambda, {1e-3, 1e3});
                       c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 10}));
+                      c.refine_depth = int(config.whole_number("refine_depth", c.refine_depth, {0, 16}));
+                      c.refine_leaf = uint32_t(config.whole_number("refine_leaf", c.refine_leaf, {1, 1 << 20}));
                       read_cell_options(config, c);
                       return std::make_unique<IrregularGrid>(scene, c);
                   },

@@ -6,9 +6,14 @@
 //  1. base cells: a two-level grid (Kalojanov et al. 2011) whose every top
 //     cell (density rule, top_lambda) is split into 2^d cells per axis, d from
 //     the cell's triangle count (leaf_lambda), at most max_depth and lowered
-//     until the cell fits its share of the reference budget, so every
-//     base cell is aligned to a virtual grid of top resolution x 2^max_depth
-//     voxels per axis; triangles inserted by the SAT test, counting-sorted;
+//     until the cell fits its share of the reference budget; then every base
+//     cell that still holds more than refine_leaf triangles is split in
+//     octants, again and again, while the split separates its triangles (as
+//     in Jevans and Wyvill's adaptive subdivision, but on powers of two), so
+//     a small dense object in a huge cell is divided as finely as it would be
+//     alone; every base cell is aligned to one virtual grid of top resolution
+//     x 2^(max_depth + refine_depth) voxels per axis; triangles inserted by
+//     the SAT test, counting-sorted;
 //  2. merging, axis by axis in rounds: every cell whose neighbour across its
 //     upper face has the same face and whose union costs less (SAH-like,
 //     area x (1 + triangles); empty space always merges) asks to absorb it; a
@@ -18,7 +23,8 @@
 //     cells whose triangles are a subset of its own, so a ray leaving the
 //     grown box has met no triangle the cell did not test, and steps further;
 //  4. the voxel map: per top cell its level d and first base cell, and per
-//     base cell its merged cell: a lookup is two loads.
+//     base cell its merged cell or its octants: a lookup is two loads, and
+//     one more per octant level where the base was refined.
 // O(n + references + base cells x rounds). Traversal: look the current voxel
 // up, test the cell's triangles, accept a hit up to where the ray leaves the
 // cell's grown box, and step to the voxel beyond that exit point.
@@ -26,6 +32,7 @@
 
 #include <array>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "raysift/accel/accel.h"
@@ -42,8 +49,13 @@ public:
         /// Base cells per triangle inside a top cell, before merging. 1 builds twice as fast and
         /// traces Sponza as fast, but leaves the teapot in the stadium coarse (docs/grids.md).
         double leaf_lambda = 2.0;
-        /// Finest level below a top cell: voxels are 2^-max_depth of a top cell per axis.
+        /// Finest level of the uniform split of a top cell (2^max_depth base cells per axis at most).
         int max_depth = 6;
+        /// Octant levels a base cell may be refined by below that (0: none): voxels are
+        /// 2^-(max_depth + refine_depth) of a top cell per axis, capped at 2^24 voxels per axis.
+        int refine_depth = 12;
+        /// A base cell with more triangles than this is split in octants (docs/grids.md).
+        uint32_t refine_leaf = 8;
         /// References per triangle the base cells may make, counted by
         /// bounding boxes (fit_resolution_to_budget): the top grid fits it,
         /// and each top cell's level is lowered until it fits the cell's
@@ -71,7 +83,7 @@ public:
     /// Cell c's triangles are refs()[c.begin, c.end), ascending.
     const std::vector<uint32_t>& refs() const { return refs_; }
     /// The cell holding voxel v.
-    uint32_t lookup(const std::array<int32_t, 3>& v) const { return base_to_cell_[base_cell(v)]; }
+    uint32_t lookup(const std::array<int32_t, 3>& v) const { return slot_at(v); }
 
 protected:
     void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
@@ -79,21 +91,38 @@ protected:
 
 private:
     struct Build;
-    /// A top cell in the voxel map: base cells first .. first + 8^level, 2^level per axis.
+    struct BaseCells;
+    struct Refinement;
+    /// A top cell in the voxel map: its uniform base cells are slots first .. first + 8^level, 2^level per axis.
     struct TopEntry {
         uint32_t first;
         uint32_t level;
     };
-    uint32_t base_cell(const std::array<int32_t, 3>& v) const {
+    /// A slot with this bit holds octants: slots (s & ~kOctants) + (x | y << 1 | z << 2).
+    static constexpr uint32_t kOctants = 1u << 31;
+    /// The slot value of voxel v: its base cell while building, its merged cell after.
+    uint32_t slot_at(const std::array<int32_t, 3>& v) const {
         const TopEntry e = top_map_[top_.index(v[0] >> depth_, v[1] >> depth_, v[2] >> depth_)];
-        const int32_t mask = (1 << depth_) - 1, shift = depth_ - int32_t(e.level);
+        const int32_t mask = (1 << depth_) - 1;
+        int32_t shift = depth_ - int32_t(e.level);
         const uint32_t x = uint32_t((v[0] & mask) >> shift), y = uint32_t((v[1] & mask) >> shift),
                        z = uint32_t((v[2] & mask) >> shift);
-        return e.first + (((z << e.level) + y) << e.level) + x;
+        uint32_t s = slots_[e.first + (((z << e.level) + y) << e.level) + x];
+        while (s & kOctants) {
+            --shift;
+            s = slots_[(s & ~kOctants) + uint32_t((v[0] >> shift) & 1) + (uint32_t((v[1] >> shift) & 1) << 1) +
+                       (uint32_t((v[2] >> shift) & 1) << 2)];
+        }
+        return s;
     }
     CellLists base_cells(const CellLists& top, double budget);
     /// The base cells of top cell (x, y, z) at `level`: 2^level per axis, on the voxel planes.
     GridFrame base_frame(int x, int y, int z, int level) const;
+    BaseCells refine(const CellLists& uniform);
+    void refine_cell(Refinement& out, const std::array<int32_t, 3>& lo, int32_t size, std::span<const uint32_t> ids,
+                     int levels, double budget, uint32_t& slot) const;
+    /// The octants of the base cell of `size` voxels at lo, on the voxel planes.
+    GridFrame octant_frame(const std::array<int32_t, 3>& lo, int32_t size) const;
     double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
     void build_cells(Build& b);
     template <Query kQuery, bool kCount, class Box>
@@ -105,11 +134,14 @@ private:
     std::array<int32_t, 3> vres_{};  ///< voxels per axis
     Vec3 voxel_, inv_voxel_;         ///< voxel size and its reciprocal
     std::vector<Triangle> triangles_;
-    std::vector<TopEntry> top_map_;       ///< voxel map, first level: per top cell
-    std::vector<uint32_t> base_to_cell_;  ///< voxel map, second level: per base cell its merged cell
+    std::vector<TopEntry> top_map_;  ///< voxel map, first level: per top cell
+    /// voxel map, further levels: per uniform base cell, then per octant, its merged cell or kOctants | its octants
+    std::vector<uint32_t> slots_;
+    float coordinate_margin_ = 0;  ///< the least overlap margin of a refined cell (the whole grid's precision)
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
     size_t base_cells_ = 0;  ///< cells before merging
+    size_t octant_nodes_ = 0;  ///< base cells split in octants
 };
 
 /// Registers "grid-irregular".
