@@ -240,7 +240,7 @@ TEST(IrregularGrid, OctantsStopWhereTheyDoNotSeparateTriangles) {
 TEST(IrregularGrid, RejectsBadRefinementParameters) {
     const Scene scene = test::random_triangles(10, 1);
     for (auto [key, value] : std::vector<std::pair<std::string, std::string>>{
-             {"refine_depth", "17"}, {"refine_depth", "-1"}, {"refine_leaf", "0"}, {"refine_leaf", "nan"}}) {
+             {"refine_depth", "21"}, {"refine_depth", "-1"}, {"refine_leaf", "0"}, {"refine_leaf", "nan"}}) {
         AccelConfig c;
         c.params[key] = value;
         EXPECT_THROW(build_accel("grid-irregular", scene, c), std::invalid_argument) << key << "=" << value;

@@ -8,12 +8,12 @@
 
 namespace raysift::grid {
 
+namespace {
 float max_abs_coordinate(const BBox& b) {
     Vec3 m = max(abs(b.lo), abs(b.hi));
     return std::max({m.x, m.y, m.z});
 }
-
-float coordinate_margin(const BBox& box) { return 4e-7f * max_abs_coordinate(box); }
+}  // namespace
 
 GridFrame GridFrame::over(const BBox& box, std::array<int, 3> res) {
     GridFrame f;
@@ -27,7 +27,7 @@ GridFrame GridFrame::over(const BBox& box, std::array<int, 3> res) {
     // A margin well above the rounding of the traversal's plane crossings
     // (a few ulps of the coordinates) and well below a cell, so that a ray
     // cutting a cell corner in float still finds what the corner holds.
-    f.margin = 1e-5f * std::max({f.cell.x, f.cell.y, f.cell.z}) + coordinate_margin(box);
+    f.margin = 1e-5f * std::max({f.cell.x, f.cell.y, f.cell.z}) + 4e-7f * max_abs_coordinate(box);
     return f;
 }
 

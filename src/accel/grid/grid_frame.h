@@ -50,13 +50,6 @@ struct GridFrame {
     }
 };
 
-/// The largest |coordinate| of the box.
-float max_abs_coordinate(const BBox& b);
-/// The part of an overlap margin set by the float precision of coordinates
-/// in `box` (a few ulps of the largest): what a traversal whose plane
-/// crossings are computed from the box's corner can be off by.
-float coordinate_margin(const BBox& box);
-
 /// The box a grid is laid over: the scene bounds, padded so that rays in the
 /// planes of the scene's faces run strictly inside the grid.
 BBox grid_bounds(const BBox& scene_bounds);

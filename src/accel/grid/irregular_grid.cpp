@@ -5,7 +5,7 @@
 #include "accel/grid/irregular_grid.h"
 
 #include <algorithm>
-#ifdef __SSE4_1__
+#ifdef __AVX__
 #include <immintrin.h>
 #endif
 #include <cmath>
@@ -282,9 +282,9 @@ struct IrregularGrid::Build {
 namespace {
 
 /// The voxel lattice's levels below a top cell: max_depth + refine_depth, as
-/// far as voxel coordinates stay exact in float (2^24 per axis).
+/// far as voxel coordinates stay well inside int32 (2^30 per axis).
 int lattice_depth(const IrregularGrid::Config& config, const std::array<int, 3>& top_res) {
-    constexpr int64_t kMaxVoxelsPerAxis = int64_t(1) << 24;
+    constexpr int64_t kMaxVoxelsPerAxis = int64_t(1) << 30;
     const int64_t res = std::max({top_res[0], top_res[1], top_res[2]});
     int depth = config.max_depth + config.refine_depth;
     while (depth > config.max_depth && (res << depth) > kMaxVoxelsPerAxis) --depth;
@@ -302,11 +302,9 @@ IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_
     const auto res = grid_resolution(box, double(scene.size()), config.top_lambda, 256, 1 << 20);
     top_ = GridFrame::over(box, fit_resolution_to_budget(box, res, budget, triangles_));
     depth_ = lattice_depth(config, top_.res);
-    coordinate_margin_ = coordinate_margin({top_.lo, top_.hi()});
     for (int a = 0; a < 3; ++a) {
         vres_[a] = top_.res[a] << depth_;
         voxel_[a] = top_.cell[a] / float(1 << depth_);  // a power of two: voxel planes fall on the top cells' planes
-        inv_voxel_[a] = 1.0f / voxel_[a];
     }
     Build b(*this, refine(base_cells(insert_triangles(top_, triangles_), budget)));
     base_cells_ = b.base.size.size();
@@ -381,7 +379,7 @@ GridFrame IrregularGrid::base_frame(int x, int y, int z, int level) const {
     // Exactly the voxel planes the traversal steps on.
     const int32_t size = 1 << (depth_ - level);
     for (int a = 0; a < 3; ++a) {
-        f.lo[a] = top_.lo[a] + float((a == 0 ? x : a == 1 ? y : z) << depth_) * voxel_[a];
+        f.lo[a] = voxel_plane(a, (a == 0 ? x : a == 1 ? y : z) << depth_);
         f.cell[a] = voxel_[a] * float(size);
         f.inv_cell[a] = 1.0f / f.cell[a];
     }
@@ -400,8 +398,8 @@ struct IrregularGrid::Refinement {
 namespace {
 
 /// A base cell is split in octants only while an octant is at least this
-/// many overlap margins wide: below that the float precision of the whole
-/// grid's coordinates, not the triangles, would decide what a cell holds.
+/// many of its overlap margins wide: below that the float precision of its
+/// coordinates, not the triangles, would decide what a cell holds.
 constexpr float kMarginsPerOctant = 8;
 /// A split is kept only where the octants hold at most twice the cell's
 /// references: where triangles are as large as the octants, splitting no
@@ -521,12 +519,16 @@ GridFrame IrregularGrid::octant_frame(const Voxel& lo, int32_t size) const {
     GridFrame f;
     f.res = {2, 2, 2};
     for (int a = 0; a < 3; ++a) {
-        f.lo[a] = top_.lo[a] + float(lo[a]) * voxel_[a];  // the voxel planes, as base_frame
+        f.lo[a] = voxel_plane(a, lo[a]);
         f.cell[a] = voxel_[a] * float(size / 2);
         f.inv_cell[a] = 1.0f / f.cell[a];
     }
-    f.margin = std::max(GridFrame::over({f.lo, f.hi()}, f.res).margin, coordinate_margin_);
+    f.margin = GridFrame::over({f.lo, f.hi()}, f.res).margin;
     return f;
+}
+
+float IrregularGrid::voxel_plane(int axis, int32_t k) const {
+    return float(double(top_.lo[axis]) + double(k) * double(voxel_[axis]));
 }
 
 // Steps 3 and 4: every live cell expanded and numbered in order, its
@@ -589,94 +591,106 @@ AccelStats IrregularGrid::stats() const {
 
 namespace {
 
-/// Where a ray leaves a cell's grown box, and the voxel it enters there: the
-/// three axes at once in SSE lanes, with the scalar code's operations, so
-/// both give the same steps.
+/// Where a ray leaves a cell's grown box, and the voxel it enters there, in
+/// double: the lattice's planes (the grid's corner + k voxels, k < 2^30) are
+/// exact in double, so plane crossings and exit points are off by a rounding
+/// of their own size, not of the distance from the grid's corner. In float a
+/// ray 50,000 from the corner was off by 0.004, the width of the cells a
+/// small object there needs.
 class CellExit {
 public:
-    CellExit(const DdaRay& r, const Vec3& grid_lo, const Vec3& voxel, const Vec3& inv_voxel) {
+    CellExit(const DdaRay& r, const Vec3& grid_lo, const Vec3& voxel) {
         for (int a = 0; a < 3; ++a) {
-            base_[a] = grid_lo[a] - r.org[a];
-            lo_[a] = grid_lo[a];
-            voxel_[a] = voxel[a];
-            inv_voxel_[a] = inv_voxel[a];
-            org_[a] = r.org[a];
-            dir_[a] = r.dir[a];
-            inv_dir_[a] = r.inv_dir[a];
+            lo_[a] = double(grid_lo[a]);
+            org_[a] = double(r.org[a]);
+            base_[a] = lo_[a] - org_[a];
+            voxel_[a] = double(voxel[a]);
+            inv_voxel_[a] = 1.0 / voxel_[a];
+            dir_[a] = double(r.dir[a]);
+            inv_dir_[a] = r.dir[a] != 0.0f ? 1.0 / dir_[a] : 0.0;
             positive_[a] = r.dir[a] > 0.0f ? -1 : 0;
             moving_[a] = r.dir[a] != 0.0f ? -1 : 0;
+            positive_wide_[a] = positive_[a];
+            moving_wide_[a] = moving_[a];
         }
-        base_[3] = lo_[3] = voxel_[3] = inv_voxel_[3] = org_[3] = dir_[3] = inv_dir_[3] = 0.0f;
+        lo_[3] = org_[3] = base_[3] = voxel_[3] = inv_voxel_[3] = dir_[3] = inv_dir_[3] = 0.0;
         positive_[3] = moving_[3] = 0;
+        positive_wide_[3] = moving_wide_[3] = 0;
+    }
+
+    /// The voxel of the ray's point at t, clamped to the lattice.
+    Voxel voxel_at(double t, const std::array<int32_t, 3>& vres) const {
+        Voxel v;
+        for (int a = 0; a < 3; ++a) {
+            const double f = std::floor((org_[a] + dir_[a] * t - lo_[a]) * inv_voxel_[a]);
+            v[a] = int32_t(std::min(std::max(f, 0.0), double(vres[a] - 1)));
+        }
+        return v;
     }
 
     /// The t at which the ray leaves the box, and the axis of the face it leaves by (the first of equal ones).
-    float leave(const IrregularGrid::Cell& cell, int& axis) const {
-        alignas(16) float t[4];
-#ifdef __SSE4_1__
+    double leave(const IrregularGrid::Cell& cell, int& axis) const {
+        alignas(32) double t[4];
+#ifdef __AVX__
         const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.lo.data()));
         const __m128i hi = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.hi.data()));
-        const __m128i plane = _mm_blendv_epi8(lo, hi, load_mask(positive_));
-        const __m128 tp =
-            _mm_mul_ps(_mm_add_ps(_mm_load_ps(base_), _mm_mul_ps(_mm_cvtepi32_ps(plane), _mm_load_ps(voxel_))),
-                       _mm_load_ps(inv_dir_));
-        _mm_store_ps(t, _mm_blendv_ps(_mm_set1_ps(kInf), tp, _mm_castsi128_ps(load_mask(moving_))));
+        const __m256d plane = _mm256_cvtepi32_pd(_mm_blendv_epi8(lo, hi, load_mask(positive_)));
+        const __m256d tp = _mm256_mul_pd(_mm256_add_pd(_mm256_load_pd(base_), _mm256_mul_pd(plane, _mm256_load_pd(voxel_))),
+                                         _mm256_load_pd(inv_dir_));
+        _mm256_store_pd(t, _mm256_blendv_pd(_mm256_set1_pd(kInf), tp, load_wide_mask(moving_wide_)));
 #else
         for (int a = 0; a < 3; ++a) {
             const int32_t plane = positive_[a] ? cell.hi[a] : cell.lo[a];
-            t[a] = moving_[a] ? (base_[a] + float(plane) * voxel_[a]) * inv_dir_[a] : kInf;
+            t[a] = moving_[a] ? (base_[a] + double(plane) * voxel_[a]) * inv_dir_[a] : kInf;
         }
 #endif
-        float t_exit = kInf;
-        axis = 0;
-        for (int a = 0; a < 3; ++a)
-            if (t[a] < t_exit) {
-                t_exit = t[a];
-                axis = a;
-            }
-        return t_exit;
+        axis = t[1] < t[0] ? 1 : 0;
+        if (t[2] < t[axis]) axis = 2;
+        return t[axis];
     }
 
     /// The voxel beyond the exit face: across it on the exit axis (next), and
     /// on the others where the exit point lies, kept on the face and never
     /// behind the current voxel (rounding may not move the ray backwards, so
     /// every voxel coordinate only advances and the walk ends).
-    void step(const IrregularGrid::Cell& cell, float t_exit, int axis, int32_t next, Voxel& v) const {
-#ifdef __SSE4_1__
-        const __m128 p = _mm_add_ps(_mm_load_ps(org_), _mm_mul_ps(_mm_load_ps(dir_), _mm_set1_ps(t_exit)));
-        __m128 f = _mm_floor_ps(_mm_mul_ps(_mm_sub_ps(p, _mm_load_ps(lo_)), _mm_load_ps(inv_voxel_)));
+    void step(const IrregularGrid::Cell& cell, double t_exit, int axis, int32_t next, Voxel& v) const {
+#ifdef __AVX__
+        const __m256d p = _mm256_add_pd(_mm256_load_pd(org_), _mm256_mul_pd(_mm256_load_pd(dir_), _mm256_set1_pd(t_exit)));
+        __m256d f = _mm256_floor_pd(_mm256_mul_pd(_mm256_sub_pd(p, _mm256_load_pd(lo_)), _mm256_load_pd(inv_voxel_)));
         const __m128i vi = _mm_setr_epi32(v[0], v[1], v[2], 0);
-        const __m128 vf = _mm_cvtepi32_ps(vi);
-        f = _mm_blendv_ps(_mm_min_ps(f, vf), _mm_max_ps(f, vf), _mm_castsi128_ps(load_mask(positive_)));
+        const __m256d vf = _mm256_cvtepi32_pd(vi);
+        f = _mm256_blendv_pd(_mm256_min_pd(f, vf), _mm256_max_pd(f, vf), load_wide_mask(positive_wide_));
         const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.lo.data()));
         const __m128i hi = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.hi.data()));
-        f = _mm_min_ps(_mm_max_ps(f, _mm_cvtepi32_ps(lo)), _mm_cvtepi32_ps(_mm_sub_epi32(hi, _mm_set1_epi32(1))));
-        const __m128i moved = _mm_blendv_epi8(vi, _mm_cvttps_epi32(f), load_mask(moving_));
+        f = _mm256_min_pd(_mm256_max_pd(f, _mm256_cvtepi32_pd(lo)),
+                          _mm256_cvtepi32_pd(_mm_sub_epi32(hi, _mm_set1_epi32(1))));
+        const __m128i moved = _mm_blendv_epi8(vi, _mm256_cvttpd_epi32(f), load_mask(moving_));
         alignas(16) int32_t out[4];
         _mm_store_si128(reinterpret_cast<__m128i*>(out), moved);
         v = {out[0], out[1], out[2]};
 #else
         for (int a = 0; a < 3; ++a) {
             if (!moving_[a]) continue;
-            const float p = org_[a] + dir_[a] * t_exit;
-            float f = std::floor((p - lo_[a]) * inv_voxel_[a]);
-            f = positive_[a] ? std::max(f, float(v[a])) : std::min(f, float(v[a]));
-            v[a] = int32_t(std::min(std::max(f, float(cell.lo[a])), float(cell.hi[a] - 1)));
+            double f = std::floor((org_[a] + dir_[a] * t_exit - lo_[a]) * inv_voxel_[a]);
+            f = positive_[a] ? std::max(f, double(v[a])) : std::min(f, double(v[a]));
+            v[a] = int32_t(std::min(std::max(f, double(cell.lo[a])), double(cell.hi[a] - 1)));
         }
 #endif
         v[axis] = next;
     }
 
 private:
-    static constexpr float kInf = std::numeric_limits<float>::infinity();
-#ifdef __SSE4_1__
-    static __m128i load_mask(const int32_t* m) {
-        return _mm_load_si128(reinterpret_cast<const __m128i*>(m));
+    static constexpr double kInf = std::numeric_limits<double>::infinity();
+#ifdef __AVX__
+    static __m128i load_mask(const int32_t* m) { return _mm_load_si128(reinterpret_cast<const __m128i*>(m)); }
+    static __m256d load_wide_mask(const int64_t* m) {
+        return _mm256_castsi256_pd(_mm256_load_si256(reinterpret_cast<const __m256i*>(m)));
     }
 #endif
 
-    alignas(16) float base_[4], lo_[4], voxel_[4], inv_voxel_[4], org_[4], dir_[4], inv_dir_[4];
-    alignas(16) int32_t positive_[4], moving_[4];  ///< all ones where dir > 0, where dir != 0
+    alignas(32) double lo_[4], org_[4], base_[4], voxel_[4], inv_voxel_[4], dir_[4], inv_dir_[4];
+    alignas(32) int64_t positive_wide_[4], moving_wide_[4];  ///< all ones where dir > 0, where dir != 0
+    alignas(16) int32_t positive_[4], moving_[4];            ///< the same, in 32-bit lanes
 };
 
 }  // namespace
@@ -689,15 +703,10 @@ Hit IrregularGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const 
     if (!clip_to_box(r, top_.lo, top_.hi(), t0, t1)) return Hit::miss();
     CellRayState<Box> s(ray, config_.simd);
     const CounterSink<kCount> sink{counters};
-    Voxel v;
-    const Vec3 p0 = r.org + r.dir * t0;
-    for (int a = 0; a < 3; ++a) {
-        const float f = std::floor((p0[a] - top_.lo[a]) * inv_voxel_[a]);
-        v[a] = int32_t(std::min(std::max(f, 0.0f), float(vres_[a] - 1)));
-    }
     // Every step advances the voxel on the exit axis and never moves one back,
     // so a ray takes at most vres x + vres y + vres z steps.
-    const CellExit exit(r, top_.lo, voxel_, inv_voxel_);
+    const CellExit exit(r, top_.lo, voxel_);
+    Voxel v = exit.voxel_at(double(t0), vres_);
     while (true) {
         const Cell& cell = cells_[lookup(v)];
         sink.node();
@@ -705,10 +714,10 @@ Hit IrregularGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const 
                                                 sink))
             break;
         int axis;
-        const float t_exit = exit.leave(cell, axis);
+        const double t_exit = exit.leave(cell, axis);
         const int32_t next = r.dir[axis] > 0.0f ? cell.hi[axis] : cell.lo[axis] - 1;
-        const bool last = next < 0 || next >= vres_[axis] || t_exit >= r.tmax;
-        if (last || (s.best.is_hit() && s.best.t <= t_exit)) break;
+        const bool last = next < 0 || next >= vres_[axis] || t_exit >= double(r.tmax);
+        if (last || (s.best.is_hit() && double(s.best.t) <= t_exit)) break;
         exit.step(cell, t_exit, axis, next, v);
     }
     return s.best.is_hit() ? s.best : Hit::miss();
@@ -733,7 +742,7 @@ void register_irregular_grid(std::vector<AccelInfo>& registry) {
                       c.top_lambda = config.number("top_lambda", c.top_lambda, {1e-4, 1e2});
                       c.leaf_lambda = config.number("leaf_lambda", c.leaf_lambda, {1e-3, 1e3});
                       c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 10}));
-                      c.refine_depth = int(config.whole_number("refine_depth", c.refine_depth, {0, 16}));
+                      c.refine_depth = int(config.whole_number("refine_depth", c.refine_depth, {0, 20}));
                       c.refine_leaf = uint32_t(config.whole_number("refine_leaf", c.refine_leaf, {1, 1 << 20}));
                       read_cell_options(config, c);
                       return std::make_unique<IrregularGrid>(scene, c);

@@ -52,8 +52,8 @@ public:
         /// Finest level of the uniform split of a top cell (2^max_depth base cells per axis at most).
         int max_depth = 6;
         /// Octant levels a base cell may be refined by below that (0: none): voxels are
-        /// 2^-(max_depth + refine_depth) of a top cell per axis, capped at 2^24 voxels per axis.
-        int refine_depth = 12;
+        /// 2^-(max_depth + refine_depth) of a top cell per axis, capped at 2^30 voxels per axis.
+        int refine_depth = 14;
         /// A base cell with more triangles than this is split in octants (docs/grids.md).
         uint32_t refine_leaf = 8;
         /// References per triangle the base cells may make, counted by
@@ -121,6 +121,8 @@ private:
     BaseCells refine(const CellLists& uniform);
     void refine_cell(Refinement& out, const std::array<int32_t, 3>& lo, int32_t size, std::span<const uint32_t> ids,
                      int levels, double budget, uint32_t& slot) const;
+    /// Lattice plane k on `axis` (the grid's corner + k voxels, in double), rounded to float.
+    float voxel_plane(int axis, int32_t k) const;
     /// The octants of the base cell of `size` voxels at lo, on the voxel planes.
     GridFrame octant_frame(const std::array<int32_t, 3>& lo, int32_t size) const;
     double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
@@ -132,12 +134,11 @@ private:
     GridFrame top_;
     int depth_ = 0;                  ///< finest level below the top cells
     std::array<int32_t, 3> vres_{};  ///< voxels per axis
-    Vec3 voxel_, inv_voxel_;         ///< voxel size and its reciprocal
+    Vec3 voxel_;                     ///< voxel size
     std::vector<Triangle> triangles_;
     std::vector<TopEntry> top_map_;  ///< voxel map, first level: per top cell
     /// voxel map, further levels: per uniform base cell, then per octant, its merged cell or kOctants | its octants
     std::vector<uint32_t> slots_;
-    float coordinate_margin_ = 0;  ///< the least overlap margin of a refined cell (the whole grid's precision)
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
     size_t base_cells_ = 0;  ///< cells before merging
