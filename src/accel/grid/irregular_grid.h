@@ -27,7 +27,9 @@
 //     one more per octant level where the base was refined.
 // O(n + references + base cells x rounds). Traversal: look the current voxel
 // up, test the cell's triangles, accept a hit up to where the ray leaves the
-// cell's grown box, and step to the voxel beyond that exit point.
+// cell's grown box, and step to the voxel beyond that exit point (both in
+// double, where the lattice's planes are exact at any distance from the
+// grid's corner).
 #pragma once
 
 #include <array>
