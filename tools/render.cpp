@@ -44,6 +44,7 @@ struct RenderFlags {
     std::string integrator, sampler = "sobol", filter = "box", shutter, dump_rays, trace_mode = "packet";
     std::vector<std::string> lights, area_lights;
     std::string environment;
+    std::string texture_filter = "bilinear";
     int spp = 16, max_depth = 5;
     float filter_radius = 0.5f, exposure = 0.0f;
     float aperture = kUnset, focus_distance = kUnset;
@@ -155,6 +156,7 @@ void apply_integrator_flags(World& world, const RenderFlags& flags) {
                                         "' is not R,G,B radiance, not negative");
         world.environment = {v[0], v[1], v[2]};
     }
+    world.texture_filter = parse_texture_filter(flags.texture_filter);
 }
 
 /// "[#####-----] 5/16 spp  1.2 Msamples/s  12 s left"
@@ -420,6 +422,9 @@ void add_integrator_flags(CLI::App& cmd, RenderFlags& flags) {
         ->expected(1)
         ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     cmd.add_option("--environment", flags.environment, "the radiance R,G,B of rays that leave the scene");
+    cmd.add_option("--texture-filter", flags.texture_filter,
+                   "bilinear (full resolution) or cones (trilinear mip-mapping at ray cones' level of detail)")
+        ->capture_default_str();
     cmd.add_option("--trace-mode", flags.trace_mode,
                    "single or packet: how camera and light rays are traced (packet: the structure's packet "
                    "kernel where it has one)")

@@ -92,7 +92,9 @@ struct Surface {
     float ior;
 };
 
-Surface surface_at(const World& world, const Ray& ray, const Hit& hit, float time) {
+/// The hit's surface; `cone_width` is the ray cone's width at the hit, used
+/// for texture lookups when the world filters textures by cones.
+Surface surface_at(const World& world, const Ray& ray, const Hit& hit, float time, float cone_width) {
     const Triangle tri = world.scene.triangle_at(hit.prim, time);
     const Vec3 cross_n = cross(tri.v1 - tri.v0, tri.v2 - tri.v0);
     const float len = length(cross_n);
@@ -112,9 +114,15 @@ Surface surface_at(const World& world, const Ray& ray, const Hit& hit, float tim
     s.kd = m.diffuse;
     if (m.diffuse_texture >= 0 && size_t(m.diffuse_texture) < world.textures.size() && !world.uvs.empty()) {
         const auto& uv = world.uvs[hit.prim];
-        s.kd = s.kd * world.textures[size_t(m.diffuse_texture)].lookup(
-                          uv[0][0] * w + uv[1][0] * hit.u + uv[2][0] * hit.v,
-                          uv[0][1] * w + uv[1][1] * hit.u + uv[2][1] * hit.v);
+        const Texture& tex = world.textures[size_t(m.diffuse_texture)];
+        const float tu = uv[0][0] * w + uv[1][0] * hit.u + uv[2][0] * hit.v;
+        const float tv = uv[0][1] * w + uv[1][1] * hit.u + uv[2][1] * hit.v;
+        if (world.texture_filter == TextureFilter::cones) {
+            const float cos_theta = std::fabs(dot(s.ng, ray.dir)) / length(ray.dir);
+            s.kd = s.kd * tex.lookup(tu, tv, ray_cone_lod(tex, uv, tri, cone_width, cos_theta));
+        } else {
+            s.kd = s.kd * tex.lookup(tu, tv);
+        }
     }
     if (!world.vertex_colours.empty()) {
         const auto& idx = world.scene.indices[hit.prim];
@@ -334,7 +342,17 @@ struct PathState {
     int depth = 0;
     bool emission_only = false;  ///< the distribution integrator's diffuse sample: it only looks for emitters
     uint32_t root = 0;           ///< the camera path (and so the pixel) this one adds to: itself, or a split's parent
+    /// The ray cone (Akenine-Moller et al. 2019): its width at the ray's
+    /// origin and its spread angle; the width at distance t is width + spread t.
+    float cone_width = 0, cone_spread = 0;
 };
+
+/// The spread a lobe adds to a ray cone: the angle at which a Phong lobe
+/// of exponent n falls to half its peak, acos(0.5^(1/n)) (n = 1, 60
+/// degrees, for the Lambertian lobe), the cone's widening at a rough bounce.
+float lobe_spread(float exponent) {
+    return std::acos(std::pow(0.5f, 1.0f / std::max(exponent, 1.0f)));
+}
 
 /// The second ray of a glass surface that Whitted's integrator splits at:
 /// a path of its own from the next wave on.
@@ -375,7 +393,9 @@ public:
           offset_(prepared.offset),
           width_(camera.width),
           height_(camera.height),
-          region_(options.region.empty() ? PixelRect{0, 0, width_, height_} : options.region) {
+          region_(options.region.empty() ? PixelRect{0, 0, width_, height_} : options.region),
+          pixel_spread_(std::atan(2.0f * std::tan(0.5f * camera.view.fov_deg * std::numbers::pi_v<float> / 180.0f) /
+                                  float(camera.height))) {
         if (options.spp < 1) throw std::invalid_argument("render: spp must be at least 1");
         if (region_.x0 < 0 || region_.y0 < 0 || region_.x1 > width_ || region_.y1 > height_)
             throw std::invalid_argument("render: the region lies outside the film");
@@ -435,6 +455,7 @@ private:
                 const float fy = float(pixel / uint32_t(width_)) + 0.5f + film.y;
                 paths_[i] = PathState{};
                 paths_[i].root = uint32_t(i);
+                paths_[i].cone_spread = pixel_spread_;
                 paths_[i].time = camera_.time(sampler_.get_1d(pixel, index, sample_dim::kTime));
                 ids_[i] = uint32_t(i);
                 rays_[i] = camera_.ray(fx, fy, lens.x, lens.y);
@@ -507,7 +528,8 @@ private:
             path.radiance += path.throughput * world_.environment;
             return;
         }
-        const Surface s = surface_at(world_, ray, hit, path.time);
+        path.cone_width += path.cone_spread * hit.t * length(ray.dir);
+        const Surface s = surface_at(world_, ray, hit, path.time, path.cone_width);
         const Vec3 wo = -ray.dir;
         if (!is_black(s.emission)) {
             float weight = 1.0f;
@@ -558,9 +580,11 @@ private:
                 const float r2 = u.y;
                 wi = around(s.ns, std::sqrt(std::max(0.0f, 1.0f - r2)), u.x);
                 next.kind = RayKind::bounce;
+                path.cone_spread += lobe_spread(1.0f);
             } else {
                 wi = around(reflect(wo, s.ns), std::pow(u.y, 1.0f / (s.exponent + 1.0f)), u.x);
                 next.kind = RayKind::glossy;
+                path.cone_spread += lobe_spread(s.exponent);
             }
             const float pdf = bsdf_pdf(s, lobes, wo, wi);
             const Vec3 f = bsdf_f(s, wo, wi);
@@ -658,6 +682,8 @@ private:
                 branch.time = parent.time;
                 branch.depth = parent.depth;
                 branch.root = parent.root;
+                branch.cone_width = parent.cone_width;
+                branch.cone_spread = parent.cone_spread;
                 ids.push_back(uint32_t(paths_.size()));
                 rays.push_back(branch_[k].ray);
                 paths_.push_back(branch);
@@ -684,6 +710,7 @@ private:
     float offset_;
     int width_, height_;
     PixelRect region_;
+    float pixel_spread_;  ///< a camera ray cone's spread angle: a pixel's angular height (the paper's eq. 30)
     int pass_ = 0;
     std::vector<uint32_t> pixel_of_;
     std::vector<PathState> paths_;

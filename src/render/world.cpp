@@ -30,7 +30,10 @@ namespace raysift {
 
 // ---------------------------------------------------------------- textures
 
-Vec3 Texture::lookup(float u, float v) const {
+namespace {
+
+/// Bilinear lookup with repeat wrapping in a w x h grid of texels.
+Vec3 bilinear(const std::vector<Vec3>& texels, int width, int height, float u, float v) {
     if (width <= 0 || height <= 0) return {1, 1, 1};
     const float x = (u - std::floor(u)) * float(width) - 0.5f;
     const float y = (1.0f - (v - std::floor(v))) * float(height) - 0.5f;
@@ -43,6 +46,82 @@ Vec3 Texture::lookup(float u, float v) const {
     };
     const int i = int(fx), j = int(fy);
     return lerp(lerp(texel(i, j), texel(i + 1, j), wx), lerp(texel(i, j + 1), texel(i + 1, j + 1), wx), wy);
+}
+
+/// The box filter from n to m <= n texels along one axis: output texel i
+/// averages the input interval [i n / m, (i + 1) n / m), each input texel
+/// weighted by the length of it inside. Calls add(out, in, weight).
+template <class F>
+void box_weights(int n, int m, F&& add) {
+    const double scale = double(n) / double(m);
+    for (int i = 0; i < m; ++i) {
+        const double lo = i * scale, hi = (i + 1) * scale;
+        for (int k = int(lo); k < n && k < hi; ++k) {
+            const double w = std::min(hi, double(k + 1)) - std::max(lo, double(k));
+            if (w > 0) add(i, k, float(w / scale));
+        }
+    }
+}
+
+/// The next coarser level: max(1, w / 2) x max(1, h / 2), box-filtered, separably.
+Texture::Level coarser(const std::vector<Vec3>& texels, int w, int h) {
+    Texture::Level out;
+    out.width = std::max(1, w / 2);
+    out.height = std::max(1, h / 2);
+    std::vector<Vec3> rows(size_t(out.width) * size_t(h), Vec3{0, 0, 0});
+    box_weights(w, out.width, [&](int i, int k, float weight) {
+        for (int j = 0; j < h; ++j) {
+            Vec3& o = rows[size_t(j) * size_t(out.width) + size_t(i)];
+            o = o + texels[size_t(j) * size_t(w) + size_t(k)] * weight;
+        }
+    });
+    out.texels.assign(size_t(out.width) * size_t(out.height), Vec3{0, 0, 0});
+    box_weights(h, out.height, [&](int j, int k, float weight) {
+        for (int i = 0; i < out.width; ++i) {
+            Vec3& o = out.texels[size_t(j) * size_t(out.width) + size_t(i)];
+            o = o + rows[size_t(k) * size_t(out.width) + size_t(i)] * weight;
+        }
+    });
+    return out;
+}
+
+}  // namespace
+
+Vec3 Texture::lookup(float u, float v) const { return bilinear(texels, width, height, u, v); }
+
+Vec3 Texture::lookup(float u, float v, float lod) const {
+    const float top = float(mips.size());
+    const float level = std::isnan(lod) ? 0.0f : std::clamp(lod, 0.0f, top);
+    const int lo = int(level);
+    const float f = level - float(lo);
+    auto at = [&](int k) {
+        return k == 0 ? lookup(u, v) : bilinear(mips[size_t(k - 1)].texels, mips[size_t(k - 1)].width,
+                                                mips[size_t(k - 1)].height, u, v);
+    };
+    const Vec3 a = at(lo);
+    return f > 0 && lo < int(mips.size()) ? a + (at(lo + 1) - a) * f : a;
+}
+
+void Texture::build_mip_pyramid() {
+    mips.clear();
+    if (width <= 0 || height <= 0 || texels.size() != size_t(width) * size_t(height)) return;
+    int w = width, h = height;
+    const std::vector<Vec3>* below = &texels;
+    while (w > 1 || h > 1) {
+        mips.push_back(coarser(*below, w, h));
+        w = mips.back().width, h = mips.back().height;
+        below = &mips.back().texels;
+    }
+}
+
+float ray_cone_lod(const Texture& texture, const std::array<std::array<float, 2>, 3>& uv, const Triangle& tri,
+                   float width, float cos_theta) {
+    const float du1 = uv[1][0] - uv[0][0], dv1 = uv[1][1] - uv[0][1];
+    const float du2 = uv[2][0] - uv[0][0], dv2 = uv[2][1] - uv[0][1];
+    const float texel_area = std::fabs(du1 * dv2 - du2 * dv1) * float(texture.width) * float(texture.height);
+    const float world_area = length(tri.normal());
+    if (!(texel_area > 0) || !(world_area > 0) || !(width > 0) || !(cos_theta > 0)) return 0.0f;
+    return 0.5f * std::log2(texel_area / world_area) + std::log2(width / cos_theta);
 }
 
 Texture load_texture(const std::string& path) {
@@ -64,6 +143,7 @@ Texture load_texture(const std::string& path) {
     t.texels.resize(size_t(w) * size_t(h));
     const unsigned char* p = pixels.get();
     for (size_t i = 0; i < t.texels.size(); ++i, p += 3) t.texels[i] = {linear[p[0]], linear[p[1]], linear[p[2]]};
+    t.build_mip_pyramid();
     return t;
 }
 
@@ -307,6 +387,8 @@ World load_world(const std::vector<std::string>& specs) {
     }
     if (!framed) world.camera.view = default_view(world.scene);
     world.add_default_light_if_dark();
+    for (Texture& t : world.textures)
+        if (t.mips.empty()) t.build_mip_pyramid();  // the textures made in code
     return world;
 }
 
@@ -357,6 +439,12 @@ Vec3 parse_colour(const std::string& text, const std::string& flag) {
     Vec3 c = parts.size() == 1 ? Vec3(number(parts[0], flag, "the colour")) : triple(text, flag, "the colour");
     if (c.x < 0 || c.y < 0 || c.z < 0) throw InputError(flag + ": a colour cannot be negative, got '" + text + "'");
     return c;
+}
+
+TextureFilter parse_texture_filter(const std::string& text, const std::string& flag) {
+    if (text == "bilinear") return TextureFilter::bilinear;
+    if (text == "cones") return TextureFilter::cones;
+    throw InputError(flag + ": unknown texture filter '" + text + "' (bilinear or cones)");
 }
 
 Light parse_light(const std::string& text, const std::string& flag) {

@@ -23,9 +23,33 @@ struct Texture {
     std::string path;
     int width = 0, height = 0;
     std::vector<Vec3> texels;
+    /// The mip-map pyramid above the texels: level k (k >= 1) is
+    /// mips[k - 1], max(1, size >> k) texels a side, each the box-filtered
+    /// average of the level below (texels straddling an odd size's border
+    /// weighted by the area they cover). Empty until build_mip_pyramid().
+    struct Level {
+        int width = 0, height = 0;
+        std::vector<Vec3> texels;
+    };
+    std::vector<Level> mips;
 
+    /// Bilinear at level 0.
     Vec3 lookup(float u, float v) const;
+    /// Trilinear: bilinear at the two levels around `lod` (a level of
+    /// detail in log2 texels; clamped to the pyramid, level 0 when it has
+    /// none), blended by its fraction.
+    Vec3 lookup(float u, float v, float lod) const;
+    /// Builds `mips` up to a 1 x 1 level; once per texture, at load.
+    void build_mip_pyramid();
 };
+
+/// A texture's level of detail (log2 texels) for a ray cone of `width` at
+/// a hit on triangle `tri` with texture coordinates `uv`, seen at
+/// `cos_theta` to its normal (Akenine-Moller et al. 2019, eq. 34):
+/// 0.5 log2(texel area / world area) + log2(width / cos_theta), the texel
+/// area that of the UV triangle in texels. 0 where any of them is zero.
+float ray_cone_lod(const Texture& texture, const std::array<std::array<float, 2>, 3>& uv, const Triangle& tri,
+                   float width, float cos_theta);
 
 /// Reads an image file with stb_image (PNG, JPEG, TGA, BMP, ...), its 8-bit
 /// sRGB made linear. Throws InputError naming the file.
@@ -60,8 +84,18 @@ struct Light {
     float cos_inner = 1.0f, cos_outer = 0.0f;  ///< a spot light's full and zero cone
 };
 
+/// How the renderer filters texture lookups: bilinear at full resolution,
+/// or trilinear in the mip-map pyramid at the level of detail of a ray cone
+/// (Akenine-Moller et al., "Texture Level of Detail Strategies for
+/// Real-Time Ray Tracing", Ray Tracing Gems, 2019, ch. 20).
+enum class TextureFilter { bilinear, cones };
+
+/// "bilinear" or "cones"; throws InputError naming `flag` otherwise.
+TextureFilter parse_texture_filter(const std::string& text, const std::string& flag = "--texture-filter");
+
 struct World {
     Scene scene;
+    TextureFilter texture_filter = TextureFilter::bilinear;
     std::vector<Material> materials{Material{}};  ///< at least one
     std::vector<uint32_t> material_of;            ///< per triangle; empty = all material 0
     std::vector<Texture> textures;
