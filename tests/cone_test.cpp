@@ -293,6 +293,7 @@ TEST(Cone, BadInputIsAnInputError) {
     s.add_triangle({-1, -1, 4}, {1, -1, 4}, {0, 1, 4});
     EXPECT_THROW(ConeTracer(s, ConeTracer::Config{9}), InputError);
     EXPECT_THROW(ConeTracer(s, ConeTracer::Config{-1}), InputError);
+    EXPECT_THROW(ConeTracer(s, ConeTracer::Config{2, 3}), InputError);  // min depth above max depth
     const ConeTracer tracer(s);
     std::vector<Fragment> out;
     PixelBeam nan_apex = pixel_at(0, 0, 0.01f);

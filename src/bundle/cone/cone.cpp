@@ -123,7 +123,8 @@ struct Cell {
         for (int i = 0; i < n; ++i) r = std::max(r, length2(p[size_t(i)] - c));
         return r;
     }
-    /// Four children: a quad's bilinear quarters, a triangle's midpoint triangles.
+    /// Four children: a quad's bilinear quarters, a triangle's midpoint
+    /// triangles, weighted by their image-plane area (see split_cell for lights).
     std::array<Cell, 4> split() const {
         std::array<Cell, 4> out;
         auto mid = [&](int i, int j) { return (p[size_t(i)] + p[size_t(j)]) * 0.5f; };
@@ -227,7 +228,7 @@ struct ConeTracer::Frame {
 struct ConeTracer::Query {
     const Frame* frame = nullptr;
     Scratch* s = nullptr;
-    int max_depth = 0;
+    int min_depth = 0, max_depth = 0;
     bool light = false;
     Vec3 light_normal{};
     float light_k = 0;  ///< the light's plane: t(q) = light_k / dot(light_normal, direction(q))
@@ -235,6 +236,8 @@ struct ConeTracer::Query {
     float occluded = 0;
 
     float light_depth(Vec2 q) const { return light_k / dot(light_normal, frame->direction(q)); }
+    /// The point of the light's plane seen at q.
+    Vec3 on_light(Vec2 q) const { return frame->apex + frame->direction(q) * light_depth(q); }
 };
 
 namespace {
@@ -307,7 +310,7 @@ void clip_pieces(const Query& q, uint32_t lo, uint32_t hi, Vec2 c, float r) {
         if (!(e.depth > 0 && e.depth < kInf)) continue;
         if (q.light) {
             const float light_t = q.light_depth(e.centroid);
-            if (!(e.depth < light_t * (1 - 1e-4f) && e.depth > light_t * 1e-4f)) continue;  // not between
+            if (!(e.depth < light_t * (1 - 1e-4f))) continue;  // the light itself, or behind it
         }
         e.first = uint32_t(s.vertices.size());
         e.count = uint32_t(piece.n);
@@ -320,38 +323,46 @@ void clip_pieces(const Query& q, uint32_t lo, uint32_t hi, Vec2 c, float r) {
     });
 }
 
-/// Composes the cell's pieces front to back into s.shares. Pieces that
-/// are disjoint from every nearer visible one add their coverage; a piece
-/// inside a nearer one is hidden; a full cover takes the rest. Returns false
-/// when a piece overlaps a nearer one partly and `approximate` is off; with
-/// it on, such a piece is taken as independent of the nearer ones (its
-/// coverage times what is still uncovered, Amanatides' rule).
+/// Composes the cell's pieces, nearest first, into s.shares. A piece that
+/// overlaps no nearer visible one adds its coverage; one behind every
+/// visible piece it overlaps (their planes nearer at its centroid) is
+/// hidden when one of them contains it or the cell is covered, and a full
+/// cover takes what is left. Returns false when a piece overlaps a nearer
+/// one partly, or lies in front of one that was sorted nearer, and
+/// `approximate` is off; with it on, such a piece takes its coverage times
+/// what is still uncovered (Amanatides' rule, as if independent).
 bool compose(Scratch& s, bool approximate) {
     s.shares.clear();
     float covered = 0;
-    for (uint32_t i = 0; i < s.entries.size() && covered < kFull; ++i) {
+    for (uint32_t i = 0; i < s.entries.size(); ++i) {
         const Entry& e = s.entries[i];
-        float share = 0;
-        if (e.coverage >= kFull) {
-            share = 1 - covered;
-        } else {
-            bool hidden = false, apart = true;
-            for (const Share& seen : s.shares) {
-                const Entry& front = s.entries[seen.entry];
-                if (contained(s.vertices, e, front)) {
-                    hidden = true;
-                    break;
-                }
-                apart = apart && disjoint(s.vertices, e, front);
+        bool ordered = true, apart = true, inside = false;
+        for (const Share& seen : s.shares) {
+            const Entry& front = s.entries[seen.entry];
+            if (disjoint(s.vertices, e, front)) continue;
+            apart = false;
+            if (s.candidates[front.candidate].depth(e.centroid) > e.depth * (1 + kSeparation)) {
+                ordered = false;  // e is nearer than `front` where e lies: their order is not the sort's
+            } else {
+                inside = inside || front.coverage >= kFull || contained(s.vertices, e, front);
             }
-            if (hidden) continue;
-            if (!apart && !approximate) return false;
-            share = apart ? std::min(e.coverage, 1 - covered) : e.coverage * (1 - covered);
         }
+        if (ordered && (inside || covered >= kFull)) continue;  // hidden
+        const bool exact = ordered && (apart || e.coverage >= kFull);
+        if (!exact && !approximate) return false;
+        const float open = std::max(0.0f, 1 - covered);
+        const float share = e.coverage >= kFull && ordered ? open : exact ? std::min(e.coverage, open) : e.coverage * open;
         if (share > 0) s.shares.push_back({i, share});
         covered += share;
     }
     return true;
+}
+
+/// Whether a composed piece covers its cell only in part.
+bool partly_covered(const Scratch& s) {
+    for (const Share& sh : s.shares)
+        if (s.entries[sh.entry].coverage < kFull) return true;
+    return false;
 }
 
 void emit(Query& q, const Cell& cell) {
@@ -375,6 +386,24 @@ void emit(Query& q, const Cell& cell) {
     }
 }
 
+/// A cell's children; for a light, weighted by their area on the light
+/// rather than in the image plane, so that visibility is an area fraction.
+std::array<Cell, 4> split_cell(const Query& q, const Cell& cell) {
+    std::array<Cell, 4> children = cell.split();
+    if (!q.light) return children;
+    std::array<float, 4> area{};
+    float total = 0;
+    for (size_t k = 0; k < 4; ++k) {
+        const Cell& c = children[k];
+        const Vec3 a = q.on_light(c.p[0]);
+        for (int i = 1; i + 1 < c.n; ++i)
+            area[k] += 0.5f * length(cross(q.on_light(c.p[size_t(i)]) - a, q.on_light(c.p[size_t(i + 1)]) - a));
+        total += area[k];
+    }
+    for (size_t k = 0; k < 4; ++k) children[k].weight = total > 0 ? cell.weight * area[k] / total : 0.0f;
+    return children;
+}
+
 /// Traces one cell with the candidates ids[lo, hi) of its parent.
 void trace_cell(Query& q, const Cell& cell, uint32_t lo, uint32_t hi, int level) {
     const float area = cell.area();
@@ -387,11 +416,11 @@ void trace_cell(Query& q, const Cell& cell, uint32_t lo, uint32_t hi, int level)
         if (s.candidates[s.ids[i]].may_overlap(c, reach)) s.ids.push_back(s.ids[i]);
     const uint32_t end = uint32_t(s.ids.size());
     clip_pieces(q, kept, end, c, std::sqrt(area / std::numbers::pi_v<float>));
-    const bool leaf = level >= q.max_depth;
-    if (compose(s, leaf)) {
+    const bool composed = compose(s, level >= q.max_depth);
+    if (composed && (level >= q.min_depth || !partly_covered(s))) {
         emit(q, cell);
     } else {
-        for (const Cell& child : cell.split()) trace_cell(q, child, kept, end, level + 1);
+        for (const Cell& child : split_cell(q, cell)) trace_cell(q, child, kept, end, level + 1);
     }
     s.ids.resize(kept);
 }
@@ -424,6 +453,8 @@ void make_ccw(Cell& cell) {
 ConeTracer::ConeTracer(const Scene& scene, const Config& config) : config_(config) {
     if (config.max_depth < 0 || config.max_depth > 8)
         throw InputError("cone tracer: max depth " + std::to_string(config.max_depth) + " is outside 0..8");
+    if (config.min_depth < 0 || config.min_depth > config.max_depth)
+        throw InputError("cone tracer: min depth " + std::to_string(config.min_depth) + " is outside 0..max depth");
     std::vector<uint32_t> ids;
     std::vector<BBox> boxes;
     std::vector<Vec3> centres;
@@ -513,6 +544,7 @@ void ConeTracer::pixel_coverage(const PixelBeam& pixel, std::vector<Fragment>& o
     Query q;
     q.frame = &f;
     q.s = &scratch();
+    q.min_depth = config_.min_depth;
     q.max_depth = config_.max_depth;
     q.out = &out;
     gather(f, q);
@@ -568,6 +600,7 @@ float ConeTracer::light_visibility(const Vec3& point, std::span<const Vec3> ligh
     // fan triangles, split in four until each fits, each in a frame of its own.
     Query q;
     q.s = &scratch();
+    q.min_depth = config_.min_depth;
     q.max_depth = config_.max_depth;
     q.light = true;
     q.light_normal = n;

@@ -23,12 +23,17 @@ class ConeTracer final : public BundleTracer {
 public:
     struct Config {
         /// Levels of four-way subdivision below a pixel's (or light piece's)
-        /// cone where coverage is ambiguous: a leaf is 4^-max_depth of it. 0..8.
+        /// cone where coverage is ambiguous (pieces that overlap in part):
+        /// a leaf is 4^-max_depth of it. 0..8.
         int max_depth = 3;
+        /// Levels down to which a cell that any visible piece covers in part
+        /// is split even when its composition is exact for the disc: each
+        /// level halves the disc's error against the cell's true shape. 0..max_depth.
+        int min_depth = 1;
     };
 
     /// Builds the tree over the scene's triangles (time step 0 of a moving
-    /// scene). Throws InputError for a max_depth outside 0..8.
+    /// scene). Throws InputError for a max_depth outside 0..8 or a min_depth outside 0..max_depth.
     explicit ConeTracer(const Scene& scene, const Config& config);
     explicit ConeTracer(const Scene& scene) : ConeTracer(scene, Config{}) {}
 
