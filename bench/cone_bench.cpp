@@ -12,6 +12,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <random>
@@ -180,14 +182,25 @@ struct Case {
     int width, height;
 };
 
+/// The builtins, and the Stanford bunny of the shared scenes (RAYSIFT_SCENES, default ../shared/scenes) when there.
 const std::vector<Case>& cases() {
-    static const std::vector<Case> c{{"builtin:cornell", 64, 64},  {"builtin:teapot", 96, 72},
-                                     {"builtin:bunny", 32, 24},    {"builtin:bunny", 64, 48},
-                                     {"builtin:bunny", 128, 96}};
+    static const std::vector<Case> c = [] {
+        std::vector<Case> out{{"builtin:cornell", 64, 64}, {"builtin:teapot", 96, 72}, {"builtin:bunny", 32, 24},
+                              {"builtin:bunny", 64, 48},   {"builtin:bunny", 128, 96}};
+        const char* env = std::getenv("RAYSIFT_SCENES");
+        const std::filesystem::path bunny =
+            std::filesystem::path(env ? env : "../shared/scenes") / "stanford-bunny/stanford-bunny.obj";
+        if (std::filesystem::exists(bunny))
+            for (int w : {64, 128, 256}) out.push_back({bunny.string(), w, w * 3 / 4});
+        return out;
+    }();
     return c;
 }
 
-std::string label(const Case& c) { return c.spec.substr(c.spec.find(':') + 1) + "/" + std::to_string(c.width) + "x" + std::to_string(c.height); }
+std::string label(const Case& c) {
+    const std::string name = c.spec.rfind("builtin:", 0) == 0 ? c.spec.substr(8) : std::filesystem::path(c.spec).stem().string();
+    return name + "/" + std::to_string(c.width) + "x" + std::to_string(c.height);
+}
 
 void set_common(benchmark::State& state, const Study& s, double rmse, size_t items) {
     state.counters["rmse"] = rmse;

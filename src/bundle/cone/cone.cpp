@@ -31,6 +31,7 @@ constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr int kDiscSides = 16;
 constexpr int kMaxPolygon = kDiscSides + 4;  ///< a convex 16-gon clipped by three lines
 constexpr float kFull = 1.0f - 1e-5f;        ///< a coverage this close to 1 is a full cover
+constexpr float kCovered = 1.0f - 1e-4f;     ///< composed shares this close to 1 leave nothing to see
 constexpr float kEmpty = 1e-7f;              ///< a coverage below this is no cover
 constexpr float kSeparation = 1e-4f;         ///< tolerance of the overlap tests, in disc radii
 constexpr float kCullMargin = 1.1f;          ///< the culling cone's radius over the cells' discs
@@ -176,6 +177,8 @@ struct Entry {
     Vec2 centroid;                 ///< image-plane coordinates
     std::array<Edge, 3> local;     ///< half-planes in the disc's unit coordinates
     uint32_t first = 0, count = 0; ///< the clipped polygon's vertices in Scratch::vertices
+    Vec2 lo, hi;                   ///< the polygon's bounds, in the disc's unit coordinates
+    float nearest = 0, farthest = 0;  ///< its depth range (at its vertices: the depth is monotone along a line)
 };
 
 /// A composed share of a cell: an entry and the fraction of the cell it is seen in.
@@ -277,6 +280,7 @@ bool separated(const std::vector<Vec2>& vertices, const Entry& p, const Entry& b
     return false;
 }
 bool disjoint(const std::vector<Vec2>& vertices, const Entry& p, const Entry& q) {
+    if (p.hi.x < q.lo.x || q.hi.x < p.lo.x || p.hi.y < q.lo.y || q.hi.y < p.lo.y) return true;
     return separated(vertices, p, q) || separated(vertices, q, p);
 }
 /// Whether piece p lies within every half-plane of `by` (so `by`, in front, hides it).
@@ -314,6 +318,15 @@ void clip_pieces(const Query& q, uint32_t lo, uint32_t hi, Vec2 c, float r) {
         }
         e.first = uint32_t(s.vertices.size());
         e.count = uint32_t(piece.n);
+        e.lo = e.hi = piece.v[0];
+        e.nearest = e.farthest = e.depth;
+        for (int k = 0; k < piece.n; ++k) {
+            const Vec2 v = piece.v[size_t(k)];
+            e.lo = {std::min(e.lo.x, v.x), std::min(e.lo.y, v.y)};
+            e.hi = {std::max(e.hi.x, v.x), std::max(e.hi.y, v.y)};
+            const float t = cand.depth(c + v * r);
+            if (t > 0) e.nearest = std::min(e.nearest, t), e.farthest = std::max(e.farthest, t);
+        }
         s.vertices.insert(s.vertices.end(), piece.v.begin(), piece.v.begin() + piece.n);
         s.entries.push_back(e);
     }
@@ -333,9 +346,10 @@ void clip_pieces(const Query& q, uint32_t lo, uint32_t hi, Vec2 c, float r) {
 /// what is still uncovered (Amanatides' rule, as if independent).
 bool compose(Scratch& s, bool approximate) {
     s.shares.clear();
-    float covered = 0;
+    float covered = 0, farthest = 0;  // the visible pieces' composed shares and farthest depth
     for (uint32_t i = 0; i < s.entries.size(); ++i) {
         const Entry& e = s.entries[i];
+        if (covered >= kCovered && e.nearest > farthest) continue;  // behind everything seen
         bool ordered = true, apart = true, inside = false;
         for (const Share& seen : s.shares) {
             const Entry& front = s.entries[seen.entry];
@@ -347,13 +361,14 @@ bool compose(Scratch& s, bool approximate) {
                 inside = inside || front.coverage >= kFull || contained(s.vertices, e, front);
             }
         }
-        if (ordered && (inside || covered >= kFull)) continue;  // hidden
+        if (ordered && (inside || covered >= kCovered)) continue;  // hidden
         const bool exact = ordered && (apart || e.coverage >= kFull);
         if (!exact && !approximate) return false;
         const float open = std::max(0.0f, 1 - covered);
         const float share = e.coverage >= kFull && ordered ? open : exact ? std::min(e.coverage, open) : e.coverage * open;
         if (share > 0) s.shares.push_back({i, share});
         covered += share;
+        farthest = std::max(farthest, e.farthest);
     }
     return true;
 }
