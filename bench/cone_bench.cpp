@@ -36,15 +36,17 @@ struct Study {
     Scene scene;
     int width = 0, height = 0;
     std::vector<bundle::PixelBeam> pixels;
-    std::vector<Shares> reference;       ///< per pixel
-    std::vector<Vec3> points;            ///< shading points (primary hits) for the shadow study
-    std::vector<float> visible;          ///< their reference visible fraction
+    std::vector<Shares> reference;  ///< per pixel
+    std::vector<Vec3> points;       ///< shading points (primary hits) for the shadow study
+    std::vector<float> visible;     ///< their reference visible fraction
     std::array<Vec3, 4> light;
     std::unique_ptr<Accel> bvh8;
     double tris_per_pixel = 0;
 };
 
-Shares to_shares(std::map<uint32_t, float>& m) { return {m.begin(), m.end()}; }
+Shares to_shares(std::map<uint32_t, float>& m) {
+    return {m.begin(), m.end()};
+}
 
 /// Stratified jittered film points (n x n) of pixel (x, y); jitter 0 = stratum centres.
 template <class F>
@@ -151,7 +153,8 @@ const Study& study(const std::string& spec, int width, int height) {
     s.reference = supersample(s, cam, *s.bvh8, 32, false);
     size_t covered = 0, seen = 0;
     for (const Shares& sh : s.reference) {
-        const size_t tris = size_t(std::count_if(sh.begin(), sh.end(), [](const auto& e) { return e.first != kInvalidPrim; }));
+        const size_t tris =
+            size_t(std::count_if(sh.begin(), sh.end(), [](const auto& e) { return e.first != kInvalidPrim; }));
         if (tris) ++covered, seen += tris;
     }
     s.tris_per_pixel = covered ? double(seen) / double(covered) : 0.0;
@@ -185,8 +188,11 @@ struct Case {
 /// The builtins, and the Stanford bunny of the shared scenes (RAYSIFT_SCENES, default ../shared/scenes) when there.
 const std::vector<Case>& cases() {
     static const std::vector<Case> c = [] {
-        std::vector<Case> out{{"builtin:cornell", 64, 64}, {"builtin:teapot", 96, 72}, {"builtin:bunny", 32, 24},
-                              {"builtin:bunny", 64, 48},   {"builtin:bunny", 128, 96}};
+        std::vector<Case> out{{"builtin:cornell", 64, 64},
+                              {"builtin:teapot", 96, 72},
+                              {"builtin:bunny", 32, 24},
+                              {"builtin:bunny", 64, 48},
+                              {"builtin:bunny", 128, 96}};
         const char* env = std::getenv("RAYSIFT_SCENES");
         const std::filesystem::path bunny =
             std::filesystem::path(env ? env : "../shared/scenes") / "stanford-bunny/stanford-bunny.obj";
@@ -198,7 +204,8 @@ const std::vector<Case>& cases() {
 }
 
 std::string label(const Case& c) {
-    const std::string name = c.spec.rfind("builtin:", 0) == 0 ? c.spec.substr(8) : std::filesystem::path(c.spec).stem().string();
+    const std::string name =
+        c.spec.rfind("builtin:", 0) == 0 ? c.spec.substr(8) : std::filesystem::path(c.spec).stem().string();
     return name + "/" + std::to_string(c.width) + "x" + std::to_string(c.height);
 }
 
@@ -261,21 +268,29 @@ const bool registered = [] {
     std::vector<std::string> accels{"bvh8"};
     if (has_accel("embree")) accels.push_back("embree");
     for (const Case& c : cases()) {
-        for (const bundle::ConeTracer::Config config : {bundle::ConeTracer::Config{3, 0}, bundle::ConeTracer::Config{3, 1},
-                                                        bundle::ConeTracer::Config{4, 2}, bundle::ConeTracer::Config{5, 3}}) {
-            const std::string depth = "/depth" + std::to_string(config.min_depth) + "-" + std::to_string(config.max_depth);
+        for (const bundle::ConeTracer::Config config :
+             {bundle::ConeTracer::Config{3, 0}, bundle::ConeTracer::Config{3, 1}, bundle::ConeTracer::Config{4, 2},
+              bundle::ConeTracer::Config{5, 3}}) {
+            const std::string depth =
+                "/depth" + std::to_string(config.min_depth) + "-" + std::to_string(config.max_depth);
             benchmark::RegisterBenchmark(("BM_ConeCoverage/" + label(c) + depth).c_str(), cone_coverage, c, config)
-                ->Unit(benchmark::kMillisecond)->Iterations(1);
+                ->Unit(benchmark::kMillisecond)
+                ->Iterations(1);
             benchmark::RegisterBenchmark(("BM_ConeShadow/" + label(c) + depth).c_str(), cone_shadow, c, config)
-                ->Unit(benchmark::kMillisecond)->Iterations(1);
+                ->Unit(benchmark::kMillisecond)
+                ->Iterations(1);
         }
         for (const std::string& a : accels)
             for (int n : {2, 4, 8}) {
                 const std::string rays = std::to_string(n * n);
-                benchmark::RegisterBenchmark(("BM_RayCoverage/" + label(c) + "/" + a + "/N" + rays).c_str(), ray_coverage,
-                                             c, a, n)->Unit(benchmark::kMillisecond)->Iterations(1);
-                benchmark::RegisterBenchmark(("BM_ShadowRays/" + label(c) + "/" + a + "/N" + rays).c_str(), ray_shadow, c,
-                                             a, n)->Unit(benchmark::kMillisecond)->Iterations(1);
+                benchmark::RegisterBenchmark(("BM_RayCoverage/" + label(c) + "/" + a + "/N" + rays).c_str(),
+                                             ray_coverage, c, a, n)
+                    ->Unit(benchmark::kMillisecond)
+                    ->Iterations(1);
+                benchmark::RegisterBenchmark(("BM_ShadowRays/" + label(c) + "/" + a + "/N" + rays).c_str(), ray_shadow,
+                                             c, a, n)
+                    ->Unit(benchmark::kMillisecond)
+                    ->Iterations(1);
             }
     }
     return true;

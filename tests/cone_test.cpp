@@ -2,13 +2,14 @@
 // Cones", 1984): coverage of analytic cases, agreement with stratified
 // supersampling on random scenes, area-light visibility, thread-count
 // independence and bad input.
+#include "bundle/cone/cone.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <map>
 #include <random>
 
-#include "bundle/cone/cone.h"
 #include "raysift/accel/accel.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
@@ -43,7 +44,8 @@ std::map<uint32_t, float> supersampled(const Accel& accel, const PixelBeam& pixe
     for (int j = 0; j < n; ++j)
         for (int i = 0; i < n; ++i) {
             const float u = (float(i) + 0.5f) / float(n), v = (float(j) + 0.5f) / float(n);
-            const Vec3 d = lerp(lerp(pixel.corners[0], pixel.corners[1], u), lerp(pixel.corners[3], pixel.corners[2], u), v);
+            const Vec3 d =
+                lerp(lerp(pixel.corners[0], pixel.corners[1], u), lerp(pixel.corners[3], pixel.corners[2], u), v);
             rays.push_back({pixel.apex, 0.0f, d});
         }
     std::vector<Hit> hits(rays.size());
@@ -137,9 +139,9 @@ TEST(Cone, TrianglesSharingAnEdgeSumToOne) {
 
 TEST(Cone, DegenerateTrianglesNeverContribute) {
     Scene s;
-    s.add_triangle({-1, -1, 4}, {1, 1, 4}, {3, 3, 4});   // collinear
-    s.add_triangle({0, 0, 4}, {0, 0, 4}, {1, 0, 4});     // repeated vertex
-    s.add_triangle({0, -1, 0}, {0, 1, 0}, {0, 0, 5});    // through the apex: seen edge-on
+    s.add_triangle({-1, -1, 4}, {1, 1, 4}, {3, 3, 4});  // collinear
+    s.add_triangle({0, 0, 4}, {0, 0, 4}, {1, 0, 4});    // repeated vertex
+    s.add_triangle({0, -1, 0}, {0, 1, 0}, {0, 0, 5});   // through the apex: seen edge-on
     const ConeTracer tracer(s);
     EXPECT_TRUE(coverage_of(tracer, pixel_at(0, 0, 0.02f)).empty());
     EXPECT_EQ(tracer.light_visibility({0, 0, 0}, std::vector<Vec3>{{-1, -1, 9}, {1, -1, 9}, {1, 1, 9}, {-1, 1, 9}}),
@@ -206,10 +208,10 @@ const std::vector<Vec3> kLight{{-0.5f, -0.5f, 10}, {0.5f, -0.5f, 10}, {0.5f, 0.5
 
 TEST(Cone, LightWithNothingBetweenIsFullyVisible) {
     Scene s;
-    s.add_triangle({-100, -100, -1}, {100, -100, -1}, {0, 100, -1});        // behind the point
-    s.add_triangle({-100, -100, 12}, {100, -100, 12}, {0, 100, 12});        // behind the light
-    s.add_triangle(kLight[0], kLight[1], kLight[2]);                          // the light itself
-    s.add_triangle({5, 5, 5}, {6, 5, 5}, {5, 6, 5});                          // off to the side
+    s.add_triangle({-100, -100, -1}, {100, -100, -1}, {0, 100, -1});  // behind the point
+    s.add_triangle({-100, -100, 12}, {100, -100, 12}, {0, 100, 12});  // behind the light
+    s.add_triangle(kLight[0], kLight[1], kLight[2]);                  // the light itself
+    s.add_triangle({5, 5, 5}, {6, 5, 5}, {5, 6, 5});                  // off to the side
     const ConeTracer tracer(s);
     EXPECT_FLOAT_EQ(tracer.light_visibility({0, 0, 0}, kLight), 1.0f);
 }

@@ -48,7 +48,8 @@ TEST(RayCones, MipLevelsAreBoxFilteredAverages) {
     for (int j = 0; j < 2; ++j)
         for (int i = 0; i < 4; ++i) {
             auto at = [&](int x, int y) { return t.texels[size_t(y * 8 + x)]; };
-            const Vec3 block = (at(2 * i, 2 * j) + at(2 * i + 1, 2 * j) + at(2 * i, 2 * j + 1) + at(2 * i + 1, 2 * j + 1)) * 0.25f;
+            const Vec3 block =
+                (at(2 * i, 2 * j) + at(2 * i + 1, 2 * j) + at(2 * i, 2 * j + 1) + at(2 * i + 1, 2 * j + 1)) * 0.25f;
             expect_near(t.mips[0].texels[size_t(j * 4 + i)], block, 1e-6f);
         }
     expect_near(t.mips[2].texels[0], mean(t.texels), 1e-5f);
@@ -64,7 +65,7 @@ TEST(RayCones, TrilinearLookupBlendsTheLevels) {
     for (float u : {0.1f, 0.37f, 0.9f}) {
         const float v = 1.0f - u * 0.5f;
         expect_near(t.lookup(u, v, 0.0f), t.lookup(u, v), 0.0f);
-        expect_near(t.lookup(u, v, -3.0f), t.lookup(u, v), 0.0f);  // clamped to level 0
+        expect_near(t.lookup(u, v, -3.0f), t.lookup(u, v), 0.0f);   // clamped to level 0
         expect_near(t.lookup(u, v, 40.0f), mean(t.texels), 1e-5f);  // clamped to the 1 x 1 level
         expect_near(t.lookup(u, v, 1.5f), (t.lookup(u, v, 1.0f) + t.lookup(u, v, 2.0f)) * 0.5f, 1e-5f);
     }

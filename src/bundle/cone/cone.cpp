@@ -41,11 +41,21 @@ constexpr int kMaxLightSplits = 4;
 struct Vec2 {
     float x = 0, y = 0;
 };
-Vec2 operator+(Vec2 a, Vec2 b) { return {a.x + b.x, a.y + b.y}; }
-Vec2 operator-(Vec2 a, Vec2 b) { return {a.x - b.x, a.y - b.y}; }
-Vec2 operator*(Vec2 a, float s) { return {a.x * s, a.y * s}; }
-float cross2(Vec2 a, Vec2 b) { return a.x * b.y - a.y * b.x; }
-float length2(Vec2 a) { return std::sqrt(a.x * a.x + a.y * a.y); }
+Vec2 operator+(Vec2 a, Vec2 b) {
+    return {a.x + b.x, a.y + b.y};
+}
+Vec2 operator-(Vec2 a, Vec2 b) {
+    return {a.x - b.x, a.y - b.y};
+}
+Vec2 operator*(Vec2 a, float s) {
+    return {a.x * s, a.y * s};
+}
+float cross2(Vec2 a, Vec2 b) {
+    return a.x * b.y - a.y * b.x;
+}
+float length2(Vec2 a) {
+    return std::sqrt(a.x * a.x + a.y * a.y);
+}
 
 /// The half-plane a x + b y + c >= 0; (a, b) is unit, or zero for a line at infinity.
 struct Edge {
@@ -174,10 +184,10 @@ struct Candidate {
 struct Entry {
     uint32_t candidate = 0;
     float coverage = 0, depth = 0;
-    Vec2 centroid;                 ///< image-plane coordinates
-    std::array<Edge, 3> local;     ///< half-planes in the disc's unit coordinates
-    uint32_t first = 0, count = 0; ///< the clipped polygon's vertices in Scratch::vertices
-    Vec2 lo, hi;                   ///< the polygon's bounds, in the disc's unit coordinates
+    Vec2 centroid;                    ///< image-plane coordinates
+    std::array<Edge, 3> local;        ///< half-planes in the disc's unit coordinates
+    uint32_t first = 0, count = 0;    ///< the clipped polygon's vertices in Scratch::vertices
+    Vec2 lo, hi;                      ///< the polygon's bounds, in the disc's unit coordinates
     float nearest = 0, farthest = 0;  ///< its depth range (at its vertices: the depth is monotone along a line)
 };
 
@@ -215,8 +225,8 @@ void basis(const Vec3& n, Vec3& t, Vec3& b) {
 /// The image plane of one query and its culling cone.
 struct ConeTracer::Frame {
     Vec3 apex, axis, e1, e2;
-    float tan_half = 0;     ///< every cell's disc lies within this radius of the axis
-    float max_depth = kInf; ///< axial depth beyond which nothing counts (the light)
+    float tan_half = 0;      ///< every cell's disc lies within this radius of the axis
+    float max_depth = kInf;  ///< axial depth beyond which nothing counts (the light)
 
     Frame(const Vec3& apex_, const Vec3& axis_) : apex(apex_), axis(axis_) { basis(axis, e1, e2); }
     /// The image-plane point of a direction with a positive axial component.
@@ -365,7 +375,9 @@ bool compose(Scratch& s, bool approximate) {
         const bool exact = ordered && (apart || e.coverage >= kFull);
         if (!exact && !approximate) return false;
         const float open = std::max(0.0f, 1 - covered);
-        const float share = e.coverage >= kFull && ordered ? open : exact ? std::min(e.coverage, open) : e.coverage * open;
+        const float share = e.coverage >= kFull && ordered ? open
+                            : exact                        ? std::min(e.coverage, open)
+                                                           : e.coverage * open;
         if (share > 0) s.shares.push_back({i, share});
         covered += share;
         farthest = std::max(farthest, e.farthest);
@@ -521,7 +533,8 @@ void ConeTracer::gather(const Frame& f, Query& q) const {
                 Candidate c;
                 if (!make_candidate(f, triangles_[i], prims_[i], c) || !c.may_overlap({}, f.tan_half)) continue;
                 s.candidates.push_back(c);
-                if (!q.light && c.edges[0].c >= f.tan_half && c.edges[1].c >= f.tan_half && c.edges[2].c >= f.tan_half) {
+                if (!q.light && c.edges[0].c >= f.tan_half && c.edges[1].c >= f.tan_half &&
+                    c.edges[2].c >= f.tan_half) {
                     const float den = c.nz - f.tan_half * std::sqrt(c.nx * c.nx + c.ny * c.ny);
                     if (den > 0 && c.k > 0) cut = std::min(cut, c.k / den);
                 }
@@ -530,7 +543,8 @@ void ConeTracer::gather(const Frame& f, Query& q) const {
         }
         float a0 = 0, a1 = 0;
         const bool skip0 = outside(bvh_.nodes[node.index], a0), skip1 = outside(bvh_.nodes[node.index + 1], a1);
-        const uint32_t near = a0 <= a1 ? node.index : node.index + 1, far = near == node.index ? node.index + 1 : node.index;
+        const uint32_t near = a0 <= a1 ? node.index : node.index + 1,
+                       far = near == node.index ? node.index + 1 : node.index;
         const bool skip_near = near == node.index ? skip0 : skip1, skip_far = near == node.index ? skip1 : skip0;
         if (!skip_far) s.stack.push_back(far);
         if (!skip_near) s.stack.push_back(near);
@@ -542,7 +556,8 @@ void ConeTracer::pixel_coverage(const PixelBeam& pixel, std::vector<Fragment>& o
     if (!is_finite(pixel.apex)) throw InputError("cone tracer: the pixel's apex is not finite");
     Vec3 sum{0, 0, 0};
     for (const Vec3& d : pixel.corners) {
-        if (!is_finite(d) || !(dot(d, d) > 0)) throw InputError("cone tracer: a pixel corner direction is zero or not finite");
+        if (!is_finite(d) || !(dot(d, d) > 0))
+            throw InputError("cone tracer: a pixel corner direction is zero or not finite");
         sum = sum + normalize(d);
     }
     if (!(dot(sum, sum) > 0)) throw InputError("cone tracer: the pixel's corners span 180 degrees or more");
@@ -598,7 +613,9 @@ bool fits_frame(const Vec3& point, const Vec3& axis, std::span<const Vec3> verti
     return true;
 }
 
-float triangle_area(const Vec3& a, const Vec3& b, const Vec3& c) { return 0.5f * length(cross(b - a, c - a)); }
+float triangle_area(const Vec3& a, const Vec3& b, const Vec3& c) {
+    return 0.5f * length(cross(b - a, c - a));
+}
 
 }  // namespace
 
@@ -634,11 +651,15 @@ float ConeTracer::light_visibility(const Vec3& point, std::span<const Vec3> ligh
             make_ccw(c);
         } else {
             float area = 0;
-            for (size_t i = 1; i + 1 < vertices.size(); ++i) area += triangle_area(vertices[0], vertices[i], vertices[i + 1]);
+            for (size_t i = 1; i + 1 < vertices.size(); ++i)
+                area += triangle_area(vertices[0], vertices[i], vertices[i + 1]);
             for (size_t i = 1; i + 1 < vertices.size() && count < cells.size(); ++i) {
                 Cell& c = cells[count++];
                 c.n = 3;
-                c.p = {f.project(vertices[0] - point), f.project(vertices[i] - point), f.project(vertices[i + 1] - point), {}};
+                c.p = {f.project(vertices[0] - point),
+                       f.project(vertices[i] - point),
+                       f.project(vertices[i + 1] - point),
+                       {}};
                 c.weight = weight * triangle_area(vertices[0], vertices[i], vertices[i + 1]) / area;
                 make_ccw(c);
             }
