@@ -63,6 +63,24 @@ TEST(CoverageRender, BeamShadowsAreWhereShadowRaysConverge) {
     EXPECT_LT(e_beam, e64);
 }
 
+TEST(CoverageRender, ConeCoverageAndShadowsComeCloserThanFourSamples) {
+    // Cones estimate coverage (docs/bundles.md, "Cone tracing"): not exact,
+    // but through the same renderer they land nearer the converged picture
+    // than 4 samples per pixel or per light.
+    const World aa = small_world("builtin:cornell", 24, 24);
+    const auto aa_accel = build_accel("bvh2", aa.scene);
+    const auto aa_cone = make_bundle_tracer("cone", aa.scene);
+    const FloatImage aa_reference = render(aa, *aa_accel, nullptr, "rays", "none", 1024);
+    EXPECT_LT(rmse(render(aa, *aa_accel, aa_cone.get(), "cone", "none", 1), aa_reference),
+              rmse(render(aa, *aa_accel, nullptr, "rays", "none", 4), aa_reference));
+    const World sh = small_world("builtin:soft-shadows", 20, 16);
+    const auto sh_accel = build_accel("bvh2", sh.scene);
+    const auto sh_cone = make_bundle_tracer("cone", sh.scene);
+    const FloatImage sh_reference = render(sh, *sh_accel, nullptr, "rays", "rays", 1, 1024);
+    EXPECT_LT(rmse(render(sh, *sh_accel, sh_cone.get(), "rays", "cone", 1), sh_reference),
+              rmse(render(sh, *sh_accel, nullptr, "rays", "rays", 1, 4), sh_reference));
+}
+
 TEST(CoverageRender, SamePictureForAnyThreadCount) {
     const World w = small_world("builtin:soft-shadows", 16, 12);
     const auto accel = build_accel("bvh2", w.scene);

@@ -45,6 +45,7 @@ struct RenderFlags {
     std::string integrator, sampler = "sobol", filter = "box", shutter, dump_rays, trace_mode = "packet";
     std::vector<std::string> lights, area_lights;
     std::string environment;
+    std::string texture_filter = "bilinear";
     int spp = 16, max_depth = 5;
     float filter_radius = 0.5f, exposure = 0.0f;
     float aperture = kUnset, focus_distance = kUnset;
@@ -159,6 +160,7 @@ void apply_integrator_flags(World& world, const RenderFlags& flags) {
                                         "' is not R,G,B radiance, not negative");
         world.environment = {v[0], v[1], v[2]};
     }
+    world.texture_filter = parse_texture_filter(flags.texture_filter);
 }
 
 /// "[#####-----] 5/16 spp  1.2 Msamples/s  12 s left"
@@ -486,6 +488,9 @@ void add_integrator_flags(CLI::App& cmd, RenderFlags& flags) {
         ->expected(1)
         ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     cmd.add_option("--environment", flags.environment, "the radiance R,G,B of rays that leave the scene");
+    cmd.add_option("--texture-filter", flags.texture_filter,
+                   "bilinear (full resolution) or cones (trilinear mip-mapping at ray cones' level of detail)")
+        ->capture_default_str();
     cmd.add_option("--trace-mode", flags.trace_mode,
                    "single or packet: how camera and light rays are traced (packet: the structure's packet "
                    "kernel where it has one)")
@@ -531,11 +536,12 @@ void add_render_command(CLI::App& app, Runner& run) {
     cmd->add_option("--seed", flags->seed, "seed of the samples")->capture_default_str();
     add_integrator_flags(*cmd, *flags);
     cmd->add_option("--visibility", flags->visibility,
-                    "rays or beam: a pixel by --spp stratified film samples through the structure, or by its exact "
-                    "visible fragments (the coverage renderer, flat shading unless --shadows)");
+                    "rays, beam or cone: a pixel by --spp stratified film samples through the structure, by its exact "
+                    "visible fragments (beam) or by cone coverage estimates (cone); the coverage renderer, flat shading "
+                    "unless --shadows");
     cmd->add_option("--shadows", flags->shadows,
-                    "none, rays or beam: the area lights' visibility by --shadow-rays shadow rays per point, or "
-                    "exactly (the coverage renderer)");
+                    "none, rays, beam or cone: the area lights' visibility by --shadow-rays shadow rays per point, exactly "
+                    "(beam) or by cones (the coverage renderer)");
     cmd->add_option("--shadow-rays", flags->shadow_rays, "shadow rays per point and area light with --shadows rays")
         ->capture_default_str();
     cmd->add_option("--compare", flags->compare,

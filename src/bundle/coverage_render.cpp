@@ -7,6 +7,7 @@
 #include <numbers>
 
 #include "bundle/beam/beam_tracer.h"
+#include "bundle/cone/cone.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/render/camera.h"
@@ -229,11 +230,12 @@ void check_count(int n, const std::string& flag) {
 }  // namespace
 
 std::vector<std::string> bundle_tracer_names() {
-    return {"beam"};
+    return {"beam", "cone"};
 }
 
 std::unique_ptr<BundleTracer> make_bundle_tracer(const std::string& name, const Scene& scene, const std::string& flag) {
     if (name == "beam") return std::make_unique<beam::BeamTracer>(scene);
+    if (name == "cone") return std::make_unique<ConeTracer>(scene);
     check_method(name, flag, false);
     throw InputError(flag + ": '" + name + "' is not a bundle tracer");
 }
