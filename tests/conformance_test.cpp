@@ -444,6 +444,10 @@ long first_difference(std::span<const Hit> a, std::span<const Hit> b) {
     return -1;
 }
 
+const char* mode_name(TraceMode mode) {
+    return mode == TraceMode::packet ? "packet" : mode == TraceMode::frustum ? "frustum" : "single";
+}
+
 std::vector<Hit> trace(const Accel& accel, Query q, std::span<const Ray> rays, TraceMode mode = TraceMode::single,
                        std::span<TraversalCounters> counters = {}) {
     std::vector<Hit> hits(rays.size());
@@ -472,8 +476,7 @@ protected:
         SCOPED_TRACE("workload " + name);
         const auto accel = build(w.scene);
         for (Query q : {Query::closest, Query::any})
-            expect_agreement(GetParam(), w, q, trace(*accel, q, w.rays, mode),
-                             mode == TraceMode::packet ? "packet" : "single");
+            expect_agreement(GetParam(), w, q, trace(*accel, q, w.rays, mode), mode_name(mode));
     }
 };
 
@@ -531,7 +534,7 @@ TEST_P(Conformance, EmptySceneMissesEverything) {
     const auto rays = mixed_rays(random_triangles(10, 1), 300, 30);
     std::vector<TraversalCounters> counters(rays.size());
     for (Query q : {Query::closest, Query::any})
-        for (TraceMode mode : {TraceMode::single, TraceMode::packet}) {
+        for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum}) {
             for (const Hit& h : trace(*accel, q, rays, mode)) ASSERT_FALSE(h.is_hit());
             for (const Hit& h : trace(*accel, q, rays, mode, counters)) ASSERT_FALSE(h.is_hit());
         }
@@ -549,7 +552,7 @@ TEST_P(Conformance, UntraceableRaysMissInEveryMode) {
     const bool compare = !is_the_reference();
     std::vector<TraversalCounters> counters(w.rays.size());
     for (Query q : {Query::closest, Query::any})
-        for (TraceMode mode : {TraceMode::single, TraceMode::packet}) {
+        for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum}) {
             if (compare) {
                 expect_agreement(GetParam(), w, q, trace(*accel, q, w.rays, mode), "plain");
                 expect_agreement(GetParam(), w, q, trace(*accel, q, w.rays, mode, counters), "counted");
@@ -591,13 +594,14 @@ TEST_P(Conformance, CountersPathGivesTheFastPathsHits) {
     const auto accel = build(w.scene);
     std::vector<TraversalCounters> counters(w.rays.size());
     for (Query q : {Query::closest, Query::any})
-        for (TraceMode mode : {TraceMode::single, TraceMode::packet}) {
+        for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum}) {
             const auto fast = trace(*accel, q, w.rays, mode);
             const auto counted = trace(*accel, q, w.rays, mode, counters);
-            const std::string how = std::string(to_string(q)) + (mode == TraceMode::packet ? ", packet" : ", single");
-            if (q == Query::any && mode == TraceMode::packet && capabilities().has_packets) {
-                // Counted packet mode runs the single-ray kernel, and an occlusion
-                // query may name any occluder: the two must occlude the same rays.
+            const std::string how = std::string(to_string(q)) + ", " + mode_name(mode);
+            if (q == Query::any && mode != TraceMode::single && (capabilities().has_packets || capabilities().has_frustum)) {
+                // Counted packet and frustum modes finish rays with the single-ray
+                // kernel, and an occlusion query may name any occluder: the two
+                // must occlude the same rays.
                 const Agreement a = compare_hits(fast, counted, q);
                 EXPECT_EQ(a.agree, a.rays) << how << ": the counted path occludes other rays";
             } else {
@@ -635,6 +639,21 @@ TEST_P(Conformance, PacketModeGivesTheSingleRayHits) {
     }
 }
 
+TEST_P(Conformance, FrustumModeGivesTheSingleRayHits) {
+    for (const char* name : {"camera", "random-3000", "box-faces"}) {
+        const Workload& w = workload(name);
+        const auto accel = build(w.scene);
+        for (Query q : {Query::closest, Query::any}) {
+            const auto single = trace(*accel, q, w.rays, TraceMode::single);
+            const auto frustum = trace(*accel, q, w.rays, TraceMode::frustum);
+            const Agreement a = compare_hits(single, frustum, q);
+            EXPECT_GE(a.fraction(), required_fraction(info(), w))
+                << name << " " << to_string(q) << ": frustum and single differ on " << a.rays - a.agree << " rays";
+            expect_agreement(GetParam(), w, q, frustum, "frustum");
+        }
+    }
+}
+
 TEST_P(Conformance, BatchesOfAnySizeGiveTheSameHits) {
     SKIP_FOR_THE_REFERENCE();
     const Workload& w = workload("random-3000");
@@ -645,14 +664,14 @@ TEST_P(Conformance, BatchesOfAnySizeGiveTheSameHits) {
                         6 * Accel::kChunk + 17}) {
         const size_t offset = std::min<size_t>(3, rays.size() - std::min(rays.size(), size));
         const size_t n = std::min(size, rays.size() - offset);
-        for (TraceMode mode : {TraceMode::single, TraceMode::packet}) {
+        for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum}) {
             const auto part = trace(*accel, Query::closest, rays.subspan(offset, n), mode);
             if (mode == TraceMode::single) {
                 const long i = first_difference(part, std::span<const Hit>(whole).subspan(offset, n));
                 EXPECT_EQ(i, -1) << "a batch of " << n << " differs from the whole batch at its ray " << i;
             } else {
                 const Agreement a = compare_hits(std::span<const Hit>(whole).subspan(offset, n), part, Query::closest);
-                EXPECT_EQ(a.agree, a.rays) << "packet batch of " << n;
+                EXPECT_EQ(a.agree, a.rays) << mode_name(mode) << " batch of " << n;
             }
         }
     }

@@ -12,6 +12,7 @@
 // named by its file's stem and traced with its times. On an instanced scene
 // each structure is the bottom level of the two-level one (embree: Embree's
 // instancing), or with --flatten one flat structure over its world triangles.
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 #include <map>
@@ -37,6 +38,7 @@ struct BenchFlags {
     std::string res = "320x240";
     int repeat = 3;
     std::string mode = "single";
+    std::string ray_order = "rows";
     BuildFlags build;
     uint64_t seed = 1;
     std::vector<std::string> ray_files;
@@ -64,6 +66,7 @@ struct Workload {
 
 struct Result {
     std::string accel;
+    TraceMode mode;
     double build_ms = 0, memory_bytes = 0, bytes_per_triangle = 0;
     std::map<std::string, double> mrays;  // per workload
     std::map<std::string, double> ms;
@@ -103,37 +106,45 @@ std::vector<AccelSpec> parse_accel_specs(const std::string& text, const AccelCon
     return specs;
 }
 
-Result bench_one(const AccelSpec& spec, const BenchScene& bench_scene, const std::vector<Workload>& workloads,
-                 const BenchFlags& flags, TraceMode mode, Progress& progress) {
+/// Builds one structure and times every workload in each mode, a result per mode.
+std::vector<Result> bench_one(const AccelSpec& spec, const BenchScene& bench_scene,
+                              const std::vector<Workload>& workloads, const BenchFlags& flags,
+                              const std::vector<TraceMode>& modes, Progress& progress) {
     const Scene& scene = bench_scene.flat;
     const std::string label = scene.name + " " + spec.label + ": ";
     progress.set(label + "building");
     auto accel = bench_scene.two_level() ? build_instanced(*bench_scene.instanced, spec.name, spec.config)
-                                                           : build_accel(spec.name, scene, spec.config);
-    Result r{spec.label,
-             accel->build_ms(),
-             double(accel->memory_bytes()),
-             double(accel->memory_bytes()) / double(std::max<uint64_t>(1, bench_scene.triangles())),
-             {},
-             {}};
-    for (const Workload& w : workloads) {
-        std::vector<Hit> hits(w.rays->size());
-        // --reorder morton: the rays in Morton order, the sort's median time added to the trace's.
-        const directional::ReorderTiming reordered =
-            flags.reorder == "morton" ? directional::time_morton_reorder(*w.rays, *w.times, scene.bounds(), flags.repeat)
-                                      : directional::ReorderTiming{};
-        const std::vector<Ray>& rays = flags.reorder == "morton" ? reordered.rays : *w.rays;
-        const std::vector<float>& times = flags.reorder == "morton" ? reordered.times : *w.times;
-        TraceTiming t = time_trace(*accel, w.query, rays, times, hits, mode, flags.repeat, [&](int run) {
-            progress.set(label + (run == 0 ? "warming up " + w.name
-                                           : "tracing " + w.name + " " + std::to_string(run) + "/" +
-                                                 std::to_string(flags.repeat)));
-        });
-        t.median_ms += reordered.median_ms;
-        r.ms[w.name] = t.median_ms;
-        r.mrays[w.name] = t.mrays_per_s();
+                                         : build_accel(spec.name, scene, spec.config);
+    std::vector<Result> results;
+    for (TraceMode mode : modes) {
+        Result r{spec.label,
+                 mode,
+                 accel->build_ms(),
+                 double(accel->memory_bytes()),
+                 double(accel->memory_bytes()) / double(std::max<uint64_t>(1, bench_scene.triangles())),
+                 {},
+                 {}};
+        for (const Workload& w : workloads) {
+            std::vector<Hit> hits(w.rays->size());
+            // --reorder morton: the rays in Morton order, the sort's median time added to the trace's.
+            const directional::ReorderTiming reordered =
+                flags.reorder == "morton"
+                    ? directional::time_morton_reorder(*w.rays, *w.times, scene.bounds(), flags.repeat)
+                    : directional::ReorderTiming{};
+            const std::vector<Ray>& rays = flags.reorder == "morton" ? reordered.rays : *w.rays;
+            const std::vector<float>& times = flags.reorder == "morton" ? reordered.times : *w.times;
+            TraceTiming t = time_trace(*accel, w.query, rays, times, hits, mode, flags.repeat, [&](int run) {
+                progress.set(label + (run == 0 ? "warming up " + w.name
+                                               : "tracing " + w.name + " " + std::to_string(run) + "/" +
+                                                     std::to_string(flags.repeat)));
+            });
+            t.median_ms += reordered.median_ms;
+            r.ms[w.name] = t.median_ms;
+            r.mrays[w.name] = t.mrays_per_s();
+        }
+        results.push_back(std::move(r));
     }
-    return r;
+    return results;
 }
 
 /// "12.3 (0.85x)" when there is a ratio, "12.3" otherwise.
@@ -147,21 +158,28 @@ void report_scene(const BenchScene& bench_scene, const Camera& camera, const std
                   const std::vector<Workload>& workloads, const BenchFlags& flags, const AccelConfig& config,
                   const Machine& machine) {
     const Scene& scene = bench_scene.flat;
-    const Result* embree = nullptr;
-    for (const auto& r : results)
-        if (r.accel == "embree") embree = &r;
-    auto ratio = [&](const Result& r, double value, double reference) -> Json {
-        if (!embree || &r == embree || !(reference > 0)) return nullptr;
-        return rounded(value / reference, 3);
+    // Each row is compared with embree in the same mode.
+    auto embree_in = [&](TraceMode mode) -> const Result* {
+        for (const auto& r : results)
+            if (r.accel == "embree" && r.mode == mode) return &r;
+        return nullptr;
     };
+    const bool several_modes = std::any_of(results.begin(), results.end(),
+                                           [&](const Result& r) { return r.mode != results.front().mode; });
     std::vector<Json> records;
     for (const Result& r : results) {
+        const Result* embree = embree_in(r.mode);
+        auto ratio = [&](const Result& row, double value, double reference) -> Json {
+            if (!embree || &row == embree || !(reference > 0)) return nullptr;
+            return rounded(value / reference, 3);
+        };
         Json j{{"scene", scene.name},
                {"triangles", bench_scene.triangles()},
                {"time_steps", scene.time_step_count()},
                {"accel", r.accel},
                {"repeat", flags.repeat},
-               {"mode", flags.mode},
+               {"mode", to_string(r.mode)},
+               {"ray_order", flags.ray_order},
                {"quality", to_string(config.quality)},
                {"params", params_json(config)},
                {"cpu", machine.cpu},
@@ -212,7 +230,8 @@ void report_scene(const BenchScene& bench_scene, const Camera& camera, const std
     for (const Workload& w : workloads) columns.push_back(w.name);
     Table table(columns);
     for (const auto& j : records) {
-        std::vector<std::string> row{j["accel"], cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
+        const std::string accel = j["accel"];
+        std::vector<std::string> row{several_modes ? accel + " " + std::string(j["mode"]) : accel, cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
                                      cell(j["memory_mb"], 2, j["memory_vs_embree"]),
                                      fixed(j["bytes_per_triangle"], 1)};
         for (const Workload& w : workloads)
@@ -224,7 +243,9 @@ void report_scene(const BenchScene& bench_scene, const Camera& camera, const std
 }
 
 int run_bench(const BenchFlags& flags) {
-    const TraceMode mode = parse_trace_mode(flags.mode);
+    std::vector<TraceMode> modes;
+    for (const std::string& m : split(flags.mode, ',')) modes.push_back(parse_trace_mode(m));
+    const RayOrder order = parse_ray_order(flags.ray_order);
     const AccelConfig config = flags.build.config();
     std::vector<AccelSpec> named;
     if (!flags.accels.empty()) named = parse_accel_specs(flags.accels, config);
@@ -263,7 +284,7 @@ int run_bench(const BenchFlags& flags) {
                 progress.set(scene.name + ": making the workloads with the two-level bvh8");
                 const auto tracer = build_instanced_accel(*bench_scene.instanced, {"bvh8"});
                 const Scene surface = surface_proxy(*bench_scene.instanced, *tracer, primary_rays(camera));
-                w = make_workloads(surface, *build_accel("bvh8", surface), camera, flags.seed);
+                w = make_workloads(surface, *build_accel("bvh8", surface), camera, flags.seed, order);
                 workloads = {{"primary", Query::closest, &w.primary, &times.primary},
                              {"shadow", Query::any, &w.shadow, &times.shadow},
                              {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};
@@ -271,7 +292,7 @@ int run_bench(const BenchFlags& flags) {
                 const std::string tracer_name = best_tracer_name(scene);
                 progress.set(scene.name + ": making the workloads with " + tracer_name);
                 auto tracer = build_accel(tracer_name, scene);
-                w = make_workloads(scene, *tracer, camera, flags.seed);
+                w = make_workloads(scene, *tracer, camera, flags.seed, order);
                 times = workload_times(scene, *tracer, w.primary, flags.seed);
                 workloads = {{"primary", Query::closest, &w.primary, &times.primary},
                              {"shadow", Query::any, &w.shadow, &times.shadow},
@@ -282,7 +303,8 @@ int run_bench(const BenchFlags& flags) {
             if (specs.empty())
                 for (const auto& name : default_accels(scene)) specs.push_back({name, name, config});
             for (const AccelSpec& spec : specs)
-                results.push_back(bench_one(spec, bench_scene, workloads, flags, mode, progress));
+                for (Result& r : bench_one(spec, bench_scene, workloads, flags, modes, progress))
+                    results.push_back(std::move(r));
             progress.clear();
             report_scene(bench_scene, camera, results, workloads, flags, config, machine);
         }
@@ -305,7 +327,14 @@ void add_bench_command(CLI::App& app, Runner& run) {
     cmd->add_option("--repeat", flags->repeat, "timed runs per workload (after one warm-up); the median is reported")
         ->capture_default_str()
         ->check(CLI::Range(1, 1000));
-    cmd->add_option("--mode", flags->mode, "single or packet")->capture_default_str();
+    cmd->add_option("--mode", flags->mode,
+                    "single, packet, frustum or stream, or several comma-separated (each structure runs in each; "
+                    "ratios are to embree in the same mode)")
+        ->capture_default_str();
+    cmd->add_option("--ray-order", flags->ray_order,
+                    "rows, or tiles: primary rays in 16x16 pixel tiles, a chunk each (secondary rays follow them)")
+        ->check(CLI::IsMember({"rows", "tiles"}))
+        ->capture_default_str();
     flags->build.add_to(*cmd);
     cmd->add_option("--seed", flags->seed, "seed of the diffuse bounces")->capture_default_str();
     cmd->add_option("--rays", flags->ray_files,

@@ -144,11 +144,19 @@ std::vector<std::string> parse_accel_list(const std::string& text) {
 TraceMode parse_trace_mode(const std::string& s) {
     if (s == "single") return TraceMode::single;
     if (s == "packet") return TraceMode::packet;
-    throw std::invalid_argument("--mode: unknown trace mode '" + s + "' (expected single or packet)");
+    if (s == "frustum") return TraceMode::frustum;
+    if (s == "stream") return TraceMode::stream;
+    throw std::invalid_argument("--mode: unknown trace mode '" + s + "' (expected single, packet, frustum or stream)");
 }
 
 const char* to_string(TraceMode mode) {
-    return mode == TraceMode::packet ? "packet" : "single";
+    switch (mode) {
+        case TraceMode::single: return "single";
+        case TraceMode::packet: return "packet";
+        case TraceMode::frustum: return "frustum";
+        case TraceMode::stream: return "stream";
+    }
+    return "?";
 }
 
 namespace {

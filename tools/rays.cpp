@@ -18,6 +18,7 @@ struct RaysFlags {
     std::vector<std::string> scenes;
     CameraFlags camera;
     uint64_t seed = 1;
+    std::string ray_order = "rows";
     unsigned threads = 0;
     std::string out_dir;
 };
@@ -36,7 +37,7 @@ int run_rays(const RaysFlags& flags) {
         progress.set(scene.name + ": building " + tracer_name);
         auto tracer = build_accel(tracer_name, scene);
         progress.set(scene.name + ": tracing primary rays with " + tracer_name);
-        Workloads w = make_workloads(scene, *tracer, camera, flags.seed);
+        Workloads w = make_workloads(scene, *tracer, camera, flags.seed, parse_ray_order(flags.ray_order));
         const WorkloadTimes times = workload_times(scene, *tracer, w.primary, flags.seed);
         namespace fs = std::filesystem;
         const fs::path dir(flags.out_dir);
@@ -46,7 +47,7 @@ int run_rays(const RaysFlags& flags) {
         write_rays((dir / "diffuse.rays").string(), w.diffuse, times.diffuse);
         record = {{"scene", scene.name},        {"triangles", scene.size()},   {"tracer", tracer_name},
                   {"time_steps", scene.time_step_count()},
-                  {"width", camera.width},      {"height", camera.height},     {"seed", flags.seed},
+                  {"width", camera.width},      {"height", camera.height},     {"seed", flags.seed}, {"ray_order", flags.ray_order},
                   {"dir", flags.out_dir},       {"primary", w.primary.size()}, {"shadow", w.shadow.size()},
                   {"diffuse", w.diffuse.size()}};
     });
@@ -63,6 +64,10 @@ void add_rays_command(CLI::App& app, Runner& run) {
         ->required();
     flags->camera.add_to(*cmd, "640x480");
     cmd->add_option("--seed", flags->seed, "seed of the diffuse bounces")->capture_default_str();
+    cmd->add_option("--ray-order", flags->ray_order,
+                    "rows, or tiles: primary rays in 16x16 pixel tiles (secondary rays follow them)")
+        ->check(CLI::IsMember({"rows", "tiles"}))
+        ->capture_default_str();
     add_threads_flag(*cmd, flags->threads);
     cmd->add_option("-o,--output", flags->out_dir, "folder for primary.rays, shadow.rays and diffuse.rays")->required();
     cmd->callback([&run, flags] { run = [flags] { return run_rays(*flags); }; });

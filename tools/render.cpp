@@ -354,6 +354,7 @@ int run_render(const RenderFlags& flags) {
     RenderOptions options;
     options.mode = parse_render_mode(flags.mode);
     options.metric = parse_metric(flags.metric);
+    options.trace_mode = parse_trace_mode(flags.trace_mode);
     options.heat_max = flags.heat_max;
     options.ao_samples = flags.ao_samples;
     options.seed = flags.seed;
@@ -421,8 +422,9 @@ void add_integrator_flags(CLI::App& cmd, RenderFlags& flags) {
         ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
     cmd.add_option("--environment", flags.environment, "the radiance R,G,B of rays that leave the scene");
     cmd.add_option("--trace-mode", flags.trace_mode,
-                   "single or packet: how camera and light rays are traced (packet: the structure's packet "
-                   "kernel where it has one)")
+                   "single, packet or frustum: how camera and light rays are traced (packet: the structure's "
+                   "packet kernel where it has one; frustum: 16x16-pixel tiles through its frustum kernel, and "
+                   "--mode heatmap counts per tile)")
         ->capture_default_str();
     cmd.add_option("--dump-rays", flags.dump_rays,
                    "a folder for camera.rays, light.rays, glossy.rays and bounce.rays (first sample pass)");

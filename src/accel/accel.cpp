@@ -117,6 +117,7 @@ void Accel::trace(Query query, std::span<const Ray> rays, std::span<const float>
     if (!times.empty() && times.size() != rays.size())
         throw std::invalid_argument("trace: times and rays differ in size");
     std::fill(counters.begin(), counters.end(), TraversalCounters{});
+    mode = chunk_mode(mode);
     parallel_for(rays.size(), kChunk, [&](size_t lo, size_t hi) {
         TraversalCounters* chunk_counters = counters.empty() ? nullptr : counters.data() + lo;
         if (moving_)

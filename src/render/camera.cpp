@@ -4,6 +4,7 @@
 // "Distributed Ray Tracing", 1984; pbrt-v4 sec. 5.2.3).
 #include "raysift/render/camera.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -88,6 +89,37 @@ std::vector<Ray> primary_rays(const Camera& camera) {
             for (size_t x = 0; x < size_t(camera.width); ++x)
                 rays[y * size_t(camera.width) + x] = lens.ray(float(x) + 0.5f, float(y) + 0.5f, 0.0f, 0.0f);
     });
+    return rays;
+}
+
+RayOrder parse_ray_order(const std::string& s) {
+    if (s == "rows") return RayOrder::rows;
+    if (s == "tiles") return RayOrder::tiles;
+    throw std::invalid_argument("ray order '" + s + "' is not rows or tiles");
+}
+
+std::vector<uint32_t> ray_order_pixels(const Camera& camera, RayOrder order) {
+    camera_frame(camera);  // the same checks as primary_rays
+    const uint32_t w = uint32_t(camera.width), h = uint32_t(camera.height), t = kRayTile;
+    std::vector<uint32_t> pixels;
+    pixels.reserve(size_t(w) * h);
+    if (order == RayOrder::rows) {
+        for (uint32_t i = 0; i < w * h; ++i) pixels.push_back(i);
+        return pixels;
+    }
+    for (uint32_t ty = 0; ty < h; ty += t)
+        for (uint32_t tx = 0; tx < w; tx += t)
+            for (uint32_t y = ty; y < std::min(h, ty + t); ++y)
+                for (uint32_t x = tx; x < std::min(w, tx + t); ++x) pixels.push_back(y * w + x);
+    return pixels;
+}
+
+std::vector<Ray> primary_rays(const Camera& camera, RayOrder order) {
+    std::vector<Ray> rows = primary_rays(camera);
+    if (order == RayOrder::rows) return rows;
+    const std::vector<uint32_t> pixels = ray_order_pixels(camera, order);
+    std::vector<Ray> rays(rows.size());
+    for (size_t k = 0; k < pixels.size(); ++k) rays[k] = rows[pixels[k]];
     return rays;
 }
 

@@ -399,14 +399,18 @@ public:
 
 private:
     /// Path i renders pixel pixel_of_[i] of the film: the region's pixels
-    /// in tiles, tiles row-major.
+    /// in tiles, tiles row-major; frustum (and stream) tracing gets tiles of
+    /// kRayTile x kRayTile camera rays, one chunk each.
     void order_pixels() {
         const PixelRect& r = region_;
+        const bool chunk_tiles =
+            options_.coherent_mode == TraceMode::frustum || options_.coherent_mode == TraceMode::stream;
+        const int tile = chunk_tiles ? kRayTile : kTile;
         pixel_of_.reserve(size_t(r.width()) * size_t(r.height()));
-        for (int ty = r.y0; ty < r.y1; ty += kTile)
-            for (int tx = r.x0; tx < r.x1; tx += kTile)
-                for (int y = ty; y < std::min(ty + kTile, r.y1); ++y)
-                    for (int x = tx; x < std::min(tx + kTile, r.x1); ++x)
+        for (int ty = r.y0; ty < r.y1; ty += tile)
+            for (int tx = r.x0; tx < r.x1; tx += tile)
+                for (int y = ty; y < std::min(ty + tile, r.y1); ++y)
+                    for (int x = tx; x < std::min(tx + tile, r.x1); ++x)
                         pixel_of_.push_back(uint32_t(y) * uint32_t(width_) + uint32_t(x));
     }
 

@@ -157,12 +157,17 @@ std::array<uint8_t, 3> heat_colour(float f) {
 }
 
 /// Nodes + triangles per primary ray, from the structure's own counters.
-std::vector<float> cost_per_ray(const Accel& accel, const std::vector<Ray>& rays) {
+std::vector<float> cost_per_ray(const Accel& accel, const Camera& camera, const std::vector<Ray>& rays,
+                                TraceMode mode) {
+    const bool tiled = mode == TraceMode::frustum || mode == TraceMode::stream;
+    const std::vector<uint32_t> pixel = ray_order_pixels(camera, tiled ? RayOrder::tiles : RayOrder::rows);
+    std::vector<Ray> ordered(rays.size());
+    for (size_t k = 0; k < rays.size(); ++k) ordered[k] = rays[pixel[k]];
     std::vector<Hit> hits(rays.size());
     std::vector<TraversalCounters> counters(rays.size());
-    accel.trace(Query::closest, rays, hits, counters);
+    accel.trace(Query::closest, ordered, hits, counters, mode);
     std::vector<float> heat(rays.size());
-    for (size_t i = 0; i < rays.size(); ++i) heat[i] = float(counters[i].total());
+    for (size_t k = 0; k < rays.size(); ++k) heat[pixel[k]] = float(counters[k].total());
     return heat;
 }
 
@@ -264,9 +269,11 @@ void draw_colour_bar(Image& img, double top, const std::string& unit) {
     }
 }
 
-void shade_heatmap(RenderResult& out, const Accel& accel, const std::vector<Ray>& rays, const RenderOptions& options) {
+void shade_heatmap(RenderResult& out, const Accel& accel, const Camera& camera, const std::vector<Ray>& rays,
+                   const RenderOptions& options) {
     const bool cycles = options.metric == HeatmapMetric::cycles || !accel.counts_traversal();
-    std::vector<float> heat = cycles ? cycles_per_ray(accel, rays) : cost_per_ray(accel, rays);
+    std::vector<float> heat =
+        cycles ? cycles_per_ray(accel, rays) : cost_per_ray(accel, camera, rays, options.trace_mode);
     double sum = 0;
     for (float h : heat) sum += h;
     out.heat_mean = heat.empty() ? 0 : sum / double(heat.size());
@@ -292,7 +299,7 @@ RenderResult render(const Scene& scene, const Accel& accel, const Camera& camera
     if (rays.size() != size_t(camera.width) * size_t(camera.height))
         throw std::logic_error("render: primary_rays gave a ray count other than width x height");
     if (options.mode == RenderMode::heatmap) {
-        shade_heatmap(out, accel, rays, options);
+        shade_heatmap(out, accel, camera, rays, options);
         return out;
     }
     std::vector<Hit> hits = trace_primary(accel, rays);

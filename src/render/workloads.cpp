@@ -102,9 +102,11 @@ float ray_offset(const Scene& scene) {
     return 1e-4f * std::max({d.x, d.y, d.z});
 }
 
-Workloads make_workloads(const Scene& scene, const Accel& tracer, const Camera& camera, uint64_t seed) {
+Workloads make_workloads(const Scene& scene, const Accel& tracer, const Camera& camera, uint64_t seed,
+                         RayOrder order) {
     Workloads w;
-    w.primary = primary_rays(camera);
+    w.primary = primary_rays(camera, order);
+    const std::vector<uint32_t> pixel = ray_order_pixels(camera, order);
     std::vector<Hit> hits(w.primary.size());
     tracer.intersect(w.primary, hits);
 
@@ -132,7 +134,7 @@ Workloads make_workloads(const Scene& scene, const Accel& tracer, const Camera& 
             if (!hits[i].is_hit()) continue;
             const SurfacePoint s = surface_point(scene, w.primary[i], hits[i], offset);
             w.shadow[slot[i]] = shadow_ray(s, light);
-            w.diffuse[slot[i]] = diffuse_ray(s, seed, i);
+            w.diffuse[slot[i]] = diffuse_ray(s, seed, pixel[i]);
         }
     });
     return w;

@@ -66,8 +66,17 @@ struct AccelConfig {
     void require_known(std::initializer_list<const char*> known) const;
 };
 
-/// single: one ray at a time; packet: coherent groups of rays where the structure has a packet kernel.
-enum class TraceMode { single, packet };
+/// How a chunk's rays are traced (the hits are the same in every mode):
+/// - single: one ray at a time;
+/// - packet: coherent groups of 8 or 16 rays where the structure has a
+///   packet kernel (has_packets()), otherwise single rays;
+/// - frustum: the whole chunk (up to kChunk rays, e.g. a 16x16 tile) as one
+///   group per direction octant, culled by its interval frustum, where the
+///   structure has a frustum kernel (has_frustum(): the wide BVHs and the
+///   kd-trees); otherwise as packet;
+/// - stream: Embree's coherent stream API (rtcIntersect1M with the coherent
+///   flag) for the embree backend; every other structure runs it as frustum.
+enum class TraceMode { single, packet, frustum, stream };
 
 struct AccelStats {
     double build_ms = 0;                                 ///< wall time of the build
@@ -107,6 +116,17 @@ public:
     virtual bool counts_traversal() const { return true; }
     /// Whether TraceMode::packet runs a packet kernel (otherwise it runs single rays).
     virtual bool has_packets() const { return false; }
+    /// Whether TraceMode::frustum runs a frustum kernel (otherwise it runs as TraceMode::packet).
+    virtual bool has_frustum() const { return false; }
+    /// Whether TraceMode::stream runs a stream kernel (otherwise it runs as TraceMode::frustum).
+    virtual bool has_stream() const { return false; }
+    /// The mode trace_chunk is handed for `mode`: frustum and stream fall
+    /// back as TraceMode says where the structure lacks their kernel.
+    TraceMode chunk_mode(TraceMode mode) const {
+        if (mode == TraceMode::stream && !has_stream()) mode = TraceMode::frustum;
+        if (mode == TraceMode::frustum && !has_frustum()) mode = TraceMode::packet;
+        return mode;
+    }
     /// Build time, memory and the structure's own figures.
     virtual AccelStats stats() const { return {build_ms_, memory_bytes(), {}}; }
     virtual uint64_t memory_bytes() const = 0;
@@ -153,10 +173,11 @@ void dispatch_kernel(Query query, const TraversalCounters* counters, Kernel&& ke
 using AccelFactory = std::function<std::unique_ptr<Accel>(const Scene&, const AccelConfig&)>;
 
 /// What a structure can do, known without building it. A built structure
-/// answers the same through its virtuals (counts_traversal(), has_packets()).
+/// answers the same through its virtuals (counts_traversal(), has_packets(), has_frustum()).
 struct AccelCapabilities {
     bool counts_traversal = true;  ///< trace() with counters reports real figures
     bool has_packets = false;      ///< TraceMode::packet runs a packet kernel (compiled into this build)
+    bool has_frustum = false;      ///< TraceMode::frustum runs a frustum kernel
     bool motion = false;           ///< traces rays through moving geometry (a motion structure)
 };
 

@@ -3,6 +3,8 @@
 // through pixel centres, row-major from the top-left.
 #pragma once
 
+#include <cstdint>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -36,6 +38,20 @@ View default_view(const Scene& scene);
 /// std::invalid_argument for a non-positive resolution, a fov outside
 /// (0, 180) degrees, or an eye at the look-at point or up along the view axis.
 std::vector<Ray> primary_rays(const Camera& camera);
+
+/// The order of a camera's primary rays: rows (row-major from the top-left,
+/// the default) or tiles of kRayTile x kRayTile pixels (256 rays, one
+/// Accel::kChunk, so the frustum traversal of TraceMode::frustum gets a
+/// square tile per chunk), the tiles row-major and row-major inside, the
+/// tiles at the right and bottom edges cut short.
+enum class RayOrder { rows, tiles };
+inline constexpr int kRayTile = 16;
+/// "rows" or "tiles"; throws std::invalid_argument naming the value otherwise.
+RayOrder parse_ray_order(const std::string& s);
+/// The pixel (y * width + x) of each ray in `order`.
+std::vector<uint32_t> ray_order_pixels(const Camera& camera, RayOrder order);
+/// primary_rays in `order`: ray k is the one through pixel ray_order_pixels(camera, order)[k].
+std::vector<Ray> primary_rays(const Camera& camera, RayOrder order);
 
 /// The rays of a Camera with its lens and shutter (pbrt-v4's
 /// PerspectiveCamera): a film point in pixel units (x right, y down from

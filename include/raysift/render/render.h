@@ -27,6 +27,10 @@ struct RenderOptions {
     int ao_samples = 8;
     float heat_max = 0;  ///< the colour bar's top value; 0 = the image's 99th percentile
     uint64_t seed = 1;
+    /// How the heatmap's counted primary rays are traced: frustum (and
+    /// stream) trace them in 16x16 tiles (RayOrder::tiles), a chunk each,
+    /// so the picture shows the nodes each tile's group tested per ray.
+    TraceMode trace_mode = TraceMode::single;
 };
 
 struct RenderResult {

@@ -4,7 +4,7 @@
 //   shadow   from each primary hit (offset along the normal) to a point light
 //   diffuse  a cosine-weighted bounce from each primary hit
 // Shadow and diffuse rays start at primary hits found by `tracer`, one of
-// each per hit pixel in pixel order; missed pixels make none.
+// each per hit pixel in the primary rays' order; missed pixels make none.
 #pragma once
 
 #include <cstdint>
@@ -27,6 +27,10 @@ Vec3 default_light(const Scene& scene, const View& view);
 /// Offset of a secondary ray origin along the normal: 1e-4 of the bounds' largest extent.
 float ray_offset(const Scene& scene);
 
-Workloads make_workloads(const Scene& scene, const Accel& tracer, const Camera& camera, uint64_t seed = 1);
+/// The workloads with primary rays in `order` (camera.h); shadow and
+/// diffuse rays follow their primary rays' order, and each diffuse ray is
+/// the one its pixel gets in any order.
+Workloads make_workloads(const Scene& scene, const Accel& tracer, const Camera& camera, uint64_t seed = 1,
+                         RayOrder order = RayOrder::rows);
 
 }  // namespace raysift

@@ -91,16 +91,20 @@ struct RayPacket {
     float mean_dir[3] = {};  ///< the sum of the directions, which orders a node's children
 
     /// Loads rays[0 .. count) (count <= K); the lanes past count are not valid.
-    RayPacket(const Ray* packet_rays, int count) : rays(packet_rays) {
+    /// With `so_far`, a lane's tmax is its hit so far, and for an any-hit
+    /// query (`any`) a lane that already has one is done (not valid).
+    RayPacket(const Ray* packet_rays, int count, const Hit* so_far, bool any) : rays(packet_rays) {
         for (int l = 0; l < K; ++l) {
-            const bool ok = l < count && is_traceable(rays[l]);
+            const bool done = so_far && any && l < count && so_far[l].is_hit();
+            const bool ok = l < count && is_traceable(rays[l]) && !done;
             valid |= uint32_t(ok) << l;
             for (int a = 0; a < 3; ++a) {
                 org[a][l] = ok ? rays[l].org[a] : 0.0f;
                 dir[a][l] = ok ? rays[l].dir[a] : 1.0f;
             }
             tmin[l] = ok ? rays[l].tmin : 0.0f;
-            tmax[l] = ok ? rays[l].tmax : -INFINITY;  // an invalid lane enters nothing
+            tmax[l] = !ok ? -INFINITY  // an invalid lane enters nothing
+                          : so_far && so_far[l].is_hit() ? so_far[l].t : rays[l].tmax;
         }
         if (!valid) return;
         for (int a = 0; a < 3; ++a) {
@@ -225,18 +229,21 @@ struct PacketStack {
     int size = 0;
 };
 
-/// One packet of count <= K rays.
+/// One packet of count <= K rays through the subtree under `start`: from
+/// the root with hits reset (`resume` false), or from a subtree with each
+/// ray's hit so far in hits (`resume` true).
 template <int N, int K, Query kQuery>
-void trace_packet(const WideBvh<N>& bvh, const Ray* rays, int count, Hit* hits) {
+void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int count, Hit* hits, bool resume) {
     using P = PacketLanes<K>;
-    for (int l = 0; l < count; ++l) hits[l] = Hit::miss();
-    RayPacket<K> p(rays, count);
+    if (!resume)
+        for (int l = 0; l < count; ++l) hits[l] = Hit::miss();
+    RayPacket<K> p(rays, count, resume ? hits : nullptr, kQuery == Query::any);
     if (!p.valid) return;
     LaneBlockRays block_rays;
     if (!p.coherent) {  // no common near planes: the rays go one by one
         for (uint32_t m = p.valid; m; m &= m - 1) {
             const int l = std::countr_zero(m);
-            trace_lane<N, K, kQuery>(bvh, ChildRef::inner(0), p, block_rays, l, hits[l]);
+            trace_lane<N, K, kQuery>(bvh, start, p, block_rays, l, hits[l]);
         }
         return;
     }
@@ -245,7 +252,7 @@ void trace_packet(const WideBvh<N>& bvh, const Ray* rays, int count, Hit* hits) 
     uint32_t alive = p.valid;  // any-hit: lanes not yet occluded
     typename P::V tmax = P::load(p.tmax);
     float tmax_hi = p.tmax_over(alive);
-    ChildRef cur = ChildRef::inner(0);
+    ChildRef cur = start;
     uint32_t lanes = alive;  // the lanes that enter cur
     while (true) {
         if (std::popcount(lanes) <= kSingleRayLanes) {
@@ -330,7 +337,7 @@ template <int N, int K, Query kQuery>
 void trace_all(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits) {
     for (size_t i = 0; i < rays.size(); i += K) {
         const int count = int(std::min<size_t>(K, rays.size() - i));
-        trace_packet<N, K, kQuery>(bvh, rays.data() + i, count, hits.data() + i);
+        trace_packet<N, K, kQuery>(bvh, ChildRef::inner(0), rays.data() + i, count, hits.data() + i, false);
     }
 }
 
@@ -372,6 +379,19 @@ void trace_packets(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays
         trace_singles<N, Query::any>(bvh, rays, hits);
 #endif
 }
+
+#if defined(__AVX2__)
+template <int N>
+void resume_packet(const WideBvh<N>& bvh, Query query, ChildRef start, const Ray* rays, int count, Hit* hits) {
+    if (query == Query::closest)
+        trace_packet<N, kPacketWidth, Query::closest>(bvh, start, rays, count, hits, true);
+    else
+        trace_packet<N, kPacketWidth, Query::any>(bvh, start, rays, count, hits, true);
+}
+
+template void resume_packet<4>(const WideBvh<4>&, Query, ChildRef, const Ray*, int, Hit*);
+template void resume_packet<8>(const WideBvh<8>&, Query, ChildRef, const Ray*, int, Hit*);
+#endif
 
 template void trace_packets<4>(const WideBvh<4>&, Query, std::span<const Ray>, std::span<Hit>);
 template void trace_packets<8>(const WideBvh<8>&, Query, std::span<const Ray>, std::span<Hit>);

@@ -39,4 +39,14 @@ inline constexpr bool kHavePacketKernel = kPacketWidth > 0;
 template <int N>
 void trace_packets(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays, std::span<Hit> hits);
 
+#if defined(__AVX2__)
+/// Continues count <= kPacketWidth rays through the subtree under `start`
+/// (frustum traversal hands packets over to it): each ray from its hit so
+/// far in hits[l] (a miss, or a hit whose t bounds the ray; an any-hit ray
+/// with a hit is done). What it adds are the hits single-ray traversal of
+/// that subtree would add.
+template <int N>
+void resume_packet(const WideBvh<N>& bvh, Query query, ChildRef start, const Ray* rays, int count, Hit* hits);
+#endif
+
 }  // namespace raysift::bvh

@@ -64,7 +64,8 @@ struct WideBvh {
 
 /// The N-wide BVH as a structure: ordered single-ray traversal with SIMD node
 /// and triangle tests (or the scalar path, kernel=scalar), and packets of 8
-/// or 16 coherent rays (TraceMode::packet) where AVX2 or AVX-512 is compiled.
+/// or 16 coherent rays (TraceMode::packet) where AVX2 or AVX-512 is compiled,
+/// and frustum traversal of whole chunks (TraceMode::frustum).
 template <int N>
 class WideBvhAccel final : public Accel {
 public:
@@ -73,6 +74,7 @@ public:
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;
     bool has_packets() const override;
+    bool has_frustum() const override;
     const WideBvh<N>& tree() const { return bvh_; }
 
 protected:

@@ -1,10 +1,12 @@
 // WideBvhAccel: the N-wide BVH as a structure. Single rays run the ordered
 // traversal of wide_kernels.h (hit children pushed nearest-last, entries
 // behind the current hit dropped when popped); TraceMode::packet runs the
-// packet traversal of packet_traversal.h where it is compiled.
+// packet traversal of packet_traversal.h where it is compiled, and
+// TraceMode::frustum the frustum traversal of frustum_traversal.h.
 #include <bit>
 
 #include "accel/bvh/wide_bvh.h"
+#include "frustum_traversal.h"
 #include "packet_traversal.h"
 #include "wide_kernels.h"
 
@@ -82,10 +84,18 @@ bool WideBvhAccel<N>::has_packets() const {
 }
 
 template <int N>
+bool WideBvhAccel<N>::has_frustum() const {
+    return options_.simd;
+}
+
+template <int N>
 void WideBvhAccel<N>::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
                                   TraversalCounters* counters) const {
-    // Counted traversal is the single-ray kernel's: its figures are per ray.
-    if (mode == TraceMode::packet && !counters && has_packets()) {
+    // Counted packet traversal is the single-ray kernel's: its figures are
+    // per ray; counted frustum traversal counts per ray itself.
+    if (mode == TraceMode::frustum && has_frustum()) {
+        trace_frustum<N>(bvh_, query, rays, hits, counters);
+    } else if (mode == TraceMode::packet && !counters && has_packets()) {
         trace_packets<N>(bvh_, query, rays, hits);
     } else if (options_.simd) {
         trace_dispatch<N, true>(bvh_, query, rays, hits, counters);
@@ -112,8 +122,12 @@ void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::strin
         registry.emplace_back(AccelInfo{.name = std::move(name),
                                         .description = std::move(description),
                                         .factory = std::move(factory),
-                                        .capabilities = {.counts_traversal = true, .has_packets = kHavePacketKernel}});
-    info.add_variant("scalar", {.params = {{"kernel", "scalar"}}}).capabilities.has_packets = false;
+                                        .capabilities = {.counts_traversal = true,
+                                                         .has_packets = kHavePacketKernel,
+                                                         .has_frustum = true}});
+    AccelVariant& scalar = info.add_variant("scalar", {.params = {{"kernel", "scalar"}}});
+    scalar.capabilities.has_packets = false;
+    scalar.capabilities.has_frustum = false;
     add_builder_variants(info);
 }
 

@@ -120,6 +120,22 @@ Hit occluded_hit(const Ray& r) {
     return {r.tmin, 0, 0.0f, 0.0f};
 }
 
+/// One ray (traceable) in Embree's single-ray layout, no hit yet.
+RTCRayHit single_ray(const EmbreeRay& er, float time) {
+    RTCRayHit rh;
+    rh.ray = {er.org.x, er.org.y, er.org.z, er.tnear, er.dir.x, er.dir.y, er.dir.z, time, er.tfar, 0xFFFFFFFFu, 0, 0};
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+    return rh;
+}
+
+/// The hit of a traced single ray (rtcOccluded sets tfar to -inf on a hit).
+Hit single_hit(Query query, const Ray& r, const EmbreeRay& er, const RTCRayHit& rh) {
+    if (query == Query::any) return rh.ray.tfar == -kInf ? occluded_hit(r) : Hit::miss();
+    return rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ? Hit::miss()
+                                                    : Hit{rh.ray.tfar + er.shift, rh.hit.primID, rh.hit.u, rh.hit.v};
+}
+
 // The packet types of each width, so one templated kernel serves 8 and 16.
 template <int W>
 struct Packet;
@@ -170,6 +186,7 @@ public:
 
     bool counts_traversal() const override { return false; }
     bool has_packets() const override { return true; }
+    bool has_stream() const override { return true; }
     uint64_t memory_bytes() const override { return static_cast<uint64_t>(std::max<int64_t>(0, live_bytes_.load())); }
     /// The vertex (every time step) and index arrays Embree reads, shared with it (not in memory_bytes).
     uint64_t geometry_bytes() const {
@@ -193,6 +210,9 @@ private:
     void build_instanced(const InstancedScene& scene);
     /// `times` has a time per ray, or is empty for time 0.
     void trace_single(Query query, std::span<const Ray> rays, std::span<const float> times,
+                      std::span<Hit> hits) const;
+    /// TraceMode::stream: the chunk through rtcIntersect1M / rtcOccluded1M, flagged coherent.
+    void trace_stream(Query query, std::span<const Ray> rays, std::span<const float> times,
                       std::span<Hit> hits) const;
     template <int W>
     void trace_packets(Query query, std::span<const Ray> rays, std::span<const float> times,
@@ -377,6 +397,8 @@ void EmbreeAccel::trace_chunk_at(Query query, TraceMode mode, std::span<const Ra
     FlushDenormals ftz;
     if (mode == TraceMode::single)
         trace_single(query, rays, times, hits);
+    else if (mode == TraceMode::stream)
+        trace_stream(query, rays, times, hits);
     else if (packet_width_ == 16)
         trace_packets<16>(query, rays, times, hits);
     else
@@ -395,21 +417,35 @@ void EmbreeAccel::trace_single(Query query, std::span<const Ray> rays, std::span
             continue;
         }
         const EmbreeRay er(r);
-        RTCRayHit rh;
-        rh.ray = {er.org.x, er.org.y, er.org.z, er.tnear,    er.dir.x, er.dir.y,
-                  er.dir.z, ray_time(times, i), er.tfar, 0xFFFFFFFFu, 0, 0};
-        if (query == Query::any) {
+        RTCRayHit rh = single_ray(er, ray_time(times, i));
+        if (query == Query::any)
             rtcOccluded1(scene_, &context, &rh.ray);
-            hits[i] = rh.ray.tfar == -kInf ? occluded_hit(r) : Hit::miss();
-        } else {
-            rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-            rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+        else
             rtcIntersect1(scene_, &context, &rh);
-            hits[i] = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID
-                          ? Hit::miss()
-                          : Hit{rh.ray.tfar + er.shift, rh.hit.primID, rh.hit.u, rh.hit.v};
-        }
+        hits[i] = single_hit(query, r, er, rh);
     }
+}
+
+void EmbreeAccel::trace_stream(Query query, std::span<const Ray> rays, std::span<const float> times,
+                               std::span<Hit> hits) const {
+    RTCIntersectContext context;
+    rtcInitIntersectContext(&context);
+    context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    alignas(16) RTCRayHit stream[kChunk];
+    uint16_t index[kChunk];
+    unsigned n = 0;
+    for (size_t i = 0; i < rays.size(); ++i) {
+        hits[i] = Hit::miss();
+        if (!is_traceable(rays[i])) continue;
+        index[n] = uint16_t(i);
+        stream[n++] = single_ray(EmbreeRay(rays[i]), ray_time(times, i));
+    }
+    if (n == 0) return;
+    if (query == Query::any)
+        rtcOccluded1M(scene_, &context, &stream[0].ray, n, sizeof(RTCRayHit));
+    else
+        rtcIntersect1M(scene_, &context, stream, n, sizeof(RTCRayHit));
+    for (unsigned k = 0; k < n; ++k) hits[index[k]] = single_hit(query, rays[index[k]], EmbreeRay(rays[index[k]]), stream[k]);
 }
 
 template <int W>

@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <utility>
 
+#include "accel/frustum_groups.h"
+#include "accel/kdtree/frustum.h"
 #include "accel/kdtree/packet.h"
 #include "accel/kdtree/traversal.h"
 
@@ -120,7 +122,7 @@ bool KdTree::has_packets() const {
 }
 
 template <Query kQuery, bool kCount, bool kSimd>
-Hit KdTree::trace_ray(const Ray& ray, CounterSink<kCount> sink) const {
+Hit KdTree::trace_ray(const Ray& ray, CounterSink<kCount> sink, uint32_t start) const {
     Hit hit;
     if (!is_traceable(ray)) return hit;
     TraversalRay tr;
@@ -135,7 +137,7 @@ Hit KdTree::trace_ray(const Ray& ray, CounterSink<kCount> sink) const {
             return hit.t;  // cells starting beyond the nearest hit cannot hold a nearer one
         if constexpr (kQuery == Query::any) return -INFINITY;
         return hit.t;
-    });
+    }, start);
     if (!hit.is_hit()) hit = Hit::miss();
     return hit;
 }
@@ -162,8 +164,46 @@ void KdTree::trace_packets(std::span<const Ray> rays, std::span<Hit> hits) const
     for (; i < rays.size(); ++i) hits[i] = trace_ray<kQuery, false, true>(rays[i], {});
 }
 
+template <Query kQuery, bool kCount>
+void KdTree::trace_frustum(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
+    if (nodes_.empty()) {
+        std::fill(hits.begin(), hits.end(), Hit::miss());
+        return;
+    }
+    for_each_octant_group(rays, hits, counters, [&](std::span<const Ray> group, std::span<Hit> out,
+                                                    TraversalCounters* group_counters) {
+        KdFrustum frustum;
+        TraversalRay tr;
+        for (const Ray& r : group)
+            if (tr.setup(r, bounds_)) frustum.add(r, tr);
+        if (frustum.count == 0) return;  // every ray misses the scene box
+        const EntryPoint entry = find_entry_point(nodes_.data(), frustum);
+        const auto sink = [&](size_t i) {
+            CounterSink<kCount> s;
+            if constexpr (kCount) {
+                s.c = group_counters + i;
+                s.node(entry.levels);  // the search's tests count for every ray of the group
+            }
+            return s;
+        };
+        size_t i = 0;
+        if constexpr (kHavePackets && !kCount) {
+            const PacketTree tree{nodes_.data(), blocks_.data(), bounds_};
+            for (; i + kPacketWidth <= group.size(); i += kPacketWidth)
+                if (!trace_packet<kQuery>(tree, group.data() + i, out.data() + i, entry.node)) break;
+        }
+        for (; i < group.size(); ++i)
+            out[i] = simd_leaves_ ? trace_ray<kQuery, kCount, true>(group[i], sink(i), entry.node)
+                                  : trace_ray<kQuery, kCount, false>(group[i], sink(i), entry.node);
+    });
+}
+
 void KdTree::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
                          TraversalCounters* counters) const {
+    if (mode == TraceMode::frustum) {
+        dispatch_kernel(query, counters, [&]<Query kQ, bool kC>() { trace_frustum<kQ, kC>(rays, hits, counters); });
+        return;
+    }
     if (mode == TraceMode::packet && !counters) {
         query == Query::closest ? trace_packets<Query::closest>(rays, hits) : trace_packets<Query::any>(rays, hits);
         return;

@@ -38,6 +38,7 @@ public:
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;
     bool has_packets() const override;
+    bool has_frustum() const override { return true; }
 
     const std::vector<KdNode>& nodes() const { return nodes_; }
     /// The scene triangle of each reference, leaf by leaf.
@@ -54,11 +55,14 @@ protected:
 
 private:
     template <Query kQuery, bool kCount, bool kSimd>
-    Hit trace_ray(const Ray& ray, CounterSink<kCount> sink) const;
+    Hit trace_ray(const Ray& ray, CounterSink<kCount> sink, uint32_t start = 0) const;
     template <Query kQuery, bool kCount, bool kSimd>
     void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
     template <Query kQuery>
     void trace_packets(std::span<const Ray> rays, std::span<Hit> hits) const;
+    /// TraceMode::frustum: each octant's rays start at their entry point (kdtree/frustum.h), in packets or singly.
+    template <Query kQuery, bool kCount>
+    void trace_frustum(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     BBox bounds_;
     std::vector<KdNode> nodes_;      ///< a leaf's first reference is its first block times 4

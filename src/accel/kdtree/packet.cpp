@@ -32,7 +32,7 @@ struct alignas(32) Entry {
 }  // namespace
 
 template <Query kQuery>
-bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits) {
+bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits, uint32_t start) {
     alignas(32) float tn_lanes[8], tf_lanes[8], eps_lanes[8], tmax_lanes[8], tmin_lanes[8];
     alignas(32) float org_lanes[3][8], dir_lanes[3][8], inv_lanes[3][8];
     int live = 0;  // lanes with a ray inside the scene box
@@ -95,7 +95,7 @@ bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits) {
 
     Entry stack[kMaxDepth + 2];
     int top = 0;
-    uint32_t index = 0;
+    uint32_t index = start;
     int active = active_lanes(tn, tf);
     for (;;) {
         KdNode n = tree.nodes[index];
@@ -164,8 +164,8 @@ finished:
     return true;
 }
 
-template bool trace_packet<Query::closest>(const PacketTree&, const Ray*, Hit*);
-template bool trace_packet<Query::any>(const PacketTree&, const Ray*, Hit*);
+template bool trace_packet<Query::closest>(const PacketTree&, const Ray*, Hit*, uint32_t);
+template bool trace_packet<Query::any>(const PacketTree&, const Ray*, Hit*, uint32_t);
 
 }  // namespace raysift::kdtree
 #endif  // __AVX2__

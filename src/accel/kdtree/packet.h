@@ -37,7 +37,8 @@ struct PacketTree {
 
 /// Traces kPacketWidth rays together; false (and nothing written) when their
 /// direction signs differ, so they are not a packet this kernel can take.
+/// The walk starts at node `start` (see traverse() in traversal.h).
 template <Query kQuery>
-bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits);
+bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits, uint32_t start = 0);
 
 }  // namespace raysift::kdtree

@@ -77,16 +77,19 @@ struct TraversalRay {
 /// Visits the leaves the ray passes through, front to back. `leaf(node,
 /// t_near, t_far)` tests a leaf and returns the distance beyond which nothing
 /// is wanted any more (the nearest hit so far; -inf to end the traversal):
-/// pending cells starting beyond it are skipped.
+/// pending cells starting beyond it are skipped. The walk starts at node
+/// `start` with the ray's whole interval: the root, or a node above which
+/// the ray visits one child at each level (frustum.h's entry point).
 template <bool kCount, class Leaf>
-inline void traverse(const KdNode* nodes, const TraversalRay& r, CounterSink<kCount> sink, Leaf&& leaf) {
+inline void traverse(const KdNode* nodes, const TraversalRay& r, CounterSink<kCount> sink, Leaf&& leaf,
+                     uint32_t start = 0) {
     struct Entry {
         uint32_t node;
         float t_near, t_far;
     };
     Entry stack[kMaxDepth + 2];
     int top = 0;
-    uint32_t index = 0;
+    uint32_t index = start;
     float tn = r.t_near, tf = r.t_far;
     const float eps = r.eps;
     for (;;) {
