@@ -266,7 +266,9 @@ TEST(Frustum, AnOutlyingRayInsideATileKeepsItsHit) {
         for (Query q : {Query::closest, Query::any}) {
             const auto hits = trace(*accel, q, rays, TraceMode::frustum);
             ASSERT_TRUE(hits[outlier].is_hit()) << name;
-            if (q == Query::closest) EXPECT_EQ(hits[outlier].prim, expected) << name;
+            if (q == Query::closest) {
+                EXPECT_EQ(hits[outlier].prim, expected) << name;
+            }
             expect_same_hits(s, q, rays, trace(*accel, q, rays, TraceMode::single), hits, name + std::string(" tile"));
         }
     }

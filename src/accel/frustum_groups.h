@@ -31,20 +31,40 @@ inline int direction_octant(const Vec3& d) {
     return int(std::signbit(d.x)) | int(std::signbit(d.y)) << 1 | int(std::signbit(d.z)) << 2;
 }
 
-/// Interval bounds over a group of rays of one octant.
+/// Interval bounds over a group of rays of one octant: add() the rays (or
+/// merge() other groups), then finish() before asking for distances.
 struct RayInterval {
     float org_lo[3] = {INFINITY, INFINITY, INFINITY}, org_hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-    float inv_lo[3] = {INFINITY, INFINITY, INFINITY}, inv_hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    float dir_lo[3] = {INFINITY, INFINITY, INFINITY}, dir_hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    float inv_lo[3], inv_hi[3];  ///< made by finish()
     float tmin_lo = INFINITY;
     uint32_t free_axes = 0;  ///< bit a: some ray's 1/dir[a] is not finite, so axis a is not bounded
 
     void add(const Ray& r) {
         tmin_lo = std::min(tmin_lo, r.tmin);
         for (int a = 0; a < 3; ++a) {
-            const float inv = 1.0f / r.dir[a];
-            if (!std::isfinite(inv)) free_axes |= 1u << a;
             org_lo[a] = std::min(org_lo[a], r.org[a]), org_hi[a] = std::max(org_hi[a], r.org[a]);
-            inv_lo[a] = std::min(inv_lo[a], inv), inv_hi[a] = std::max(inv_hi[a], inv);
+            dir_lo[a] = std::min(dir_lo[a], r.dir[a]), dir_hi[a] = std::max(dir_hi[a], r.dir[a]);
+        }
+    }
+    /// Widens the bounds to hold another group's.
+    void merge(const RayInterval& o) {
+        tmin_lo = std::min(tmin_lo, o.tmin_lo);
+        for (int a = 0; a < 3; ++a) {
+            org_lo[a] = std::min(org_lo[a], o.org_lo[a]), org_hi[a] = std::max(org_hi[a], o.org_hi[a]);
+            dir_lo[a] = std::min(dir_lo[a], o.dir_lo[a]), dir_hi[a] = std::max(dir_hi[a], o.dir_hi[a]);
+        }
+    }
+    /// The reciprocal bounds: one octant's directions have one sign per axis,
+    /// where rounded division is monotone, so 1/dir_hi and 1/dir_lo bound
+    /// every 1/dir; a zero (or tiny) component leaves its axis free.
+    void finish() {
+        free_axes = 0;
+        for (int a = 0; a < 3; ++a) {
+            inv_lo[a] = 1.0f / dir_hi[a];
+            inv_hi[a] = 1.0f / dir_lo[a];
+            const bool zero = dir_lo[a] == 0.0f || dir_hi[a] == 0.0f;  // +0 and -0 alike
+            if (zero || !std::isfinite(inv_lo[a]) || !std::isfinite(inv_hi[a])) free_axes |= 1u << a;
         }
     }
     /// The lowest and highest distance (plane - o) * r over the group on axis a (not a free axis).
@@ -66,37 +86,43 @@ void for_each_octant_group(std::span<const Ray> rays, std::span<Hit> hits, Trave
                            Trace&& trace) {
     const size_t n = rays.size();
     if (n == 0) return;
-    bool uniform = true;
-    const int first = n ? direction_octant(rays[0].dir) : 0;
-    for (const Ray& r : rays) uniform &= is_traceable(r) && direction_octant(r.dir) == first;
-    if (uniform) {
-        std::fill(hits.begin(), hits.end(), Hit::miss());
+    std::fill(hits.begin(), hits.end(), Hit::miss());
+    // Each ray's octant (8: untraceable), counted, then the rays sorted by it.
+    uint8_t octant[Accel::kChunk];
+    uint16_t start[10] = {};
+    for (size_t i = 0; i < n; ++i) {
+        octant[i] = uint8_t(is_traceable(rays[i]) ? direction_octant(rays[i].dir) : 8);
+        ++start[octant[i] + 1];
+    }
+    if (start[octant[0] + 1] == n && octant[0] < 8) {
         trace(rays, hits, counters);
         return;
     }
+    for (int o = 0; o < 9; ++o) start[o + 1] = uint16_t(start[o + 1] + start[o]);
     Ray group_rays[Accel::kChunk];
     Hit group_hits[Accel::kChunk];
     TraversalCounters group_counters[Accel::kChunk];
     uint16_t index[Accel::kChunk];
-    for (int oct = 0; oct < 8; ++oct) {
-        size_t m = 0;
-        for (size_t i = 0; i < n; ++i) {
-            if (!is_traceable(rays[i]) || direction_octant(rays[i].dir) != oct) continue;
-            index[m] = uint16_t(i);
-            group_rays[m] = rays[i];
-            group_hits[m] = Hit::miss();
-            if (counters) group_counters[m] = counters[i];
-            ++m;
-        }
-        if (!m) continue;
-        trace(std::span<const Ray>(group_rays, m), std::span<Hit>(group_hits, m), counters ? group_counters : nullptr);
-        for (size_t k = 0; k < m; ++k) {
-            hits[index[k]] = group_hits[k];
-            if (counters) counters[index[k]] = group_counters[k];
-        }
+    uint16_t next[8];
+    std::copy(start, start + 8, next);
+    for (size_t i = 0; i < n; ++i) {
+        if (octant[i] == 8) continue;
+        const uint16_t k = next[octant[i]]++;
+        index[k] = uint16_t(i);
+        group_rays[k] = rays[i];
+        group_hits[k] = Hit::miss();
+        if (counters) group_counters[k] = counters[i];
     }
-    for (size_t i = 0; i < n; ++i)
-        if (!is_traceable(rays[i])) hits[i] = Hit::miss();
+    for (int o = 0; o < 8; ++o) {
+        const size_t lo = start[o], m = size_t(start[o + 1] - start[o]);
+        if (m == 0) continue;
+        trace(std::span<const Ray>(group_rays + lo, m), std::span<Hit>(group_hits + lo, m),
+              counters ? group_counters + lo : nullptr);
+    }
+    for (size_t k = 0; k < start[8]; ++k) {
+        hits[index[k]] = group_hits[k];
+        if (counters) counters[index[k]] = group_counters[k];
+    }
 }
 
 }  // namespace raysift

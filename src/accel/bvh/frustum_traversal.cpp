@@ -1,8 +1,6 @@
 // Frustum traversal of the wide BVH (see frustum_traversal.h for the papers).
 // A group keeps, per packet, its interval frustum and the largest current
-// hit distance of its rays; the shared stack holds each entry's node, the
-// packets that go on into it, a lower bound of where any of their rays
-// enters it, and whether it is handed over to those packets.
+// hit distance of its rays.
 #include "frustum_traversal.h"
 
 #include <algorithm>
@@ -21,8 +19,13 @@ constexpr int kGroupPacket = kHavePacketKernel ? kPacketWidth : 8;
 constexpr int kMaxPackets = int(Accel::kChunk) / kGroupPacket;
 static_assert(kMaxPackets <= 32, "a group's packets are the bits of a word");
 
-/// A child that at most this many of the group's packets enter is handed over to them.
+/// A group of at most this many packets goes straight to the packet kernel.
 constexpr int kHandoffPackets = 2;
+
+/// The cosine of the widest angle between a group's directions and their
+/// mean for the group to walk the tree together (about 8 degrees: a 16x16
+/// tile of a 320x240 picture with a 70 degree field of view spans 4.6).
+constexpr float kMinCosine = 0.99f;
 
 /// The near and far rows of a node's bounds for the rays of one octant.
 struct Rows {
@@ -87,12 +90,6 @@ uint32_t cull_node(const WideNode<N>& node, const RayInterval& f, const Rows& ro
     }
 }
 
-/// The bits first .. last of a word.
-inline uint32_t bit_range(int first, int last) {
-    const uint32_t upto = last == 31 ? ~0u : (2u << last) - 1;
-    return upto & ~((1u << first) - 1);
-}
-
 /// One octant's group of traceable rays through the tree.
 template <int N, Query kQuery, bool kCount>
 class GroupTraversal {
@@ -102,106 +99,65 @@ public:
           packets_((count_ + kGroupPacket - 1) / kGroupPacket), rows_(direction_octant(rays[0].dir)) {
         for (int i = 0; i < count_; ++i) {
             packet_[i / kGroupPacket].add(rays_[i]);
-            group_.add(rays_[i]);
             for (int a = 0; a < 3; ++a) mean_dir_[a] += rays_[i].dir[a];
         }
-        for (int p = 0; p < packets_; ++p) refresh(p);
+        for (int p = 0; p < packets_; ++p) {
+            group_.merge(packet_[p]);
+            packet_[p].finish();
+            refresh(p);
+        }
+        group_.finish();
+        coherent_ = directions_agree();
     }
 
     void run() {
-        struct Entry {
-            uint32_t ref, packets;
-            float tnear;
-            bool hand_over;
-        };
-        Entry stack[detail::kStackSize];
-        int sp = 0;
-        stack[sp++] = {0, live_, -INFINITY, std::popcount(live_) <= kHandoffPackets};
-        while (sp > 0) {
-            const Entry e = stack[--sp];
-            const uint32_t packets = e.packets & live_;
-            if (!packets || e.tnear > tmax_over(packets)) continue;
-            if (e.hand_over) {
-                for (uint32_t m = packets; m; m &= m - 1) hand_over(ChildRef{e.ref}, std::countr_zero(m));
-                continue;
-            }
-            // An inner node for the group: cull its children by the group's frustum, then
-            // keep for each the packets from the first to the last whose frustum enters it.
-            const WideNode<N>& node = bvh_.nodes[e.ref];
-            count_node(packets);
+        ChildRef entry = ChildRef::inner(0);
+        if (coherent_ && std::popcount(live_) > kHandoffPackets && !find_entry_point(entry)) return;
+        const bool root = entry.bits == 0;
+        const WideNode<N>& node = bvh_.nodes[entry.node()];
+        for (uint32_t m = live_; m; m &= m - 1) {
+            const int p = std::countr_zero(m);
             alignas(32) float tnear[N];
-            const uint32_t mask = cull_node(node, group_, rows_, tmax_over(packets), tnear);
-            PacketMasks masks{};
-            Entry children[N];
-            float key[N];
-            int n = 0;
-            for (uint32_t m = mask; m; m &= m - 1) {
-                const int j = std::countr_zero(m);
-                const uint32_t range = entering_range(node, packets, j, masks);
-                if (!range) continue;
-                const ChildRef child = node.child[j];
-                const bool hand = child.is_leaf() || std::popcount(range) <= kHandoffPackets;
-                uint32_t go_on = range;
-                if (hand) {
-                    go_on = 0;
-                    for (uint32_t r = range; r; r &= r - 1)
-                        if ((masks.of(*this, node, std::countr_zero(r)) >> j) & 1) go_on |= r & -r;
-                }
-                key[n] = order_key(node, j);
-                children[n++] = {child.bits, go_on, tnear[j], hand};
-            }
-            // Push farthest first, so the nearest is popped next.
-            int order[N];
-            for (int i = 0; i < n; ++i) {
-                int k = i;
-                if constexpr (kQuery == Query::closest)
-                    for (; k > 0 && key[order[k - 1]] < key[i]; --k) order[k] = order[k - 1];
-                order[k] = i;
-            }
-            for (int i = 0; i < n; ++i) stack[sp++] = children[order[i]];
+            // The first-active test at packet level: a packet whose frustum enters none of the entry's children is done.
+            if (root || cull_node(node, packet_[p], rows_, tmax_hi_[p], tnear)) hand_over(entry, p);
         }
     }
 
 private:
-    /// Each packet's cull of one node, made when first asked for.
-    struct PacketMasks {
-        uint32_t mask[kMaxPackets];
-        uint32_t made = 0;
-        uint32_t of(const GroupTraversal& g, const WideNode<N>& node, int p) {
-            if (!((made >> p) & 1)) {
-                alignas(32) float tnear[N];
-                mask[p] = cull_node(node, g.packet_[p], g.rows_, g.tmax_hi_[p], tnear);
-                made |= 1u << p;
+    /// MLRTA's entry point for the BVH: descends from the root while the
+    /// group's frustum enters only one child of a node, and that an inner
+    /// one; every other child is missed by every ray, so the rays lose
+    /// nothing by starting there. False when the frustum enters no child
+    /// at all (every ray misses).
+    bool find_entry_point(ChildRef& entry) const {
+        uint32_t ref = 0;
+        while (true) {
+            const WideNode<N>& node = bvh_.nodes[ref];
+            count_node(live_);
+            alignas(32) float tnear[N];
+            const uint32_t mask = cull_node(node, group_, rows_, tmax_over(live_), tnear);
+            if (!mask) return false;
+            const ChildRef child = node.child[std::countr_zero(mask)];
+            if (!std::has_single_bit(mask) || child.is_leaf()) {
+                entry = ChildRef::inner(ref);
+                return true;
             }
-            return mask[p];
+            ref = child.node();
         }
-    };
-
-    /// The packets of `packets` from the first to the last whose frustum enters child j (none: 0).
-    uint32_t entering_range(const WideNode<N>& node, uint32_t packets, int j, PacketMasks& masks) const {
-        int first = -1, last = -1;
-        for (uint32_t m = packets; m; m &= m - 1)
-            if ((masks.of(*this, node, std::countr_zero(m)) >> j) & 1) {
-                first = std::countr_zero(m);
-                break;
-            }
-        if (first < 0) return 0;
-        for (uint32_t m = packets; m;) {
-            const int p = 31 - std::countl_zero(m);
-            if ((masks.of(*this, node, p) >> j) & 1) {
-                last = p;
-                break;
-            }
-            m &= ~(1u << p);
-        }
-        return packets & bit_range(first, last);
     }
 
-    /// Where child j's box lies along the group's mean direction (twice its centre, projected).
-    float order_key(const WideNode<N>& node, int j) const {
-        float key = 0;
-        for (int a = 0; a < 3; ++a) key += (node.bounds[2 * a][j] + node.bounds[2 * a + 1][j]) * mean_dir_[a];
-        return key;
+    /// Whether every direction lies within acos(kMinCosine) of the mean: a wider
+    /// group's frustum culls too little to pay for itself, and its packets
+    /// go on their own from the root.
+    bool directions_agree() const {
+        // cos(d, mean) >= c, squared (both sides are positive: the rays share an octant).
+        const Vec3 mean{mean_dir_[0], mean_dir_[1], mean_dir_[2]};
+        const float bound = kMinCosine * kMinCosine * dot(mean, mean);
+        for (int i = 0; i < count_; ++i) {
+            const float d = dot(rays_[i].dir, mean);
+            if (!(d * d >= bound * dot(rays_[i].dir, rays_[i].dir))) return false;
+        }
+        return true;
     }
 
     int packet_size(int p) const { return std::min(kGroupPacket, count_ - p * kGroupPacket); }
@@ -271,6 +227,7 @@ private:
     float tmax_hi_[kMaxPackets];
     float mean_dir_[3] = {};
     uint32_t live_ = 0;  ///< packets with active rays
+    bool coherent_ = true;
 };
 
 }  // namespace

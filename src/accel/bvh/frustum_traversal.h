@@ -8,19 +8,23 @@
 // Tracing" (2008).
 //
 // Each octant's rays form a group, cut into packets of consecutive rays (8,
-// or 16 with AVX-512). The group walks the upper tree with one stack: a node
-// is culled by the interval frustum of the whole group (frustum_groups.h),
-// then each surviving child keeps the range of packets from the first to
-// the last whose own interval frustum enters it (first-active-packet
-// search from both ends). A child that only a few packets still enter, or
-// a leaf, is handed over: those packets resume the packet traversal there
-// (packet_traversal.h), or single rays where no packet kernel is compiled.
-// The frustum only culls, conservatively; leaves are tested by the packet
-// and single-ray kernels, so the hits are those of single-ray traversal.
+// or 16 with AVX-512). The group descends from the root by its interval
+// frustum alone (frustum_groups.h), one SIMD test per node, while the
+// frustum enters a single inner child: MLRTA's entry point, here the
+// deepest node above which every ray of the group follows one path. From
+// there each packet whose own frustum enters some child of the entry node
+// (a first-active test at packet level) resumes the packet traversal of
+// packet_traversal.h, or single rays where no packet kernel is compiled. A
+// group whose directions spread wider than about 8 degrees (diffuse
+// bounces) skips the descent: its frustum would cull nothing.
 //
-// Counted traversal (counters not null) counts each node the group tests
-// once for every ray of the packets it tests it for, and finishes handed
-// over packets with counted single rays, so its figures are per ray.
+// The frustum only culls, conservatively; leaves are tested by the packet
+// and single-ray kernels, so the hits are those of single-ray traversal
+// from the root.
+//
+// Counted traversal (counters not null) counts each node of the descent
+// once for every active ray of the group, and finishes the packets with
+// counted single rays, so its figures are per ray.
 #pragma once
 
 #include <span>

@@ -13,7 +13,8 @@ void KdFrustum::add(const Ray& ray, const TraversalRay& tr) {
     ++count;
 }
 
-EntryPoint find_entry_point(const KdNode* nodes, const KdFrustum& f) {
+EntryPoint find_entry_point(const KdNode* nodes, KdFrustum f) {
+    f.rays.finish();
     EntryPoint entry;
     for (KdNode n = nodes[0]; !n.is_leaf(); n = nodes[entry.node]) {
         const int axis = n.axis();

@@ -35,6 +35,6 @@ struct EntryPoint {
     uint32_t node = 0;
     uint32_t levels = 0;
 };
-EntryPoint find_entry_point(const KdNode* nodes, const KdFrustum& f);
+EntryPoint find_entry_point(const KdNode* nodes, KdFrustum f);
 
 }  // namespace raysift::kdtree
