@@ -598,7 +598,8 @@ TEST_P(Conformance, CountersPathGivesTheFastPathsHits) {
             const auto fast = trace(*accel, q, w.rays, mode);
             const auto counted = trace(*accel, q, w.rays, mode, counters);
             const std::string how = std::string(to_string(q)) + ", " + mode_name(mode);
-            if (q == Query::any && mode != TraceMode::single && (capabilities().has_packets || capabilities().has_frustum)) {
+            if (q == Query::any && mode != TraceMode::single &&
+                (capabilities().has_packets || capabilities().has_frustum)) {
                 // Counted packet and frustum modes finish rays with the single-ray
                 // kernel, and an occlusion query may name any occluder: the two
                 // must occlude the same rays.

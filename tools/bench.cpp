@@ -164,8 +164,8 @@ void report_scene(const BenchScene& bench_scene, const Camera& camera, const std
             if (r.accel == "embree" && r.mode == mode) return &r;
         return nullptr;
     };
-    const bool several_modes = std::any_of(results.begin(), results.end(),
-                                           [&](const Result& r) { return r.mode != results.front().mode; });
+    const bool several_modes =
+        std::any_of(results.begin(), results.end(), [&](const Result& r) { return r.mode != results.front().mode; });
     std::vector<Json> records;
     for (const Result& r : results) {
         const Result* embree = embree_in(r.mode);
@@ -231,9 +231,9 @@ void report_scene(const BenchScene& bench_scene, const Camera& camera, const std
     Table table(columns);
     for (const auto& j : records) {
         const std::string accel = j["accel"];
-        std::vector<std::string> row{several_modes ? accel + " " + std::string(j["mode"]) : accel, cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
-                                     cell(j["memory_mb"], 2, j["memory_vs_embree"]),
-                                     fixed(j["bytes_per_triangle"], 1)};
+        std::vector<std::string> row{several_modes ? accel + " " + std::string(j["mode"]) : accel,
+                                     cell(j["build_ms"], 1, j["build_ms_vs_embree"]),
+                                     cell(j["memory_mb"], 2, j["memory_vs_embree"]), fixed(j["bytes_per_triangle"], 1)};
         for (const Workload& w : workloads)
             row.push_back(cell(j[w.name + "_mrays_s"], 2, j[w.name + "_vs_embree"]));
         table.add(row);

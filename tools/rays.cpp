@@ -45,11 +45,12 @@ int run_rays(const RaysFlags& flags) {
         write_rays((dir / "primary.rays").string(), w.primary, times.primary);
         write_rays((dir / "shadow.rays").string(), w.shadow, times.shadow);
         write_rays((dir / "diffuse.rays").string(), w.diffuse, times.diffuse);
-        record = {{"scene", scene.name},        {"triangles", scene.size()},   {"tracer", tracer_name},
-                  {"time_steps", scene.time_step_count()},
-                  {"width", camera.width},      {"height", camera.height},     {"seed", flags.seed}, {"ray_order", flags.ray_order},
-                  {"dir", flags.out_dir},       {"primary", w.primary.size()}, {"shadow", w.shadow.size()},
-                  {"diffuse", w.diffuse.size()}};
+        record = {{"scene", scene.name},       {"triangles", scene.size()},
+                  {"tracer", tracer_name},     {"time_steps", scene.time_step_count()},
+                  {"width", camera.width},     {"height", camera.height},
+                  {"seed", flags.seed},        {"ray_order", flags.ray_order},
+                  {"dir", flags.out_dir},      {"primary", w.primary.size()},
+                  {"shadow", w.shadow.size()}, {"diffuse", w.diffuse.size()}};
     });
     print_json_line(record);
     return 0;

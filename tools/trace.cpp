@@ -269,7 +269,8 @@ void add_trace_command(CLI::App& app, Runner& run) {
     cmd->add_option("--accel", flags->accel, "the structure (see raysift list)")->required();
     flags->build.add_to(*cmd);
     cmd->add_flag("--occluded", flags->occluded, "occlusion (any-hit) queries instead of closest hits");
-    cmd->add_option("--mode", flags->mode, "single, packet, frustum or stream (see docs/cli.md)")->capture_default_str();
+    cmd->add_option("--mode", flags->mode, "single, packet, frustum or stream (see docs/cli.md)")
+        ->capture_default_str();
     add_threads_flag(*cmd, flags->threads);
     cmd->add_option("--repeat", flags->repeat, "timed traces (after one warm-up); trace_ms is their median")
         ->capture_default_str()

@@ -95,8 +95,13 @@ template <int N, Query kQuery, bool kCount>
 class GroupTraversal {
 public:
     GroupTraversal(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters)
-        : bvh_(bvh), rays_(rays.data()), hits_(hits.data()), counters_(counters), count_(int(rays.size())),
-          packets_((count_ + kGroupPacket - 1) / kGroupPacket), rows_(direction_octant(rays[0].dir)) {
+        : bvh_(bvh),
+          rays_(rays.data()),
+          hits_(hits.data()),
+          counters_(counters),
+          count_(int(rays.size())),
+          packets_((count_ + kGroupPacket - 1) / kGroupPacket),
+          rows_(direction_octant(rays[0].dir)) {
         for (int i = 0; i < count_; ++i) {
             packet_[i / kGroupPacket].add(rays_[i]);
             for (int a = 0; a < 3; ++a) mean_dir_[a] += rays_[i].dir[a];
@@ -118,7 +123,7 @@ public:
         for (uint32_t m = live_; m; m &= m - 1) {
             const int p = std::countr_zero(m);
             alignas(32) float tnear[N];
-            // The first-active test at packet level: a packet whose frustum enters none of the entry's children is done.
+            // First-active test per packet: one whose frustum enters no child of the entry is done.
             if (root || cull_node(node, packet_[p], rows_, tmax_hi_[p], tnear)) hand_over(entry, p);
         }
     }
@@ -175,8 +180,7 @@ private:
             t = std::max(t, hits_[i].is_hit() ? hits_[i].t : rays_[i].tmax);
         }
         tmax_hi_[p] = t;
-        if (!any_active) live_ &= ~(1u << p);
-        else live_ |= 1u << p;
+        live_ = any_active ? (live_ | (1u << p)) : (live_ & ~(1u << p));
     }
 
     float tmax_over(uint32_t packets) const {

@@ -212,8 +212,7 @@ private:
     void trace_single(Query query, std::span<const Ray> rays, std::span<const float> times,
                       std::span<Hit> hits) const;
     /// TraceMode::stream: the chunk through rtcIntersect1M / rtcOccluded1M, flagged coherent.
-    void trace_stream(Query query, std::span<const Ray> rays, std::span<const float> times,
-                      std::span<Hit> hits) const;
+    void trace_stream(Query query, std::span<const Ray> rays, std::span<const float> times, std::span<Hit> hits) const;
     template <int W>
     void trace_packets(Query query, std::span<const Ray> rays, std::span<const float> times,
                        std::span<Hit> hits) const;
@@ -445,7 +444,8 @@ void EmbreeAccel::trace_stream(Query query, std::span<const Ray> rays, std::span
         rtcOccluded1M(scene_, &context, &stream[0].ray, n, sizeof(RTCRayHit));
     else
         rtcIntersect1M(scene_, &context, stream, n, sizeof(RTCRayHit));
-    for (unsigned k = 0; k < n; ++k) hits[index[k]] = single_hit(query, rays[index[k]], EmbreeRay(rays[index[k]]), stream[k]);
+    for (unsigned k = 0; k < n; ++k)
+        hits[index[k]] = single_hit(query, rays[index[k]], EmbreeRay(rays[index[k]]), stream[k]);
 }
 
 template <int W>

@@ -54,11 +54,11 @@ std::unique_ptr<Accel> make_simple(const Scene& scene, const AccelConfig& config
 /// (packets always test leaves in SIMD).
 AccelInfo& add_kdtree(std::vector<AccelInfo>& registry, std::string name, std::string description,
                       AccelFactory factory) {
-    AccelInfo& info = registry.emplace_back(
-        AccelInfo{.name = std::move(name),
-                  .description = std::move(description),
-                  .factory = std::move(factory),
-                  .capabilities = {.counts_traversal = true, .has_packets = kdtree::kHavePackets, .has_frustum = true}});
+    AccelInfo& info = registry.emplace_back(AccelInfo{
+        .name = std::move(name),
+        .description = std::move(description),
+        .factory = std::move(factory),
+        .capabilities = {.counts_traversal = true, .has_packets = kdtree::kHavePackets, .has_frustum = true}});
     // The lane kernel has a 4-lane SSE form in every build, so the scalar test is always a distinct variant.
     info.add_variant("scalar", {.params = {{"kernel", "scalar"}}});
     return info;
