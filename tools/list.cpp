@@ -21,6 +21,7 @@ struct ListFlags {
 void add_capabilities(Json& j, const AccelCapabilities& c) {
     j["counts_traversal"] = c.counts_traversal;
     j["has_packets"] = c.has_packets;
+    j["has_frustum"] = c.has_frustum;
     j["motion"] = c.motion;
 }
 
@@ -73,7 +74,8 @@ std::string yes_no(bool b) {
 }
 
 void print_accel_tables() {
-    Table accels({"accelerator", "reference", "watertight", "counts", "packets", "motion", "variants", "description"});
+    Table accels({"accelerator", "reference", "watertight", "counts", "packets", "frustum", "motion", "variants",
+                  "description"});
     Table variants({"variant", "flags", "packets"});
     for (const auto& info : accel_registry()) {
         std::string names;
@@ -84,7 +86,7 @@ void print_accel_tables() {
         }
         const AccelCapabilities& c = info.capabilities;
         accels.add({info.name, yes_no(info.reference), yes_no(info.watertight), yes_no(c.counts_traversal),
-                    yes_no(c.has_packets), yes_no(c.motion), names, info.description});
+                    yes_no(c.has_packets), yes_no(c.has_frustum), yes_no(c.motion), names, info.description});
     }
     accels.print();
     std::cout << '\n';
