@@ -31,18 +31,6 @@ std::vector<Hit> trace(const Accel& accel, Query q, std::span<const Ray> rays, T
     return hits;
 }
 
-/// Shadow rays from the closest hits towards a point above the scene (misses keep a ray that hits nothing).
-std::vector<Ray> shadow_rays(const Scene& s, std::span<const Ray> primary, std::span<const Hit> hits) {
-    const BBox b = s.bounds();
-    const Vec3 light = b.center() + Vec3{0.1f, 0.45f, 0.2f} * length(b.diagonal());
-    std::vector<Ray> rays;
-    for (size_t i = 0; i < primary.size(); ++i) {
-        const Vec3 p = hits[i].is_hit() ? primary[i].at(hits[i].t * 0.9999f) : primary[i].org;
-        rays.push_back({p, 1e-4f, light - p, 1.0f});
-    }
-    return rays;
-}
-
 /// The exact watertight test of one scene triangle: the values a structure must report for it.
 bool exact_hit(const Scene& s, const Ray& ray, uint32_t prim, TriangleHit& out) {
     const Triangle tri = s.triangle(prim);
@@ -234,7 +222,7 @@ TEST(BvhPacket, ShadowRaysAgreeOnOcclusion) {
     const std::vector<Ray> primary = camera_rays_of(s, 96);
     const auto accel = build_accel("bvh8", s);
     const auto hits = trace(*accel, Query::closest, primary, TraceMode::single);
-    expect_packets_match(s, shadow_rays(s, primary, hits), "shadow");
+    expect_packets_match(s, test::shadow_rays_to_point_light(s, primary, hits), "shadow");
 }
 
 TEST(BvhPacket, SameHitsForOneAndTwoThreads) {

@@ -91,18 +91,10 @@ std::vector<Ray> tiled_rays(const Scene& s, int n) {
     return primary_rays(camera_of(s, n), RayOrder::tiles);
 }
 
-/// Shadow rays from the closest hits (just before them) towards one point light above the scene.
+/// Shadow rays from the closest single-ray hits towards one point light above the scene.
 std::vector<Ray> shadow_rays(const Scene& s, std::span<const Ray> primary) {
     const auto accel = build_accel("bvh8", s);
-    const auto hits = trace(*accel, Query::closest, primary, TraceMode::single);
-    const BBox b = s.bounds();
-    const Vec3 light = b.center() + Vec3{0.1f, 0.45f, 0.2f} * length(b.diagonal());
-    std::vector<Ray> rays;
-    for (size_t i = 0; i < primary.size(); ++i) {
-        const Vec3 p = hits[i].is_hit() ? primary[i].at(hits[i].t * 0.9999f) : primary[i].org;
-        rays.push_back({p, 1e-4f, light - p, 1.0f});
-    }
-    return rays;
+    return test::shadow_rays_to_point_light(s, primary, trace(*accel, Query::closest, primary, TraceMode::single));
 }
 
 }  // namespace

@@ -123,6 +123,20 @@ inline Scene random_triangles(size_t n, uint32_t seed, float lo = -1, float hi =
     return s;
 }
 
+/// Shadow rays from the closest hits (just before them) towards one point
+/// above the scene; a ray that missed keeps its origin (and hits nothing).
+inline std::vector<Ray> shadow_rays_to_point_light(const Scene& s, std::span<const Ray> primary,
+                                                    std::span<const Hit> hits) {
+    const BBox b = s.bounds();
+    const Vec3 light = b.center() + Vec3{0.1f, 0.45f, 0.2f} * length(b.diagonal());
+    std::vector<Ray> rays;
+    for (size_t i = 0; i < primary.size(); ++i) {
+        const Vec3 p = hits[i].is_hit() ? primary[i].at(hits[i].t * 0.9999f) : primary[i].org;
+        rays.push_back({p, 1e-4f, light - p, 1.0f});
+    }
+    return rays;
+}
+
 /// A ray and a hit in full precision, for failure messages.
 inline std::string describe(const Ray& r) {
     char buf[256];
