@@ -92,7 +92,8 @@ std::string AccelConfig::choice(const std::string& key, const std::string& fallb
 }
 
 void AccelConfig::require_known(std::initializer_list<const char*> known) const {
-    for (const auto& [key, value] : params) {
+    for (const auto& param : params) {
+        const std::string& key = param.first;  // named: the lambda below captures it
         if (std::none_of(known.begin(), known.end(), [&](const char* k) { return key == k; }))
             throw std::invalid_argument(
                 "unknown parameter '" + key + "'" +

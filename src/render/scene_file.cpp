@@ -162,7 +162,8 @@ private:
     }
     /// Every key of the object must be one of `known`.
     void keys(const Node& n, std::initializer_list<const char*> known) const {
-        for (const auto& [key, value] : n.j.items()) {
+        for (const auto& item : n.j.items()) {
+            const std::string& key = item.key();  // named: a lambda below captures it
             if (std::find_if(known.begin(), known.end(), [&](const char* k) { return key == k; }) != known.end())
                 continue;
             std::string list;

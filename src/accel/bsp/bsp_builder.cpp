@@ -216,7 +216,8 @@ private:
     void binned_best(const Work& work, const Polytope& cell, double area, const Candidate& o, Candidate& best,
                      double& best_cost) const {
         const Plane dir = o.plane();
-        const auto [clo, chi] = cell.extent(dir.n);
+        const auto extent = cell.extent(dir.n);
+        const double clo = extent.first, chi = extent.second;  // named: a lambda below captures clo
         if (!(chi > clo)) return;
         const double scale = kBins / (chi - clo);
         size_t lo_count[kBins] = {}, hi_count[kBins] = {};

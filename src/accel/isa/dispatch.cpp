@@ -3,6 +3,8 @@
 // or the RAYSIFT_ISA override, and the call into that set's entry.
 #include "accel/isa/dispatch.h"
 
+#include <cpuid.h>
+
 #include <cstdlib>
 
 #include "raysift/accel/isa.h"
@@ -17,6 +19,16 @@ extern "C" void raysift_register_kernels_v4(std::vector<raysift::AccelInfo>* reg
 namespace raysift::isa {
 
 namespace {
+
+/// Bit `bit` of CPUID leaf `leaf` (subleaf 0), register ebx, ecx or edx
+/// (1, 2, 3): for the level features that __builtin_cpu_supports does not
+/// name on every compiler (clang 14 knows neither f16c, lzcnt, movbe nor xsave).
+bool cpuid_bit(unsigned leaf, int reg, unsigned bit) {
+    unsigned r[4] = {};
+    if (!__get_cpuid_count(leaf, 0, &r[0], &r[1], &r[2], &r[3])) return false;
+    return (r[reg] >> bit) & 1u;
+}
+constexpr int kEcx = 2;
 
 std::string level_list() {
     std::string list;
@@ -46,9 +58,9 @@ bool cpu_supports(const std::string& level) {
     if (level == "v2") return v2;
     const bool v3 = v2 && __builtin_cpu_supports("avx") && __builtin_cpu_supports("avx2") &&
                     __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
-                    __builtin_cpu_supports("f16c") && __builtin_cpu_supports("fma") &&
-                    __builtin_cpu_supports("lzcnt") && __builtin_cpu_supports("movbe") &&
-                    __builtin_cpu_supports("xsave");
+                    __builtin_cpu_supports("fma") && cpuid_bit(1, kEcx, 29) /* F16C */ &&
+                    cpuid_bit(0x80000001u, kEcx, 5) /* LZCNT */ && cpuid_bit(1, kEcx, 22) /* MOVBE */ &&
+                    cpuid_bit(1, kEcx, 26) /* XSAVE */;
     if (level == "v3") return v3;
     const bool v4 = v3 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
                     __builtin_cpu_supports("avx512cd") && __builtin_cpu_supports("avx512dq") &&
