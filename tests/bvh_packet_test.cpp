@@ -16,8 +16,8 @@
 #include "raysift/core/parallel.h"
 #include "raysift/io/mesh.h"
 #include "raysift/render/camera.h"
+#include "single_ray_agreement.h"
 #include "test_support.h"
-#include "geometry/watertight.h"
 
 using namespace raysift;
 
@@ -26,50 +26,19 @@ namespace {
 const char* const kWideBvhs[] = {"bvh4", "bvh8"};
 
 std::vector<Hit> trace(const Accel& accel, Query q, std::span<const Ray> rays, TraceMode mode) {
-    std::vector<Hit> hits(rays.size());
-    accel.trace(q, rays, hits, {}, mode);
-    return hits;
+    return test::trace_in_mode(accel, q, rays, mode);
 }
 
-/// The exact watertight test of one scene triangle: the values a structure must report for it.
-bool exact_hit(const Scene& s, const Ray& ray, uint32_t prim, TriangleHit& out) {
-    const Triangle tri = s.triangle(prim);
-    return intersect_triangle(WatertightRay(ray), tri.v0, tri.v1, tri.v2, ray.tmin, ray.tmax, out);
-}
-
-/// Closest hits: the same t as single rays in every bit; the same triangle, or
-/// another one that the watertight test hits at exactly that t, with its own (u, v).
+/// Closest hits as single rays' (test::expect_single_ray_hits), exact ties rare.
 void expect_same_closest(const Scene& s, std::span<const Ray> rays, std::span<const Hit> single,
                          std::span<const Hit> packet, const std::string& where) {
-    size_t differ = 0, ties = 0;
-    for (size_t i = 0; i < rays.size(); ++i) {
-        const Hit &a = single[i], &b = packet[i];
-        if (std::memcmp(&a, &b, sizeof(Hit)) == 0) continue;
-        TriangleHit th{};
-        const bool tie = a.is_hit() && b.is_hit() && std::memcmp(&a.t, &b.t, sizeof(float)) == 0 &&
-                         exact_hit(s, rays[i], b.prim, th) && th.t == b.t && th.u == b.u && th.v == b.v;
-        ties += tie;
-        if (!tie && differ++ < 5)
-            ADD_FAILURE() << where << ": ray " << i << " single (" << a.t << ", " << a.prim << ") packet (" << b.t
-                          << ", " << b.prim << ")";
-    }
-    EXPECT_EQ(differ, 0u) << where;
+    const size_t ties = test::expect_single_ray_hits(s, Query::closest, rays, single, packet, where);
     EXPECT_LE(ties, rays.size() / 100 + 1) << where << ": exact ties should be rare";
 }
 
-/// Occlusion: the same answer as single rays, and every reported hit a real one in the ray's window.
 void expect_same_occlusion(const Scene& s, std::span<const Ray> rays, std::span<const Hit> single,
                            std::span<const Hit> packet, const std::string& where) {
-    size_t differ = 0;
-    for (size_t i = 0; i < rays.size(); ++i) {
-        TriangleHit th{};
-        const bool ok = single[i].is_hit() == packet[i].is_hit() &&
-                        (!packet[i].is_hit() || (exact_hit(s, rays[i], packet[i].prim, th) && th.t == packet[i].t));
-        if (!ok && differ++ < 5)
-            ADD_FAILURE() << where << ": ray " << i << " single " << single[i].is_hit() << " packet "
-                          << packet[i].is_hit() << " prim " << packet[i].prim;
-    }
-    EXPECT_EQ(differ, 0u) << where;
+    test::expect_single_ray_hits(s, Query::any, rays, single, packet, where);
 }
 
 std::vector<Hit> brute_force(const Scene& s, Query q, std::span<const Ray> rays) {

@@ -20,6 +20,7 @@
 #include "accel/kdtree/kdtree.h"
 #include "adversarial_scenes.h"
 #include "geometry/watertight.h"
+#include "single_ray_agreement.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/mesh.h"
 #include "raysift/render/camera.h"
@@ -32,37 +33,16 @@ namespace {
 /// The structures with a frustum kernel that the tests cover.
 const char* const kFrustumAccels[] = {"bvh4", "bvh8", "kdtree-sah", "kdtree-median"};
 
+using test::exact_hit;
+
 std::vector<Hit> trace(const Accel& accel, Query q, std::span<const Ray> rays, TraceMode mode) {
-    std::vector<Hit> hits(rays.size());
-    accel.trace(q, rays, hits, {}, mode);
-    return hits;
+    return test::trace_in_mode(accel, q, rays, mode);
 }
 
-/// The exact watertight hit of one scene triangle: the values a structure must report for it.
-bool exact_hit(const Scene& s, const Ray& ray, uint32_t prim, TriangleHit& out) {
-    const Triangle tri = s.triangle(prim);
-    return intersect_triangle(WatertightRay(ray), tri.v0, tri.v1, tri.v2, ray.tmin, ray.tmax, out);
-}
-
-/// Closest hits equal bit for bit, or an exact tie at the same t; occlusion: the same answer, a real hit.
+/// Hits as single rays' (test::expect_single_ray_hits).
 void expect_same_hits(const Scene& s, Query q, std::span<const Ray> rays, std::span<const Hit> single,
                       std::span<const Hit> frustum, const std::string& where) {
-    size_t differ = 0;
-    for (size_t i = 0; i < rays.size(); ++i) {
-        const Hit &a = single[i], &b = frustum[i];
-        TriangleHit th{};
-        bool ok;
-        if (q == Query::closest)
-            ok = std::memcmp(&a, &b, sizeof(Hit)) == 0 ||
-                 (a.is_hit() && b.is_hit() && std::memcmp(&a.t, &b.t, sizeof(float)) == 0 &&
-                  exact_hit(s, rays[i], b.prim, th) && th.t == b.t);
-        else
-            ok = a.is_hit() == b.is_hit() && (!b.is_hit() || (exact_hit(s, rays[i], b.prim, th) && th.t == b.t));
-        if (!ok && differ++ < 5)
-            ADD_FAILURE() << where << ": ray " << i << " single (" << a.t << ", " << a.prim << ") frustum (" << b.t
-                          << ", " << b.prim << ")";
-    }
-    EXPECT_EQ(differ, 0u) << where;
+    test::expect_single_ray_hits(s, q, rays, single, frustum, where);
 }
 
 /// Frustum against single rays, closest and any hit, for every structure with a frustum kernel.
