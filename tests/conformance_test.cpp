@@ -470,6 +470,23 @@ protected:
         return dynamic_cast<const BruteForce*>(accel.get()) != nullptr;
     }
 
+    /// A coherent mode against single rays and the reference, closest and any hits.
+    void expect_mode_gives_single_ray_hits(TraceMode mode) const {
+        for (const char* name : {"camera", "random-3000", "box-faces"}) {
+            const Workload& w = workload(name);
+            const auto accel = build(w.scene);
+            for (Query q : {Query::closest, Query::any}) {
+                const auto single = trace(*accel, q, w.rays, TraceMode::single);
+                const auto coherent = trace(*accel, q, w.rays, mode);
+                const Agreement a = compare_hits(single, coherent, q);
+                EXPECT_GE(a.fraction(), required_fraction(info(), w))
+                    << name << " " << to_string(q) << ": " << mode_name(mode) << " and single differ on "
+                    << a.rays - a.agree << " rays";
+                expect_agreement(GetParam(), w, q, coherent, mode_name(mode));
+            }
+        }
+    }
+
     /// Builds on the workload's scene and checks closest and any hits against the reference.
     void expect_workload(const std::string& name, TraceMode mode = TraceMode::single) const {
         const Workload& w = workload(name);
@@ -482,6 +499,11 @@ protected:
 
 #define SKIP_FOR_THE_REFERENCE() \
     if (is_the_reference()) GTEST_SKIP() << "brute-force answered the workloads: it would be compared with itself"
+
+#define REQUIRE_FRUSTUM()                                                                          \
+    if (!capabilities().has_frustum)                                                               \
+    GTEST_SKIP() << GetParam().label() << " has no frustum kernel, so frustum mode runs its packets " \
+                 << "(PacketModeGivesTheSingleRayHits) or single rays"
 
 #define REQUIRE_PACKETS()                                                                                  \
     if (!capabilities().has_packets)                                                                       \
@@ -626,33 +648,12 @@ TEST_P(Conformance, CountersPathGivesTheFastPathsHits) {
 
 TEST_P(Conformance, PacketModeGivesTheSingleRayHits) {
     REQUIRE_PACKETS();
-    for (const char* name : {"camera", "random-3000", "box-faces"}) {
-        const Workload& w = workload(name);
-        const auto accel = build(w.scene);
-        for (Query q : {Query::closest, Query::any}) {
-            const auto single = trace(*accel, q, w.rays, TraceMode::single);
-            const auto packet = trace(*accel, q, w.rays, TraceMode::packet);
-            const Agreement a = compare_hits(single, packet, q);
-            EXPECT_GE(a.fraction(), required_fraction(info(), w))
-                << name << " " << to_string(q) << ": packet and single differ on " << a.rays - a.agree << " rays";
-            expect_agreement(GetParam(), w, q, packet, "packet");
-        }
-    }
+    expect_mode_gives_single_ray_hits(TraceMode::packet);
 }
 
 TEST_P(Conformance, FrustumModeGivesTheSingleRayHits) {
-    for (const char* name : {"camera", "random-3000", "box-faces"}) {
-        const Workload& w = workload(name);
-        const auto accel = build(w.scene);
-        for (Query q : {Query::closest, Query::any}) {
-            const auto single = trace(*accel, q, w.rays, TraceMode::single);
-            const auto frustum = trace(*accel, q, w.rays, TraceMode::frustum);
-            const Agreement a = compare_hits(single, frustum, q);
-            EXPECT_GE(a.fraction(), required_fraction(info(), w))
-                << name << " " << to_string(q) << ": frustum and single differ on " << a.rays - a.agree << " rays";
-            expect_agreement(GetParam(), w, q, frustum, "frustum");
-        }
-    }
+    REQUIRE_FRUSTUM();
+    expect_mode_gives_single_ray_hits(TraceMode::frustum);
 }
 
 TEST_P(Conformance, BatchesOfAnySizeGiveTheSameHits) {
