@@ -353,6 +353,8 @@ struct PathState {
 float lobe_spread(float exponent) {
     return std::acos(std::pow(0.5f, 1.0f / std::max(exponent, 1.0f)));
 }
+/// The Lambertian lobe's spread, computed once.
+const float kDiffuseSpread = lobe_spread(1.0f);
 
 /// The second ray of a glass surface that Whitted's integrator splits at:
 /// a path of its own from the next wave on.
@@ -395,7 +397,8 @@ public:
           height_(camera.height),
           region_(options.region.empty() ? PixelRect{0, 0, width_, height_} : options.region),
           pixel_spread_(std::atan(2.0f * std::tan(0.5f * camera.view.fov_deg * std::numbers::pi_v<float> / 180.0f) /
-                                  float(camera.height))) {
+                                  float(camera.height))),
+          ray_cones_(world.texture_filter == TextureFilter::cones) {
         if (options.spp < 1) throw std::invalid_argument("render: spp must be at least 1");
         if (region_.x0 < 0 || region_.y0 < 0 || region_.x1 > width_ || region_.y1 > height_)
             throw std::invalid_argument("render: the region lies outside the film");
@@ -584,11 +587,11 @@ private:
                 const float r2 = u.y;
                 wi = around(s.ns, std::sqrt(std::max(0.0f, 1.0f - r2)), u.x);
                 next.kind = RayKind::bounce;
-                path.cone_spread += lobe_spread(1.0f);
+                if (ray_cones_) path.cone_spread += kDiffuseSpread;
             } else {
                 wi = around(reflect(wo, s.ns), std::pow(u.y, 1.0f / (s.exponent + 1.0f)), u.x);
                 next.kind = RayKind::glossy;
-                path.cone_spread += lobe_spread(s.exponent);
+                if (ray_cones_) path.cone_spread += lobe_spread(s.exponent);
             }
             const float pdf = bsdf_pdf(s, lobes, wo, wi);
             const Vec3 f = bsdf_f(s, wo, wi);
@@ -715,6 +718,7 @@ private:
     int width_, height_;
     PixelRect region_;
     float pixel_spread_;  ///< a camera ray cone's spread angle: a pixel's angular height (the paper's eq. 30)
+    bool ray_cones_;      ///< whether textures are filtered by ray cones, so that paths carry their cones
     int pass_ = 0;
     std::vector<uint32_t> pixel_of_;
     std::vector<PathState> paths_;
