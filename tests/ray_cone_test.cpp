@@ -38,6 +38,19 @@ void expect_near(const Vec3& a, const Vec3& b, float tol) {
     EXPECT_NEAR(a.z, b.z, tol);
 }
 
+TEST(RayCones, PyramidsAreBuiltOnlyWhenConesFilterTheTextures) {
+    World w;
+    Texture t;
+    t.width = t.height = 4;
+    t.texels.assign(16, Vec3{0.5f, 0.5f, 0.5f});
+    w.textures.push_back(t);
+    w.use_texture_filter(TextureFilter::bilinear);
+    EXPECT_TRUE(w.textures[0].mips.empty());
+    w.use_texture_filter(TextureFilter::cones);
+    ASSERT_EQ(w.textures[0].mips.size(), 2u);  // 2 x 2, 1 x 1
+    EXPECT_EQ(w.texture_filter, TextureFilter::cones);
+}
+
 TEST(RayCones, MipLevelsAreBoxFilteredAverages) {
     const Texture t = random_texture(8, 4, 1);
     ASSERT_EQ(t.mips.size(), 3u);  // 4 x 2, 2 x 1, 1 x 1
@@ -125,7 +138,7 @@ World textured_floor(const Texture& texture) {
 
 FloatImage render(const World& world, TextureFilter filter) {
     World w = world;
-    w.texture_filter = filter;
+    w.use_texture_filter(filter);
     const auto accel = build_accel("bvh8", w.scene);
     IntegratorOptions o;
     o.spp = 2;

@@ -160,7 +160,7 @@ void apply_integrator_flags(World& world, const RenderFlags& flags) {
                                         "' is not R,G,B radiance, not negative");
         world.environment = {v[0], v[1], v[2]};
     }
-    world.texture_filter = parse_texture_filter(flags.texture_filter);
+    world.use_texture_filter(parse_texture_filter(flags.texture_filter));
 }
 
 /// "[#####-----] 5/16 spp  1.2 Msamples/s  12 s left"

@@ -143,7 +143,6 @@ Texture load_texture(const std::string& path) {
     t.texels.resize(size_t(w) * size_t(h));
     const unsigned char* p = pixels.get();
     for (size_t i = 0; i < t.texels.size(); ++i, p += 3) t.texels[i] = {linear[p[0]], linear[p[1]], linear[p[2]]};
-    t.build_mip_pyramid();
     return t;
 }
 
@@ -247,6 +246,13 @@ void World::append(const World& other) {
             vertex_colours.insert(vertex_colours.end(), other.vertex_colours.begin(), other.vertex_colours.end());
     }
     lights.insert(lights.end(), other.lights.begin(), other.lights.end());
+}
+
+void World::use_texture_filter(TextureFilter filter) {
+    texture_filter = filter;
+    if (filter == TextureFilter::cones)
+        for (Texture& t : textures)
+            if (t.mips.empty()) t.build_mip_pyramid();
 }
 
 void World::add_default_light_if_dark() {
@@ -387,8 +393,6 @@ World load_world(const std::vector<std::string>& specs) {
     }
     if (!framed) world.camera.view = default_view(world.scene);
     world.add_default_light_if_dark();
-    for (Texture& t : world.textures)
-        if (t.mips.empty()) t.build_mip_pyramid();  // the textures made in code
     return world;
 }
 

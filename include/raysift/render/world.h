@@ -39,7 +39,7 @@ struct Texture {
     /// detail in log2 texels; clamped to the pyramid, level 0 when it has
     /// none), blended by its fraction.
     Vec3 lookup(float u, float v, float lod) const;
-    /// Builds `mips` up to a 1 x 1 level; once per texture, at load.
+    /// Builds `mips` up to a 1 x 1 level (World::use_texture_filter does, for cones).
     void build_mip_pyramid();
 };
 
@@ -95,6 +95,7 @@ TextureFilter parse_texture_filter(const std::string& text, const std::string& f
 
 struct World {
     Scene scene;
+    /// Set it with use_texture_filter, which builds the pyramids cones need.
     TextureFilter texture_filter = TextureFilter::bilinear;
     std::vector<Material> materials{Material{}};  ///< at least one
     std::vector<uint32_t> material_of;            ///< per triangle; empty = all material 0
@@ -139,6 +140,10 @@ struct World {
     /// The workloads' default point light (render/workloads.h) when the
     /// world has neither lights nor emitters.
     void add_default_light_if_dark();
+    /// Filters textures with `filter` from now on; cones builds the mip-map
+    /// pyramid of every texture that has none (bilinear needs none, so a
+    /// world loaded for it never holds one).
+    void use_texture_filter(TextureFilter filter);
 };
 
 /// A world of the scene's geometry alone: one grey material, no lights,
