@@ -12,6 +12,7 @@
 #include "raysift/core/error.h"
 #include "raysift/io/instanced.h"
 #include "raysift/io/mesh.h"
+#include "raysift/render/camera.h"
 #include "test_support.h"
 
 namespace raysift {
@@ -184,10 +185,61 @@ TEST(Pbrt, SyntaxErrorsNameTheFileAndLine) {
     expect_error("WorldBegin\nTranslate 1 x 2\n", "2: expected y, got 'x'");
     expect_error("WorldBegin\n\nObjectInstance \"nothing\"\n", "3: ObjectInstance: no object \"nothing\"");
     expect_error("AttributeEnd\n", "1: AttributeEnd without a matching begin");
+    expect_error("ObjectBegin \"a\"\nTransformEnd\n", "2: TransformEnd without a matching begin in its object");
+    expect_error("ObjectBegin \"a\"\nAttributeBegin\nObjectEnd\n", "3: ObjectEnd before the AttributeEnd");
     expect_error("Shape \"trianglemesh\" \"point3 P\" [ 0 0 0 1 0 0 0 1 0 ] \"integer indices\" [ 0 1 5 ]\n",
                  "1: trianglemesh: index");
     expect_error("Include \"nowhere.pbrt\"\n", "1: cannot read the included file");
+    expect_error("WorldBegin\nShape \"plymesh\" \"string filename\" \"gone.ply\"\n", "2: plymesh: ");
     expect_error("Shape \"trianglemesh\" \"point3 P\" [ 0 0 0\n", "1: unterminated [");
+    expect_error("Shape \"trianglemesh\" \"point3 \" [ 0 0 0 ]\n", "1: expected a parameter \"TYPE NAME\"");
+}
+
+/// Which halves of a 64x32 image of `scene` from its own view see geometry: {left, right}.
+std::pair<bool, bool> halves_that_hit(const InstancedScene& scene) {
+    Camera camera;
+    camera.width = 64;
+    camera.height = 32;
+    camera.view = *scene.view;
+    const std::vector<Ray> rays = primary_rays(camera);
+    std::vector<Hit> hits(rays.size());
+    std::vector<InstanceHit> ids(rays.size());
+    trace_instanced_reference(scene, Query::closest, rays, hits, ids);
+    bool left = false, right = false;
+    for (size_t i = 0; i < rays.size(); ++i)
+        if (hits[i].is_hit()) (i % 64 < 32 ? left : right) = true;
+    return {left, right};
+}
+
+TEST(Pbrt, TheImageIsTheOnePbrtMakes) {
+    // pbrt's camera space is left-handed: looking down +z with +y up, world
+    // +x is on the image's right. A camera that mirrors itself (Scale -1 1 1
+    // before LookAt, as exporters write) puts it on the left.
+    test::TempDir dir;
+    const std::string world = "WorldBegin\nShape \"trianglemesh\" \"point3 P\" [ 0.5 -0.5 0  1.5 -0.5 0  1 0.5 0 ]"
+                              " \"integer indices\" [ 0 1 2 ]\n";
+    const std::string camera = "LookAt 0 0 -5  0 0 0  0 1 0\nCamera \"perspective\" \"float fov\" [ 40 ]\n";
+    const InstancedScene plain = load_instanced_scene(dir.write("plain.pbrt", camera + world));
+    EXPECT_TRUE(plain.view->mirrored);
+    EXPECT_EQ(halves_that_hit(plain), std::make_pair(false, true));
+    const InstancedScene flipped = load_instanced_scene(dir.write("flipped.pbrt", "Scale -1 1 1\n" + camera + world));
+    EXPECT_FALSE(flipped.view->mirrored);
+    EXPECT_EQ(halves_that_hit(flipped), std::make_pair(true, false));
+}
+
+TEST(Pbrt, AnInvalidPlacementNamesTheFile) {
+    test::TempDir dir;
+    const std::string path = dir.write("singular.pbrt",
+                                       "ObjectBegin \"a\"\nShape \"trianglemesh\" \"point3 P\" [ 0 0 0 1 0 0 0 1 0 ]"
+                                       " \"integer indices\" [ 0 1 2 ]\nObjectEnd\nWorldBegin\nScale 0 1 1\n"
+                                       "ObjectInstance \"a\"\n");
+    try {
+        load_instanced_scene(path);
+        ADD_FAILURE() << "a singular placement loaded";
+    } catch (const InputError& e) {
+        EXPECT_EQ(std::string(e.what()).rfind(path + ":", 0), 0u) << e.what();
+        EXPECT_NE(std::string(e.what()).find("singular"), std::string::npos) << e.what();
+    }
 }
 
 /// The command line with `args`, its output captured in `dir`.

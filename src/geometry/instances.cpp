@@ -119,22 +119,23 @@ Affine Affine::operator*(const Affine& inner) const {
 
 namespace {
 
-std::string placement_label(const InstancedScene& s, const InstanceGroup& g, size_t i) {
+std::string placement_label(const std::string& who, const InstanceGroup& g, size_t i) {
     const Placement& p = g.placements[i];
     std::string label = p.name.empty() ? "placement " + std::to_string(i) : p.name;
     if (!g.name.empty()) label = g.name + "/" + label;
-    return (s.name.empty() ? std::string("instanced scene") : s.name) + ": " + label;
+    return who + ": " + label;
 }
 
-/// Depth-first check from group g at `depth` (placements above it); `on_path` marks groups being visited.
-void check_group(const InstancedScene& s, uint32_t g, uint32_t depth, std::vector<uint8_t>& on_path,
-                 std::vector<uint32_t>& checked_depth) {
+/// Depth-first check from group g at `depth` (placements above it); `on_path`
+/// marks groups being visited; `who` names the scene in messages.
+void check_group(const InstancedScene& s, const std::string& who, uint32_t g, uint32_t depth,
+                 std::vector<uint8_t>& on_path, std::vector<uint32_t>& checked_depth) {
     if (checked_depth[g] != 0 && checked_depth[g] <= depth + 1) return;  // already checked from as deep
     on_path[g] = 1;
     const InstanceGroup& group = s.groups[g];
     for (size_t i = 0; i < group.placements.size(); ++i) {
         const Placement& p = group.placements[i];
-        auto fail = [&](const std::string& what) { return InputError(placement_label(s, group, i) + ": " + what); };
+        auto fail = [&](const std::string& what) { return InputError(placement_label(who, group, i) + ": " + what); };
         if (!p.transform.is_finite()) throw fail("the transform is not finite");
         const double det = p.transform.determinant();
         if (!(std::fabs(det) > 1e-30)) throw fail("the transform is singular (determinant 0)");
@@ -147,7 +148,7 @@ void check_group(const InstancedScene& s, uint32_t g, uint32_t depth, std::vecto
         }
         if (p.object.index >= s.groups.size()) throw fail("group " + std::to_string(p.object.index) + " does not exist");
         if (on_path[p.object.index]) throw fail("the instance graph has a cycle here");
-        check_group(s, p.object.index, depth + 1, on_path, checked_depth);
+        check_group(s, who, p.object.index, depth + 1, on_path, checked_depth);
     }
     on_path[g] = 0;
     checked_depth[g] = depth + 1;
@@ -155,13 +156,13 @@ void check_group(const InstancedScene& s, uint32_t g, uint32_t depth, std::vecto
 
 }  // namespace
 
-void InstancedScene::validate() const {
-    const std::string who = name.empty() ? std::string("instanced scene") : name;
+void InstancedScene::validate(const std::string& source) const {
+    const std::string who = !source.empty() ? source : name.empty() ? std::string("instanced scene") : name;
     if (root >= groups.size()) throw InputError(who + ": the root group does not exist");
     if (max_depth == 0) throw InputError(who + ": the maximum instance depth must be at least 1");
     std::vector<uint8_t> on_path(groups.size(), 0);
     std::vector<uint32_t> checked_depth(groups.size(), 0);
-    check_group(*this, root, 0, on_path, checked_depth);
+    check_group(*this, who, root, 0, on_path, checked_depth);
     if (instance_count() >= uint64_t(kInvalidPrim))
         throw InputError(who + ": more than " + std::to_string(kInvalidPrim - 1) + " instances");
 }

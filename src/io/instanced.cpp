@@ -146,12 +146,16 @@ bool is_instanced_spec(const std::string& spec) {
 }
 
 InstancedScene load_instanced_scene(const std::string& spec) {
+    if (spec.rfind("builtin:", 0) == 0) {
+        InstancedScene s = builtin_instanced_scene(spec.substr(8));
+        s.validate();
+        return s;
+    }
     InstancedScene s;
-    if (spec.rfind("builtin:", 0) == 0) s = builtin_instanced_scene(spec.substr(8));
-    else if (ends_with(spec, ".pbrt")) s = load_pbrt(spec);
+    if (ends_with(spec, ".pbrt")) s = load_pbrt(spec);
     else if (ends_with(spec, ".gltf") || ends_with(spec, ".glb")) s = load_gltf(spec);
     else throw InputError(spec + ": not an instanced scene (builtin:forest-N, .gltf, .glb or .pbrt)");
-    s.validate();
+    s.validate(spec);  // a file's errors name the file
     return s;
 }
 

@@ -75,6 +75,7 @@ struct State {
 struct PbrtReader {
     InstancedScene scene;
     std::vector<State> stack{State{}};
+    size_t base_depth = 1;  ///< the stack depth an AttributeEnd may not go below: 1, or the open object's
     std::map<std::string, Affine> coordinate_systems;
     std::map<std::string, uint32_t> objects;
     std::map<std::string, Vec3> named_materials;
@@ -117,9 +118,10 @@ struct PbrtReader {
             while (!done() && tokens[at].quoted) {
                 const Token& decl = tokens[at++];
                 const size_t space = decl.text.find(' ');
-                if (space == std::string::npos)
+                const size_t name = space == std::string::npos ? space : decl.text.find_first_not_of(' ', space);
+                if (name == std::string::npos)
                     throw InputError::at(path, "expected a parameter \"TYPE NAME\", got \"" + decl.text + "\"", decl.line);
-                Param p{decl.text.substr(0, space), decl.text.substr(decl.text.find_first_not_of(' ', space)), {}};
+                Param p{decl.text.substr(0, space), decl.text.substr(name), {}};
                 if (done()) throw error("parameter \"" + decl.text + "\" has no value");
                 if (tokens[at].text == "[" && !tokens[at].quoted) {
                     ++at;
@@ -208,7 +210,11 @@ struct PbrtReader {
                 if (q.name == "filename" && !q.values.empty()) file = q.values[0].text;
             if (file.empty()) throw InputError::at(in.path, "plymesh: no \"string filename\"", line);
             const auto full = std::filesystem::path(in.path).parent_path() / file;
-            mesh = load_mesh_file(full.string());
+            try {
+                mesh = load_mesh_file(full.string());
+            } catch (const InputError& e) {  // the mesh's own message, after the line that names it
+                throw InputError::at(in.path, std::string("plymesh: ") + e.what(), line);
+            }
         } else {
             warn_once(in.path, "Shape \"" + type + "\"");
             return;
@@ -269,7 +275,9 @@ struct PbrtReader {
         } else if (name == "AttributeBegin" || name == "TransformBegin") {
             stack.push_back(stack.back());
         } else if (name == "AttributeEnd" || name == "TransformEnd") {
-            if (stack.size() == 1) throw InputError::at(in.path, name + " without a matching begin", d.line);
+            if (stack.size() <= base_depth)
+                throw InputError::at(in.path, name + " without a matching begin" + (in_object ? " in its object" : ""),
+                                     d.line);
             stack.pop_back();
         } else if (name == "WorldBegin") {
             ctm = Affine::identity();
@@ -281,6 +289,11 @@ struct PbrtReader {
             const Affine world_from_camera = ctm.inverse();
             View view{world_from_camera.point({0, 0, 0}), world_from_camera.point({0, 0, 1}),
                       world_from_camera.vector({0, 1, 0}), 90.0f};
+            // pbrt's image right is the camera's +x; a right-handed view's is
+            // forward x up. Where they differ (pbrt's LookAt, unless the scene
+            // mirrors its camera itself), the view is mirrored to match.
+            const Vec3 image_right = world_from_camera.vector({1, 0, 0});
+            view.mirrored = dot(image_right, cross(view.look_at - view.eye, view.up)) < 0.0f;
             for (const Param& q : params)
                 if (q.name == "fov" && !in.numbers(q).empty()) view.fov_deg = in.numbers(q)[0];
             scene.view = view;
@@ -296,9 +309,14 @@ struct PbrtReader {
             current_group = objects[object];
             in_object = true;
             stack.push_back(stack.back());
+            base_depth = stack.size();
         } else if (name == "ObjectEnd") {
             if (!in_object) throw InputError::at(in.path, "ObjectEnd without ObjectBegin", d.line);
+            if (stack.size() != base_depth)
+                throw InputError::at(in.path, "ObjectEnd before the AttributeEnd of an AttributeBegin in its object",
+                                     d.line);
             in_object = false;
+            base_depth = 1;
             current_group = scene.root;
             stack.pop_back();
         } else if (name == "ObjectInstance") {

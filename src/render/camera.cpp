@@ -70,6 +70,7 @@ Frame camera_frame(const Camera& camera) {
     f.forward = normalize(ahead);
     f.right = normalize(side);
     f.up = cross(f.right, f.forward);
+    if (view.mirrored) f.right = -f.right;
     f.half_h = std::tan(0.5f * radians(view.fov_deg));
     f.half_w = f.half_h * float(camera.width) / float(camera.height);
     return f;

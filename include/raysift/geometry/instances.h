@@ -90,10 +90,11 @@ public:
     uint32_t max_depth = kDefaultMaxInstanceDepth;  ///< most placements on a path from the root to a geometry
     std::optional<View> view;
 
-    /// Throws InputError (naming the scene and the placement) on a cycle, a
-    /// dangling id, a singular or non-finite transform, nesting deeper than
-    /// max_depth, or more leaf placements than ids.
-    void validate() const;
+    /// Throws InputError (naming the scene, or `source` when given, the file
+    /// it came from, and the placement) on a cycle, a dangling id, a singular
+    /// or non-finite transform, nesting deeper than max_depth, or more leaf
+    /// placements than ids.
+    void validate(const std::string& source = {}) const;
 
     /// Leaf placements of group g (every path from it to a geometry).
     uint64_t leaf_count(uint32_t group) const;

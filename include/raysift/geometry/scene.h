@@ -23,11 +23,15 @@
 namespace raysift {
 
 /// Where a scene is best looked at from (eye, look-at, up, vertical fov).
+/// The image's right is look-at - eye crossed with up (a right-handed
+/// camera); `mirrored` flips it, for a view from a left-handed format
+/// (pbrt's camera), so the image is the one that format's renderer makes.
 struct View {
     Vec3 eye;
     Vec3 look_at;
     Vec3 up{0, 1, 0};
     float fov_deg = 60.0f;
+    bool mirrored = false;
 };
 
 class Scene {
