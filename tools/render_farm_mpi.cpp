@@ -237,6 +237,9 @@ public:
     }
 
     FarmResult run() {
+        // Every worker's first units go out before rank 0 takes a share of
+        // its own, so each rank is given work however fast rank 0 renders.
+        prime_workers();
         const unsigned threads = current_threads();
         std::thread local([this, threads] { with_threads(threads, [this] { render_here(); }); });
         try {
@@ -278,23 +281,25 @@ private:
         }
     }
 
+    void prime_workers() {
+        std::lock_guard lock(mutex_);
+        for (int r = 1; r < size_; ++r) feed(r);
+    }
+
     void serve() {
-        std::vector<int> assigned(size_t(size_), 0);  // units each worker holds
-        std::vector<bool> stopped(size_t(size_), false);
-        int live = size_ - 1;
         std::array<double, kHeader> header{};
         MPI_Request request = MPI_REQUEST_NULL;
-        if (live > 0)
+        if (live_ > 0)
             MPI_Irecv(header.data(), int(kHeader), MPI_DOUBLE, MPI_ANY_SOURCE, kTagResult, MPI_COMM_WORLD, &request);
         for (;;) {
             bool progress = false;
-            if (live > 0) {
+            if (live_ > 0) {
                 int arrived = 0;
                 MPI_Status status;
                 MPI_Test(&request, &arrived, &status);
                 if (arrived) {
                     receive(status.MPI_SOURCE, unpack_header(header));
-                    --assigned[size_t(status.MPI_SOURCE)];
+                    --assigned_[size_t(status.MPI_SOURCE)];
                     MPI_Irecv(header.data(), int(kHeader), MPI_DOUBLE, MPI_ANY_SOURCE, kTagResult, MPI_COMM_WORLD,
                               &request);
                     progress = true;
@@ -308,14 +313,14 @@ private:
                               << lost.unit % plan_.tiles_per_frame() << " of frame "
                               << plan_.frame(plan_.frame_of(lost.unit)).index << " for more than " << farm_timeout_
                               << " s; the other ranks render it\n";
-                    if (!stopped[size_t(lost.worker)]) --live;
-                    stopped[size_t(lost.worker)] = true;
+                    if (!stopped_[size_t(lost.worker)]) --live_;
+                    stopped_[size_t(lost.worker)] = true;
                 }
-                for (int r = 1; r < size_; ++r) progress |= feed(r, assigned[size_t(r)], stopped, live);
+                for (int r = 1; r < size_; ++r) progress |= feed(r);
                 finished.swap(finished_);
             }
             for (auto& [rank, r] : finished) record(rank, r);
-            if (live == 0 && done_locked()) break;
+            if (live_ == 0 && done_locked()) break;
             if (!progress && finished.empty()) std::this_thread::sleep_for(std::chrono::microseconds(200));
         }
         if (request != MPI_REQUEST_NULL) {
@@ -326,8 +331,9 @@ private:
 
     /// Tops worker r up to kInFlight units, or stops it once every unit is
     /// done and it holds none; true when a message went out.
-    bool feed(int r, int& assigned, std::vector<bool>& stopped, int& live) {
-        if (stopped[size_t(r)]) return false;
+    bool feed(int r) {
+        if (stopped_[size_t(r)]) return false;
+        int& assigned = assigned_[size_t(r)];
         bool sent = false;
         while (assigned < kInFlight) {
             const auto unit = queue_.next(r, seconds_now());
@@ -340,8 +346,8 @@ private:
         if (assigned == 0 && queue_.done()) {
             const long long stop = -1;
             MPI_Send(&stop, 1, MPI_LONG_LONG, r, kTagAssign, MPI_COMM_WORLD);
-            stopped[size_t(r)] = true;
-            --live;
+            stopped_[size_t(r)] = true;
+            --live_;
             sent = true;
         }
         return sent;
@@ -385,6 +391,9 @@ private:
     double farm_timeout_ = 0;
     std::mutex mutex_;
     WorkQueue queue_;
+    std::vector<int> assigned_ = std::vector<int>(size_t(size_), 0);  ///< units each worker holds
+    std::vector<bool> stopped_ = std::vector<bool>(size_t(size_), false);  ///< told to stop, or lost
+    int live_ = size_ - 1;  ///< workers neither stopped nor lost
     std::vector<std::pair<int, UnitResult>> finished_;  ///< rank 0's own results, for the main thread
     std::atomic<bool> stop_local_{false};
     std::exception_ptr local_error_;
