@@ -6,9 +6,12 @@
 
 #include <random>
 
+#include "accel/bvh/binned_sah_builder.h"
+#include "accel/instance/top_level.h"
 #include "raysift/accel/embree.h"
 #include "raysift/accel/instanced.h"
 #include "raysift/core/error.h"
+#include "raysift/core/parallel.h"
 #include "raysift/io/instanced.h"
 #include "test_support.h"
 
@@ -204,6 +207,121 @@ INSTANTIATE_TEST_SUITE_P(Bottoms, InstancingBottom,
                                  if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
                              return n;
                          });
+
+/// The union of the input boxes under `ref`, checking on the way that every
+/// slot's dequantised box holds the boxes below it and counting each record reached.
+BBox check_top_subtree(const std::vector<instance::TopNode>& nodes, uint32_t ref, const bvh::BinaryBvh& tree,
+                       std::span<const BBox> boxes, std::vector<int>& reached) {
+    using instance::TopRef;
+    BBox under;
+    if (TopRef::is_leaf(ref)) {
+        for (uint32_t k = TopRef::first(ref); k < TopRef::first(ref) + TopRef::count(ref); ++k) {
+            ++reached.at(k);
+            under.extend(boxes[tree.prims[k]]);
+        }
+        return under;
+    }
+    const instance::TopNode& node = nodes.at(ref);
+    for (int j = 0; j < instance::kTopWidth; ++j) {
+        if (node.child[j] == TopRef::kEmpty) continue;
+        const BBox below = check_top_subtree(nodes, node.child[j], tree, boxes, reached);
+        for (int a = 0; a < 3; ++a) {
+            EXPECT_LE(instance::dequantise(node.origin[a], node.scale[a], node.q[2 * a][j]), below.lo[a]);
+            EXPECT_GE(instance::dequantise(node.origin[a], node.scale[a], node.q[2 * a + 1][j]), below.hi[a]);
+        }
+        under.extend(below);
+    }
+    return under;
+}
+
+TEST(InstancingTopLevel, QuantisedChildBoxesHoldEveryPlacementBelowThem) {
+    // Boxes of every size far from the origin, flat ones (a zero-extent axis), and a lone leaf.
+    std::mt19937 rng(17);
+    std::uniform_real_distribution<float> u(0, 1);
+    for (size_t n : {size_t(1), size_t(3), size_t(2000)}) {
+        for (uint32_t top_leaf : {1u, 4u, 16u}) {
+            std::vector<BBox> boxes;
+            std::vector<Vec3> centres;
+            for (size_t i = 0; i < n; ++i) {
+                const Vec3 at = Vec3{1e5f, -3e4f, 7.0f} + Vec3{u(rng), u(rng), 0.0f} * 400.0f;
+                const float size = std::pow(10.0f, u(rng) * 6.0f - 4.0f);
+                const Vec3 d{size * u(rng), size * u(rng), i % 3 == 0 ? 0.0f : size * u(rng)};
+                boxes.push_back({at, at + d});
+                centres.push_back(boxes.back().center());
+            }
+            bvh::BinnedSahBuilder::Config config;
+            config.max_leaf = top_leaf;
+            config.bins = 16;
+            const bvh::BinaryBvh tree = bvh::BinnedSahBuilder::build({boxes, centres}, config);
+            const std::vector<instance::TopNode> nodes = instance::collapse_top(tree);
+            ASSERT_FALSE(nodes.empty());
+            std::vector<int> reached(n, 0);
+            check_top_subtree(nodes, 0, tree, boxes, reached);
+            for (size_t k = 0; k < n; ++k) ASSERT_EQ(reached[k], 1) << "record " << k << " of " << n;
+        }
+    }
+}
+
+TEST(InstancingAccel, TopLeafExtremesAndThreadCountsGiveTheSameHits) {
+    const InstancedScene scene = random_instanced(31, 40, true);
+    const auto rays = rays_through(scene.bounds(), test::scaled(1200), 6);
+    for (const char* top_leaf : {"1", "16"}) {
+        AccelConfig config;
+        config.params["top_leaf"] = top_leaf;
+        const InstancedAccel accel(scene, instanced_options("bvh8", config));
+        expect_matches_reference(scene, accel, rays, std::string("top_leaf=") + top_leaf);
+        for (Query q : {Query::closest, Query::any}) {
+            std::vector<Hit> hits[2];
+            std::vector<InstanceHit> ids[2];
+            for (unsigned t : {1u, 2u}) {
+                hits[t - 1].resize(rays.size());
+                ids[t - 1].resize(rays.size());
+                with_threads(t, [&] { accel.trace_instanced(q, rays, hits[t - 1], ids[t - 1]); });
+            }
+            for (size_t i = 0; i < rays.size(); ++i) {
+                ASSERT_EQ(hits[0][i].t, hits[1][i].t) << i;
+                ASSERT_EQ(hits[0][i].prim, hits[1][i].prim) << i;
+                ASSERT_EQ(hits[0][i].u, hits[1][i].u) << i;
+                ASSERT_EQ(ids[0][i].inst, ids[1][i].inst) << i;
+            }
+        }
+    }
+}
+
+TEST(InstancingAccel, CoplanarPlacementsOfAFlatQuad) {
+    // Copies of a unit quad in the plane z = 0, some mirrored, some far out: the
+    // top level's boxes are flat, so its grids have no extent in z.
+    InstancedScene s;
+    s.name = "tiles";
+    Scene quad;
+    quad.add_triangle({0, 0, 0}, {1, 0, 0}, {1, 1, 0});
+    quad.add_triangle({0, 0, 0}, {1, 1, 0}, {0, 1, 0});
+    s.geometries.push_back(quad);
+    s.groups.push_back({"root", {}});
+    for (int i = 0; i < 30; ++i) {
+        const float far = i % 5 == 0 ? 1e5f : 0.0f;
+        const Vec3 scale{i % 2 ? -1.0f : 1.0f, 0.5f + 0.1f * float(i % 4), 1.0f};
+        s.groups[0].placements.push_back(place(ObjectRef::Kind::geometry, 0,
+                                               Affine::translation({far + 1.1f * float(i % 6), 1.3f * float(i / 6), 0}) *
+                                                   Affine::scaling(scale)));
+    }
+    std::vector<Ray> rays;
+    std::mt19937 rng(12);
+    std::uniform_real_distribution<float> u(-0.2f, 1.2f);
+    s.for_each_instance([&](uint32_t, uint32_t, const Affine& m) {
+        for (int k = 0; k < 40; ++k) {
+            const Vec3 target = m.point({u(rng), u(rng), 0});
+            const Vec3 from = target + Vec3{u(rng) - 0.5f, u(rng) - 0.5f, k % 2 ? 3.0f : -3.0f};
+            rays.push_back({from, 0.0f, target - from});
+        }
+    });
+    for (const char* top_leaf : {"1", "4"}) {
+        AccelConfig config;
+        config.params["top_leaf"] = top_leaf;
+        const InstancedAccel accel(s, instanced_options("bvh8", config));
+        expect_matches_reference(s, accel, rays, std::string("tiles, top_leaf=") + top_leaf);
+    }
+}
 
 TEST(InstancingAccel, AgreesWithTheFlattenedSceneUnderBruteForce) {
     const InstancedScene scene = random_instanced(21, 30, true);

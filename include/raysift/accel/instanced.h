@@ -3,7 +3,8 @@
 // interactive ray tracing of dynamic scenes" (PVG 2003) and Embree's and
 // OptiX's TLAS/BLAS: any registered structure as the bottom level of each
 // geometry, a binned SAH BVH (Wald 2007) over the placements' boxes at each
-// group, nested to the scene's depth.
+// group collapsed into 4- or 8-wide nodes with 8-bit child boxes
+// (src/accel/instance/top_level.h), nested to the scene's depth.
 //
 // A ray reaching a placement is carried into its object space by the
 // inverse affine map without renormalising the direction, so t is the same
@@ -74,6 +75,8 @@ protected:
 private:
     /// One group's top level (src/accel/instance/): a binary BVH whose leaves index its records.
     struct Level;
+    /// A geometry's cover boxes, tested before its structure is called.
+    struct Gate;
     struct Best {
         Hit hit;
         InstanceHit ids;
@@ -91,11 +94,14 @@ private:
     Best trace_ray(Query query, const Ray& ray) const;
     /// Traverses level `group` in its own space; true when an any-hit query is done.
     bool trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const;
+    /// Carries the ray into one placement's object and traces it there; true when an any-hit query is done.
+    bool trace_record(const Record& rec, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const;
 
     const InstancedScene& scene_;
     InstancedOptions options_;
     std::vector<std::unique_ptr<Accel>> bottoms_;     ///< per geometry (null for an empty one)
     std::vector<std::vector<BBox>> geometry_cover_;  ///< per geometry, in object space
+    std::vector<Gate> gates_;                        ///< per geometry, its cover as one wide node
     std::vector<Level> levels_;                      ///< per group
     std::vector<uint64_t> group_leaves_;             ///< leaf placements under each group
     std::vector<uint64_t> first_flat_prim_;          ///< per inst, with flat_prim_ids

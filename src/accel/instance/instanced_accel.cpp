@@ -1,24 +1,31 @@
 // InstancedAccel (accel/instanced.h): the two-level structure after Wald,
 // Benthin and Slusallek (PVG 2003), top levels built with the binned SAH
-// builder of Wald (IEEE RT 2007), boxes tested with Ize's robust slab test
-// (JCGT 2013); and the brute-force-over-placements reference.
+// builder of Wald (IEEE RT 2007) and collapsed into quantised wide nodes
+// (top_level.h), boxes tested with Ize's robust slab test (JCGT 2013); and
+// the brute-force-over-placements reference.
 #include "raysift/accel/instanced.h"
 
 #include <algorithm>
+#include <bit>
 #include <functional>
 #include <numeric>
 #include <stdexcept>
 
+#include <tbb/parallel_invoke.h>
+
 #include "raysift/accel/brute_force.h"
 #include "accel/bvh/binned_sah_builder.h"
+#include "accel/bvh/build_memory.h"
 #include "accel/bvh/morton_builder.h"
-#include "accel/bvh/ray_box.h"
+#include "accel/instance/top_level.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 
 namespace raysift {
 
 namespace {
+
+constexpr int kGateWidth = 8;  // the octant cover's eight boxes
 
 /// Depth of the BVH nodes that cover a group in its parent (up to 2^3 boxes).
 constexpr int kCoverDepth = 3;
@@ -68,25 +75,32 @@ BBox placed_box(const Affine& m, const std::vector<BBox>& cover) {
 }
 
 /// The top level over placement boxes: binned SAH (16 bins, Wald's count) or Morton.
-bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> centres, const InstancedOptions& options) {
-    if (options.top_morton) {
+/// The top level over placement boxes (binned SAH, 16 bins as Wald, or Morton), at most max_leaf per leaf.
+bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> centres, bool morton, uint32_t max_leaf) {
+    if (morton) {
         bvh::MortonBuilder::Config config;
-        config.max_leaf = options.top_max_leaf;
+        config.max_leaf = max_leaf;
         return bvh::MortonBuilder::build({boxes, centres}, config);
     }
     bvh::BinnedSahBuilder::Config config;
-    config.max_leaf = options.top_max_leaf;
+    config.max_leaf = max_leaf;
     config.bins = 16;  // Wald's count
-    config.leaf_block = options.top_max_leaf;  // leaves costed whole: fewer nodes, more placements per leaf
+    config.leaf_block = max_leaf;  // leaves costed whole: fewer nodes, more placements per leaf
     return bvh::BinnedSahBuilder::build({boxes, centres}, config);
 }
 
 }  // namespace
 
+/// A geometry's cover boxes in one wide node: a ray carried into the
+/// geometry's space that misses them all is not handed to its structure.
+struct InstancedAccel::Gate {
+    bvh::WideNode<kGateWidth> node;
+};
+
 struct InstancedAccel::Level {
-    std::vector<bvh::Bvh2Node> nodes;
-    std::vector<Record> records;  ///< in leaf order: a leaf's range indexes them directly
-    std::vector<BBox> cover;      ///< a few boxes covering the group in its own space
+    std::vector<instance::TopNode> nodes;   ///< nodes[0] is the root
+    bvh::detail::BuildArray<Record> records;  ///< in leaf order: a leaf's range indexes them directly
+    std::vector<BBox> cover;                ///< a few boxes covering the group in its own space
 };
 
 InstancedAccel::~InstancedAccel() = default;
@@ -104,19 +118,35 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
     for (const InstanceGroup& g : scene.groups)
         for (const Placement& p : g.placements)
             if (p.object.kind == ObjectRef::Kind::geometry) placed[p.object.index] = 1;
+    for (size_t i = 0; i < geometries; ++i)
+        if (placed[i]) geometry_cover_[i] = octant_cover(scene.geometries[i]);  // none for an empty mesh
+    gates_.resize(geometries);
     for (size_t i = 0; i < geometries; ++i) {
-        if (!placed[i] || scene.geometries[i].empty()) continue;
-        bottoms_[i] = build_accel(options_.bottom, scene.geometries[i], options_.bottom_config);
-        geometry_cover_[i] = octant_cover(scene.geometries[i]);
+        bvh::WideNode<kGateWidth>& node = gates_[i].node;
+        for (int j = 0; j < kGateWidth; ++j) {
+            const BBox b = j < int(geometry_cover_[i].size()) ? geometry_cover_[i][j] : BBox::empty();
+            for (int a = 0; a < 3; ++a) node.bounds[2 * a][j] = b.lo[a], node.bounds[2 * a + 1][j] = b.hi[a];
+        }
     }
     levels_.resize(scene.groups.size());
     for (uint32_t g = 0; g < scene.groups.size(); ++g) group_leaves_.push_back(scene.leaf_count(g));
-    if (options_.collapse_nesting) {
-        build_collapsed_root();
-    } else {
-        std::vector<uint8_t> built(scene.groups.size(), 0);
-        build_level(scene.root, built);
-    }
+    // The top levels need only the geometries' cover boxes, not their
+    // structures: the two are built side by side (each build's result does
+    // not depend on the threads it gets).
+    tbb::parallel_invoke(
+        [&] {
+            for (size_t i = 0; i < geometries; ++i)
+                if (!geometry_cover_[i].empty())
+                    bottoms_[i] = build_accel(options_.bottom, scene.geometries[i], options_.bottom_config);
+        },
+        [&] {
+            if (options_.collapse_nesting) {
+                build_collapsed_root();
+            } else {
+                std::vector<uint8_t> built(scene.groups.size(), 0);
+                build_level(scene.root, built);
+            }
+        });
     if (options_.flat_prim_ids) {
         if (scene.virtual_triangles() >= kInvalidPrim)
             throw InputError(scene.name + ": too many triangles to number them flat (flat_prim_ids)");
@@ -141,7 +171,7 @@ void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
     uint32_t offset = 0;
     for (const Placement& p : placements) {
         const bool is_group = p.object.kind == ObjectRef::Kind::group;
-        if (is_group ? !levels_[p.object.index].nodes.empty() : bool(bottoms_[p.object.index]))
+        if (is_group ? !levels_[p.object.index].nodes.empty() : !geometry_cover_[p.object.index].empty())
             entries.push_back({&p.transform, is_group ? (kGroupBit | p.object.index) : p.object.index, offset});
         offset += is_group ? uint32_t(group_leaves_[p.object.index]) : 1u;
     }
@@ -153,7 +183,7 @@ void InstancedAccel::build_collapsed_root() {
     std::vector<Affine> to_world;
     std::vector<Entry> entries;
     scene_.for_each_instance([&](uint32_t inst, uint32_t geom, const Affine& m) {
-        if (!bottoms_[geom]) return;
+        if (geometry_cover_[geom].empty()) return;
         to_world.push_back(m);
         entries.push_back({nullptr, geom, inst});
     });
@@ -163,8 +193,9 @@ void InstancedAccel::build_collapsed_root() {
 
 void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
     if (entries.empty()) return;
-    std::vector<BBox> boxes(entries.size());
-    std::vector<Vec3> centres(entries.size());
+    // Uninitialised, so that the parallel loops are the first to touch them.
+    bvh::detail::BuildArray<BBox> boxes(entries.size());
+    bvh::detail::BuildArray<Vec3> centres(entries.size());
     parallel_for(entries.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t r = lo; r < hi; ++r) {
             const Entry& e = entries[r];
@@ -173,52 +204,84 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
             centres[r] = boxes[r].center();
         }
     });
-    bvh::BinaryBvh tree = build_top(boxes, centres, options_);
+    // A group placement is entered through its level's own root node, dearer
+    // than a geometry's gate test: a level that places groups has one placement per leaf.
+    const bool places_groups = std::any_of(entries.begin(), entries.end(), [](const Entry& e) { return e.object & kGroupBit; });
+    bvh::BinaryBvh tree = build_top(boxes.span(), centres.span(), options_.top_morton, places_groups ? 1 : options_.top_max_leaf);
     boxes = {};
     centres = {};
     // The records in leaf order, so that a leaf indexes them directly.
-    level.records.resize(tree.prims.size());
+    level.records = bvh::detail::BuildArray<Record>(tree.prims.size());
     parallel_for(tree.prims.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t k = lo; k < hi; ++k) {
             const Entry& e = entries[tree.prims[k]];
             level.records[k] = {e.to_parent->inverse(), e.object, e.offset};
         }
     });
-    level.nodes = std::move(tree.nodes);
-    level.cover = tree_cover(level.nodes);
+    level.cover = tree_cover(tree.nodes);
+    level.nodes = instance::collapse_top(tree);
+}
+
+bool InstancedAccel::trace_record(const Record& rec, Query query, const Ray& ray, uint32_t leaf_base,
+                                  Best& best) const {
+    Ray local = rec.to_object.ray(ray);
+    local.tmax = std::min(ray.tmax, best.hit.t);
+    const uint32_t inst = leaf_base + rec.leaf_offset;
+    if (rec.object & kGroupBit) return trace_level(rec.object & ~kGroupBit, query, local, inst, best);
+    const bvh::detail::NodeRay<kGateWidth, true> gate_ray(local);
+    alignas(32) float tnear[kGateWidth];
+    if (!bvh::detail::intersect_node(gates_[rec.object].node, gate_ray, local.tmax, tnear)) return false;
+    Hit h;
+    bottoms_[rec.object]->trace_serial(query, {&local, 1}, {&h, 1});
+    if (!h.is_hit() || (query == Query::closest && !instance_precedes(h.t, inst, h.prim, best.hit, best.ids)))
+        return false;
+    best = {h, {inst, rec.object}};
+    return query == Query::any;
 }
 
 bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const {
     const Level& level = levels_[group];
     if (level.nodes.empty()) return false;
-    const bvh::BoxRay box_ray(ray);
-    const bvh::Bvh2Node* nodes = level.nodes.data();
-    float tnear;
-    if (!bvh::intersect_box(box_ray, nodes[0].lo, nodes[0].hi, best.hit.t, tnear)) return false;
-    bvh::Bvh2Walk walk;
+    const instance::TopRay top_ray(ray);
+    const instance::TopNode* nodes = level.nodes.data();
+    bvh::detail::StackEntry stack[bvh::detail::kStackSize];
+    int sp = 0;
+    uint32_t cur = 0;  // the root
     while (true) {
-        const bvh::Bvh2Node& node = nodes[walk.cur];
-        if (node.is_leaf()) {
-            for (uint32_t i = node.index, end = node.index + node.count; i < end; ++i) {
-                const Record& rec = level.records[i];
-                Ray local = rec.to_object.ray(ray);
-                local.tmax = std::min(ray.tmax, best.hit.t);
-                const uint32_t inst = leaf_base + rec.leaf_offset;
-                if (rec.object & kGroupBit) {
-                    if (trace_level(rec.object & ~kGroupBit, query, local, inst, best)) return true;
+        if (!instance::TopRef::is_leaf(cur)) {
+            const instance::TopNode& node = nodes[cur];
+            alignas(32) float tnear[instance::kTopWidth];
+            uint32_t mask = instance::intersect_top_node(node, top_ray, best.hit.t, tnear);
+            if (mask) {
+                const int first = std::countr_zero(mask);
+                mask &= mask - 1;
+                if (!mask) {
+                    cur = node.child[first];
                     continue;
                 }
-                Hit h;
-                bottoms_[rec.object]->trace_serial(query, {&local, 1}, {&h, 1});
-                if (h.is_hit() && (query == Query::any || instance_precedes(h.t, inst, h.prim, best.hit, best.ids))) {
-                    best = {h, {inst, rec.object}};
-                    if (query == Query::any) return true;
+                // Closest hit: the nearest child descended first, the farthest deepest
+                // on the stack (insertion sort); any hit: in slot order.
+                const int base = sp;
+                stack[sp++] = {node.child[first], tnear[first]};
+                for (; mask; mask &= mask - 1) {
+                    const int j = std::countr_zero(mask);
+                    const bvh::detail::StackEntry e{node.child[j], tnear[j]};
+                    int k = sp++;
+                    if (query == Query::closest)
+                        for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
+                    stack[k] = e;
                 }
+                cur = stack[--sp].ref;
+                continue;
             }
-        } else if (walk.descend(nodes, node, box_ray, best.hit.t)) {
-            continue;
+        } else {
+            const uint32_t end = instance::TopRef::first(cur) + instance::TopRef::count(cur);
+            for (uint32_t i = instance::TopRef::first(cur); i < end; ++i)
+                if (trace_record(level.records[i], query, ray, leaf_base, best)) return true;
         }
-        if (!walk.pop(best.hit.t)) return false;
+        while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
+        if (sp == 0) return false;
+        cur = stack[--sp].ref;
     }
 }
 
@@ -256,12 +319,12 @@ void InstancedAccel::trace_instanced(Query query, std::span<const Ray> rays, std
 uint64_t InstancedAccel::top_level_bytes() const {
     uint64_t bytes = 0;
     for (const Level& l : levels_)
-        bytes += l.nodes.size() * sizeof(bvh::Bvh2Node) + l.records.size() * sizeof(Record);
+        bytes += l.nodes.size() * sizeof(instance::TopNode) + l.records.size() * sizeof(Record);
     return bytes;
 }
 
 uint64_t InstancedAccel::memory_bytes() const {
-    uint64_t bytes = top_level_bytes();
+    uint64_t bytes = top_level_bytes() + gates_.size() * sizeof(Gate);
     for (const auto& b : bottoms_)
         if (b) bytes += b->memory_bytes();
     return bytes;
@@ -278,6 +341,8 @@ AccelStats InstancedAccel::stats() const {
                  {"virtual triangles", double(scene_.virtual_triangles())},
                  {"top-level bytes", double(top_level_bytes())},
                  {"top-level bytes per placement", records ? double(top_level_bytes()) / double(records) : 0.0},
+                 {"top-level bytes per instance", instances > 0 ? double(top_level_bytes()) / instances : 0.0},
+                 {"top-level width", double(instance::kTopWidth)},
                  {"bottom-level bytes", double(memory_bytes() - top_level_bytes())},
                  {"bytes per instance", instances > 0 ? double(memory_bytes()) / instances : 0.0}};
     return s;

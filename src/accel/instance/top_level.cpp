@@ -1,0 +1,131 @@
+// Collapsing a top level's binary BVH into quantised wide nodes
+// (top_level.h): Wald, Benthin and Boulos's collapse (IRT 2008), each node
+// opening its inner child of largest area until it has N children, and the
+// children's boxes put on an 8-bit grid over the node's box, rounded outward
+// (Ylitie, Karras and Laine, HPG 2017).
+#include "accel/instance/top_level.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace raysift::instance {
+namespace {
+
+constexpr float kSteps = 255.0f;
+
+/// The grid of one axis: origin = lo, and the least scale (from (hi - lo) / 255
+/// up) whose last step reaches hi as the traversal computes it.
+void grid_axis(float lo, float hi, float& origin, float& scale) {
+    origin = lo;
+    scale = (hi - lo) / kSteps;
+    while (dequantise(origin, scale, 255) < hi)
+        scale = std::max(std::nextafter(scale, std::numeric_limits<float>::infinity()), scale * (1.0f + 0x1p-20f));
+}
+
+/// The greatest step whose plane is at or below lo (step 0 is the origin, at or below any child's lo).
+uint8_t step_below(float origin, float scale, float lo) {
+    if (scale == 0) return 0;
+    int q = int(std::clamp(std::floor((lo - origin) / scale), 0.0f, kSteps));
+    while (q > 0 && dequantise(origin, scale, uint8_t(q)) > lo) --q;
+    return uint8_t(q);
+}
+
+/// The least step whose plane is at or above hi (step 255 reaches the node's hi).
+uint8_t step_above(float origin, float scale, float hi) {
+    if (scale == 0) return 0;
+    int q = int(std::clamp(std::ceil((hi - origin) / scale), 0.0f, kSteps));
+    while (q < 255 && dequantise(origin, scale, uint8_t(q)) < hi) ++q;
+    return uint8_t(q);
+}
+
+class TopCollapser {
+public:
+    TopCollapser(const bvh::BinaryBvh& tree, std::vector<TopNode>& out) : tree_(tree), out_(out) {}
+
+    void run() {
+        const bvh::Bvh2Node& root = tree_.nodes[0];
+        out_.push_back(empty_node());
+        if (root.is_leaf()) {
+            const uint32_t kids[1] = {0};
+            fill_node(0, kids, 1);
+            return;
+        }
+        fill_from(0, 0);
+    }
+
+private:
+    static TopNode empty_node() {
+        TopNode n{};
+        for (uint32_t& c : n.child) c = TopRef::kEmpty;
+        for (int a = 0; a < 3; ++a)
+            for (int j = 0; j < kTopWidth; ++j) n.q[2 * a][j] = 255;  // an unused slot is also masked out
+        return n;
+    }
+
+    /// Fills wide node `index` standing for binary inner node `bin`: its inner
+    /// children get consecutive nodes, then their subtrees are filled.
+    void fill_from(uint32_t index, uint32_t bin) {
+        uint32_t kids[kTopWidth];
+        int count = 2;
+        kids[0] = tree_.nodes[bin].index;
+        kids[1] = kids[0] + 1;
+        while (count < kTopWidth) {  // open the largest inner child
+            int best = -1;
+            float best_area = -1;
+            for (int j = 0; j < count; ++j) {
+                const bvh::Bvh2Node& k = tree_.nodes[kids[j]];
+                if (!k.is_leaf() && k.bbox().area() > best_area) best = j, best_area = k.bbox().area();
+            }
+            if (best < 0) break;
+            const uint32_t first = tree_.nodes[kids[best]].index;
+            kids[best] = first;
+            kids[count++] = first + 1;
+        }
+        fill_node(index, kids, count);
+        for (int j = 0; j < count; ++j)
+            if (!tree_.nodes[kids[j]].is_leaf()) fill_from(out_[index].child[j], kids[j]);
+    }
+
+    /// Writes the grid, the children's steps and refs of node `index` (new nodes for inner children).
+    void fill_node(uint32_t index, const uint32_t* kids, int count) {
+        BBox all;
+        for (int j = 0; j < count; ++j) all.extend(tree_.nodes[kids[j]].bbox());
+        TopNode& node = out_[index];
+        for (int a = 0; a < 3; ++a) grid_axis(all.lo[a], all.hi[a], node.origin[a], node.scale[a]);
+        for (int j = 0; j < count; ++j)
+            for (int a = 0; a < 3; ++a) {
+                node.q[2 * a][j] = step_below(node.origin[a], node.scale[a], tree_.nodes[kids[j]].lo[a]);
+                node.q[2 * a + 1][j] = step_above(node.origin[a], node.scale[a], tree_.nodes[kids[j]].hi[a]);
+            }
+        for (int j = 0; j < count; ++j) {  // appending nodes may move `node`: indexed from here on
+            const bvh::Bvh2Node& k = tree_.nodes[kids[j]];
+            uint32_t ref = uint32_t(out_.size());
+            if (k.is_leaf()) {
+                if (k.index + k.count > TopRef::kMaxRecords)
+                    throw std::length_error("instancing: more placements in one group than a top level indexes");
+                ref = TopRef::leaf(k.index, k.count);
+            } else {
+                out_.push_back(empty_node());
+            }
+            out_[index].child[j] = ref;
+        }
+    }
+
+    const bvh::BinaryBvh& tree_;
+    std::vector<TopNode>& out_;
+};
+
+}  // namespace
+
+std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree) {
+    std::vector<TopNode> nodes;
+    if (tree.empty()) return nodes;
+    // A binary tree of m nodes has (m - 1) / 2 inner nodes; a wide node opens up to N - 1 of them.
+    nodes.reserve(tree.nodes.size() / 2 / (kTopWidth - 1) + 2);
+    TopCollapser(tree, nodes).run();
+    return nodes;
+}
+
+}  // namespace raysift::instance

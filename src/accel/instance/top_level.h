@@ -1,0 +1,131 @@
+// The wide top level of the two-level structure: a group's binary BVH over
+// its placements collapsed into N-wide nodes (the collapse of Wald, Benthin
+// and Boulos, "Getting rid of packets", IRT 2008, as accel/bvh/wide_bvh.h
+// does for triangles), whose child boxes are quantised to 8 bits per plane
+// against the node's own box and rounded outward, after Ylitie, Karras and
+// Laine, "Efficient incoherent ray traversal on GPUs through compressed wide
+// BVHs" (HPG 2017). One ray is tested against all N children at once with
+// Ize's robust slabs (accel/bvh/ray_box.h) on the dequantised planes.
+//
+// A dequantised plane is origin + q * scale, one product and one sum in
+// float, in the same order at build and at trace time (no contraction:
+// -ffp-contract=off), so the build can check that every plane it stores lies
+// outside the child's true box. The slab test on that box is then the
+// robust test on a box holding the child.
+//
+// N is 8 where AVX2 is compiled (one 256-bit test per node), 4 otherwise
+// (SSE4.1, which x86-64-v2 has).
+#pragma once
+
+#include <immintrin.h>
+
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+#include "accel/bvh/binary_bvh.h"
+#include "accel/bvh/wide_kernels.h"
+
+namespace raysift::instance {
+
+#if defined(__AVX2__)
+inline constexpr int kTopWidth = 8;
+#else
+inline constexpr int kTopWidth = 4;
+#endif
+
+/// A child of a top node: an inner node's index, or a leaf (top bit) of
+/// count() records from first(); kEmpty for an unused slot.
+struct TopRef {
+    static constexpr uint32_t kLeafBit = 0x80000000u;
+    static constexpr uint32_t kEmpty = 0xFFFFFFFFu;
+    static constexpr uint32_t kCountBits = 4;  ///< up to 16 records per leaf
+    /// Records per level a leaf can index.
+    static constexpr uint32_t kMaxRecords = 1u << (31 - kCountBits);
+
+    static uint32_t leaf(uint32_t first, uint32_t count) { return kLeafBit | first << kCountBits | (count - 1); }
+    static bool is_leaf(uint32_t ref) { return ref & kLeafBit; }
+    static uint32_t first(uint32_t ref) { return (ref & ~kLeafBit) >> kCountBits; }
+    static uint32_t count(uint32_t ref) { return (ref & ((1u << kCountBits) - 1)) + 1; }
+};
+
+/// An N-wide node: the box of its children (origin, and scale per step of
+/// the 8-bit grid), the children's planes on that grid in rows lo.x, hi.x,
+/// lo.y, hi.y, lo.z, hi.z, and the child refs. 64 bytes at N = 4, 104 at 8.
+struct TopNode {
+    float origin[3];
+    float scale[3];
+    uint8_t q[6][kTopWidth];
+    uint32_t child[kTopWidth];
+};
+
+/// The plane a grid step stands for: origin + q * scale, as the traversal computes it.
+inline float dequantise(float origin, float scale, uint8_t q) {
+    return origin + float(q) * scale;
+}
+
+/// Collapses `tree` (a leaf's range indexes the records directly) into wide
+/// nodes, nodes[0] the root (a lone leaf gets a root of one child).
+/// std::length_error beyond TopRef::kMaxRecords records.
+std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree);
+
+/// The per-ray part of the node test: the slab test's ray and which row is the near plane per axis.
+struct TopRay {
+    bvh::BoxRay box;
+    int near_row[3], far_row[3];
+
+    explicit TopRay(const Ray& r) : box(r) {
+        for (int a = 0; a < 3; ++a) {
+            near_row[a] = 2 * a + box.near_hi[a];
+            far_row[a] = 2 * a + 1 - box.near_hi[a];
+        }
+    }
+};
+
+namespace detail {
+
+using Lanes = bvh::detail::Lanes<kTopWidth>;
+
+/// N grid steps as floats.
+inline Lanes::V load_steps(const uint8_t* q) {
+#if defined(__AVX2__)
+    return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(q))));
+#else
+    int32_t word;
+    std::memcpy(&word, q, 4);
+    return _mm_cvtepi32_ps(_mm_cvtepu8_epi32(_mm_cvtsi32_si128(word)));
+#endif
+}
+
+/// The mask of the slots that hold a child.
+inline uint32_t used_slots(const TopNode& node) {
+#if defined(__AVX2__)
+    const __m256i refs = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(node.child));
+    return ~uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(refs, _mm256_set1_epi32(-1))))) & 0xFFu;
+#else
+    const __m128i refs = _mm_loadu_si128(reinterpret_cast<const __m128i*>(node.child));
+    return ~uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(refs, _mm_set1_epi32(-1))))) & 0xFu;
+#endif
+}
+
+}  // namespace detail
+
+/// Tests the ray against every child of `node` in [tmin, tmax]: the mask of
+/// the children hit, their entry distances written to tnear (N floats, aligned).
+inline uint32_t intersect_top_node(const TopNode& node, const TopRay& r, float tmax, float* tnear) {
+    using L = detail::Lanes;
+    L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+    for (int a = 0; a < 3; ++a) {
+        const L::V origin = L::set1(node.origin[a]), scale = L::set1(node.scale[a]);
+        const L::V org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
+        const L::V near_plane = L::add(origin, L::mul(detail::load_steps(node.q[r.near_row[a]]), scale));
+        const L::V far_plane = L::add(origin, L::mul(detail::load_steps(node.q[r.far_row[a]]), scale));
+        tn = L::max(L::mul(L::sub(near_plane, org), inv), tn);  // tn when the product is NaN
+        tf = L::min(L::mul(L::sub(far_plane, org), inv), tf);
+    }
+    tf = L::add(tf, L::mul(L::abs(tf), L::set1(bvh::kFarWidening)));
+    L::store(tnear, tn);
+    return L::le_mask(tn, tf) & detail::used_slots(node);
+}
+
+}  // namespace raysift::instance
