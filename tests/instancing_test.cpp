@@ -226,8 +226,8 @@ BBox check_top_subtree(const std::vector<instance::TopNode>& nodes, uint32_t ref
         if (node.child[j] == TopRef::kEmpty) continue;
         const BBox below = check_top_subtree(nodes, node.child[j], tree, boxes, reached);
         for (int a = 0; a < 3; ++a) {
-            EXPECT_LE(instance::dequantise(node.origin[a], node.scale[a], node.q[2 * a][j]), below.lo[a]);
-            EXPECT_GE(instance::dequantise(node.origin[a], node.scale[a], node.q[2 * a + 1][j]), below.hi[a]);
+            EXPECT_LE(instance::dequantise(node.origin[a], node.exponent[a], node.q[2 * a][j]), below.lo[a]);
+            EXPECT_GE(instance::dequantise(node.origin[a], node.exponent[a], node.q[2 * a + 1][j]), below.hi[a]);
         }
         under.extend(below);
     }

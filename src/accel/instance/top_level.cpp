@@ -14,29 +14,31 @@ namespace raysift::instance {
 namespace {
 
 constexpr float kSteps = 255.0f;
+constexpr int kLeastExponent = -126, kGreatestExponent = 127;
 
-/// The grid of one axis: origin = lo, and the least scale (from (hi - lo) / 255
-/// up) whose last step reaches hi as the traversal computes it.
-void grid_axis(float lo, float hi, float& origin, float& scale) {
+/// The grid of one axis: origin = lo, and the least step 2^e whose last
+/// grid point reaches hi as the traversal computes it.
+void grid_axis(float lo, float hi, float& origin, int8_t& exponent) {
     origin = lo;
-    scale = (hi - lo) / kSteps;
-    while (dequantise(origin, scale, 255) < hi)
-        scale = std::max(std::nextafter(scale, std::numeric_limits<float>::infinity()), scale * (1.0f + 0x1p-20f));
+    const float wanted = (hi - lo) / kSteps;
+    int e = wanted > 0 ? std::clamp(int(std::ceil(std::log2(wanted))), kLeastExponent, kGreatestExponent)
+                       : kLeastExponent;
+    while (e > kLeastExponent && dequantise(lo, int8_t(e - 1), 255) >= hi) --e;
+    while (e < kGreatestExponent && dequantise(lo, int8_t(e), 255) < hi) ++e;
+    exponent = int8_t(e);
 }
 
 /// The greatest step whose plane is at or below lo (step 0 is the origin, at or below any child's lo).
-uint8_t step_below(float origin, float scale, float lo) {
-    if (scale == 0) return 0;
-    int q = int(std::clamp(std::floor((lo - origin) / scale), 0.0f, kSteps));
-    while (q > 0 && dequantise(origin, scale, uint8_t(q)) > lo) --q;
+uint8_t step_below(float origin, int8_t e, float lo) {
+    int q = int(std::clamp(std::floor((lo - origin) / step_of(e)), 0.0f, kSteps));
+    while (q > 0 && dequantise(origin, e, uint8_t(q)) > lo) --q;
     return uint8_t(q);
 }
 
 /// The least step whose plane is at or above hi (step 255 reaches the node's hi).
-uint8_t step_above(float origin, float scale, float hi) {
-    if (scale == 0) return 0;
-    int q = int(std::clamp(std::ceil((hi - origin) / scale), 0.0f, kSteps));
-    while (q < 255 && dequantise(origin, scale, uint8_t(q)) < hi) ++q;
+uint8_t step_above(float origin, int8_t e, float hi) {
+    int q = int(std::clamp(std::ceil((hi - origin) / step_of(e)), 0.0f, kSteps));
+    while (q < 255 && dequantise(origin, e, uint8_t(q)) < hi) ++q;
     return uint8_t(q);
 }
 
@@ -93,11 +95,11 @@ private:
         BBox all;
         for (int j = 0; j < count; ++j) all.extend(tree_.nodes[kids[j]].bbox());
         TopNode& node = out_[index];
-        for (int a = 0; a < 3; ++a) grid_axis(all.lo[a], all.hi[a], node.origin[a], node.scale[a]);
+        for (int a = 0; a < 3; ++a) grid_axis(all.lo[a], all.hi[a], node.origin[a], node.exponent[a]);
         for (int j = 0; j < count; ++j)
             for (int a = 0; a < 3; ++a) {
-                node.q[2 * a][j] = step_below(node.origin[a], node.scale[a], tree_.nodes[kids[j]].lo[a]);
-                node.q[2 * a + 1][j] = step_above(node.origin[a], node.scale[a], tree_.nodes[kids[j]].hi[a]);
+                node.q[2 * a][j] = step_below(node.origin[a], node.exponent[a], tree_.nodes[kids[j]].lo[a]);
+                node.q[2 * a + 1][j] = step_above(node.origin[a], node.exponent[a], tree_.nodes[kids[j]].hi[a]);
             }
         for (int j = 0; j < count; ++j) {  // appending nodes may move `node`: indexed from here on
             const bvh::Bvh2Node& k = tree_.nodes[kids[j]];

@@ -7,11 +7,12 @@
 // BVHs" (HPG 2017). One ray is tested against all N children at once with
 // Ize's robust slabs (accel/bvh/ray_box.h) on the dequantised planes.
 //
-// A dequantised plane is origin + q * scale, one product and one sum in
-// float, in the same order at build and at trace time (no contraction:
-// -ffp-contract=off), so the build can check that every plane it stores lies
-// outside the child's true box. The slab test on that box is then the
-// robust test on a box holding the child.
+// A dequantised plane is origin + q * 2^e (a power-of-two step, as Ylitie
+// et al.'s, so the product is exact), one sum rounded in float, in the same
+// order at build and at trace time (no contraction: -ffp-contract=off), so
+// the build can check that every plane it stores lies outside the child's
+// true box. The slab test on that box is then the robust test on a box
+// holding the child.
 //
 // N is 8 where AVX2 is compiled (one 256-bit test per node), 4 otherwise
 // (SSE4.1, which x86-64-v2 has).
@@ -19,6 +20,7 @@
 
 #include <immintrin.h>
 
+#include <bit>
 #include <cstdint>
 #include <cstring>
 #include <vector>
@@ -49,19 +51,26 @@ struct TopRef {
     static uint32_t count(uint32_t ref) { return (ref & ((1u << kCountBits) - 1)) + 1; }
 };
 
-/// An N-wide node: the box of its children (origin, and scale per step of
-/// the 8-bit grid), the children's planes on that grid in rows lo.x, hi.x,
-/// lo.y, hi.y, lo.z, hi.z, and the child refs. 64 bytes at N = 4, 104 at 8.
+/// An N-wide node: its 8-bit grid per axis (the origin and the step 2^exponent),
+/// the children's planes on that grid in rows lo.x, hi.x, lo.y, hi.y, lo.z,
+/// hi.z, and the child refs. 56 bytes at N = 4, 96 at 8.
 struct TopNode {
     float origin[3];
-    float scale[3];
+    int8_t exponent[3];  ///< -126..127: the step is a normal float
+    uint8_t unused = 0;
     uint8_t q[6][kTopWidth];
     uint32_t child[kTopWidth];
 };
+static_assert(sizeof(TopNode) == 16 + 10 * kTopWidth, "a top node is its grid, its steps and its refs");
 
-/// The plane a grid step stands for: origin + q * scale, as the traversal computes it.
-inline float dequantise(float origin, float scale, uint8_t q) {
-    return origin + float(q) * scale;
+/// The grid step 2^e, built from its bits.
+inline float step_of(int8_t e) {
+    return std::bit_cast<float>(uint32_t(e + 127) << 23);
+}
+
+/// The plane a grid step stands for: origin + q * step (the product exact), as the traversal computes it.
+inline float dequantise(float origin, int8_t e, uint8_t q) {
+    return origin + float(q) * step_of(e);
 }
 
 /// Collapses `tree` (a leaf's range indexes the records directly) into wide
@@ -116,7 +125,7 @@ inline uint32_t intersect_top_node(const TopNode& node, const TopRay& r, float t
     using L = detail::Lanes;
     L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
     for (int a = 0; a < 3; ++a) {
-        const L::V origin = L::set1(node.origin[a]), scale = L::set1(node.scale[a]);
+        const L::V origin = L::set1(node.origin[a]), scale = L::set1(step_of(node.exponent[a]));
         const L::V org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
         const L::V near_plane = L::add(origin, L::mul(detail::load_steps(node.q[r.near_row[a]]), scale));
         const L::V far_plane = L::add(origin, L::mul(detail::load_steps(node.q[r.far_row[a]]), scale));
