@@ -34,7 +34,7 @@ using InstanceHit = HitIds;
 struct InstancedOptions {
     std::string bottom = "bvh8";  ///< the registered structure built per geometry
     AccelConfig bottom_config{};
-    uint32_t top_max_leaf = 4;    ///< placements per top-level leaf (1..16)
+    uint32_t top_max_leaf = 4;    ///< placements per top-level leaf (1..16) where a level places only geometries
     bool top_morton = false;      ///< the top levels by the Morton builder (LBVH) instead of binned SAH
     /// One top level over every leaf placement with its composed map, as
     /// Embree's one instance level, instead of one level per group.
@@ -73,7 +73,7 @@ protected:
                      TraversalCounters* counters) const override;
 
 private:
-    /// One group's top level (src/accel/instance/): a binary BVH whose leaves index its records.
+    /// One group's top level (src/accel/instance/): a wide BVH whose leaves index its records.
     struct Level;
     /// A geometry's cover boxes, tested before its structure is called.
     struct Gate;

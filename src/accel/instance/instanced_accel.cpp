@@ -74,7 +74,6 @@ BBox placed_box(const Affine& m, const std::vector<BBox>& cover) {
     return out;
 }
 
-/// The top level over placement boxes: binned SAH (16 bins, Wald's count) or Morton.
 /// The top level over placement boxes (binned SAH, 16 bins as Wald, or Morton), at most max_leaf per leaf.
 bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> centres, bool morton, uint32_t max_leaf) {
     if (morton) {
@@ -206,8 +205,10 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
     });
     // A group placement is entered through its level's own root node, dearer
     // than a geometry's gate test: a level that places groups has one placement per leaf.
-    const bool places_groups = std::any_of(entries.begin(), entries.end(), [](const Entry& e) { return e.object & kGroupBit; });
-    bvh::BinaryBvh tree = build_top(boxes.span(), centres.span(), options_.top_morton, places_groups ? 1 : options_.top_max_leaf);
+    const bool places_groups =
+        std::any_of(entries.begin(), entries.end(), [](const Entry& e) { return e.object & kGroupBit; });
+    bvh::BinaryBvh tree = build_top(boxes.span(), centres.span(), options_.top_morton,
+                                    places_groups ? 1 : options_.top_max_leaf);
     boxes = {};
     centres = {};
     // The records in leaf order, so that a leaf indexes them directly.
