@@ -211,12 +211,19 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
                                     places_groups ? 1 : options_.top_max_leaf);
     boxes = {};
     centres = {};
-    // The records in leaf order, so that a leaf indexes them directly.
-    level.records = bvh::detail::BuildArray<Record>(tree.prims.size());
+    // The records in leaf order, so that a leaf indexes them directly: the
+    // placements read in their own order and each record stored at its slot
+    // (independent stores, where reading in leaf order waits on two misses each).
+    if (tree.prims.size() != entries.size()) throw std::logic_error("instancing: the top level lost a placement");
+    bvh::detail::BuildArray<uint32_t> slot(entries.size());
     parallel_for(tree.prims.size(), 4096, [&](size_t lo, size_t hi) {
-        for (size_t k = lo; k < hi; ++k) {
-            const Entry& e = entries[tree.prims[k]];
-            level.records[k] = {e.to_parent->inverse(), e.object, e.offset};
+        for (size_t k = lo; k < hi; ++k) slot[tree.prims[k]] = uint32_t(k);
+    });
+    level.records = bvh::detail::BuildArray<Record>(tree.prims.size());
+    parallel_for(entries.size(), 4096, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) {
+            const Entry& e = entries[i];
+            level.records[slot[i]] = {e.to_parent->inverse(), e.object, e.offset};
         }
     });
     level.cover = tree_cover(tree.nodes);
