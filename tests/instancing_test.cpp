@@ -323,6 +323,24 @@ TEST(InstancingAccel, CoplanarPlacementsOfAFlatQuad) {
     }
 }
 
+TEST(InstancingAccel, LevelsOfOnePlacement) {
+    // A root placing one group that places one mirrored, stretched mesh: every
+    // top level is a lone leaf under a root node of one child.
+    InstancedScene s;
+    s.name = "lone";
+    s.geometries.push_back(random_triangles(120, 3));
+    s.groups.push_back({"root", {place(ObjectRef::Kind::group, 1, Affine::translation({3, -2, 1}) *
+                                                                    Affine::rotation(normalize(Vec3{1, 2, 3}), 40.0f))}});
+    s.groups.push_back({"one", {place(ObjectRef::Kind::geometry, 0, Affine::scaling({-2.0f, 0.5f, 1.5f}))}});
+    const auto rays = rays_through(s.bounds(), test::scaled(600), 9);
+    for (const char* nesting : {"keep", "collapse"}) {
+        AccelConfig config;
+        config.params["nesting"] = nesting;
+        const InstancedAccel accel(s, instanced_options("bvh8", config));
+        expect_matches_reference(s, accel, rays, std::string("lone, nesting=") + nesting);
+    }
+}
+
 TEST(InstancingAccel, AgreesWithTheFlattenedSceneUnderBruteForce) {
     const InstancedScene scene = random_instanced(21, 30, true);
     std::vector<uint64_t> first;
