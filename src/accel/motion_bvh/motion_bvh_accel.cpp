@@ -22,21 +22,34 @@ namespace {
 using bvh::BoxRay;
 using bvh::kFarWidening;
 
+/// The scale of 1/dir for the far planes: at least the widening of
+/// bvh/ray_box.h (2 gamma(3), about 3 ulps of 1) plus the rounding of the
+/// product itself, rounded up to 8 ulps of 1 (2^-20).
+inline constexpr float kFarScale = 1.0f + 0x1p-20f;
+
 /// One ray at one time: the slab test's ray, the lane kernel's ray, and
 /// where the time falls among the scene's steps (step k and weight w of
-/// Scene::position_at).
+/// Scene::position_at). A ray with tmin >= 0 widens its far distances
+/// through inv_far (1/dir times kFarScale): a far distance below 0 misses
+/// whether widened or not, one above it grows by more than bvh8's widening,
+/// so no box the widened test keeps is lost, and the node test saves three
+/// dependent operations. A ray with tmin < 0 widens the far distance after
+/// the slab test, as bvh8 does.
 template <int N>
 struct MotionRay {
     BoxRay box;
     LaneRay lane;
     int near_row[3], far_row[3];
+    float inv_far[3];
+    bool widen_after;
     float time = 0, w = 0;
     uint32_t step = 0;
 
-    MotionRay(const Ray& r, float t, uint32_t steps) : box(r), lane(r), time(t) {
+    MotionRay(const Ray& r, float t, uint32_t steps) : box(r), lane(r), widen_after(!(r.tmin >= 0)), time(t) {
         for (int a = 0; a < 3; ++a) {
             near_row[a] = 2 * a + box.near_hi[a];
             far_row[a] = 2 * a + 1 - box.near_hi[a];
+            inv_far[a] = widen_after ? box.inv_dir[a] : box.inv_dir[a] * kFarScale;
         }
         if (steps >= 2) {
             const float f = std::clamp(t, 0.0f, 1.0f) * float(steps - 1);
@@ -49,6 +62,23 @@ struct MotionRay {
 template <int N>
 inline constexpr bool kLanes = N == 4 || simd::kHave8;
 
+/// A plane line `base + slope * time` in N lanes: one fused multiply-add
+/// where the target has it (rounded once instead of twice; the 64-ulp
+/// widening of the planes covers either).
+template <int N>
+inline auto plane_at(typename bvh::detail::Lanes<N>::V base, typename bvh::detail::Lanes<N>::V slope,
+                     typename bvh::detail::Lanes<N>::V time) {
+#if defined(__FMA__)
+    if constexpr (N == 8)
+        return _mm256_fmadd_ps(slope, time, base);
+    else
+        return _mm_fmadd_ps(slope, time, base);
+#else
+    using L = bvh::detail::Lanes<N>;
+    return L::add(base, L::mul(slope, time));
+#endif
+}
+
 /// The ray against every child of `node` at its time (kLinear) or against
 /// the start boxes (static boxes); returns the mask of hit children and
 /// writes their entry distances to tnear.
@@ -58,7 +88,7 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
     const TimeRows<N>* times = kLinear && node.times != MotionNode<N>::kShared ? &bvh.node_times[node.times] : nullptr;
     if constexpr (kLanes<N>) {
         using L = bvh::detail::Lanes<N>;
-        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(r.widen_after ? tmax : bvh::widen_far(tmax));
         const typename L::V time = L::set1(r.time);
         uint32_t in_time = (1u << N) - 1;
         if (kLinear && times)
@@ -66,14 +96,14 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
         for (int a = 0; a < 3; ++a) {
             auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
             if constexpr (kLinear) {
-                near = L::add(near, L::mul(L::load(node.rows[kDelta + r.near_row[a]]), time));
-                far = L::add(far, L::mul(L::load(node.rows[kDelta + r.far_row[a]]), time));
+                near = plane_at<N>(near, L::load(node.rows[kDelta + r.near_row[a]]), time);
+                far = plane_at<N>(far, L::load(node.rows[kDelta + r.far_row[a]]), time);
             }
-            const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
-            tn = L::max(L::mul(L::sub(near, org), inv), tn);
-            tf = L::min(L::mul(L::sub(far, org), inv), tf);
+            const auto org = L::set1(r.box.org[a]);
+            tn = L::max(L::mul(L::sub(near, org), L::set1(r.box.inv_dir[a])), tn);
+            tf = L::min(L::mul(L::sub(far, org), L::set1(r.inv_far[a])), tf);
         }
-        tf = L::add(tf, L::mul(L::abs(tf), L::set1(kFarWidening)));
+        if (r.widen_after) tf = L::add(tf, L::mul(L::abs(tf), L::set1(kFarWidening)));
         L::store(tnear, tn);
         return L::le_mask(tn, tf) & in_time;
     } else {
@@ -244,6 +274,15 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
                 mask &= mask - 1;
                 if (!mask) {
                     cur = node.child[first];
+                    continue;
+                }
+                if (!(mask & (mask - 1))) {  // two: the nearer next, the farther pushed, without a branch
+                    const int second = std::countr_zero(mask);
+                    const bool swap = kQuery == Query::any || tnear[second] <= tnear[first];
+                    const int next = swap ? second : first, later = swap ? first : second;
+                    stack[sp++] = {node.child[later].bits, tnear[later]};
+                    prefetch_child(bvh, node.child[later]);
+                    cur = node.child[next];
                     continue;
                 }
                 const int base = sp;
