@@ -183,28 +183,88 @@ inline bool intersect_moving_run(const TriangleBlock* a, const TriangleBlock* b,
     return changed;
 }
 
-/// An indexed leaf at the ray's time: its triangles' vertices at steps k and
-/// k + 1 gathered into blocks (empty lanes gather the NaN vertex), then the
-/// same test as stored blocks.
+/// Vertex i of the four triangles of `ib` at steps k and k + 1 (the step
+/// the ray's time falls in), as rows by axis: ak[axis] and bk[axis], lane l
+/// the vertex of triangle l. Each vertex's two steps are 24 adjacent bytes
+/// (MotionBvh::vertices): two unaligned loads of four floats, (x y z x') and
+/// (z x' y' z'), and two 4x4 transposes.
+RAYSIFT_LANE_INLINE void gather_vertex(const float* vertices, const IndexBlock& ib, int i, size_t steps, uint32_t step,
+                                       __m128 ak[3], __m128 bk[3]) {
+    __m128 lo[4], hi[4];
+    for (int l = 0; l < 4; ++l) {
+        const float* p = vertices + (size_t(ib.v[i][l]) * steps + step) * 3;
+        lo[l] = _mm_loadu_ps(p);
+        hi[l] = _mm_loadu_ps(p + 2);
+    }
+    _MM_TRANSPOSE4_PS(lo[0], lo[1], lo[2], lo[3]);
+    _MM_TRANSPOSE4_PS(hi[0], hi[1], hi[2], hi[3]);
+    ak[0] = lo[0], ak[1] = lo[1], ak[2] = lo[2];
+    bk[0] = hi[1], bk[1] = hi[2], bk[2] = hi[3];
+}
+
+/// The scalar vertex v of triangle l of `ib` at the ray's time, as Scene::position_at places it.
+inline Vec3 indexed_vertex(const float* vertices, const IndexBlock& ib, int v, int l, size_t steps, uint32_t step,
+                           float w) {
+    const float* p = vertices + (size_t(ib.v[v][l]) * steps + step) * 3;
+    return lerp(Vec3{p[0], p[1], p[2]}, Vec3{p[3], p[4], p[5]}, w);
+}
+
+/// W / 4 IndexBlocks at the ray's time: their vertices at steps k and k + 1
+/// gathered straight into lanes (empty lanes gather the NaN vertex) and
+/// interpolated as intersect_moving_blocks does, then the lane kernel; a hit
+/// lane whose triangle has zero area at this time is dropped.
+template <int W, Query kQuery>
+RAYSIFT_LANE_INLINE bool intersect_indexed_blocks(const float* vertices, const IndexBlock* ib, size_t steps,
+                                                  uint32_t step, const LaneRay& r, float w, float tmin, Hit& best) {
+    const int axis[3] = {r.w.kx, r.w.ky, r.w.kz};
+    const float org[3] = {r.ox, r.oy, r.oz};
+    const simd::F<W> wa = simd::splat<W>(1.0f - w), wb = simd::splat<W>(w);
+    simd::Vertices<W> d;
+    simd::F<W>* out[3] = {d.x, d.y, d.z};
+    for (int i = 0; i < 3; ++i) {
+        simd::F<W> a[3], b[3];
+        __m128 a0[3], b0[3];
+        gather_vertex(vertices, ib[0], i, steps, step, a0, b0);
+        if constexpr (W == 4) {
+            for (int k = 0; k < 3; ++k) a[k] = simd::F<4>(a0[k]), b[k] = simd::F<4>(b0[k]);
+        } else {
+            __m128 a1[3], b1[3];
+            gather_vertex(vertices, ib[1], i, steps, step, a1, b1);
+            for (int k = 0; k < 3; ++k)
+                a[k] = simd::F<8>(_mm256_set_m128(a1[k], a0[k])), b[k] = simd::F<8>(_mm256_set_m128(b1[k], b0[k]));
+        }
+        for (int k = 0; k < 3; ++k) out[k][i] = (a[axis[k]] * wa + b[axis[k]] * wb) - org[k];
+    }
+    simd::Hits<W> h;
+    if (!simd::intersect<W>(d, r.shear<W>(), simd::splat<W>(tmin), simd::splat<W>(best.t), simd::kAll<W>, h))
+        return false;
+    for (uint32_t m = h.mask; m; m &= m - 1) {
+        const int l = std::countr_zero(m);
+        const IndexBlock& blk = ib[l / 4];
+        if (is_degenerate(indexed_vertex(vertices, blk, 0, l % 4, steps, step, w),
+                          indexed_vertex(vertices, blk, 1, l % 4, steps, step, w),
+                          indexed_vertex(vertices, blk, 2, l % 4, steps, step, w)))
+            h.mask &= ~(1u << l);
+    }
+    return take_hit<kQuery, W>(h, [ib](int l) { return ib[l / 4].prim[l % 4]; }, best);
+}
+
+/// An indexed leaf (one or two IndexBlocks) at the ray's time.
 template <int N, Query kQuery>
 inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, MotionRef leaf, const MotionRay<N>& r, Hit& best) {
-    TriangleBlock a[2], b[2];
     const IndexBlock* ib = &bvh.index_blocks[leaf.first_block()];
-    const size_t steps = bvh.time_steps;
     const float* vertices = bvh.vertices.data();
-    const uint32_t blocks = leaf.blocks();
-    for (uint32_t k = 0; k < blocks; ++k)
-        for (int l = 0; l < TriangleBlock::kWidth; ++l) {
-            a[k].prim[l] = ib[k].prim[l];
-            for (int v = 0; v < 3; ++v) {
-                const float* p = vertices + (size_t(ib[k].v[v][l]) * steps + r.step) * 3;
-                for (int axis = 0; axis < 3; ++axis) {
-                    a[k].v[v][axis][l] = p[axis];
-                    b[k].v[v][axis][l] = p[3 + axis];
-                }
-            }
+    const size_t steps = bvh.time_steps;
+    if constexpr (simd::kHave8)
+        if (leaf.blocks() == 2)
+            return intersect_indexed_blocks<8, kQuery>(vertices, ib, steps, r.step, r.lane, r.w, r.box.tmin, best);
+    bool changed = false;
+    for (uint32_t k = 0; k < leaf.blocks(); ++k)
+        if (intersect_indexed_blocks<4, kQuery>(vertices, ib + k, steps, r.step, r.lane, r.w, r.box.tmin, best)) {
+            changed = true;
+            if constexpr (kQuery == Query::any) return true;
         }
-    return intersect_moving_run<kQuery>(a, b, blocks, r.lane, r.w, r.box.tmin, best);
+    return changed;
 }
 
 /// The ray against a leaf at its time (kMoving) or against its one step.
