@@ -292,6 +292,24 @@ TEST(Motion, MotionBvhIsTheSameForAnyThreadCount) {
     EXPECT_EQ(std::memcmp(hits[0].data(), hits[1].data(), rays.size() * sizeof(Hit)), 0) << "the same hits";
 }
 
+TEST(Motion, RaysAtTheTimeSegmentBoundaryAgree) {
+    // On fast motion the root splits time, so the tree has one root per time
+    // segment and a ray starts at the one its time falls in; at the boundary
+    // (and one ulp either side) either root must give brute force's hits.
+    const Scene scene = builtin_scene("moving-fast");
+    const auto accel = build_accel("motion-bvh", scene);
+    double segments = 0;
+    for (const auto& [name, value] : accel->stats().figures)
+        if (name == "time_segments") segments = value;
+    ASSERT_GE(segments, 2.0) << "the root splits time on fast motion";
+    const auto rays = rays_into(scene, scaled(96), 93);
+    std::vector<float> times(rays.size());
+    for (size_t i = 0; i < times.size(); ++i)
+        times[i] = i % 3 == 0 ? 0.5f : i % 3 == 1 ? std::nextafter(0.5f, 0.0f) : std::nextafter(0.5f, 1.0f);
+    for (const RegistryVariant& v : motion_variants())
+        if (v.info->name == "motion-bvh") expect_agrees_at_times(v, scene, rays, times, "boundary " + v.label());
+}
+
 TEST(Motion, MovingBuiltinsAreDeterministicAndTraceLikeBruteForce) {
     for (const char* name : {"moving-fast", "moving-slow"}) {
         const Scene a = builtin_scene(name), b = builtin_scene(name);

@@ -352,20 +352,42 @@ public:
         : bin_(binary), scene_(scene), linear_(out.linear), moving_(scene.moving()), out_(out) {}
 
     void run() {
-        out_.nodes.push_back(empty_node());
-        const BinaryNode& root = bin_.nodes[0];
-        if (root.is_leaf()) {
-            set_child(0, 0, root);
-            const uint32_t kid = 0;
-            set_times(0, root, &kid, 1);
-            out_.nodes[0].child[0] = emit_leaf(0);
-        } else {
-            fill_node(0, 0);
+        std::vector<uint32_t> tops;
+        segment_roots(0, tops);
+        for (uint32_t bin : tops) {
+            const BinaryNode& b = bin_.nodes[bin];
+            out_.segments.push_back({b.t1, root_of(bin)});
         }
         fill_blocks();
     }
 
 private:
+    /// The binary nodes below the temporal splits at the top of the tree, in
+    /// time order: the roots of the time segments.
+    void segment_roots(uint32_t bin, std::vector<uint32_t>& tops) const {
+        const BinaryNode& b = bin_.nodes[bin];
+        if (!b.is_leaf() && bin_.nodes[b.first].t1 < b.t1) {  // a temporal split: its halves end before it
+            segment_roots(b.first, tops);
+            segment_roots(b.first + 1, tops);
+        } else {
+            tops.push_back(bin);
+        }
+    }
+
+    /// A segment's root: a node over binary node `bin`, or a node holding the one leaf.
+    MotionRef root_of(uint32_t bin) {
+        const uint32_t index = uint32_t(out_.nodes.size());
+        out_.nodes.push_back(empty_node());
+        const BinaryNode& b = bin_.nodes[bin];
+        if (b.is_leaf()) {
+            set_child(index, 0, b);
+            out_.nodes[index].child[0] = emit_leaf(bin);
+        } else {
+            fill_node(index, bin);
+        }
+        return MotionRef::inner(index);
+    }
+
     static MotionNode<N> empty_node() {
         MotionNode<N> n;
         const float inf = std::numeric_limits<float>::infinity();

@@ -123,9 +123,21 @@ struct MotionOptions {
     bool indexed_leaves = false;  ///< leaves index one shared copy of the vertices (moving scenes)
 };
 
+/// A time segment of the shutter, [previous segment's t1, t1], and the root
+/// of the subtree that bounds the scene over it: the tree's top temporal
+/// splits cut the shutter into segments, and a ray starts at the root of
+/// the segment its time falls in, testing no node above it.
+struct TimeSegment {
+    float t1;
+    MotionRef root;
+};
+
 template <int N>
 struct MotionBvh {
-    std::vector<MotionNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
+    std::vector<MotionNode<N>> nodes;
+    /// In time order, the last ending at 1 (one segment [0, 1] where the root
+    /// does not split time); empty for an empty scene.
+    std::vector<TimeSegment> segments;
     std::vector<TimeRows<N>> node_times;  ///< children's time ranges of the nodes that have their own
     std::vector<MotionLeaf> leaves;  ///< empty with indexed leaves (their references name their blocks)
     uint64_t leaf_count = 0;

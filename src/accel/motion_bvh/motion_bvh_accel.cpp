@@ -315,14 +315,16 @@ inline void prefetch_child(const MotionBvh<N>& bvh, MotionRef c) {
 template <int N, bool kLinear, bool kMoving, Query kQuery, bool kCount>
 Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCounters* counters) {
     Hit best;
-    if (!is_traceable(ray) || bvh.nodes.empty()) return best;
+    if (!is_traceable(ray) || bvh.segments.empty()) return best;
     best.t = ray.tmax;
     const CounterSink<kCount> sink{counters};
     const MotionRay<N> r(ray, time, bvh.time_steps);
     bool found = false;
     StackEntry stack[kStackSize];
     int sp = 0;
-    MotionRef cur = MotionRef::inner(0);
+    size_t segment = 0;  // the first whose range holds the time (time is in [0, 1])
+    while (segment + 1 < bvh.segments.size() && time > bvh.segments[segment].t1) ++segment;
+    MotionRef cur = bvh.segments[segment].root;
     while (true) {
         sink.node();
         if (!cur.is_leaf()) {
@@ -392,7 +394,7 @@ uint64_t MotionBvhAccel<N>::memory_bytes() const {
     return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.node_times.size() * sizeof(TimeRows<N>) +
            bvh_.leaves.size() * sizeof(MotionLeaf) +
            bvh_.blocks.size() * sizeof(TriangleBlock) + bvh_.index_blocks.size() * sizeof(IndexBlock) +
-           bvh_.vertices.size() * sizeof(float);
+           bvh_.vertices.size() * sizeof(float) + bvh_.segments.size() * sizeof(TimeSegment);
 }
 
 template <int N>
@@ -407,6 +409,7 @@ AccelStats MotionBvhAccel<N>::stats() const {
                  {"linear_bounds", bvh_.linear ? 1.0 : 0.0},
                  {"indexed_leaves", bvh_.indexed ? 1.0 : 0.0},
                  {"temporal_splits", double(bvh_.temporal_splits)},
+                 {"time_segments", double(bvh_.segments.size())},
                  {"refs_per_triangle", tris > 0 ? double(bvh_.references) / tris : 0.0},
                  {"bytes_per_triangle", tris > 0 ? double(memory_bytes()) / tris : 0.0},
                  {"sah_cost", bvh_.sah_cost}};
