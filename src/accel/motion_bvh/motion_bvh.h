@@ -15,7 +15,9 @@
 //   only enters the children whose range holds its time. The builder picks
 //   object or temporal splits by a motion SAH over linear bounds (the area
 //   of a linear box averaged over its time range); at the root it compares
-//   the trees both choices build.
+//   the trees both choices build. The temporal splits at the top of the tree
+//   cut the shutter into time segments, each with its own root: a ray
+//   starts at the root of its segment.
 // - Leaves index one shared copy of the vertices at every time step (as
 //   Embree's indexed motion-blur triangles do; leaves=blocks instead keeps
 //   each leaf's triangles at every step of its time range in

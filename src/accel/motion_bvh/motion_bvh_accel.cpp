@@ -1,12 +1,14 @@
 // MotionBvhAccel: ordered single-ray traversal of the motion BVH at the
-// ray's time. A node interpolates its children's linear bounds at the time
-// in N SIMD lanes (only children whose time range holds the time take
-// part; Woop, Áfra, Benthin, "STBVH", HPG 2017) and tests them with Ize's
-// robust slabs; a leaf interpolates its triangles between the two time
-// steps around the time as Scene::position_at does and tests them with the
-// lane kernel of geometry/triangle_lanes.h. The stack discipline is
-// bvh/wide_kernels.h's (hit children pushed nearest-last, entries behind the
-// current hit dropped when popped).
+// ray's time, from the root of the time segment the time falls in. A node
+// interpolates its children's linear bounds at the time in N SIMD lanes
+// (only children whose time range holds the time take part; Woop, Áfra,
+// Benthin, "STBVH", HPG 2017) and tests them with Ize's robust slabs; a
+// leaf interpolates its triangles between the two time steps around the
+// time as Scene::position_at does and tests them with the lane kernel of
+// geometry/triangle_lanes.h. The stack discipline is bvh/wide_kernels.h's
+// (hit children pushed nearest-last, two of them ordered by one comparison,
+// entries behind the current hit dropped when popped; any-hit rays keep
+// child order).
 #include "accel/motion_bvh/motion_bvh.h"
 #include "geometry/watertight.h"
 
@@ -338,7 +340,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
                     cur = node.child[first];
                     continue;
                 }
-                if (!(mask & (mask - 1))) {  // two: the nearer next, the farther pushed, without a branch
+                if (!(mask & (mask - 1))) {  // two: the nearer next, the farther pushed (no insertion loop)
                     const int second = std::countr_zero(mask);
                     const bool swap = kQuery == Query::any || tnear[second] <= tnear[first];
                     const int next = swap ? second : first, later = swap ? first : second;
