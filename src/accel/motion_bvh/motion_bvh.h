@@ -15,7 +15,9 @@
 //   only enters the children whose range holds its time. The builder picks
 //   object or temporal splits by a motion SAH over linear bounds (the area
 //   of a linear box averaged over its time range); at the root it compares
-//   the trees both choices build.
+//   the trees both choices build. The temporal splits at the top of the tree
+//   cut the shutter into time segments, each with its own root: a ray
+//   starts at the root of its segment.
 // - Leaves index one shared copy of the vertices at every time step (as
 //   Embree's indexed motion-blur triangles do; leaves=blocks instead keeps
 //   each leaf's triangles at every step of its time range in
@@ -123,9 +125,21 @@ struct MotionOptions {
     bool indexed_leaves = false;  ///< leaves index one shared copy of the vertices (moving scenes)
 };
 
+/// A time segment of the shutter, [previous segment's t1, t1], and the root
+/// of the subtree that bounds the scene over it: the tree's top temporal
+/// splits cut the shutter into segments, and a ray starts at the root of
+/// the segment its time falls in, testing no node above it.
+struct TimeSegment {
+    float t1;
+    MotionRef root;
+};
+
 template <int N>
 struct MotionBvh {
-    std::vector<MotionNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
+    std::vector<MotionNode<N>> nodes;
+    /// In time order, the last ending at 1 (one segment [0, 1] where the root
+    /// does not split time); empty for an empty scene.
+    std::vector<TimeSegment> segments;
     std::vector<TimeRows<N>> node_times;  ///< children's time ranges of the nodes that have their own
     std::vector<MotionLeaf> leaves;  ///< empty with indexed leaves (their references name their blocks)
     uint64_t leaf_count = 0;

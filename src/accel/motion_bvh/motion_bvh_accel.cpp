@@ -1,12 +1,14 @@
 // MotionBvhAccel: ordered single-ray traversal of the motion BVH at the
-// ray's time. A node interpolates its children's linear bounds at the time
-// in N SIMD lanes (only children whose time range holds the time take
-// part; Woop, Áfra, Benthin, "STBVH", HPG 2017) and tests them with Ize's
-// robust slabs; a leaf interpolates its triangles between the two time
-// steps around the time as Scene::position_at does and tests them with the
-// lane kernel of geometry/triangle_lanes.h. The stack discipline is
-// bvh/wide_kernels.h's (hit children pushed nearest-last, entries behind the
-// current hit dropped when popped).
+// ray's time, from the root of the time segment the time falls in. A node
+// interpolates its children's linear bounds at the time in N SIMD lanes
+// (only children whose time range holds the time take part; Woop, Áfra,
+// Benthin, "STBVH", HPG 2017) and tests them with Ize's robust slabs; a
+// leaf interpolates its triangles between the two time steps around the
+// time as Scene::position_at does and tests them with the lane kernel of
+// geometry/triangle_lanes.h. The stack discipline is bvh/wide_kernels.h's
+// (hit children pushed nearest-last, two of them ordered by one comparison,
+// entries behind the current hit dropped when popped; any-hit rays keep
+// child order).
 #include "accel/motion_bvh/motion_bvh.h"
 #include "geometry/watertight.h"
 
@@ -22,21 +24,34 @@ namespace {
 using bvh::BoxRay;
 using bvh::kFarWidening;
 
+/// The scale of 1/dir for the far planes: at least the widening of
+/// bvh/ray_box.h (2 gamma(3), about 3 ulps of 1) plus the rounding of the
+/// product itself, rounded up to 8 ulps of 1 (2^-20).
+inline constexpr float kFarScale = 1.0f + 0x1p-20f;
+
 /// One ray at one time: the slab test's ray, the lane kernel's ray, and
 /// where the time falls among the scene's steps (step k and weight w of
-/// Scene::position_at).
+/// Scene::position_at). A ray with tmin >= 0 widens its far distances
+/// through inv_far (1/dir times kFarScale): a far distance below 0 misses
+/// whether widened or not, one above it grows by more than bvh8's widening,
+/// so no box the widened test keeps is lost, and the node test saves three
+/// dependent operations. A ray with tmin < 0 widens the far distance after
+/// the slab test, as bvh8 does.
 template <int N>
 struct MotionRay {
     BoxRay box;
     LaneRay lane;
     int near_row[3], far_row[3];
+    float inv_far[3];
+    bool widen_after;
     float time = 0, w = 0;
     uint32_t step = 0;
 
-    MotionRay(const Ray& r, float t, uint32_t steps) : box(r), lane(r), time(t) {
+    MotionRay(const Ray& r, float t, uint32_t steps) : box(r), lane(r), widen_after(!(r.tmin >= 0)), time(t) {
         for (int a = 0; a < 3; ++a) {
             near_row[a] = 2 * a + box.near_hi[a];
             far_row[a] = 2 * a + 1 - box.near_hi[a];
+            inv_far[a] = widen_after ? box.inv_dir[a] : box.inv_dir[a] * kFarScale;
         }
         if (steps >= 2) {
             const float f = std::clamp(t, 0.0f, 1.0f) * float(steps - 1);
@@ -49,6 +64,23 @@ struct MotionRay {
 template <int N>
 inline constexpr bool kLanes = N == 4 || simd::kHave8;
 
+/// A plane line `base + slope * time` in N lanes: one fused multiply-add
+/// where the target has it (rounded once instead of twice; the 64-ulp
+/// widening of the planes covers either).
+template <int N>
+inline auto plane_at(typename bvh::detail::Lanes<N>::V base, typename bvh::detail::Lanes<N>::V slope,
+                     typename bvh::detail::Lanes<N>::V time) {
+#if defined(__FMA__)
+    if constexpr (N == 8)
+        return _mm256_fmadd_ps(slope, time, base);
+    else
+        return _mm_fmadd_ps(slope, time, base);
+#else
+    using L = bvh::detail::Lanes<N>;
+    return L::add(base, L::mul(slope, time));
+#endif
+}
+
 /// The ray against every child of `node` at its time (kLinear) or against
 /// the start boxes (static boxes); returns the mask of hit children and
 /// writes their entry distances to tnear.
@@ -58,7 +90,7 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
     const TimeRows<N>* times = kLinear && node.times != MotionNode<N>::kShared ? &bvh.node_times[node.times] : nullptr;
     if constexpr (kLanes<N>) {
         using L = bvh::detail::Lanes<N>;
-        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(r.widen_after ? tmax : bvh::widen_far(tmax));
         const typename L::V time = L::set1(r.time);
         uint32_t in_time = (1u << N) - 1;
         if (kLinear && times)
@@ -66,14 +98,14 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
         for (int a = 0; a < 3; ++a) {
             auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
             if constexpr (kLinear) {
-                near = L::add(near, L::mul(L::load(node.rows[kDelta + r.near_row[a]]), time));
-                far = L::add(far, L::mul(L::load(node.rows[kDelta + r.far_row[a]]), time));
+                near = plane_at<N>(near, L::load(node.rows[kDelta + r.near_row[a]]), time);
+                far = plane_at<N>(far, L::load(node.rows[kDelta + r.far_row[a]]), time);
             }
-            const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
-            tn = L::max(L::mul(L::sub(near, org), inv), tn);
-            tf = L::min(L::mul(L::sub(far, org), inv), tf);
+            const auto org = L::set1(r.box.org[a]);
+            tn = L::max(L::mul(L::sub(near, org), L::set1(r.box.inv_dir[a])), tn);
+            tf = L::min(L::mul(L::sub(far, org), L::set1(r.inv_far[a])), tf);
         }
-        tf = L::add(tf, L::mul(L::abs(tf), L::set1(kFarWidening)));
+        if (r.widen_after) tf = L::add(tf, L::mul(L::abs(tf), L::set1(kFarWidening)));
         L::store(tnear, tn);
         return L::le_mask(tn, tf) & in_time;
     } else {
@@ -153,28 +185,88 @@ inline bool intersect_moving_run(const TriangleBlock* a, const TriangleBlock* b,
     return changed;
 }
 
-/// An indexed leaf at the ray's time: its triangles' vertices at steps k and
-/// k + 1 gathered into blocks (empty lanes gather the NaN vertex), then the
-/// same test as stored blocks.
+/// Vertex i of the four triangles of `ib` at steps k and k + 1 (the step
+/// the ray's time falls in), as rows by axis: ak[axis] and bk[axis], lane l
+/// the vertex of triangle l. Each vertex's two steps are 24 adjacent bytes
+/// (MotionBvh::vertices): two unaligned loads of four floats, (x y z x') and
+/// (z x' y' z'), and two 4x4 transposes.
+RAYSIFT_LANE_INLINE void gather_vertex(const float* vertices, const IndexBlock& ib, int i, size_t steps, uint32_t step,
+                                       __m128 ak[3], __m128 bk[3]) {
+    __m128 lo[4], hi[4];
+    for (int l = 0; l < 4; ++l) {
+        const float* p = vertices + (size_t(ib.v[i][l]) * steps + step) * 3;
+        lo[l] = _mm_loadu_ps(p);
+        hi[l] = _mm_loadu_ps(p + 2);
+    }
+    _MM_TRANSPOSE4_PS(lo[0], lo[1], lo[2], lo[3]);
+    _MM_TRANSPOSE4_PS(hi[0], hi[1], hi[2], hi[3]);
+    ak[0] = lo[0], ak[1] = lo[1], ak[2] = lo[2];
+    bk[0] = hi[1], bk[1] = hi[2], bk[2] = hi[3];
+}
+
+/// The scalar vertex v of triangle l of `ib` at the ray's time, as Scene::position_at places it.
+inline Vec3 indexed_vertex(const float* vertices, const IndexBlock& ib, int v, int l, size_t steps, uint32_t step,
+                           float w) {
+    const float* p = vertices + (size_t(ib.v[v][l]) * steps + step) * 3;
+    return lerp(Vec3{p[0], p[1], p[2]}, Vec3{p[3], p[4], p[5]}, w);
+}
+
+/// W / 4 IndexBlocks at the ray's time: their vertices at steps k and k + 1
+/// gathered straight into lanes (empty lanes gather the NaN vertex) and
+/// interpolated as intersect_moving_blocks does, then the lane kernel; a hit
+/// lane whose triangle has zero area at this time is dropped.
+template <int W, Query kQuery>
+RAYSIFT_LANE_INLINE bool intersect_indexed_blocks(const float* vertices, const IndexBlock* ib, size_t steps,
+                                                  uint32_t step, const LaneRay& r, float w, float tmin, Hit& best) {
+    const int axis[3] = {r.w.kx, r.w.ky, r.w.kz};
+    const float org[3] = {r.ox, r.oy, r.oz};
+    const simd::F<W> wa = simd::splat<W>(1.0f - w), wb = simd::splat<W>(w);
+    simd::Vertices<W> d;
+    simd::F<W>* out[3] = {d.x, d.y, d.z};
+    for (int i = 0; i < 3; ++i) {
+        simd::F<W> a[3], b[3];
+        __m128 a0[3], b0[3];
+        gather_vertex(vertices, ib[0], i, steps, step, a0, b0);
+        if constexpr (W == 4) {
+            for (int k = 0; k < 3; ++k) a[k] = simd::F<4>(a0[k]), b[k] = simd::F<4>(b0[k]);
+        } else {
+            __m128 a1[3], b1[3];
+            gather_vertex(vertices, ib[1], i, steps, step, a1, b1);
+            for (int k = 0; k < 3; ++k)
+                a[k] = simd::F<8>(_mm256_set_m128(a1[k], a0[k])), b[k] = simd::F<8>(_mm256_set_m128(b1[k], b0[k]));
+        }
+        for (int k = 0; k < 3; ++k) out[k][i] = (a[axis[k]] * wa + b[axis[k]] * wb) - org[k];
+    }
+    simd::Hits<W> h;
+    if (!simd::intersect<W>(d, r.shear<W>(), simd::splat<W>(tmin), simd::splat<W>(best.t), simd::kAll<W>, h))
+        return false;
+    for (uint32_t m = h.mask; m; m &= m - 1) {
+        const int l = std::countr_zero(m);
+        const IndexBlock& blk = ib[l / 4];
+        if (is_degenerate(indexed_vertex(vertices, blk, 0, l % 4, steps, step, w),
+                          indexed_vertex(vertices, blk, 1, l % 4, steps, step, w),
+                          indexed_vertex(vertices, blk, 2, l % 4, steps, step, w)))
+            h.mask &= ~(1u << l);
+    }
+    return take_hit<kQuery, W>(h, [ib](int l) { return ib[l / 4].prim[l % 4]; }, best);
+}
+
+/// An indexed leaf (one or two IndexBlocks) at the ray's time.
 template <int N, Query kQuery>
 inline bool intersect_indexed_leaf(const MotionBvh<N>& bvh, MotionRef leaf, const MotionRay<N>& r, Hit& best) {
-    TriangleBlock a[2], b[2];
     const IndexBlock* ib = &bvh.index_blocks[leaf.first_block()];
-    const size_t steps = bvh.time_steps;
     const float* vertices = bvh.vertices.data();
-    const uint32_t blocks = leaf.blocks();
-    for (uint32_t k = 0; k < blocks; ++k)
-        for (int l = 0; l < TriangleBlock::kWidth; ++l) {
-            a[k].prim[l] = ib[k].prim[l];
-            for (int v = 0; v < 3; ++v) {
-                const float* p = vertices + (size_t(ib[k].v[v][l]) * steps + r.step) * 3;
-                for (int axis = 0; axis < 3; ++axis) {
-                    a[k].v[v][axis][l] = p[axis];
-                    b[k].v[v][axis][l] = p[3 + axis];
-                }
-            }
+    const size_t steps = bvh.time_steps;
+    if constexpr (simd::kHave8)
+        if (leaf.blocks() == 2)
+            return intersect_indexed_blocks<8, kQuery>(vertices, ib, steps, r.step, r.lane, r.w, r.box.tmin, best);
+    bool changed = false;
+    for (uint32_t k = 0; k < leaf.blocks(); ++k)
+        if (intersect_indexed_blocks<4, kQuery>(vertices, ib + k, steps, r.step, r.lane, r.w, r.box.tmin, best)) {
+            changed = true;
+            if constexpr (kQuery == Query::any) return true;
         }
-    return intersect_moving_run<kQuery>(a, b, blocks, r.lane, r.w, r.box.tmin, best);
+    return changed;
 }
 
 /// The ray against a leaf at its time (kMoving) or against its one step.
@@ -225,14 +317,16 @@ inline void prefetch_child(const MotionBvh<N>& bvh, MotionRef c) {
 template <int N, bool kLinear, bool kMoving, Query kQuery, bool kCount>
 Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCounters* counters) {
     Hit best;
-    if (!is_traceable(ray) || bvh.nodes.empty()) return best;
+    if (!is_traceable(ray) || bvh.segments.empty()) return best;
     best.t = ray.tmax;
     const CounterSink<kCount> sink{counters};
     const MotionRay<N> r(ray, time, bvh.time_steps);
     bool found = false;
     StackEntry stack[kStackSize];
     int sp = 0;
-    MotionRef cur = MotionRef::inner(0);
+    size_t segment = 0;  // the first whose range holds the time (time is in [0, 1])
+    while (segment + 1 < bvh.segments.size() && time > bvh.segments[segment].t1) ++segment;
+    MotionRef cur = bvh.segments[segment].root;
     while (true) {
         sink.node();
         if (!cur.is_leaf()) {
@@ -244,6 +338,15 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
                 mask &= mask - 1;
                 if (!mask) {
                     cur = node.child[first];
+                    continue;
+                }
+                if (!(mask & (mask - 1))) {  // two: the nearer next, the farther pushed (no insertion loop)
+                    const int second = std::countr_zero(mask);
+                    const bool swap = kQuery == Query::any || tnear[second] <= tnear[first];
+                    const int next = swap ? second : first, later = swap ? first : second;
+                    stack[sp++] = {node.child[later].bits, tnear[later]};
+                    prefetch_child(bvh, node.child[later]);
+                    cur = node.child[next];
                     continue;
                 }
                 const int base = sp;
@@ -293,7 +396,7 @@ uint64_t MotionBvhAccel<N>::memory_bytes() const {
     return bvh_.nodes.size() * sizeof(MotionNode<N>) + bvh_.node_times.size() * sizeof(TimeRows<N>) +
            bvh_.leaves.size() * sizeof(MotionLeaf) +
            bvh_.blocks.size() * sizeof(TriangleBlock) + bvh_.index_blocks.size() * sizeof(IndexBlock) +
-           bvh_.vertices.size() * sizeof(float);
+           bvh_.vertices.size() * sizeof(float) + bvh_.segments.size() * sizeof(TimeSegment);
 }
 
 template <int N>
@@ -308,6 +411,7 @@ AccelStats MotionBvhAccel<N>::stats() const {
                  {"linear_bounds", bvh_.linear ? 1.0 : 0.0},
                  {"indexed_leaves", bvh_.indexed ? 1.0 : 0.0},
                  {"temporal_splits", double(bvh_.temporal_splits)},
+                 {"time_segments", double(bvh_.segments.size())},
                  {"refs_per_triangle", tris > 0 ? double(bvh_.references) / tris : 0.0},
                  {"bytes_per_triangle", tris > 0 ? double(memory_bytes()) / tris : 0.0},
                  {"sah_cost", bvh_.sah_cost}};
