@@ -707,8 +707,9 @@ Hit IrregularGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const 
     // so a ray takes at most vres x + vres y + vres z steps.
     const CellExit exit(r, top_.lo, voxel_);
     Voxel v = exit.voxel_at(double(t0), vres_);
+    LookupPath path;
     while (true) {
-        const Cell& cell = cells_[lookup(v)];
+        const Cell& cell = cells_[slot_near(v, path)];
         sink.node();
         if (test_cell_triangles<kQuery, kCount>(refs_.data() + cell.begin, cell.end - cell.begin, triangles_.data(), s,
                                                 sink))

@@ -117,6 +117,53 @@ private:
         }
         return s;
     }
+    /// What a ray's last lookup went through: its voxel, the shift of the
+    /// bits that chose its uniform base cell and of its leaf, and per octant
+    /// level passed the node whose child bit `shift` chose.
+    struct LookupPath {
+        std::array<int32_t, 3> v{};
+        int32_t base_shift = -1;  ///< -1: no lookup yet
+        int32_t leaf_shift = 0;
+        uint32_t leaf = 0;
+        uint32_t node[32];
+    };
+    /// slot_at(v), resumed from the deepest octant node that holds both v
+    /// and the voxel of the ray's last lookup: the voxel beyond a cell's
+    /// face mostly lies in the same octant a level or two up, so most of
+    /// the dependent loads from the top map down are skipped.
+    [[gnu::always_inline]] uint32_t slot_near(const std::array<int32_t, 3>& v, LookupPath& p) const {
+        const uint32_t diff = uint32_t((v[0] ^ p.v[0]) | (v[1] ^ p.v[1]) | (v[2] ^ p.v[2]));
+        const int32_t high = diff ? 31 - __builtin_clz(diff) : -1;  // the highest bit that differs
+        int32_t shift;
+        uint32_t s;
+        if (high >= p.base_shift) {
+            const TopEntry e = top_map_[top_.index(v[0] >> depth_, v[1] >> depth_, v[2] >> depth_)];
+            const int32_t mask = (1 << depth_) - 1;
+            shift = depth_ - int32_t(e.level);
+            const uint32_t x = uint32_t((v[0] & mask) >> shift), y = uint32_t((v[1] & mask) >> shift),
+                           z = uint32_t((v[2] & mask) >> shift);
+            s = slots_[e.first + (((z << e.level) + y) << e.level) + x];
+            p.base_shift = shift;
+        } else if (high < p.leaf_shift) {
+            p.v = v;
+            return p.leaf;  // the same leaf
+        } else {
+            shift = high;
+            s = slots_[p.node[shift] + octant_of(v, shift)];
+        }
+        while (s & kOctants) {
+            --shift;
+            p.node[shift] = s & ~kOctants;
+            s = slots_[p.node[shift] + octant_of(v, shift)];
+        }
+        p.v = v;
+        p.leaf_shift = shift;
+        p.leaf = s;
+        return s;
+    }
+    static uint32_t octant_of(const std::array<int32_t, 3>& v, int32_t shift) {
+        return uint32_t((v[0] >> shift) & 1) | (uint32_t((v[1] >> shift) & 1) << 1) | (uint32_t((v[2] >> shift) & 1) << 2);
+    }
     CellLists base_cells(const CellLists& top, double budget);
     /// The base cells of top cell (x, y, z) at `level`: 2^level per axis, on the voxel planes.
     GridFrame base_frame(int x, int y, int z, int level) const;
