@@ -5,7 +5,8 @@
 #include "accel/grid/irregular_grid.h"
 
 #include <algorithm>
-#ifdef __AVX__
+#if defined(__AVX2__) && defined(__FMA__)
+#define RAYSIFT_GRID_EXIT_LANES 1
 #include <immintrin.h>
 #endif
 #include <cmath>
@@ -597,32 +598,39 @@ namespace {
 /// of their own size, not of the distance from the grid's corner. In float a
 /// ray 50,000 from the corner was off by 0.004, the width of the cells a
 /// small object there needs.
+/// a * b + c, fused where the ISA has it (a library fma without it is far slower).
+inline double mul_add(double a, double b, double c) {
+#ifdef __FMA__
+    return std::fma(a, b, c);
+#else
+    return a * b + c;
+#endif
+}
+
 class CellExit {
 public:
     CellExit(const DdaRay& r, const Vec3& grid_lo, const Vec3& voxel) {
         for (int a = 0; a < 3; ++a) {
-            lo_[a] = double(grid_lo[a]);
-            org_[a] = double(r.org[a]);
-            base_[a] = lo_[a] - org_[a];
-            voxel_[a] = double(voxel[a]);
-            inv_voxel_[a] = 1.0 / voxel_[a];
-            dir_[a] = double(r.dir[a]);
-            inv_dir_[a] = r.dir[a] != 0.0f ? 1.0 / dir_[a] : 0.0;
+            const double lo = double(grid_lo[a]), org = double(r.org[a]), size = double(voxel[a]), dir = double(r.dir[a]);
+            // In voxel units: the ray's origin and direction; and its t per voxel and at plane 0.
+            org_voxels_[a] = (org - lo) / size;
+            dir_voxels_[a] = dir / size;
+            t_per_voxel_[a] = r.dir[a] != 0.0f ? size / dir : 0.0;
+            t_at_zero_[a] = r.dir[a] != 0.0f ? (lo - org) / dir : 0.0;
             positive_[a] = r.dir[a] > 0.0f ? -1 : 0;
             moving_[a] = r.dir[a] != 0.0f ? -1 : 0;
-            positive_wide_[a] = positive_[a];
             moving_wide_[a] = moving_[a];
         }
-        lo_[3] = org_[3] = base_[3] = voxel_[3] = inv_voxel_[3] = dir_[3] = inv_dir_[3] = 0.0;
+        org_voxels_[3] = dir_voxels_[3] = t_per_voxel_[3] = t_at_zero_[3] = 0.0;
         positive_[3] = moving_[3] = 0;
-        positive_wide_[3] = moving_wide_[3] = 0;
+        moving_wide_[3] = 0;
     }
 
     /// The voxel of the ray's point at t, clamped to the lattice.
     Voxel voxel_at(double t, const std::array<int32_t, 3>& vres) const {
         Voxel v;
         for (int a = 0; a < 3; ++a) {
-            const double f = std::floor((org_[a] + dir_[a] * t - lo_[a]) * inv_voxel_[a]);
+            const double f = std::floor(mul_add(dir_voxels_[a], t, org_voxels_[a]));
             v[a] = int32_t(std::min(std::max(f, 0.0), double(vres[a] - 1)));
         }
         return v;
@@ -631,17 +639,16 @@ public:
     /// The t at which the ray leaves the box, and the axis of the face it leaves by (the first of equal ones).
     double leave(const IrregularGrid::Cell& cell, int& axis) const {
         alignas(32) double t[4];
-#ifdef __AVX__
+#ifdef RAYSIFT_GRID_EXIT_LANES
         const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.lo.data()));
         const __m128i hi = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.hi.data()));
         const __m256d plane = _mm256_cvtepi32_pd(_mm_blendv_epi8(lo, hi, load_mask(positive_)));
-        const __m256d tp = _mm256_mul_pd(_mm256_add_pd(_mm256_load_pd(base_), _mm256_mul_pd(plane, _mm256_load_pd(voxel_))),
-                                         _mm256_load_pd(inv_dir_));
+        const __m256d tp = _mm256_fmadd_pd(plane, _mm256_load_pd(t_per_voxel_), _mm256_load_pd(t_at_zero_));
         _mm256_store_pd(t, _mm256_blendv_pd(_mm256_set1_pd(kInf), tp, load_wide_mask(moving_wide_)));
 #else
         for (int a = 0; a < 3; ++a) {
             const int32_t plane = positive_[a] ? cell.hi[a] : cell.lo[a];
-            t[a] = moving_[a] ? (base_[a] + double(plane) * voxel_[a]) * inv_dir_[a] : kInf;
+            t[a] = moving_[a] ? mul_add(double(plane), t_per_voxel_[a], t_at_zero_[a]) : kInf;
         }
 #endif
         axis = t[1] < t[0] ? 1 : 0;
@@ -652,26 +659,27 @@ public:
     /// The voxel beyond the exit face: across it on the exit axis (next), and
     /// on the others where the exit point lies, kept on the face and never
     /// behind the current voxel (rounding may not move the ray backwards, so
-    /// every voxel coordinate only advances and the walk ends).
+    /// every voxel coordinate only advances and the walk ends). The clamps
+    /// run on the integer voxel (a truncation out of int32's range gives
+    /// INT32_MIN, which the clamps bring back to the face).
     void step(const IrregularGrid::Cell& cell, double t_exit, int axis, int32_t next, Voxel& v) const {
-#ifdef __AVX__
-        const __m256d p = _mm256_add_pd(_mm256_load_pd(org_), _mm256_mul_pd(_mm256_load_pd(dir_), _mm256_set1_pd(t_exit)));
-        __m256d f = _mm256_floor_pd(_mm256_mul_pd(_mm256_sub_pd(p, _mm256_load_pd(lo_)), _mm256_load_pd(inv_voxel_)));
+#ifdef RAYSIFT_GRID_EXIT_LANES
+        const __m256d f = _mm256_floor_pd(
+            _mm256_fmadd_pd(_mm256_load_pd(dir_voxels_), _mm256_set1_pd(t_exit), _mm256_load_pd(org_voxels_)));
+        const __m128i fi = _mm256_cvttpd_epi32(f);
         const __m128i vi = _mm_setr_epi32(v[0], v[1], v[2], 0);
-        const __m256d vf = _mm256_cvtepi32_pd(vi);
-        f = _mm256_blendv_pd(_mm256_min_pd(f, vf), _mm256_max_pd(f, vf), load_wide_mask(positive_wide_));
+        __m128i w = _mm_blendv_epi8(_mm_min_epi32(fi, vi), _mm_max_epi32(fi, vi), load_mask(positive_));
         const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.lo.data()));
         const __m128i hi = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.hi.data()));
-        f = _mm256_min_pd(_mm256_max_pd(f, _mm256_cvtepi32_pd(lo)),
-                          _mm256_cvtepi32_pd(_mm_sub_epi32(hi, _mm_set1_epi32(1))));
-        const __m128i moved = _mm_blendv_epi8(vi, _mm256_cvttpd_epi32(f), load_mask(moving_));
+        w = _mm_min_epi32(_mm_max_epi32(w, lo), _mm_sub_epi32(hi, _mm_set1_epi32(1)));
+        const __m128i moved = _mm_blendv_epi8(vi, w, load_mask(moving_));
         alignas(16) int32_t out[4];
         _mm_store_si128(reinterpret_cast<__m128i*>(out), moved);
         v = {out[0], out[1], out[2]};
 #else
         for (int a = 0; a < 3; ++a) {
             if (!moving_[a]) continue;
-            double f = std::floor((org_[a] + dir_[a] * t_exit - lo_[a]) * inv_voxel_[a]);
+            double f = std::floor(mul_add(dir_voxels_[a], t_exit, org_voxels_[a]));
             f = positive_[a] ? std::max(f, double(v[a])) : std::min(f, double(v[a]));
             v[a] = int32_t(std::min(std::max(f, double(cell.lo[a])), double(cell.hi[a] - 1)));
         }
@@ -681,16 +689,16 @@ public:
 
 private:
     static constexpr double kInf = std::numeric_limits<double>::infinity();
-#ifdef __AVX__
+#ifdef RAYSIFT_GRID_EXIT_LANES
     static __m128i load_mask(const int32_t* m) { return _mm_load_si128(reinterpret_cast<const __m128i*>(m)); }
     static __m256d load_wide_mask(const int64_t* m) {
         return _mm256_castsi256_pd(_mm256_load_si256(reinterpret_cast<const __m256i*>(m)));
     }
 #endif
 
-    alignas(32) double lo_[4], org_[4], base_[4], voxel_[4], inv_voxel_[4], dir_[4], inv_dir_[4];
-    alignas(32) int64_t positive_wide_[4], moving_wide_[4];  ///< all ones where dir > 0, where dir != 0
-    alignas(16) int32_t positive_[4], moving_[4];            ///< the same, in 32-bit lanes
+    alignas(32) double org_voxels_[4], dir_voxels_[4], t_per_voxel_[4], t_at_zero_[4];
+    alignas(32) int64_t moving_wide_[4];      ///< all ones where dir != 0
+    alignas(16) int32_t positive_[4], moving_[4];  ///< all ones where dir > 0, where dir != 0
 };
 
 }  // namespace
