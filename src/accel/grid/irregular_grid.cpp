@@ -11,6 +11,7 @@
 #endif
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "accel/grid/cell_lists.h"
 #include "accel/grid/cell_triangles.h"
@@ -703,41 +704,88 @@ private:
 
 }  // namespace
 
+// One ray's walk: start() looks up the voxel where it enters the grid,
+// step() visits one cell (its triangles, then the voxel beyond its exit).
 template <Query kQuery, bool kCount, class Box>
-Hit IrregularGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
-    if (!is_traceable(ray) || triangles_.empty()) return Hit::miss();
-    const DdaRay r(ray);
-    float t0, t1;
-    if (!clip_to_box(r, top_.lo, top_.hi(), t0, t1)) return Hit::miss();
-    CellRayState<Box> s(ray, config_.simd);
-    const CounterSink<kCount> sink{counters};
-    // Every step advances the voxel on the exit axis and never moves one back,
-    // so a ray takes at most vres x + vres y + vres z steps.
-    const CellExit exit(r, top_.lo, voxel_);
-    Voxel v = exit.voxel_at(double(t0), vres_);
+struct IrregularGrid::RayWalk {
+    const IrregularGrid& g;
+    DdaRay r;
+    CellRayState<Box> s;
+    CounterSink<kCount> sink;
+    CellExit exit;
+    Voxel v;
     LookupPath path;
-    while (true) {
-        const Cell& cell = cells_[slot_near(v, path)];
+
+    RayWalk(const IrregularGrid& grid, const Ray& ray, float t0, TraversalCounters* counters)
+        : g(grid), r(ray), s(ray, grid.config_.simd), sink{counters}, exit(r, grid.top_.lo, grid.voxel_),
+          v(exit.voxel_at(double(t0), grid.vres_)) {}
+
+    /// Visits the current cell and moves to the next. Returns true when the ray is done.
+    bool step() {
+        const Cell& cell = g.cells_[g.slot_near(v, path)];
         sink.node();
-        if (test_cell_triangles<kQuery, kCount>(refs_.data() + cell.begin, cell.end - cell.begin, triangles_.data(), s,
-                                                sink))
-            break;
+        if (test_cell_triangles<kQuery, kCount>(g.refs_.data() + cell.begin, cell.end - cell.begin, g.triangles_.data(),
+                                                s, sink))
+            return true;
         int axis;
         const double t_exit = exit.leave(cell, axis);
         const int32_t next = r.dir[axis] > 0.0f ? cell.hi[axis] : cell.lo[axis] - 1;
-        const bool last = next < 0 || next >= vres_[axis] || t_exit >= double(r.tmax);
-        if (last || (s.best.is_hit() && double(s.best.t) <= t_exit)) break;
+        const bool last = next < 0 || next >= g.vres_[axis] || t_exit >= double(r.tmax);
+        if (last || (s.best.is_hit() && double(s.best.t) <= t_exit)) return true;
         exit.step(cell, t_exit, axis, next, v);
+        return false;
     }
-    return s.best.is_hit() ? s.best : Hit::miss();
+
+    Hit hit() const { return s.best.is_hit() ? s.best : Hit::miss(); }
+};
+
+// The rays of a chunk, kWalks at a time, one cell of each in turn: a walk is
+// one chain of dependent loads and arithmetic (voxel map, cell, exit point,
+// next voxel), and the walks of different rays overlap in the core. Every ray
+// takes the same steps as alone, so the hits are those of one ray at a time.
+template <Query kQuery, bool kCount, class Box>
+void IrregularGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
+    using Walk = RayWalk<kQuery, kCount, Box>;
+    constexpr int kWalks = 4;
+    std::optional<Walk> walks[kWalks];
+    size_t ray_of[kWalks] = {};
+    size_t next_ray = 0;
+    // Starts the next ray that enters the grid in slot k; false when none is left.
+    const auto start = [&](int k) {
+        while (next_ray < rays.size()) {
+            const size_t i = next_ray++;
+            const Ray& ray = rays[i];
+            hits[i] = Hit::miss();
+            if (!is_traceable(ray) || triangles_.empty()) continue;
+            const DdaRay r(ray);
+            float t0, t1;
+            if (!clip_to_box(r, top_.lo, top_.hi(), t0, t1)) continue;
+            walks[k].emplace(*this, ray, t0, kCount ? counters + i : nullptr);
+            ray_of[k] = i;
+            return true;
+        }
+        walks[k].reset();
+        return false;
+    };
+    int active = 0;
+    for (int k = 0; k < kWalks; ++k) active += start(k);
+    while (active > 0) {
+        for (int k = 0; k < kWalks; ++k) {
+            if (!walks[k] || !walks[k]->step()) continue;
+            hits[ray_of[k]] = walks[k]->hit();
+            if (!start(k)) --active;
+        }
+    }
 }
 
 void IrregularGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
                                 TraversalCounters* counters) const {
-    trace_cells_chunk(query, config_.mailbox, rays, hits, counters,
-                      [this]<Query kQuery, bool kCount, class Box>(const Ray& ray, TraversalCounters* c) {
-                          return trace_ray<kQuery, kCount, Box>(ray, c);
-                      });
+    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
+        if (config_.mailbox)
+            trace_rays<kQuery, kCount, Mailbox>(rays, hits, counters);
+        else
+            trace_rays<kQuery, kCount, NoMailbox>(rays, hits, counters);
+    });
 }
 
 void register_irregular_grid(std::vector<AccelInfo>& registry) {

@@ -177,7 +177,9 @@ private:
     double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
     void build_cells(Build& b);
     template <Query kQuery, bool kCount, class Box>
-    Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
+    struct RayWalk;
+    template <Query kQuery, bool kCount, class Box>
+    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     Config config_;
     GridFrame top_;
