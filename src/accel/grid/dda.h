@@ -53,51 +53,80 @@ inline bool clip_to_box(const DdaRay& r, const Vec3& lo, const Vec3& hi, float& 
     return t0 <= t1;
 }
 
+/// One 3D-DDA over a grid, a cell at a time: `cell` is the current cell
+/// (the frame's index(x, y, z)), `t_enter` where the ray entered it; pick()
+/// finds where it leaves (t_exit, by `axis`) and whether it is the last
+/// cell (the next step leaves the grid, or the ray ends), advance() steps.
+///
+/// A step is branch-free: the axis of the nearest plane from a table of the
+/// three comparisons, the cell index moved by that axis's precomputed stride,
+/// and that axis's next plane crossing from its plane index.
+struct DdaCursor {
+    ptrdiff_t cell, move[3];
+    int plane[3], step[3], left[3];  // next plane's index; planes left before the grid's side
+    float t_next[3], base[3], size[3];
+    float inv_dir[3];
+    float t_enter, t_exit;
+    int axis;
+    bool last;
+
+    /// Starts at the ray's point at t_start.
+    void start(const GridFrame& g, const DdaRay& r, float t_start) {
+        constexpr float kInf = std::numeric_limits<float>::infinity();
+        const Vec3 p = r.org + r.dir * t_start;
+        const ptrdiff_t stride[3] = {1, ptrdiff_t(g.res[0]), ptrdiff_t(g.res[0]) * ptrdiff_t(g.res[1])};
+        cell = 0;
+        for (int a = 0; a < 3; ++a) {
+            const int i = g.clamp_index(a, p[a]);
+            cell += i * stride[a];
+            base[a] = g.lo[a] - r.org[a];
+            size[a] = g.cell[a];
+            inv_dir[a] = r.inv_dir[a];
+            step[a] = r.dir[a] > 0.0f ? 1 : (r.dir[a] < 0.0f ? -1 : 0);
+            plane[a] = i + (step[a] > 0);
+            left[a] = step[a] > 0 ? g.res[a] - 1 - i : (step[a] < 0 ? i : -1);  // -1: never stepped
+            move[a] = step[a] * stride[a];
+            t_next[a] = step[a] != 0 ? (base[a] + float(plane[a]) * size[a]) * inv_dir[a] : kInf;
+        }
+        t_enter = t_start;
+    }
+
+    /// Where the ray leaves the current cell, and whether the cell is the last.
+    void pick(float tmax) {
+        // The axis of the smallest of t_next[0..2], indexed by (t0 < t1, t0 < t2, t1 < t2); ties as
+        // t0 < t1 ? (t0 < t2 ? 0 : 2) : (t1 < t2 ? 1 : 2).
+        static constexpr int kNearestAxis[8] = {2, 1, 2, 1, 2, 2, 0, 0};
+        axis = kNearestAxis[int(t_next[0] < t_next[1]) * 4 + int(t_next[0] < t_next[2]) * 2 + int(t_next[1] < t_next[2])];
+        t_exit = t_next[axis];
+        last = left[axis] == 0 || t_exit >= tmax;
+    }
+
+    /// Steps into the next cell across the exit face (not after the last cell).
+    void advance() {
+        const int a = axis;
+        cell += move[a];
+        --left[a];
+        plane[a] += step[a];
+        t_next[a] = (base[a] + float(plane[a]) * size[a]) * inv_dir[a];
+        t_enter = t_exit;
+    }
+};
+
 /// Walks the cells of `g` from the ray's point at t_start. Calls
 /// visit(size_t cell, float t_enter, float t_exit, float t_accept) -> bool
 /// per cell, `cell` the frame's index(x, y, z); a true return stops the walk
 /// and is returned. t_accept is the cell's exit, or `t_last` for the last
 /// cell. Returns false when the ray left the grid or ended without the
 /// visitor stopping it.
-///
-/// A step is branch-free but for the visitor: the axis of the nearest plane
-/// from a table of the three comparisons, the cell index moved by that
-/// axis's precomputed stride, and that axis's next plane crossing from its
-/// plane index.
 template <class Visit>
 inline bool walk_grid(const GridFrame& g, const DdaRay& r, float t_start, float t_last, Visit&& visit) {
-    constexpr float kInf = std::numeric_limits<float>::infinity();
-    // The axis of the smallest of t_next[0..2], indexed by (t0 < t1, t0 < t2, t1 < t2); ties as
-    // t0 < t1 ? (t0 < t2 ? 0 : 2) : (t1 < t2 ? 1 : 2).
-    static constexpr int kNearestAxis[8] = {2, 1, 2, 1, 2, 2, 0, 0};
-    const Vec3 p = r.org + r.dir * t_start;
-    const ptrdiff_t stride[3] = {1, ptrdiff_t(g.res[0]), ptrdiff_t(g.res[0]) * ptrdiff_t(g.res[1])};
-    ptrdiff_t cell = 0, move[3];
-    int plane[3], step[3], left[3];  // next plane's index; planes left before the grid's side
-    float t_next[3], base[3];
-    for (int a = 0; a < 3; ++a) {
-        const int i = g.clamp_index(a, p[a]);
-        cell += i * stride[a];
-        base[a] = g.lo[a] - r.org[a];
-        step[a] = r.dir[a] > 0.0f ? 1 : (r.dir[a] < 0.0f ? -1 : 0);
-        plane[a] = i + (step[a] > 0);
-        left[a] = step[a] > 0 ? g.res[a] - 1 - i : (step[a] < 0 ? i : -1);  // -1: never stepped
-        move[a] = step[a] * stride[a];
-        t_next[a] = step[a] != 0 ? (base[a] + float(plane[a]) * g.cell[a]) * r.inv_dir[a] : kInf;
-    }
-    float t_enter = t_start;
+    DdaCursor d;
+    d.start(g, r, t_start);
     while (true) {
-        const int a = kNearestAxis[int(t_next[0] < t_next[1]) * 4 + int(t_next[0] < t_next[2]) * 2 +
-                                   int(t_next[1] < t_next[2])];
-        const float t_exit = t_next[a];
-        const bool last = left[a] == 0 || t_exit >= r.tmax;
-        if (visit(size_t(cell), t_enter, t_exit, last ? t_last : t_exit)) return true;
-        if (last) return false;
-        cell += move[a];
-        --left[a];
-        plane[a] += step[a];
-        t_next[a] = (base[a] + float(plane[a]) * g.cell[a]) * r.inv_dir[a];
-        t_enter = t_exit;
+        d.pick(r.tmax);
+        if (visit(size_t(d.cell), d.t_enter, d.t_exit, d.last ? t_last : d.t_exit)) return true;
+        if (d.last) return false;
+        d.advance();
     }
 }
 

@@ -4,6 +4,7 @@
 #include "accel/grid/nested_grid.h"
 
 #include <algorithm>
+#include <optional>
 
 #include "accel/grid/cell_lists.h"
 #include "accel/grid/mailbox.h"
@@ -51,6 +52,7 @@ struct NestedGrid::Built {
 };
 
 NestedGrid::NestedGrid(const Scene& scene, const Config& config) : config_(config), triangles_(scene.size()) {
+    config_.max_depth = std::clamp(config_.max_depth, 0, kMaxLevels - 1);  // a ray's walk holds that many levels
     parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
     });
@@ -184,51 +186,134 @@ AccelStats NestedGrid::stats() const {
              {"build_mtris_per_s", build_ms() > 0 ? double(triangles_.size()) / (build_ms() * 1e3) : 0.0}}};
 }
 
-// One level: the 3D-DDA over `grid` from t_start; its last cell accepts hits up to t_last.
+// One ray's walk down the hierarchy, a cell at a time: a stack of 3D-DDAs,
+// one per level entered (at most max_depth + 1). A cell that is a grid has
+// its large triangles tested, then the ray is clipped to the grid's box (an
+// axis the ray runs parallel to does not reject it, see TwoLevelGrid) and
+// the grid's own DDA is pushed, from where the ray entered the cell; its
+// last cell accepts what the parent cell accepts. A cell is finished when
+// its triangles or its grid are done: the ray ends there if its closest hit
+// so far lies before the cell's accept distance, or the level was on its
+// last cell and the root is reached; a finished last cell pops its level and
+// finishes the parent's cell.
 template <Query kQuery, bool kCount, class Box>
-bool NestedGrid::walk(const Grid& grid, const DdaRay& r, float t_start, float t_last, CellRayState<Box>& s,
-                      CounterSink<kCount> sink) const {
-    const Cell* cells = cells_.data() + grid.first_cell;
-    return walk_grid(grid.frame, r, t_start, t_last, [&](size_t cell, float t_enter, float t_exit, float t_accept) {
+struct NestedGrid::RayWalk {
+    struct Level {
+        DdaCursor dda;
+        const Cell* cells;
+        float t_last;    ///< what the level's last cell accepts
+        float t_accept;  ///< what the current cell accepts
+    };
+
+    const NestedGrid& g;
+    DdaRay r;
+    CellRayState<Box> s;
+    CounterSink<kCount> sink;
+    int depth = 0;
+    Level levels[kMaxLevels];
+
+    RayWalk(const NestedGrid& grid, const Ray& ray, float t0, TraversalCounters* counters)
+        : g(grid), r(ray), s(ray, grid.config_.simd), sink{counters} {
+        enter(grid.grids_.front(), t0, ray.tmax);
+    }
+
+    void enter(const Grid& grid, float t_start, float t_last) {
+        Level& l = levels[depth];
+        l.dda.start(grid.frame, r, t_start);
+        l.cells = g.cells_.data() + grid.first_cell;
+        l.t_last = t_last;
+    }
+
+    /// Visits one cell. Returns true when the ray is done.
+    bool step() {
+        Level& l = levels[depth];
+        l.dda.pick(r.tmax);
+        l.t_accept = l.dda.last ? l.t_last : l.dda.t_exit;
         sink.node();
-        const Cell c = cells[cell];
+        const Cell c = l.cells[l.dda.cell];
         if (c.is_grid()) {
-            // The child grid covers only the occupied part of the cell; a ray in
-            // the plane of the cell's face stays in its outer cells (see TwoLevelGrid).
-            const Grid& child = grids_[c.first];
-            if (test_cell_triangles<kQuery, kCount>(refs_.data() + child.large_first, child.large_count,
-                                                    triangles_.data(), s, sink))
+            const Grid& child = g.grids_[c.first];
+            if (test_cell_triangles<kQuery, kCount>(g.refs_.data() + child.large_first, child.large_count,
+                                                    g.triangles_.data(), s, sink))
                 return true;
             float l0, l1;
             if (clip_to_box(r, child.frame.lo, child.frame.hi(), l0, l1, /*parallel_axes_reject=*/false) &&
-                l1 >= t_enter && l0 <= t_exit &&
-                walk<kQuery, kCount>(child, r, std::max(l0, t_enter), t_accept, s, sink))
-                return true;
-        } else if (test_cell_triangles<kQuery, kCount>(refs_.data() + c.first, c.count, triangles_.data(), s, sink)) {
+                l1 >= l.dda.t_enter && l0 <= l.dda.t_exit) {
+                ++depth;
+                enter(child, std::max(l0, l.dda.t_enter), l.t_accept);
+                return false;
+            }
+        } else if (test_cell_triangles<kQuery, kCount>(g.refs_.data() + c.first, c.count, g.triangles_.data(), s,
+                                                       sink)) {
             return true;
         }
-        return s.best.is_hit() && s.best.t <= t_accept;
-    });
-}
+        return finish();
+    }
 
+    /// The current cell of the deepest level is done: end the ray, step on, or pop.
+    bool finish() {
+        while (true) {
+            Level& l = levels[depth];
+            if (s.best.is_hit() && s.best.t <= l.t_accept) return true;
+            if (!l.dda.last) {
+                l.dda.advance();
+                return false;
+            }
+            if (depth == 0) return true;
+            --depth;
+        }
+    }
+
+    Hit hit() const { return s.best.is_hit() ? s.best : Hit::miss(); }
+};
+
+// The rays of a chunk, kWalks at a time, one cell of each in turn, so that
+// the dependent loads and the DDA arithmetic of different rays overlap in
+// the core. Every ray takes the same steps as alone.
 template <Query kQuery, bool kCount, class Box>
-Hit NestedGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
-    if (!is_traceable(ray) || triangles_.empty()) return Hit::miss();
-    const DdaRay r(ray);
+void NestedGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
+    using Walk = RayWalk<kQuery, kCount, Box>;
+    constexpr int kWalks = 4;
+    std::optional<Walk> walks[kWalks];
+    size_t ray_of[kWalks] = {};
+    size_t next_ray = 0;
     const Grid& root = grids_.front();
-    float t0, t1;
-    if (!clip_to_box(r, root.frame.lo, root.frame.hi(), t0, t1)) return Hit::miss();
-    CellRayState<Box> s(ray, config_.simd);
-    walk<kQuery, kCount>(root, r, t0, ray.tmax, s, CounterSink<kCount>{counters});
-    return s.best.is_hit() ? s.best : Hit::miss();
+    // Starts the next ray that enters the root grid in slot k; false when none is left.
+    const auto start = [&](int k) {
+        while (next_ray < rays.size()) {
+            const size_t i = next_ray++;
+            const Ray& ray = rays[i];
+            hits[i] = Hit::miss();
+            if (!is_traceable(ray) || triangles_.empty()) continue;
+            const DdaRay r(ray);
+            float t0, t1;
+            if (!clip_to_box(r, root.frame.lo, root.frame.hi(), t0, t1)) continue;
+            walks[k].emplace(*this, ray, t0, kCount ? counters + i : nullptr);
+            ray_of[k] = i;
+            return true;
+        }
+        walks[k].reset();
+        return false;
+    };
+    int active = 0;
+    for (int k = 0; k < kWalks; ++k) active += start(k);
+    while (active > 0) {
+        for (int k = 0; k < kWalks; ++k) {
+            if (!walks[k] || !walks[k]->step()) continue;
+            hits[ray_of[k]] = walks[k]->hit();
+            if (!start(k)) --active;
+        }
+    }
 }
 
 void NestedGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
                              TraversalCounters* counters) const {
-    trace_cells_chunk(query, config_.mailbox, rays, hits, counters,
-                      [this]<Query kQuery, bool kCount, class Box>(const Ray& ray, TraversalCounters* c) {
-                          return trace_ray<kQuery, kCount, Box>(ray, c);
-                      });
+    dispatch_kernel(query, counters, [&]<Query kQuery, bool kCount>() {
+        if (config_.mailbox)
+            trace_rays<kQuery, kCount, Mailbox>(rays, hits, counters);
+        else
+            trace_rays<kQuery, kCount, NoMailbox>(rays, hits, counters);
+    });
 }
 
 void register_nested_grid(std::vector<AccelInfo>& registry) {

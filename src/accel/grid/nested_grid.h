@@ -97,11 +97,12 @@ private:
     Built build_grid(const Job& job, double budget_per_triangle) const;
     Job divide(const GridFrame& f, int x, int y, int z, std::span<const uint32_t> ids, uint32_t depth) const;
     std::vector<Job> place(const std::vector<Job>& jobs, std::vector<Built>& built);
+    /// Levels a ray can be in at once: the root and max_depth below it (max_depth is at most 10).
+    static constexpr int kMaxLevels = 11;
     template <Query kQuery, bool kCount, class Box>
-    Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
+    struct RayWalk;
     template <Query kQuery, bool kCount, class Box>
-    bool walk(const Grid& grid, const DdaRay& r, float t_start, float t_last, CellRayState<Box>& s,
-              CounterSink<kCount> sink) const;
+    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     Config config_;
     std::vector<Triangle> triangles_;
