@@ -22,11 +22,12 @@
 // level in cell order, so the structure is the same for any thread count.
 //
 // Traversal: a 3D-DDA (dda.h) over the root; in a cell that is a grid, its
-// large triangles are tested, then the ray is clipped to that grid's box and walked by its own 3D-DDA from where
-// it entered the cell, the levels nesting on the call stack (at most
-// max_depth + 1 deep); a hit is accepted in a leaf cell up to where the ray
-// leaves it, the last cell of a child grid accepting what its parent cell
-// accepts, as in the two-level grid.
+// large triangles are tested, then the ray is clipped to that grid's box and
+// walked by its own 3D-DDA from where it entered the cell, the levels a
+// stack of DDA cursors per ray (at most max_depth + 1 deep); a hit is
+// accepted in a leaf cell up to where the ray leaves it, the last cell of a
+// child grid accepting what its parent cell accepts, as in the two-level
+// grid. A chunk's rays walk four at a time, a cell of each in turn.
 #pragma once
 
 #include <cstdint>
