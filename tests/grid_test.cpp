@@ -21,6 +21,7 @@
 #include "geometry/triangle_box_overlap.h"
 #include "accel/grid/uniform_grid.h"
 #include "raysift/core/parallel.h"
+#include "raysift/io/builtin.h"
 #include "test_support.h"
 
 using namespace raysift;
@@ -397,6 +398,39 @@ TEST(IrregularGrid, EveryVoxelLiesInTheGrownBoxOfItsCellAndHoldsNoOtherTriangle)
             ASSERT_TRUE(std::includes(own.begin(), own.end(), refs.begin() + at.begin, refs.begin() + at.end))
                 << "cell " << i;
         }
+    }
+}
+
+TEST(IrregularGrid, ResumedLookupsGiveTheFullLookup) {
+    // A ray's walk looks each voxel up from the octant node it shares with
+    // the last one. On stadium-100000, whose sphere is refined some twelve
+    // octant levels deep, walks of neighbouring voxels, of steps across a
+    // cell's face and of random jumps must find the cell the full lookup finds.
+    const IrregularGrid grid(builtin_scene("stadium-100000"), {});
+    std::array<int32_t, 3> vres{0, 0, 0};
+    size_t smallest = 0;
+    for (size_t i = 0; i < grid.cells().size(); ++i) {
+        const auto& c = grid.cells()[i];
+        for (int a = 0; a < 3; ++a) vres[a] = std::max(vres[a], c.hi[a]);
+        if (c.hi[0] - c.lo[0] < grid.cells()[smallest].hi[0] - grid.cells()[smallest].lo[0]) smallest = i;
+    }
+    std::mt19937 rng(16);
+    IrregularGrid::LookupPath path;
+    std::array<int32_t, 3> v = grid.cells()[smallest].lo;
+    for (int step = 0; step < 20000; ++step) {
+        const uint32_t c = grid.lookup(v, path);
+        ASSERT_EQ(c, grid.lookup(v)) << "step " << step;
+        const auto& cell = grid.cells()[c];
+        const int a = int(rng() % 3);
+        const uint32_t kind = rng() % 16;
+        if (kind == 0) {
+            for (int k = 0; k < 3; ++k) v[k] = int32_t(rng() % uint32_t(vres[k]));
+        } else if (kind < 8) {
+            v[a] = rng() % 2 ? cell.hi[a] : cell.lo[a] - 1;  // across a face, as a ray steps
+        } else {
+            v[a] += rng() % 2 ? 1 : -1;
+        }
+        v[a] = std::clamp(v[a], 0, vres[a] - 1);
     }
 }
 

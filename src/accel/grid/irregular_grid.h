@@ -87,6 +87,18 @@ public:
     const std::vector<uint32_t>& refs() const { return refs_; }
     /// The cell holding voxel v.
     uint32_t lookup(const std::array<int32_t, 3>& v) const { return slot_at(v); }
+    /// What a ray's last lookup went through: its voxel, the shift of the
+    /// bits that chose its uniform base cell and of its leaf, and per octant
+    /// level passed the node whose child bit `shift` chose.
+    struct LookupPath {
+        std::array<int32_t, 3> v{};
+        int32_t base_shift = -1;  ///< -1: no lookup yet
+        int32_t leaf_shift = 0;
+        uint32_t leaf = 0;
+        uint32_t node[32];
+    };
+    /// The cell holding voxel v, the lookup resumed from `path` (a ray's walk does this).
+    uint32_t lookup(const std::array<int32_t, 3>& v, LookupPath& path) const { return slot_near(v, path); }
 
 protected:
     void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
@@ -118,16 +130,6 @@ private:
         }
         return s;
     }
-    /// What a ray's last lookup went through: its voxel, the shift of the
-    /// bits that chose its uniform base cell and of its leaf, and per octant
-    /// level passed the node whose child bit `shift` chose.
-    struct LookupPath {
-        std::array<int32_t, 3> v{};
-        int32_t base_shift = -1;  ///< -1: no lookup yet
-        int32_t leaf_shift = 0;
-        uint32_t leaf = 0;
-        uint32_t node[32];
-    };
     /// slot_at(v), resumed from the deepest octant node that holds both v
     /// and the voxel of the ray's last lookup: the voxel beyond a cell's
     /// face mostly lies in the same octant a level or two up, so most of
