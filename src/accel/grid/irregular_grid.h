@@ -26,10 +26,11 @@
 //     base cell its merged cell or its octants: a lookup is two loads, and
 //     one more per octant level where the base was refined.
 // O(n + references + base cells x rounds). Traversal: look the current voxel
-// up, test the cell's triangles, accept a hit up to where the ray leaves the
+// up (from the deepest octant node it shares with the ray's last voxel),
+// test the cell's triangles, accept a hit up to where the ray leaves the
 // cell's grown box, and step to the voxel beyond that exit point (both in
 // double, where the lattice's planes are exact at any distance from the
-// grid's corner).
+// grid's corner); a chunk's rays walk four at a time, a cell of each in turn.
 #pragma once
 
 #include <array>
@@ -86,6 +87,18 @@ public:
     const std::vector<uint32_t>& refs() const { return refs_; }
     /// The cell holding voxel v.
     uint32_t lookup(const std::array<int32_t, 3>& v) const { return slot_at(v); }
+    /// What a ray's last lookup went through: its voxel, the shift of the
+    /// bits that chose its uniform base cell and of its leaf, and per octant
+    /// level passed the node whose child bit `shift` chose.
+    struct LookupPath {
+        std::array<int32_t, 3> v{};
+        int32_t base_shift = -1;  ///< -1: no lookup yet
+        int32_t leaf_shift = 0;
+        uint32_t leaf = 0;
+        uint32_t node[32];
+    };
+    /// The cell holding voxel v, the lookup resumed from `path` (a ray's walk does this).
+    uint32_t lookup(const std::array<int32_t, 3>& v, LookupPath& path) const { return slot_near(v, path); }
 
 protected:
     void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
@@ -117,6 +130,43 @@ private:
         }
         return s;
     }
+    /// slot_at(v), resumed from the deepest octant node that holds both v
+    /// and the voxel of the ray's last lookup: the voxel beyond a cell's
+    /// face mostly lies in the same octant a level or two up, so most of
+    /// the dependent loads from the top map down are skipped.
+    [[gnu::always_inline]] uint32_t slot_near(const std::array<int32_t, 3>& v, LookupPath& p) const {
+        const uint32_t diff = uint32_t((v[0] ^ p.v[0]) | (v[1] ^ p.v[1]) | (v[2] ^ p.v[2]));
+        const int32_t high = diff ? 31 - __builtin_clz(diff) : -1;  // the highest bit that differs
+        int32_t shift;
+        uint32_t s;
+        if (high >= p.base_shift) {
+            const TopEntry e = top_map_[top_.index(v[0] >> depth_, v[1] >> depth_, v[2] >> depth_)];
+            const int32_t mask = (1 << depth_) - 1;
+            shift = depth_ - int32_t(e.level);
+            const uint32_t x = uint32_t((v[0] & mask) >> shift), y = uint32_t((v[1] & mask) >> shift),
+                           z = uint32_t((v[2] & mask) >> shift);
+            s = slots_[e.first + (((z << e.level) + y) << e.level) + x];
+            p.base_shift = shift;
+        } else if (high < p.leaf_shift) {
+            p.v = v;
+            return p.leaf;  // the same leaf
+        } else {
+            shift = high;
+            s = slots_[p.node[shift] + octant_of(v, shift)];
+        }
+        while (s & kOctants) {
+            --shift;
+            p.node[shift] = s & ~kOctants;
+            s = slots_[p.node[shift] + octant_of(v, shift)];
+        }
+        p.v = v;
+        p.leaf_shift = shift;
+        p.leaf = s;
+        return s;
+    }
+    static uint32_t octant_of(const std::array<int32_t, 3>& v, int32_t shift) {
+        return uint32_t((v[0] >> shift) & 1) | (uint32_t((v[1] >> shift) & 1) << 1) | (uint32_t((v[2] >> shift) & 1) << 2);
+    }
     CellLists base_cells(const CellLists& top, double budget);
     /// The base cells of top cell (x, y, z) at `level`: 2^level per axis, on the voxel planes.
     GridFrame base_frame(int x, int y, int z, int level) const;
@@ -130,7 +180,9 @@ private:
     double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
     void build_cells(Build& b);
     template <Query kQuery, bool kCount, class Box>
-    Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
+    struct RayWalk;
+    template <Query kQuery, bool kCount, class Box>
+    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     Config config_;
     GridFrame top_;

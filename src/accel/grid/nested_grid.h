@@ -22,11 +22,12 @@
 // level in cell order, so the structure is the same for any thread count.
 //
 // Traversal: a 3D-DDA (dda.h) over the root; in a cell that is a grid, its
-// large triangles are tested, then the ray is clipped to that grid's box and walked by its own 3D-DDA from where
-// it entered the cell, the levels nesting on the call stack (at most
-// max_depth + 1 deep); a hit is accepted in a leaf cell up to where the ray
-// leaves it, the last cell of a child grid accepting what its parent cell
-// accepts, as in the two-level grid.
+// large triangles are tested, then the ray is clipped to that grid's box and
+// walked by its own 3D-DDA from where it entered the cell, the levels a
+// stack of DDA cursors per ray (at most max_depth + 1 deep); a hit is
+// accepted in a leaf cell up to where the ray leaves it, the last cell of a
+// child grid accepting what its parent cell accepts, as in the two-level
+// grid. A chunk's rays walk four at a time, a cell of each in turn.
 #pragma once
 
 #include <cstdint>
@@ -97,11 +98,12 @@ private:
     Built build_grid(const Job& job, double budget_per_triangle) const;
     Job divide(const GridFrame& f, int x, int y, int z, std::span<const uint32_t> ids, uint32_t depth) const;
     std::vector<Job> place(const std::vector<Job>& jobs, std::vector<Built>& built);
+    /// Levels a ray can be in at once: the root and max_depth below it (max_depth is at most 10).
+    static constexpr int kMaxLevels = 11;
     template <Query kQuery, bool kCount, class Box>
-    Hit trace_ray(const Ray& ray, TraversalCounters* counters) const;
+    struct RayWalk;
     template <Query kQuery, bool kCount, class Box>
-    bool walk(const Grid& grid, const DdaRay& r, float t_start, float t_last, CellRayState<Box>& s,
-              CounterSink<kCount> sink) const;
+    void trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     Config config_;
     std::vector<Triangle> triangles_;
