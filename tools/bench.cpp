@@ -280,11 +280,7 @@ int run_bench(const BenchFlags& flags) {
                     workloads.push_back({stem, ray_file_query(stem), &files[i].rays, &files[i].times});
                 }
             } else if (bench_scene.two_level()) {
-                // The workloads of the world triangles the primary rays hit, as flattening would give them.
-                progress.set(scene.name + ": making the workloads with the two-level bvh8");
-                const auto tracer = build_instanced_accel(*bench_scene.instanced, {"bvh8"});
-                const Scene surface = surface_proxy(*bench_scene.instanced, *tracer, primary_rays(camera));
-                w = make_workloads(surface, *build_accel("bvh8", surface), camera, flags.seed, order);
+                w = instanced_workloads(*bench_scene.instanced, camera, flags.seed, order, progress);
                 workloads = {{"primary", Query::closest, &w.primary, &times.primary},
                              {"shadow", Query::any, &w.shadow, &times.shadow},
                              {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};

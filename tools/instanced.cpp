@@ -21,6 +21,14 @@ Scene flat_scene_for(const InstancedScene& scene, bool flatten) {
     return scene.flatten();
 }
 
+Workloads instanced_workloads(const InstancedScene& scene, const Camera& camera, uint64_t seed, RayOrder order,
+                              Progress& progress) {
+    progress.set(scene.name + ": making the workloads with the two-level bvh8");
+    const auto tracer = build_instanced_accel(scene, {"bvh8"});
+    const Scene surface = surface_proxy(scene, *tracer, primary_rays(camera));
+    return make_workloads(surface, *build_accel("bvh8", surface), camera, seed, order);
+}
+
 std::unique_ptr<Accel> build_instanced(const InstancedScene& scene, const std::string& name, const AccelConfig& config) {
 #ifdef RAYSIFT_HAVE_EMBREE
     if (name == "embree") return build_embree_instanced(scene, config);

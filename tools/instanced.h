@@ -9,6 +9,9 @@
 
 #include "raysift/accel/instanced.h"
 #include "raysift/io/instanced.h"
+#include "output.h"
+#include "raysift/render/camera.h"
+#include "raysift/render/workloads.h"
 #include "raysift/render/world.h"
 
 namespace raysift::cli {
@@ -20,6 +23,11 @@ void add_flatten_flag(CLI::App& cmd, bool& flatten);
 /// The flat scene a command works on: the world triangles with --flatten
 /// (InputError when they would not fit), else the bounds proxy.
 Scene flat_scene_for(const InstancedScene& scene, bool flatten);
+/// The benchmark workloads of an instanced scene (bench, rays): those of the
+/// world triangles the primary rays hit through the two-level bvh8, the
+/// rays flattening would give.
+Workloads instanced_workloads(const InstancedScene& scene, const Camera& camera, uint64_t seed, RayOrder order,
+                              Progress& progress);
 /// `name` built over the instanced scene: embree's instancing, or the two-level structure over `name`.
 std::unique_ptr<Accel> build_instanced(const InstancedScene& scene, const std::string& name, const AccelConfig& config);
 

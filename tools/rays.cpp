@@ -3,8 +3,10 @@
 // can be run on exactly the same rays. The rays of a moving scene carry
 // random times in the shutter (version-2 files; cli.h workload_times).
 #include <filesystem>
+#include <optional>
 
 #include "cli.h"
+#include "instanced.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/ray_files.h"
@@ -25,20 +27,31 @@ struct RaysFlags {
 
 int run_rays(const RaysFlags& flags) {
     Progress progress("rays");
-    Scene scene = load_scenes(flags.scenes, &progress);
+    std::optional<InstancedScene> instanced;
+    if (flags.scenes.size() == 1 && is_instanced_spec(flags.scenes[0])) {
+        progress.set("loading " + flags.scenes[0]);
+        instanced = load_instanced_scene(flags.scenes[0]);
+    }
+    Scene scene = instanced ? flat_scene_for(*instanced, false) : load_scenes(flags.scenes, &progress);
     Camera camera = flags.camera.make(scene);
     std::error_code ec;
     std::filesystem::create_directories(flags.out_dir, ec);
     if (ec || !std::filesystem::is_directory(flags.out_dir))
         throw InputError::at(flags.out_dir, "cannot create the output folder" + (ec ? ": " + ec.message() : ""));
-    const std::string tracer_name = best_tracer_name(scene);
+    const std::string tracer_name = instanced ? "two-level bvh8" : best_tracer_name(scene);
     Json record;
     with_threads(flags.threads, [&] {
-        progress.set(scene.name + ": building " + tracer_name);
-        auto tracer = build_accel(tracer_name, scene);
-        progress.set(scene.name + ": tracing primary rays with " + tracer_name);
-        Workloads w = make_workloads(scene, *tracer, camera, flags.seed, parse_ray_order(flags.ray_order));
-        const WorkloadTimes times = workload_times(scene, *tracer, w.primary, flags.seed);
+        Workloads w;
+        WorkloadTimes times;
+        if (instanced) {
+            w = instanced_workloads(*instanced, camera, flags.seed, parse_ray_order(flags.ray_order), progress);
+        } else {
+            progress.set(scene.name + ": building " + tracer_name);
+            auto tracer = build_accel(tracer_name, scene);
+            progress.set(scene.name + ": tracing primary rays with " + tracer_name);
+            w = make_workloads(scene, *tracer, camera, flags.seed, parse_ray_order(flags.ray_order));
+            times = workload_times(scene, *tracer, w.primary, flags.seed);
+        }
         namespace fs = std::filesystem;
         const fs::path dir(flags.out_dir);
         progress.set(scene.name + ": writing " + flags.out_dir);
@@ -61,7 +74,9 @@ int run_rays(const RaysFlags& flags) {
 void add_rays_command(CLI::App& app, Runner& run) {
     auto* cmd = app.add_subcommand("rays", "Write a scene's primary, shadow and diffuse rays as .rays files");
     auto flags = std::make_shared<RaysFlags>();
-    cmd->add_option("scenes", flags->scenes, "scene specs: mesh files (.obj, .ply, optionally .gz) or builtin:NAME")
+    cmd->add_option("scenes", flags->scenes,
+                    "scene specs: mesh files (.obj, .ply, optionally .gz) or builtin:NAME, or one instanced scene "
+                    "(builtin:forest-N, .gltf, .pbrt)")
         ->required();
     flags->camera.add_to(*cmd, "640x480");
     cmd->add_option("--seed", flags->seed, "seed of the diffuse bounces")->capture_default_str();
