@@ -1,7 +1,7 @@
 // Micro-benchmarks of the BVH family: each builder's throughput, and the
 // wide BVH's single-ray kernels (SIMD against the scalar path) on a fixed
 // random scene; on the shared scenes, single rays and packets (BM_ScenePacket)
-// next to embree, in one thread's CPU time.
+// next to embree, with full and quantised nodes, in one thread's CPU time.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
@@ -11,11 +11,11 @@
 #include <random>
 #include <vector>
 
-#include "bench_support.h"
 #include "accel/bvh/binned_sah_builder.h"
 #include "accel/bvh/bvh.h"
 #include "accel/bvh/morton_builder.h"
 #include "accel/bvh/sweep_sah_builder.h"
+#include "bench_support.h"
 #include "raysift/core/parallel.h"
 #include "raysift/io/mesh.h"
 #include "raysift/render/camera.h"
@@ -94,15 +94,29 @@ const SceneCase& scene_case(const std::string& path) {
     return *slot;
 }
 
-void BM_Scene(benchmark::State& state, std::string path, std::string accel, int workload, TraceMode mode) {
+/// A structure of the scene benchmarks: its label, registry name and parameters.
+struct SceneAccel {
+    const char* label;
+    const char* name;
+    const char* nodes;  ///< the wide trees' node layout, or nullptr
+};
+const SceneAccel kSceneAccels[] = {{"embree", "embree", nullptr},
+                                   {"bvh8", "bvh8", nullptr},
+                                   {"bvh8-quantised", "bvh8", "quantised"},
+                                   {"bvh4", "bvh4", nullptr},
+                                   {"bvh4-quantised", "bvh4", "quantised"}};
+
+void BM_Scene(benchmark::State& state, std::string path, SceneAccel accel, int workload, TraceMode mode) {
     const SceneCase& c = scene_case(path);
     const std::vector<Ray>& rays = workload == 0   ? c.workloads.primary
                                    : workload == 1 ? c.workloads.shadow
                                                    : c.workloads.diffuse;
     const Query query = workload == 1 ? Query::any : Query::closest;
     static std::map<std::pair<std::string, std::string>, std::unique_ptr<Accel>> built;  // one build per pair
-    auto& a = built[{path, accel}];
-    if (!a) with_threads(1, [&] { a = build_accel(accel, c.scene); });
+    auto& a = built[{path, accel.label}];
+    AccelConfig config;
+    if (accel.nodes) config.params["nodes"] = accel.nodes;
+    if (!a) with_threads(1, [&] { a = build_accel(accel.name, c.scene, config); });
     std::vector<Hit> hits(rays.size());
     for (auto _ : state) with_threads(1, [&] { a->trace(query, rays, hits, {}, mode); });
     state.SetItemsProcessed(state.iterations() * rays.size());
@@ -118,17 +132,16 @@ const int kRegisterScenes = [] {
         const auto path = dir / s;
         if (!std::filesystem::exists(path)) continue;
         for (int w = 0; w < 3; ++w)
-            for (const char* accel : {"embree", "bvh8", "bvh4"}) {
-                if (std::string(accel) == "embree" && !find_accel_or_null(accel)) continue;
-                const std::string name = "BM_Scene/" + path.stem().string() + "/" + workloads[w] + "/" + accel;
-                benchmark::RegisterBenchmark(name.c_str(), BM_Scene, path.string(), std::string(accel), w,
-                                             TraceMode::single)
+            for (const SceneAccel& accel : kSceneAccels) {
+                if (!find_accel_or_null(accel.name)) continue;
+                const std::string name = "BM_Scene/" + path.stem().string() + "/" + workloads[w] + "/" + accel.label;
+                benchmark::RegisterBenchmark(name.c_str(), BM_Scene, path.string(), accel, w, TraceMode::single)
                     ->Unit(benchmark::kMillisecond);
                 // Packets of consecutive rays (Embree: rtcIntersect16/8), for the coherent workloads.
                 if (w == 2) continue;
-                const std::string packet = "BM_ScenePacket/" + path.stem().string() + "/" + workloads[w] + "/" + accel;
-                benchmark::RegisterBenchmark(packet.c_str(), BM_Scene, path.string(), std::string(accel), w,
-                                             TraceMode::packet)
+                const std::string packet =
+                    "BM_ScenePacket/" + path.stem().string() + "/" + workloads[w] + "/" + accel.label;
+                benchmark::RegisterBenchmark(packet.c_str(), BM_Scene, path.string(), accel, w, TraceMode::packet)
                     ->Unit(benchmark::kMillisecond);
             }
     }

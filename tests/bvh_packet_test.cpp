@@ -2,7 +2,8 @@
 // of single-ray traversal (the same t bit for bit, the same triangle unless
 // two are hit at exactly that t) and of brute force, on camera rays, on
 // packets mixing direction signs, with untraceable lanes, with rays in slab
-// planes, for shadow rays, and for any thread count.
+// planes, for shadow rays, and for any thread count; with full and with
+// quantised nodes.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -24,6 +25,13 @@ using namespace raysift;
 namespace {
 
 const char* const kWideBvhs[] = {"bvh4", "bvh8"};
+const char* const kNodeLayouts[] = {"full", "quantised"};
+
+AccelConfig with_nodes(const char* layout) {
+    AccelConfig c;
+    c.params["nodes"] = layout;
+    return c;
+}
 
 std::vector<Hit> trace(const Accel& accel, Query q, std::span<const Ray> rays, TraceMode mode) {
     return test::trace_in_mode(accel, q, rays, mode);
@@ -57,19 +65,20 @@ void expect_agreement(std::span<const Hit> expected, std::span<const Hit> packet
 /// Packet against single rays and brute force, closest and any hit, for both wide BVHs.
 void expect_packets_match(const Scene& s, std::span<const Ray> rays, const std::string& what) {
     const auto closest = brute_force(s, Query::closest, rays), any = brute_force(s, Query::any, rays);
-    for (const char* name : kWideBvhs) {
-        const auto accel = build_accel(name, s);
-        ASSERT_TRUE(accel->has_packets()) << name;
-        const std::string where = std::string(name) + " " + what;
-        const auto single = trace(*accel, Query::closest, rays, TraceMode::single);
-        const auto packet = trace(*accel, Query::closest, rays, TraceMode::packet);
-        expect_same_closest(s, rays, single, packet, where);
-        expect_agreement(closest, packet, Query::closest, where);
-        const auto single_any = trace(*accel, Query::any, rays, TraceMode::single);
-        const auto packet_any = trace(*accel, Query::any, rays, TraceMode::packet);
-        expect_same_occlusion(s, rays, single_any, packet_any, where + " any");
-        expect_agreement(any, packet_any, Query::any, where + " any");
-    }
+    for (const char* name : kWideBvhs)
+        for (const char* layout : kNodeLayouts) {
+            const auto accel = build_accel(name, s, with_nodes(layout));
+            ASSERT_TRUE(accel->has_packets()) << name;
+            const std::string where = std::string(name) + " nodes=" + layout + " " + what;
+            const auto single = trace(*accel, Query::closest, rays, TraceMode::single);
+            const auto packet = trace(*accel, Query::closest, rays, TraceMode::packet);
+            expect_same_closest(s, rays, single, packet, where);
+            expect_agreement(closest, packet, Query::closest, where);
+            const auto single_any = trace(*accel, Query::any, rays, TraceMode::single);
+            const auto packet_any = trace(*accel, Query::any, rays, TraceMode::packet);
+            expect_same_occlusion(s, rays, single_any, packet_any, where + " any");
+            expect_agreement(any, packet_any, Query::any, where + " any");
+        }
 }
 
 int side(int n) {
@@ -198,14 +207,16 @@ TEST(BvhPacket, SameHitsForOneAndTwoThreads) {
     REQUIRE_PACKETS();
     const Scene s = load_scene("builtin:teapot-stadium");
     const std::vector<Ray> rays = camera_rays_of(s, 96);
-    for (const char* name : kWideBvhs) {
-        const auto accel = build_accel(name, s);
-        std::vector<Hit> by_threads[2];
-        for (unsigned t : {1u, 2u})
-            with_threads(t, [&] { by_threads[t - 1] = trace(*accel, Query::closest, rays, TraceMode::packet); });
-        ASSERT_EQ(by_threads[0].size(), by_threads[1].size());
-        EXPECT_EQ(std::memcmp(by_threads[0].data(), by_threads[1].data(), rays.size() * sizeof(Hit)), 0) << name;
-    }
+    for (const char* name : kWideBvhs)
+        for (const char* layout : kNodeLayouts) {
+            const auto accel = build_accel(name, s, with_nodes(layout));
+            std::vector<Hit> by_threads[2];
+            for (unsigned t : {1u, 2u})
+                with_threads(t, [&] { by_threads[t - 1] = trace(*accel, Query::closest, rays, TraceMode::packet); });
+            ASSERT_EQ(by_threads[0].size(), by_threads[1].size());
+            EXPECT_EQ(std::memcmp(by_threads[0].data(), by_threads[1].data(), rays.size() * sizeof(Hit)), 0)
+                << name << " nodes=" << layout;
+        }
 }
 
 TEST(BvhPacket, PartialPacketsAtTheEndOfABatch) {
@@ -223,10 +234,11 @@ TEST(BvhPacket, CrytekSponzaCameraRaysMatchSingleRays) {
     REQUIRE_PACKETS();
     const Scene s = load_scene(path);
     const std::vector<Ray> rays = camera_rays_of(s, 64);
-    for (const char* name : kWideBvhs) {
-        const auto accel = build_accel(name, s);
-        const auto single = trace(*accel, Query::closest, rays, TraceMode::single);
-        const auto packet = trace(*accel, Query::closest, rays, TraceMode::packet);
-        expect_same_closest(s, rays, single, packet, std::string(name) + " crytek-sponza");
-    }
+    for (const char* name : kWideBvhs)
+        for (const char* layout : kNodeLayouts) {
+            const auto accel = build_accel(name, s, with_nodes(layout));
+            const auto single = trace(*accel, Query::closest, rays, TraceMode::single);
+            const auto packet = trace(*accel, Query::closest, rays, TraceMode::packet);
+            expect_same_closest(s, rays, single, packet, std::string(name) + " nodes=" + layout + " crytek-sponza");
+        }
 }

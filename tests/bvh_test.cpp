@@ -9,13 +9,14 @@
 #include <random>
 #include <set>
 
-#include "raysift/accel/agreement.h"
-#include "raysift/accel/brute_force.h"
 #include "accel/bvh/binned_sah_builder.h"
 #include "accel/bvh/bvh2.h"
 #include "accel/bvh/morton_builder.h"
 #include "accel/bvh/sweep_sah_builder.h"
 #include "accel/bvh/wide_bvh.h"
+#include "accel/bvh/wide_kernels.h"
+#include "raysift/accel/agreement.h"
+#include "raysift/accel/brute_force.h"
 #include "raysift/core/parallel.h"
 #include "test_support.h"
 
@@ -26,6 +27,7 @@ using raysift::test::expect_agrees_with_brute_force;
 static_assert(sizeof(Bvh2Node) == 32);
 static_assert(sizeof(WideNode<8>) == 256 && alignof(WideNode<8>) == 64);
 static_assert(sizeof(WideNode<4>) == 112 && alignof(WideNode<4>) == 16);
+static_assert(sizeof(QuantNode<8>) == 128 && sizeof(QuantNode<4>) == 64 && alignof(QuantNode<8>) == 64);
 
 namespace {
 
@@ -105,11 +107,28 @@ Scene grid_mesh(int k) {
 
 const char* kBvhNames[] = {"bvh2", "bvh4", "bvh8"};
 
-AccelConfig config_of(Quality q, const char* kernel = "simd") {
+/// The node layouts of a structure: the wide trees have two, bvh2 one.
+std::vector<const char*> layouts_of(const char* name) {
+    if (std::string(name) == "bvh2") return {"full"};
+    return {"full", "quantised"};
+}
+
+AccelConfig config_of(Quality q, const char* kernel = "simd", const char* nodes = "full") {
     AccelConfig c;
     c.quality = q;
     c.params["kernel"] = kernel;
+    if (std::string(nodes) != "full") c.params["nodes"] = nodes;
     return c;
+}
+
+/// Random triangles moved far from the origin: the grids' origins round.
+Scene shifted(const Scene& s, Vec3 by) {
+    Scene out;
+    for (size_t i = 0; i < s.size(); ++i) {
+        const Triangle t = s.triangle(i);
+        out.add_triangle(t.v0 + by, t.v1 + by, t.v2 + by);
+    }
+    return out;
 }
 
 }  // namespace
@@ -203,6 +222,131 @@ TEST(WideBvh, CollapseIsTheSameForOneAndTwoThreads) {
     }
     EXPECT_EQ(0, std::memcmp(one.blocks.data(), two.blocks.data(), one.blocks.size() * sizeof(TriangleBlock)));
     EXPECT_EQ(one.sah_cost, two.sah_cost);
+    with_threads(1, [&] { ASSERT_TRUE(one.quantise()); });
+    with_threads(2, [&] { ASSERT_TRUE(two.quantise()); });
+    ASSERT_EQ(one.qnodes.size(), two.qnodes.size());
+    for (size_t i = 0; i < one.qnodes.size(); ++i) {
+        const QuantNode<8>&a = one.qnodes[i], &b = two.qnodes[i];
+        ASSERT_EQ(0, std::memcmp(a.origin, b.origin, sizeof(a.origin))) << i;
+        ASSERT_EQ(0, std::memcmp(a.exponent, b.exponent, sizeof(a.exponent))) << i;
+        ASSERT_EQ(0, std::memcmp(a.q, b.q, sizeof(a.q))) << i;
+        ASSERT_EQ(0, std::memcmp(a.child, b.child, sizeof(a.child))) << i;
+        ASSERT_EQ(a.valid, b.valid) << i;
+    }
+}
+
+namespace {
+
+/// Every used slot's quantised planes enclose the child's box and are the
+/// tightest on the grid (one step less would cut into the box); unused slots
+/// are exactly the unused children.
+template <int N>
+void expect_tight_enclosing_planes(const WideBvh<N>& full, const WideBvh<N>& quant, const std::string& where) {
+    ASSERT_EQ(full.nodes.size(), quant.qnodes.size()) << where;
+    for (size_t i = 0; i < full.nodes.size(); ++i) {
+        const WideNode<N>& f = full.nodes[i];
+        const QuantNode<N>& q = quant.qnodes[i];
+        for (int j = 0; j < N; ++j) {
+            ASSERT_EQ(f.child[j].bits, q.child[j].bits) << where;
+            ASSERT_EQ(bool(q.valid >> j & 1), f.child[j].bits != ChildRef::kEmpty) << where;
+            if (!(q.valid >> j & 1)) continue;
+            for (int row = 0; row < 6; ++row) {
+                const bool hi = row % 2;
+                const float box = f.bounds[row][j], plane = q.plane(row, j);
+                ASSERT_TRUE(hi ? plane >= box : plane <= box) << where << " node " << i << " row " << row;
+                QuantNode<N> tighter = q;
+                const int k = q.q[row][j] + (hi ? -1 : 1);
+                if (k < 0 || k > 255) continue;
+                tighter.q[row][j] = uint8_t(k);
+                const float next = tighter.plane(row, j);
+                EXPECT_TRUE(hi ? next < box : next > box) << where << " node " << i << " row " << row;
+            }
+        }
+    }
+}
+
+template <int N>
+void check_quantised_planes(const Scene& scene, const std::string& where) {
+    const Inputs in = inputs_of(scene);
+    const BinaryBvh binary = build_with(BuilderKind::binned, in.view(), 4);
+    const WideBvh<N> full = WideBvh<N>::collapse(binary, scene);
+    WideBvh<N> quant = full;
+    ASSERT_TRUE(quant.quantise()) << where;
+    EXPECT_TRUE(quant.nodes.empty()) << where;
+    expect_tight_enclosing_planes(full, quant, where);
+}
+
+}  // namespace
+
+TEST(WideBvh, QuantisedPlanesEncloseEveryChildAndAreTightest) {
+    const Scene random = test::random_triangles(test::scaled(3000), 61);
+    const Scene far_off = shifted(random, {3.0e6f, -7.5e5f, 1.0e4f});  // the origin's ulp is far above the boxes' sizes
+    const Scene flat = grid_mesh(24);                                  // zero extent in z: the smallest step
+    for (const auto& [scene, name] : {std::pair{&random, "random"}, {&far_off, "far off"}, {&flat, "flat"}}) {
+        check_quantised_planes<4>(*scene, std::string("bvh4 ") + name);
+        check_quantised_planes<8>(*scene, std::string("bvh8 ") + name);
+    }
+}
+
+TEST(WideBvh, QuantisedNodeTestHitsEveryChildTheFullTestHits) {
+    // The SIMD quantised test (fused distances, widened by their rounding
+    // bound) and the scalar one (slab test on the planes) each hit every child
+    // the full node's test hits, and enter it no later.
+    for (const auto& [scene, name] :
+         {std::pair{test::random_triangles(test::scaled(3000), 67), "random"},
+          {shifted(test::random_triangles(test::scaled(3000), 69), {2e5f, -3e5f, 7e4f}), "far off"}}) {
+        const Inputs in = inputs_of(scene);
+        const WideBvh<8> full = WideBvh<8>::collapse(build_with(BuilderKind::binned, in.view(), 4), scene);
+        WideBvh<8> quant = full;
+        ASSERT_TRUE(quant.quantise());
+        std::vector<Ray> rays = random_rays(test::scaled(400), 68);
+        const Vec3 c = scene.bounds().center();
+        for (Ray& r : rays) r.org = r.org + c;
+        rays[0].dir = {0, 0, -1};                                                         // 1/dir = +-inf on two axes
+        rays[0].org = {full.nodes[0].bounds[0][0], full.nodes[0].bounds[2][0], c.z + 5};  // on a box's planes
+        rays[1].org = {full.nodes[0].bounds[1][1], full.nodes[0].bounds[3][1], full.nodes[0].bounds[5][1]};  // a corner
+        size_t grown = 0;
+        for (const Ray& ray : rays) {
+            const detail::NodeRay<8, true> simd_ray(ray);
+            const detail::NodeRay<8, false> scalar_ray(ray);
+            for (size_t i = 0; i < full.nodes.size(); ++i) {
+                alignas(32) float tf[8], tq[8], ts[8];
+                const uint32_t f = detail::intersect_node<8, true>(full.nodes[i], simd_ray, ray.tmax, tf);
+                const uint32_t q = detail::intersect_node<8, true>(quant.qnodes[i], simd_ray, ray.tmax, tq);
+                const uint32_t qs = detail::intersect_node<8, false>(quant.qnodes[i], scalar_ray, ray.tmax, ts);
+                ASSERT_EQ(f & ~q, 0u) << name << " node " << i << ": the SIMD test loses a child";
+                ASSERT_EQ(f & ~qs, 0u) << name << " node " << i << ": the scalar test loses a child";
+                for (uint32_t m = f; m; m &= m - 1) {
+                    const int j = std::countr_zero(m);
+                    EXPECT_LE(tq[j], tf[j]) << name << " node " << i;  // a larger box is entered no later
+                    EXPECT_LE(ts[j], tf[j]) << name << " node " << i;
+                }
+                grown += std::popcount(q & ~f);
+            }
+        }
+        EXPECT_GT(grown, 0u) << name;  // the test can tell the two apart
+    }
+}
+
+TEST(WideBvh, BoxesSpanningTheFloatRangeKeepFullNodes) {
+    Scene huge;
+    huge.add_triangle({-3e38f, 0, 0}, {-3e38f, 1, 0}, {-3e38f, 0, 1});
+    huge.add_triangle({3e38f, 0, 0}, {3e38f, 1, 0}, {3e38f, 0, 1});
+    for (int i = 0; i < 40; ++i) huge.add_triangle({float(i), 0, 0}, {float(i), 1, 0}, {float(i), 0, 1});
+    AccelConfig c;
+    c.params["nodes"] = "quantised";
+    for (const char* name : {"bvh4", "bvh8"}) {
+        const auto accel = build_accel(name, huge, c);
+        std::map<std::string, double> f;
+        for (const auto& [k, v] : accel->stats().figures) f[k] = v;
+        EXPECT_EQ(f["quantised_nodes"], 0.0) << name;  // 6e38 / 255 needs a step beyond 2^120
+        const std::vector<Ray> rays = {{{-1, 0.25f, 0.25f}, 0, {1, 0, 0}, INFINITY},
+                                       {{100, 0.25f, 0.25f}, 0, {1, 0, 0}, INFINITY}};
+        std::vector<Hit> hits(rays.size());
+        accel->intersect(rays, hits);
+        EXPECT_EQ(hits[0].prim, 2u) << name;
+        EXPECT_EQ(hits[1].prim, 1u) << name;
+    }
 }
 
 TEST(BvhBuilders, MortonTreeKeepsThePrimitivesInCodeOrder) {
@@ -227,11 +371,12 @@ TEST(Bvh, AgreesWithBruteForceForEveryQualityAndKernel) {
     const std::vector<Ray> rays = random_rays(test::scaled(3000), 22);
     for (const char* name : kBvhNames)
         for (Quality q : {Quality::low, Quality::medium, Quality::high})
-            for (const char* kernel : {"simd", "scalar"}) {
-                auto accel = build_accel(name, scene, config_of(q, kernel));
-                expect_agrees_with_brute_force(*accel, scene, rays,
-                                               std::string(name) + " " + to_string(q) + " " + kernel);
-            }
+            for (const char* kernel : {"simd", "scalar"})
+                for (const char* nodes : layouts_of(name)) {
+                    auto accel = build_accel(name, scene, config_of(q, kernel, nodes));
+                    expect_agrees_with_brute_force(*accel, scene, rays,
+                                                   std::string(name) + " " + to_string(q) + " " + kernel + " " + nodes);
+                }
 }
 
 TEST(Bvh, AgreesWithBruteForceOnShortRaysAndSmallLeaves) {
@@ -258,13 +403,14 @@ TEST(Bvh, RaysThroughMeshVerticesAndEdgesNeverFallThrough) {
                     rays.push_back({target - d * 2.0f, 0, d, 10});
                 }
     for (const char* name : kBvhNames)
-        for (const char* kernel : {"simd", "scalar"}) {
-            auto accel = build_accel(name, mesh, config_of(Quality::medium, kernel));
-            std::vector<Hit> hits(rays.size());
-            accel->intersect(rays, hits);
-            for (size_t r = 0; r < rays.size(); ++r)
-                EXPECT_TRUE(hits[r].is_hit()) << name << " " << kernel << " ray " << r;
-        }
+        for (const char* kernel : {"simd", "scalar"})
+            for (const char* nodes : layouts_of(name)) {
+                auto accel = build_accel(name, mesh, config_of(Quality::medium, kernel, nodes));
+                std::vector<Hit> hits(rays.size());
+                accel->intersect(rays, hits);
+                for (size_t r = 0; r < rays.size(); ++r)
+                    EXPECT_TRUE(hits[r].is_hit()) << name << " " << kernel << " " << nodes << " ray " << r;
+            }
 }
 
 TEST(Bvh, AxisParallelRayInABoxFacePlaneFindsItsHit) {
@@ -278,15 +424,16 @@ TEST(Bvh, AxisParallelRayInABoxFacePlaneFindsItsHit) {
                                    {{0, 0.5f, 0}, 0, {1, 0, 0}, 10},          {{0, 0.5f, 1}, 0, {1, 0, 0}, 10},
                                    {{2, 0.5f, 1}, 0, {-1, -0.0f, -0.0f}, 10}, {{0, 0, 0}, 0, {1, 0, 0}, 10}};
     for (const char* name : kBvhNames)
-        for (const char* kernel : {"simd", "scalar"}) {
-            auto accel = build_accel(name, wall, config_of(Quality::medium, kernel));
-            std::vector<Hit> hits(rays.size());
-            accel->intersect(rays, hits);
-            for (size_t r = 0; r < rays.size(); ++r) {
-                EXPECT_TRUE(hits[r].is_hit()) << name << " " << kernel << " ray " << r;
-                EXPECT_FLOAT_EQ(hits[r].t, 1.0f) << name << " " << kernel << " ray " << r;
+        for (const char* kernel : {"simd", "scalar"})
+            for (const char* nodes : layouts_of(name)) {
+                auto accel = build_accel(name, wall, config_of(Quality::medium, kernel, nodes));
+                std::vector<Hit> hits(rays.size());
+                accel->intersect(rays, hits);
+                for (size_t r = 0; r < rays.size(); ++r) {
+                    EXPECT_TRUE(hits[r].is_hit()) << name << " " << kernel << " " << nodes << " ray " << r;
+                    EXPECT_FLOAT_EQ(hits[r].t, 1.0f) << name << " " << kernel << " " << nodes << " ray " << r;
+                }
             }
-        }
 }
 
 TEST(Bvh, UntraceableRaysMissAndCountersDoNotChangeHits) {
@@ -356,10 +503,12 @@ TEST(Bvh, RejectsUnknownParametersAndBadValues) {
                                   {"max_leaf", "x"},
                                   {"bins", "1"},
                                   {"builder", "octree"},
-                                  {"kernel", "avx9"}}) {
+                                  {"kernel", "avx9"},
+                                  {"nodes", "packed"}}) {
             AccelConfig c;
             c.params[key] = value;
             EXPECT_THROW(build_accel(name, scene, c), std::invalid_argument) << name << " " << key << "=" << value;
         }
     }
 }
+

@@ -119,7 +119,8 @@ public:
         ChildRef entry = ChildRef::inner(0);
         if (coherent_ && std::popcount(live_) > kHandoffPackets && !find_entry_point(entry)) return;
         const bool root = entry.bits == 0;
-        const WideNode<N>& node = bvh_.nodes[entry.node()];
+        WideNode<N> expanded;
+        const WideNode<N>& node = bvh_.full_node(entry.node(), expanded);
         for (uint32_t m = live_; m; m &= m - 1) {
             const int p = std::countr_zero(m);
             alignas(32) float tnear[N];
@@ -137,7 +138,8 @@ private:
     bool find_entry_point(ChildRef& entry) const {
         uint32_t ref = 0;
         while (true) {
-            const WideNode<N>& node = bvh_.nodes[ref];
+            WideNode<N> expanded;
+            const WideNode<N>& node = bvh_.full_node(ref, expanded);
             count_node(live_);
             alignas(32) float tnear[N];
             const uint32_t mask = cull_node(node, group_, rows_, tmax_over(live_), tnear);
@@ -239,7 +241,7 @@ private:
 template <int N>
 void trace_frustum(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays, std::span<Hit> hits,
                    TraversalCounters* counters) {
-    if (bvh.nodes.empty()) {
+    if (bvh.empty()) {
         std::fill(hits.begin(), hits.end(), Hit::miss());
         return;
     }

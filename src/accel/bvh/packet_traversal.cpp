@@ -103,8 +103,9 @@ struct RayPacket {
                 dir[a][l] = ok ? rays[l].dir[a] : 1.0f;
             }
             tmin[l] = ok ? rays[l].tmin : 0.0f;
-            tmax[l] = !ok ? -INFINITY  // an invalid lane enters nothing
-                          : so_far && so_far[l].is_hit() ? so_far[l].t : rays[l].tmax;
+            tmax[l] = !ok                            ? -INFINITY  // an invalid lane enters nothing
+                      : so_far && so_far[l].is_hit() ? so_far[l].t
+                                                     : rays[l].tmax;
         }
         if (!valid) return;
         for (int a = 0; a < 3; ++a) {
@@ -254,6 +255,7 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
     float tmax_hi = p.tmax_over(alive);
     ChildRef cur = start;
     uint32_t lanes = alive;  // the lanes that enter cur
+    WideNode<N> expanded;    // a quantised node's planes, once per node for the whole packet
     while (true) {
         if (std::popcount(lanes) <= kSingleRayLanes) {
             for (uint32_t m = lanes; m; m &= m - 1) {
@@ -264,7 +266,7 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
             tmax = P::load(p.tmax);
             tmax_hi = p.tmax_over(alive);
         } else if (!cur.is_leaf()) {
-            const WideNode<N>& node = bvh.nodes[cur.node()];
+            const WideNode<N>& node = bvh.full_node(cur.node(), expanded);
             uint32_t candidates = p.has_bounds ? cull_children(node, p, tmax_hi) : (1u << N) - 1;
             alignas(64) float tnear[N][K];
             uint32_t child_lanes[N];
@@ -363,7 +365,7 @@ void trace_singles(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<H
 
 template <int N>
 void trace_packets(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays, std::span<Hit> hits) {
-    if (bvh.nodes.empty()) {
+    if (bvh.empty()) {
         std::fill(hits.begin(), hits.end(), Hit::miss());
         return;
     }

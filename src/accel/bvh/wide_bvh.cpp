@@ -1,10 +1,14 @@
 // Collapsing a binary BVH into an N-wide one, and filling triangle blocks:
 // one sequential pass lays out the wide nodes and numbers each leaf's
 // blocks, then the blocks are filled in parallel (the gather of the
-// triangles' vertices is most of the work).
+// triangles' vertices is most of the work). Quantising the nodes: per node
+// and axis, the smallest power-of-two step that spans the children in 255
+// steps, the origin a multiple of it, every plane rounded outward onto it.
 #include "accel/bvh/wide_bvh.h"
 
 #include <algorithm>
+#include <atomic>
+#include <cmath>
 #include <limits>
 #include <stdexcept>
 
@@ -151,6 +155,90 @@ WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene) {
     detail::reserve_output(out.nodes, binary.nodes.size() / (N - 2) + 1);
     Collapser<N>(binary, scene, out).run();
     return out;
+}
+
+namespace {
+
+/// One axis of a node on the grid of step 2^e whose origin is the multiple
+/// of the step at or below the children's lowest plane: each plane rounded
+/// outward to a multiple of the step (exact in double: the step is a power
+/// of two). False when some plane needs more than 255 steps, or the
+/// origin is 2^24 steps or more from zero (then origin + q * step would
+/// round).
+template <int N>
+bool quantise_axis(const WideNode<N>& n, uint8_t valid, int a, int e, QuantNode<N>& out) {
+    const double step = std::ldexp(1.0, e);
+    double lowest = INFINITY;
+    for (int j = 0; j < N; ++j)
+        if (valid >> j & 1) lowest = std::min(lowest, double(n.bounds[2 * a][j]));
+    if (lowest == INFINITY) lowest = 0;  // no child (never for a collapsed node)
+    const double k = std::floor(lowest / step);
+    if (!(std::fabs(k) + 255 < 0x1p24)) return false;
+    for (int j = 0; j < N; ++j) {
+        if (!(valid >> j & 1)) continue;
+        const double lo = std::floor(double(n.bounds[2 * a][j]) / step) - k;
+        const double hi = std::ceil(double(n.bounds[2 * a + 1][j]) / step) - k;
+        if (!(lo >= 0 && hi <= 255)) return false;  // also false for NaN
+        out.q[2 * a][j] = uint8_t(lo);
+        out.q[2 * a + 1][j] = uint8_t(hi);
+    }
+    out.origin[a] = float(k * step);  // exact: |k| < 2^24
+    out.exponent[a] = int8_t(e);
+    return true;
+}
+
+/// Node `n` quantised; false when some axis needs a step beyond kMaxExponent.
+template <int N>
+bool quantise_node(const WideNode<N>& n, QuantNode<N>& out) {
+    out.valid = 0;
+    for (int j = 0; j < N; ++j) {
+        out.child[j] = n.child[j];
+        if (n.child[j].bits != ChildRef::kEmpty) out.valid |= uint8_t(1u << j);
+        for (int row = 0; row < 6; ++row) out.q[row][j] = 0;
+    }
+    for (int a = 0; a < 3; ++a) {
+        double lo = INFINITY, hi = -INFINITY;
+        for (int j = 0; j < N; ++j)
+            if (out.valid >> j & 1)
+                lo = std::min(lo, double(n.bounds[2 * a][j])), hi = std::max(hi, double(n.bounds[2 * a + 1][j]));
+        const double extent = hi - lo;
+        int e = extent > 0 ? int(std::ceil(std::log2(extent / 255.0))) : QuantNode<N>::kMinExponent;
+        e = std::max(e, int(QuantNode<N>::kMinExponent));
+        // The first step is almost always enough; the origin's rounding down may need the next.
+        for (;; ++e) {
+            if (e > QuantNode<N>::kMaxExponent) return false;
+            if (quantise_axis(n, out.valid, a, e, out)) break;
+        }
+    }
+    return true;
+}
+
+}  // namespace
+
+template <int N>
+bool WideBvh<N>::quantise() {
+    if (nodes.empty()) return true;
+    std::vector<QuantNode<N>> q(nodes.size());
+    std::atomic<bool> ok = true;
+    parallel_for(nodes.size(), 4096, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i)
+            if (!quantise_node(nodes[i], q[i])) ok = false;
+    });
+    if (!ok) return false;
+    qnodes = std::move(q);
+    nodes.clear();
+    nodes.shrink_to_fit();
+    return true;
+}
+
+template <int N>
+void WideBvh<N>::expand(const QuantNode<N>& q, WideNode<N>& out) {
+    constexpr float inf = std::numeric_limits<float>::infinity();
+    for (int j = 0; j < N; ++j) {
+        out.child[j] = q.child[j];
+        const bool used = q.valid >> j & 1;
+        for (int row = 0; row < 6; ++row) out.bounds[row][j] = used ? q.plane(row, j) : (row % 2 ? -inf : inf);
+    }
 }
 
 template struct WideBvh<4>;

@@ -13,10 +13,10 @@
 #include <cstdint>
 #include <vector>
 
-#include "raysift/accel/accel.h"
 #include "accel/bvh/binary_bvh.h"
 #include "accel/bvh/bvh.h"
 #include "geometry/triangle_lanes.h"
+#include "raysift/accel/accel.h"
 
 namespace raysift::bvh {
 
@@ -50,9 +50,36 @@ struct alignas(N == 8 ? 64 : 16) WideNode {
 };
 static_assert(sizeof(WideNode<4>) == 112 && sizeof(WideNode<8>) == 256, "wide nodes fill whole lines");
 
+/// A quantised wide node: plane = origin[a] + q * 2^exponent[a] for the rows
+/// of WideNode (lo.x, hi.x, lo.y, ...), each q rounded outward, so the planes
+/// enclose the child's box. The origin is a multiple of the step within 2^24
+/// steps of zero, so every plane is exactly a float (no rounding, fused or
+/// not). `valid` has a bit per used child (an unused slot's planes are
+/// meaningless). N = 8: 96 bytes in 2 lines (a full node takes 4); N = 4:
+/// 56 bytes in 1 line (a full one 112).
+template <int N>
+struct alignas(64) QuantNode {
+    static constexpr int kMinExponent = -100;  ///< far from denormals, which FTZ/DAZ would flush
+    static constexpr int kMaxExponent = 104;   ///< (2^24 - 1) * 2^104 is FLT_MAX: every plane and q * step are finite
+
+    float origin[3];
+    int8_t exponent[3];
+    uint8_t valid;
+    uint8_t q[6][N];
+    ChildRef child[N];
+
+    static float scale_of(int e) { return std::bit_cast<float>(uint32_t(e + 127) << 23); }
+    float plane(int row, int j) const { return origin[row / 2] + float(q[row][j]) * scale_of(exponent[row / 2]); }
+};
+static_assert(sizeof(QuantNode<4>) == 64 && sizeof(QuantNode<8>) == 128, "quantised nodes fill whole lines");
+
+/// Which node layout a tree stores.
+enum class NodeLayout { full, quantised };
+
 template <int N>
 struct WideBvh {
-    std::vector<WideNode<N>> nodes;  ///< nodes[0] is the root (present for any non-empty scene)
+    std::vector<WideNode<N>> nodes;    ///< nodes[0] is the root (present for any non-empty scene); empty when quantised
+    std::vector<QuantNode<N>> qnodes;  ///< the same nodes quantised (NodeLayout::quantised); empty when full
     std::vector<TriangleBlock> blocks;
     size_t leaves = 0;
     uint32_t depth = 0;
@@ -60,16 +87,35 @@ struct WideBvh {
 
     /// Collapses `binary` (over `scene`'s triangles) into an N-wide tree.
     static WideBvh collapse(const BinaryBvh& binary, const Scene& scene);
+
+    /// Replaces the full nodes by quantised ones; false (and the full nodes
+    /// kept) where some box is too large for the grid (extents near FLT_MAX).
+    bool quantise();
+
+    bool quantised() const { return !qnodes.empty(); }
+    bool empty() const { return nodes.empty() && qnodes.empty(); }
+    size_t node_count() const { return nodes.size() + qnodes.size(); }
+    size_t node_bytes() const { return nodes.size() * sizeof(WideNode<N>) + qnodes.size() * sizeof(QuantNode<N>); }
+
+    /// Node i with float boxes: a reference into `nodes`, or the quantised
+    /// node's planes written into `scratch` (unused slots get empty boxes).
+    const WideNode<N>& full_node(uint32_t i, WideNode<N>& scratch) const {
+        if (qnodes.empty()) return nodes[i];
+        expand(qnodes[i], scratch);
+        return scratch;
+    }
+    static void expand(const QuantNode<N>& q, WideNode<N>& out);
 };
 
 /// The N-wide BVH as a structure: ordered single-ray traversal with SIMD node
 /// and triangle tests (or the scalar path, kernel=scalar), and packets of 8
 /// or 16 coherent rays (TraceMode::packet) where AVX2 or AVX-512 is compiled,
-/// and frustum traversal of whole chunks (TraceMode::frustum).
+/// and frustum traversal of whole chunks (TraceMode::frustum). Nodes full or
+/// quantised (nodes=full|quantised).
 template <int N>
 class WideBvhAccel final : public Accel {
 public:
-    WideBvhAccel(const Scene& scene, const BvhOptions& options);
+    WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;

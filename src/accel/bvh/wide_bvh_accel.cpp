@@ -2,7 +2,8 @@
 // traversal of wide_kernels.h (hit children pushed nearest-last, entries
 // behind the current hit dropped when popped); TraceMode::packet runs the
 // packet traversal of packet_traversal.h where it is compiled, and
-// TraceMode::frustum the frustum traversal of frustum_traversal.h.
+// TraceMode::frustum the frustum traversal of frustum_traversal.h. The
+// nodes are full (float boxes) or quantised (nodes=quantised).
 #include <bit>
 
 #include "accel/bvh/wide_bvh.h"
@@ -16,7 +17,7 @@ namespace {
 template <int N, bool kSimd, Query kQuery, bool kCount>
 Hit trace_ray(const WideBvh<N>& bvh, const Ray& ray, TraversalCounters* counters) {
     Hit hit;
-    if (!is_traceable(ray) || bvh.nodes.empty()) return hit;
+    if (!is_traceable(ray) || bvh.empty()) return hit;
     const CounterSink<kCount> sink{counters};
     const detail::NodeRay<N, kSimd> node_ray(ray);
     const LaneRay block_ray(ray);
@@ -46,16 +47,18 @@ void trace_dispatch(const WideBvh<N>& bvh, Query query, std::span<const Ray> ray
 }  // namespace
 
 template <int N>
-WideBvhAccel<N>::WideBvhAccel(const Scene& scene, const BvhOptions& options) : options_(options) {
+WideBvhAccel<N>::WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout) : options_(options) {
     const BinaryBvh binary = build_binary(scene, options);
     binary_sah_ = binary.sah_cost();
     scene_triangles_ = scene.size();
     bvh_ = WideBvh<N>::collapse(binary, scene);
+    // A scene whose boxes span nearly the float range keeps full nodes.
+    if (layout == NodeLayout::quantised) bvh_.quantise();
 }
 
 template <int N>
 uint64_t WideBvhAccel<N>::memory_bytes() const {
-    return bvh_.nodes.size() * sizeof(WideNode<N>) + bvh_.blocks.size() * sizeof(TriangleBlock);
+    return bvh_.node_bytes() + bvh_.blocks.size() * sizeof(TriangleBlock);
 }
 
 template <int N>
@@ -65,7 +68,8 @@ AccelStats WideBvhAccel<N>::stats() const {
         for (uint32_t p : b.prim) refs += p != kInvalidPrim;
     const size_t tris = scene_triangles_;
     AccelStats s{build_ms(), memory_bytes(), {}};
-    s.figures = {{"inner_nodes", double(bvh_.nodes.size())},
+    s.figures = {{"inner_nodes", double(bvh_.node_count())},
+                 {"quantised_nodes", double(bvh_.qnodes.size())},
                  {"leaves", double(bvh_.leaves)},
                  {"depth", double(bvh_.depth)},
                  {"refs_per_leaf", bvh_.leaves ? double(refs) / double(bvh_.leaves) : 0.0},
@@ -114,20 +118,27 @@ std::unique_ptr<Accel> make_wide_bvh(const Scene& scene, const AccelConfig& conf
     BvhOptions defaults;
     defaults.max_leaf = 8;
     defaults.leaf_block = TriangleBlock::kWidth;
-    return std::make_unique<WideBvhAccel<N>>(scene, parse_options(config, defaults));
+    AccelConfig rest = config;  // nodes= is the wide tree's own key
+    const NodeLayout layout =
+        config.choice("nodes", "full", {"full", "quantised"}) == "quantised" ? NodeLayout::quantised : NodeLayout::full;
+    rest.params.erase("nodes");
+    return std::make_unique<WideBvhAccel<N>>(scene, parse_options(rest, defaults), layout);
 }
 
 void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::string description, AccelFactory factory) {
-    AccelInfo& info =
-        registry.emplace_back(AccelInfo{.name = std::move(name),
-                                        .description = std::move(description),
-                                        .factory = std::move(factory),
-                                        .capabilities = {.counts_traversal = true,
-                                                         .has_packets = kHavePacketKernel,
-                                                         .has_frustum = true}});
+    AccelInfo& info = registry.emplace_back(
+        AccelInfo{.name = std::move(name),
+                  .description = std::move(description),
+                  .factory = std::move(factory),
+                  .capabilities = {.counts_traversal = true, .has_packets = kHavePacketKernel, .has_frustum = true}});
     AccelVariant& scalar = info.add_variant("scalar", {.params = {{"kernel", "scalar"}}});
     scalar.capabilities.has_packets = false;
     scalar.capabilities.has_frustum = false;
+    info.add_variant("quantised", {.params = {{"nodes", "quantised"}}});
+    AccelVariant& quantised_scalar =
+        info.add_variant("quantised_scalar", {.params = {{"nodes", "quantised"}, {"kernel", "scalar"}}});
+    quantised_scalar.capabilities.has_packets = false;
+    quantised_scalar.capabilities.has_frustum = false;
     add_builder_variants(info);
 }
 

@@ -1,7 +1,9 @@
 // The kernels of the wide BVH: one ray against all N child boxes of a node
 // (Ize 2013's robust slabs, as in ray_box.h, lane-parallel; SSE for 4 lanes,
-// AVX for 8, or a scalar form, picked by kSimd at compile time), and the
-// ordered single-ray traversal. Leaf triangles go through the one lane
+// AVX for 8, or a scalar form, picked by kSimd at compile time), for full
+// nodes and for quantised ones (Embree's fused distance form with a bound on
+// its rounding, or the slab test on the exact planes), and the ordered
+// single-ray traversal. Leaf triangles go through the one lane
 // kernel of geometry/triangle_lanes.h.
 #pragma once
 
@@ -9,6 +11,8 @@
 
 #include <bit>
 #include <cstdint>
+#include <cstring>
+#include <type_traits>
 
 #include "accel/bvh/ray_box.h"
 #include "accel/bvh/wide_bvh.h"
@@ -33,6 +37,24 @@ struct Lanes<4> {
     static V abs(V a) { return _mm_andnot_ps(_mm_set1_ps(-0.0f), a); }
     static uint32_t le_mask(V a, V b) { return uint32_t(_mm_movemask_ps(_mm_cmple_ps(a, b))); }
     static void store(float* p, V a) { _mm_store_ps(p, a); }
+    /// Lane A of a 4-lane vector in every lane.
+    template <int A>
+    static V broadcast(__m128 v) {
+        return _mm_shuffle_ps(v, v, _MM_SHUFFLE(A, A, A, A));
+    }
+    /// 4 bytes as floats.
+    static V bytes_to_float(const uint8_t* q) {
+        uint32_t bytes;
+        std::memcpy(&bytes, q, 4);
+        return _mm_cvtepi32_ps(_mm_cvtepu8_epi32(_mm_cvtsi32_si128(int(bytes))));
+    }
+    static V fmadd(V a, V b, V c) {
+#if defined(__FMA__)
+        return _mm_fmadd_ps(a, b, c);
+#else
+        return _mm_add_ps(_mm_mul_ps(a, b), c);
+#endif
+    }
 };
 
 #if defined(__AVX2__)
@@ -49,6 +71,20 @@ struct Lanes<8> {
     static V abs(V a) { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a); }
     static uint32_t le_mask(V a, V b) { return uint32_t(_mm256_movemask_ps(_mm256_cmp_ps(a, b, _CMP_LE_OQ))); }
     static void store(float* p, V a) { _mm256_store_ps(p, a); }
+    template <int A>
+    static V broadcast(__m128 v) {
+        return _mm256_broadcastss_ps(_mm_shuffle_ps(v, v, _MM_SHUFFLE(A, A, A, A)));
+    }
+    static V bytes_to_float(const uint8_t* q) {
+        return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(q))));
+    }
+    static V fmadd(V a, V b, V c) {
+#if defined(__FMA__)
+        return _mm256_fmadd_ps(a, b, c);
+#else
+        return _mm256_add_ps(_mm256_mul_ps(a, b), c);
+#endif
+    }
 };
 #endif
 
@@ -60,12 +96,16 @@ template <int N, bool kSimd>
 struct NodeRay {
     BoxRay box;
     int near_row[3], far_row[3];
+    alignas(16) float org[4], inv_dir[4];  ///< x, y, z, 0: the quantised node test's per-node setup runs on them
 
     explicit NodeRay(const Ray& r) : box(r) {
         for (int a = 0; a < 3; ++a) {
             near_row[a] = 2 * a + box.near_hi[a];
             far_row[a] = 2 * a + 1 - box.near_hi[a];
+            org[a] = box.org[a];
+            inv_dir[a] = box.inv_dir[a];
         }
+        org[3] = inv_dir[3] = 0;
     }
 };
 
@@ -99,6 +139,65 @@ inline uint32_t intersect_node(const WideNode<N>& node, const NodeRay<N, kSimd>&
     }
 }
 
+/// Bound on the rounding of the quantised node test's distances, relative
+/// to 255 |S| + |B| (below): the test's own roundings are within gamma(5)
+/// of it, the slack's within 3 more.
+inline constexpr float kQuantSlack = gamma_bound(8);
+/// Absolute slack, for distances whose terms underflow (tiny scenes).
+inline constexpr float kQuantTinySlack = 1e-30f;
+
+/// A quantised node's children against the ray. SIMD (Embree's form): per
+/// axis a plane's distance is q S + B with S = step / dir and B = (origin -
+/// org) / dir, one fused operation per row; the near distances are lowered
+/// and the far ones raised by a bound on the rounding of that form (exact
+/// planes, see QuantNode), so no box a ray crosses is missed. A zero
+/// direction component gives infinite or NaN terms, which only widen (NaN
+/// is ignored, as in ray_box.h). Scalar: the planes (QuantNode::plane) in
+/// ray_box.h's slab test. Unused slots are masked out.
+template <int N, bool kSimd>
+inline uint32_t intersect_node(const QuantNode<N>& node, const NodeRay<N, kSimd>& r, float tmax, float* tnear) {
+    if constexpr (kUseLanes<N, kSimd>) {
+        using L = Lanes<N>;
+        // Per-node setup, lanes x, y, z (the fourth is unused).
+        uint32_t exponent_bytes;
+        std::memcpy(&exponent_bytes, node.exponent, 4);
+        const __m128i biased =
+            _mm_add_epi32(_mm_cvtepi8_epi32(_mm_cvtsi32_si128(int(exponent_bytes))), _mm_set1_epi32(127));
+        const __m128 step = _mm_castsi128_ps(_mm_slli_epi32(biased, 23));
+        const __m128 inv = _mm_load_ps(r.inv_dir);
+        const __m128 scale = _mm_mul_ps(step, inv);                                                      // S
+        const __m128 base = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(node.origin), _mm_load_ps(r.org)), inv);  // B
+        const __m128 sign = _mm_set1_ps(-0.0f);
+        const __m128 size =
+            _mm_add_ps(_mm_mul_ps(_mm_andnot_ps(sign, scale), _mm_set1_ps(255.0f)), _mm_andnot_ps(sign, base));
+        const __m128 slack = _mm_add_ps(_mm_mul_ps(size, _mm_set1_ps(kQuantSlack)), _mm_set1_ps(kQuantTinySlack));
+        const __m128 near_base = _mm_sub_ps(base, slack), far_base = _mm_add_ps(base, slack);
+        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+        auto axis = [&]<int A>() {
+            const auto s = L::template broadcast<A>(scale);
+            tn = L::max(L::fmadd(L::bytes_to_float(node.q[r.near_row[A]]), s, L::template broadcast<A>(near_base)), tn);
+            tf = L::min(L::fmadd(L::bytes_to_float(node.q[r.far_row[A]]), s, L::template broadcast<A>(far_base)), tf);
+        };
+        axis.template operator()<0>();
+        axis.template operator()<1>();
+        axis.template operator()<2>();
+        L::store(tnear, tn);
+        return L::le_mask(tn, tf) & node.valid;
+    } else {
+        uint32_t mask = 0;
+        for (int j = 0; j < N; ++j) {
+            float tn = r.box.tmin, tf = tmax;
+            for (int a = 0; a < 3; ++a) {
+                tn = max_ignoring_nan((node.plane(r.near_row[a], j) - r.box.org[a]) * r.box.inv_dir[a], tn);
+                tf = min_ignoring_nan((node.plane(r.far_row[a], j) - r.box.org[a]) * r.box.inv_dir[a], tf);
+            }
+            tnear[j] = tn;
+            if (tn <= widen_far(tf)) mask |= 1u << j;
+        }
+        return mask & node.valid;
+    }
+}
+
 }  // namespace raysift::bvh::detail
 
 namespace raysift::bvh::detail {
@@ -106,6 +205,15 @@ namespace raysift::bvh::detail {
 /// Enough for any tree the builders make: depth is bounded (median splits
 /// beyond depth 48) and each level pushes at most N - 1 entries.
 inline constexpr int kStackSize = 1024;
+
+/// The node array of the tree's layout.
+template <class Node, int N>
+inline const Node* node_array(const WideBvh<N>& bvh) {
+    if constexpr (std::is_same_v<Node, QuantNode<N>>)
+        return bvh.qnodes.data();
+    else
+        return bvh.nodes.data();
+}
 
 /// A single-ray stack entry. Plain words (no default member initialisers),
 /// so the stack is never cleared per ray.
@@ -117,11 +225,23 @@ struct StackEntry {
 /// Starts loading a child that will be visited later (a stack entry): the
 /// node's box rows, or a leaf's first block. Incoherent rays wait on memory
 /// more than on arithmetic, and the load overlaps the nearer siblings' work.
+/// Node is the tree's node type (WideNode or QuantNode).
+template <class Node, int N>
+inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
+    if (c.is_leaf()) {
+        const char* p = reinterpret_cast<const char*>(&bvh.blocks[c.first_block()]);
+        for (int line = 0; line < 3; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
+    } else {
+        const char* p = reinterpret_cast<const char*>(&node_array<Node>(bvh)[c.node()]);
+        // A full node's first 3 lines hold its boxes (N = 4: 112 bytes at any 16-byte offset).
+        constexpr int kLines = std::is_same_v<Node, QuantNode<N>> ? int(sizeof(Node)) / 64 : 3;
+        for (int line = 0; line < kLines; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
+    }
+}
+/// The same, for a tree of either layout (packet traversal).
 template <int N>
 inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
-    const char* p = c.is_leaf() ? reinterpret_cast<const char*>(&bvh.blocks[c.first_block()])
-                                : reinterpret_cast<const char*>(&bvh.nodes[c.node()]);
-    for (int line = 0; line < 3; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
+    bvh.quantised() ? prefetch_child<QuantNode<N>>(bvh, c) : prefetch_child<WideNode<N>>(bvh, c);
 }
 
 /// One ray against the blocks of a leaf, in [tmin, best.t] (best is the hit
@@ -143,9 +263,10 @@ inline bool intersect_leaf(const WideBvh<N>& bvh, ChildRef leaf, const LaneRay& 
 /// nearest-last, so the nearest is descended first, and entries beyond the
 /// current hit distance are dropped when popped. A hit in [ray.tmin, tmax]
 /// is written to `hit` and shrinks tmax; returns whether there was one.
-template <int N, bool kSimd, Query kQuery, bool kCount>
-inline bool traverse_subtree(const WideBvh<N>& bvh, ChildRef start, const NodeRay<N, kSimd>& node_ray,
-                             const LaneRay& block_ray, float& tmax, Hit& hit, const CounterSink<kCount>& sink) {
+template <class Node, int N, bool kSimd, Query kQuery, bool kCount>
+inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<N, kSimd>& node_ray,
+                           const LaneRay& block_ray, float& tmax, Hit& hit, const CounterSink<kCount>& sink) {
+    const Node* nodes = node_array<Node>(bvh);
     // A local, not the references, inside the loop: the compiler cannot tell
     // that `hit` does not alias `tmax`, and would keep both in memory.
     // best.t is the current hit distance (tmax while nothing is hit).
@@ -157,7 +278,7 @@ inline bool traverse_subtree(const WideBvh<N>& bvh, ChildRef start, const NodeRa
     while (true) {
         sink.node();
         if (!cur.is_leaf()) {
-            const WideNode<N>& node = bvh.nodes[cur.node()];
+            const Node& node = nodes[cur.node()];
             alignas(32) float tnear[N];
             uint32_t mask = intersect_node<N, kSimd>(node, node_ray, best.t, tnear);
             if (mask) {
@@ -169,11 +290,11 @@ inline bool traverse_subtree(const WideBvh<N>& bvh, ChildRef start, const NodeRa
                 }
                 const int base = sp;
                 stack[sp++] = {node.child[first].bits, tnear[first]};
-                prefetch_child(bvh, node.child[first]);
+                prefetch_child<Node>(bvh, node.child[first]);
                 for (; mask; mask &= mask - 1) {
                     const int j = std::countr_zero(mask);
                     StackEntry e{node.child[j].bits, tnear[j]};
-                    prefetch_child(bvh, node.child[j]);
+                    prefetch_child<Node>(bvh, node.child[j]);
                     int k = sp++;
                     if constexpr (kQuery == Query::closest)  // insertion sort: farthest deepest
                         for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
@@ -193,6 +314,16 @@ inline bool traverse_subtree(const WideBvh<N>& bvh, ChildRef start, const NodeRa
     tmax = best.t;
     if (found) hit = best;
     return found;
+}
+
+/// traverse_nodes for the tree's node layout.
+template <int N, bool kSimd, Query kQuery, bool kCount>
+inline bool traverse_subtree(const WideBvh<N>& bvh, ChildRef start, const NodeRay<N, kSimd>& node_ray,
+                             const LaneRay& block_ray, float& tmax, Hit& hit, const CounterSink<kCount>& sink) {
+    return bvh.quantised() ? traverse_nodes<QuantNode<N>, N, kSimd, kQuery, kCount>(bvh, start, node_ray, block_ray,
+                                                                                    tmax, hit, sink)
+                           : traverse_nodes<WideNode<N>, N, kSimd, kQuery, kCount>(bvh, start, node_ray, block_ray,
+                                                                                   tmax, hit, sink);
 }
 
 }  // namespace raysift::bvh::detail
