@@ -225,9 +225,12 @@ struct StackEntry {
 /// Starts loading a child that will be visited later (a stack entry): the
 /// node's box rows, or a leaf's first block. Incoherent rays wait on memory
 /// more than on arithmetic, and the load overlaps the nearer siblings' work.
-/// Node is the tree's node type (WideNode or QuantNode).
+/// Node is the tree's node type (WideNode or QuantNode). Always inlined: GCC
+/// 12 takes a function that only prefetches for one without effect and
+/// deletes its calls (its mod/ref analysis), so out of line it prefetched
+/// nothing.
 template <class Node, int N>
-inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
+[[gnu::always_inline]] inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
     if (c.is_leaf()) {
         const char* p = reinterpret_cast<const char*>(&bvh.blocks[c.first_block()]);
         for (int line = 0; line < 3; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
@@ -240,7 +243,7 @@ inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
 }
 /// The same, for a tree of either layout (packet traversal).
 template <int N>
-inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
+[[gnu::always_inline]] inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
     bvh.quantised() ? prefetch_child<QuantNode<N>>(bvh, c) : prefetch_child<WideNode<N>>(bvh, c);
 }
 
