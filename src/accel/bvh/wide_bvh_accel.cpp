@@ -14,7 +14,7 @@
 namespace raysift::bvh {
 namespace {
 
-template <int N, bool kSimd, Query kQuery, bool kCount>
+template <class Node, int N, bool kSimd, Query kQuery, bool kCount>
 Hit trace_ray(const WideBvh<N>& bvh, const Ray& ray, TraversalCounters* counters) {
     Hit hit;
     if (!is_traceable(ray) || bvh.empty()) return hit;
@@ -22,26 +22,35 @@ Hit trace_ray(const WideBvh<N>& bvh, const Ray& ray, TraversalCounters* counters
     const detail::NodeRay<N, kSimd> node_ray(ray);
     const LaneRay block_ray(ray);
     float tmax = ray.tmax;
-    detail::traverse_subtree<N, kSimd, kQuery, kCount>(bvh, ChildRef::inner(0), node_ray, block_ray, tmax, hit, sink);
+    detail::traverse_nodes<Node, N, kSimd, kQuery, kCount>(bvh, ChildRef::inner(0), node_ray, block_ray, tmax, hit,
+                                                           sink);
     return hit;
 }
 
-template <int N, bool kSimd, Query kQuery, bool kCount>
+template <class Node, int N, bool kSimd, Query kQuery, bool kCount>
 void trace_rays(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) {
     for (size_t i = 0; i < rays.size(); ++i)
-        hits[i] = trace_ray<N, kSimd, kQuery, kCount>(bvh, rays[i], kCount ? counters + i : nullptr);
+        hits[i] = trace_ray<Node, N, kSimd, kQuery, kCount>(bvh, rays[i], kCount ? counters + i : nullptr);
+}
+
+/// The node layout is picked once per chunk, not per ray.
+template <class Node, int N, bool kSimd>
+void trace_layout(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays, std::span<Hit> hits,
+                  TraversalCounters* counters) {
+    if (query == Query::closest) {
+        counters ? trace_rays<Node, N, kSimd, Query::closest, true>(bvh, rays, hits, counters)
+                 : trace_rays<Node, N, kSimd, Query::closest, false>(bvh, rays, hits, nullptr);
+    } else {
+        counters ? trace_rays<Node, N, kSimd, Query::any, true>(bvh, rays, hits, counters)
+                 : trace_rays<Node, N, kSimd, Query::any, false>(bvh, rays, hits, nullptr);
+    }
 }
 
 template <int N, bool kSimd>
 void trace_dispatch(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays, std::span<Hit> hits,
                     TraversalCounters* counters) {
-    if (query == Query::closest) {
-        counters ? trace_rays<N, kSimd, Query::closest, true>(bvh, rays, hits, counters)
-                 : trace_rays<N, kSimd, Query::closest, false>(bvh, rays, hits, nullptr);
-    } else {
-        counters ? trace_rays<N, kSimd, Query::any, true>(bvh, rays, hits, counters)
-                 : trace_rays<N, kSimd, Query::any, false>(bvh, rays, hits, nullptr);
-    }
+    bvh.quantised() ? trace_layout<QuantNode<N>, N, kSimd>(bvh, query, rays, hits, counters)
+                    : trace_layout<WideNode<N>, N, kSimd>(bvh, query, rays, hits, counters);
 }
 
 }  // namespace
