@@ -15,6 +15,7 @@
 #include "accel/kdtree/sah_builder.h"
 #include "accel/kdtree/simple_builder.h"
 #include "accel/kdtree/traversal.h"
+#include "accel/kdtree/treelet.h"
 #include "raysift/core/parallel.h"
 #include "test_support.h"
 
@@ -207,7 +208,8 @@ TEST(KdTree, StatsDescribeTheTree) {
         const auto& tree = dynamic_cast<const KdTree&>(*accel);
         const kdtree::TreeShape s = tree.shape();
         EXPECT_EQ(s.leaves, s.inner_nodes + 1) << kind;
-        EXPECT_EQ(s.inner_nodes + s.leaves, tree.nodes().size()) << kind;  // no unreachable nodes
+        EXPECT_EQ(s.inner_nodes + s.leaves + 1, tree.nodes().size()) << kind;  // only the treelets' padding node unreachable
+        EXPECT_EQ(tree.padding_nodes(), 1u) << kind;
         EXPECT_LE(s.max_depth, kdtree::kMaxDepth) << kind;
         EXPECT_GE(double(s.references), double(scene.size())) << kind;  // every triangle is in some leaf
         EXPECT_GT(s.average_leaf_depth, 1.0) << kind;
@@ -378,6 +380,81 @@ TEST(KdTree, ScalarLeafKernelAgreesWithBruteForce) {
         const Agreement ag = compare_hits(expected, got, q);
         EXPECT_EQ(ag.agree, ag.rays);
     }
+}
+
+/// A pinhole camera's rays at (0, 0, -3) through [-1, 1]^2 at z = 0, row by row: packets of 8 mostly share signs.
+std::vector<Ray> camera_rays(int width, int height) {
+    std::vector<Ray> rays;
+    for (int y = 0; y < height; ++y)
+        for (int x = 0; x < width; ++x) {
+            const float px = -1 + 2 * (x + 0.5f) / float(width), py = -1 + 2 * (y + 0.5f) / float(height);
+            rays.push_back({{0.1f, -0.05f, -3}, 0.0f, {px - 0.1f, py + 0.05f, 3}});
+        }
+    return rays;
+}
+
+TEST(KdTree, TreeletLayoutVisitsTheSameLeavesAndReturnsTheSameHits) {
+    // Every hit bit for bit and every ray's node and triangle counts equal, in
+    // all trace modes, with the nodes in depth-first order and in treelets.
+    const Scene scene = test::random_triangles(test::scaled(4000), 67, -1, 1, 0.1f);
+    std::vector<Ray> rays = random_rays(test::scaled(2000), 71, 1.5f);
+    for (const Ray& r : camera_rays(64, 48)) rays.push_back(r);
+    for (const char* kind : kKinds) {
+        AccelConfig depth_first, treelets;
+        depth_first.params["layout"] = "depth-first";
+        treelets.params["layout"] = "treelets";
+        auto a = build_accel(kind, scene, depth_first), b = build_accel(kind, scene, treelets);
+        const auto& ta = dynamic_cast<const KdTree&>(*a);
+        const auto& tb = dynamic_cast<const KdTree&>(*b);
+        EXPECT_EQ(ta.prims(), tb.prims()) << kind;
+        EXPECT_EQ(ta.nodes().size() + 1, tb.nodes().size()) << kind;
+        EXPECT_EQ(ta.sah_cost(), tb.sah_cost()) << kind;
+        for (Query q : {Query::closest, Query::any}) {
+            std::vector<TraversalCounters> ca(rays.size()), cb(rays.size());
+            std::vector<Hit> ha(rays.size()), hb(rays.size());
+            a->trace(q, rays, ha, ca);
+            b->trace(q, rays, hb, cb);
+            for (size_t i = 0; i < rays.size(); ++i) {
+                ASSERT_EQ(0, std::memcmp(&ha[i], &hb[i], sizeof(Hit))) << kind << ", ray " << i;
+                ASSERT_EQ(ca[i].nodes, cb[i].nodes) << kind << ", ray " << i;
+                ASSERT_EQ(ca[i].triangles, cb[i].triangles) << kind << ", ray " << i;
+            }
+            for (TraceMode mode : {TraceMode::packet, TraceMode::frustum}) {
+                a->trace(q, rays, ha, {}, mode);
+                b->trace(q, rays, hb, {}, mode);
+                for (size_t i = 0; i < rays.size(); ++i)
+                    ASSERT_EQ(0, std::memcmp(&ha[i], &hb[i], sizeof(Hit))) << kind << ", mode " << int(mode) << ", ray " << i;
+            }
+        }
+    }
+}
+
+TEST(KdTree, TreeletLayoutPacksThreeLevelsIntoALine) {
+    const Scene scene = test::random_triangles(test::scaled(4000), 73, -1, 1, 0.1f);
+    for (const char* kind : kKinds) {
+        auto accel = build_accel(kind, scene);
+        const auto& nodes = dynamic_cast<const KdTree&>(*accel).nodes();
+        ASSERT_EQ(reinterpret_cast<uintptr_t>(nodes.data()) % 64, 0u) << kind;
+        const auto line = [](uint32_t i) { return i / kdtree::kNodesPerLine; };
+        size_t lines_opened = 0;
+        for (uint32_t i = 0; i < nodes.size(); ++i) {
+            if (nodes[i].is_leaf()) continue;
+            const uint32_t c = nodes[i].left_child();
+            ASSERT_EQ(c % 2, 0u) << kind << ": a sibling pair straddles a line";
+            ASSERT_LT(c + 1, nodes.size()) << kind;
+            if (c % kdtree::kNodesPerLine != 0) continue;
+            // A pair that opens a line has its children's pairs in the same line.
+            ++lines_opened;
+            for (uint32_t k = 0; k < 2; ++k)
+                if (!nodes[c + k].is_leaf()) EXPECT_EQ(line(nodes[c + k].left_child()), line(c)) << kind;
+        }
+        EXPECT_GT(lines_opened, 0u) << kind;
+    }
+    // The layout of a single leaf is that leaf.
+    const KdNode leaf = KdNode::leaf(0, 3);
+    const auto one = kdtree::treelet_layout(std::span(&leaf, 1));
+    ASSERT_EQ(one.size(), 1u);
+    EXPECT_EQ(one[0].ref_count(), 3u);
 }
 
 }  // namespace

@@ -10,13 +10,14 @@
 #include "accel/kdtree/frustum.h"
 #include "accel/kdtree/packet.h"
 #include "accel/kdtree/traversal.h"
+#include "accel/kdtree/treelet.h"
 
 namespace raysift::kdtree {
 
 KdTree::KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_traversal, float k_intersect,
-               bool simd_leaves)
+               bool simd_leaves, NodeOrder order)
     : bounds_(layout.bounds),
-      nodes_(std::move(layout.nodes)),
+      nodes_(layout.nodes.begin(), layout.nodes.end()),
       references_(layout.refs.size()),
       simd_leaves_(simd_leaves),
       kind_(std::move(kind)),
@@ -38,6 +39,7 @@ KdTree::KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_tr
         n = KdNode::leaf(next * TriangleBlock::kWidth, n.ref_count());
         next += blocks_for(n.ref_count());
     }
+    if (order == NodeOrder::treelets) nodes_ = treelet_layout(nodes_);
 }
 
 uint64_t KdTree::memory_bytes() const {

@@ -27,20 +27,26 @@ struct TreeShape {
     size_t references = 0;
 };
 
+/// How the nodes lie in memory: the builders' depth-first order, or cache-line
+/// treelets (kdtree/treelet.h). The same tree and the same hits either way.
+enum class NodeOrder { depth_first, treelets };
+
 class KdTree final : public Accel {
 public:
     /// `kind` names the builder in stats; k_traversal and k_intersect are the
     /// constants the SAH cost figure is reported with; `simd_leaves` picks the
     /// SIMD or the scalar leaf test of single rays.
     KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_traversal, float k_intersect,
-           bool simd_leaves = true);
+           bool simd_leaves = true, NodeOrder order = NodeOrder::treelets);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;
     bool has_packets() const override;
     bool has_frustum() const override { return true; }
 
-    const std::vector<KdNode>& nodes() const { return nodes_; }
+    const NodeArray& nodes() const { return nodes_; }
+    /// Nodes no traversal reaches (the treelet layout's one padding node).
+    size_t padding_nodes() const { return nodes_.size() - shape().inner_nodes - shape().leaves; }
     /// The scene triangle of each reference, leaf by leaf.
     std::vector<uint32_t> prims() const;
     const BBox& bounds() const { return bounds_; }
@@ -65,7 +71,7 @@ private:
     void trace_frustum(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const;
 
     BBox bounds_;
-    std::vector<KdNode> nodes_;      ///< a leaf's first reference is its first block times 4
+    NodeArray nodes_;                ///< a leaf's first reference is its first block times 4
     std::vector<TriangleBlock> blocks_;  ///< the leaves' triangles, each leaf from a block boundary
     size_t references_ = 0;
     bool simd_leaves_ = true;

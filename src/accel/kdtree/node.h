@@ -11,7 +11,9 @@
 #pragma once
 
 #include <bit>
+#include <cstddef>
 #include <cstdint>
+#include <new>
 #include <stdexcept>
 #include <vector>
 
@@ -45,6 +47,20 @@ private:
     uint32_t word_ = kLeafTag;
 };
 static_assert(sizeof(KdNode) == 8, "a kd-tree node is 8 bytes");
+
+/// Allocates on 64-byte boundaries, so a node array's cache lines hold 8 whole nodes.
+template <class T>
+struct LineAllocator {
+    using value_type = T;
+    static constexpr std::align_val_t kAlign{64};
+    LineAllocator() = default;
+    template <class U>
+    LineAllocator(const LineAllocator<U>&) {}
+    T* allocate(size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), kAlign)); }
+    void deallocate(T* p, size_t) { ::operator delete(p, kAlign); }
+    friend bool operator==(const LineAllocator&, const LineAllocator&) { return true; }
+};
+using NodeArray = std::vector<KdNode, LineAllocator<KdNode>>;
 
 /// The flat tree a builder produces: nodes (root at 0) and the leaves'
 /// triangle references in one array.

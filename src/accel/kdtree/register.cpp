@@ -17,8 +17,14 @@ int max_depth(const AccelConfig& config, int fallback) {
     return int(config.whole_number("max_depth", fallback, {0, kdtree::kMaxDepth}));
 }
 
+kdtree::NodeOrder node_order(const AccelConfig& config) {
+    return config.choice("layout", "treelets", {"treelets", "depth-first"}) == "treelets"
+               ? kdtree::NodeOrder::treelets
+               : kdtree::NodeOrder::depth_first;
+}
+
 std::unique_ptr<Accel> make_sah(const Scene& scene, const AccelConfig& config) {
-    config.require_known({"traversal_cost", "intersection_cost", "empty_bonus", "bad_refines", "max_depth", "kernel"});
+    config.require_known({"traversal_cost", "intersection_cost", "empty_bonus", "bad_refines", "max_depth", "kernel", "layout"});
     kdtree::SahBuildConfig c;
     c.k_traversal = float(config.number("traversal_cost", c.k_traversal, {1e-3, 1e6}));
     c.k_intersect = float(config.number("intersection_cost", c.k_intersect, {1e-3, 1e6}));
@@ -27,7 +33,7 @@ std::unique_ptr<Accel> make_sah(const Scene& scene, const AccelConfig& config) {
     c.max_bad_refines = int(config.whole_number("bad_refines", c.max_bad_refines, {0, 16}));
     c.max_depth = max_depth(config, c.max_depth);
     return std::make_unique<KdTree>(scene, kdtree::build_sah(scene, c), "kdtree-sah", c.k_traversal, c.k_intersect,
-                                    config.simd_kernel());
+                                    config.simd_kernel(), node_order(config));
 }
 
 kdtree::SimpleBuildConfig::Axis split_axis(const AccelConfig& config) {
@@ -38,7 +44,7 @@ kdtree::SimpleBuildConfig::Axis split_axis(const AccelConfig& config) {
 
 std::unique_ptr<Accel> make_simple(const Scene& scene, const AccelConfig& config,
                                    kdtree::SimpleBuildConfig::Split split, const std::string& name) {
-    config.require_known({"leaf_size", "max_depth", "axis", "kernel"});
+    config.require_known({"leaf_size", "max_depth", "axis", "kernel", "layout"});
     kdtree::SimpleBuildConfig c;
     c.split = split;
     c.leaf_size = uint32_t(config.whole_number("leaf_size", c.leaf_size, {1, 1 << 20}));
@@ -47,7 +53,7 @@ std::unique_ptr<Accel> make_simple(const Scene& scene, const AccelConfig& config
     // The SAH cost figure of the simple trees uses the SAH builder's constants, so the two compare.
     const kdtree::SahBuildConfig sah;
     return std::make_unique<KdTree>(scene, kdtree::build_simple(scene, c), name, sah.k_traversal, sah.k_intersect,
-                                    config.simd_kernel());
+                                    config.simd_kernel(), node_order(config));
 }
 
 /// One kd-tree entry: its packets exist where the packet kernel is compiled (AVX2), for either leaf kernel
