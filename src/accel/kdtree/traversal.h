@@ -43,18 +43,16 @@ inline constexpr int kMaxDepth = 62;
 /// The per-ray part of traversal: reciprocal direction, near-child offsets,
 /// and the ray's interval inside the scene box.
 struct TraversalRay {
-    // Arrays, not Vec3s: indexed by a node's axis they are one load each,
-    // where Vec3's operator[] became two branches on the axis per node.
-    float org[3];
-    float inv_dir[3];
+    Vec3 org;
+    Vec3 inv_dir;
     uint32_t near_offset[3];  ///< 0: the left child comes first along the ray, 1: the right one
     float t_near, t_far, eps;
 
     /// Clips the ray to the scene box; false when it misses it.
     bool setup(const Ray& ray, const BBox& box) {
+        org = ray.org;
         float tn = ray.tmin, tf = ray.tmax;
         for (int a = 0; a < 3; ++a) {
-            org[a] = ray.org[a];
             const float inv = 1.0f / ray.dir[a];
             inv_dir[a] = inv;
             near_offset[a] = std::signbit(ray.dir[a]) ? 1u : 0u;
