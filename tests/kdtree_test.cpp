@@ -208,8 +208,8 @@ TEST(KdTree, StatsDescribeTheTree) {
         const auto& tree = dynamic_cast<const KdTree&>(*accel);
         const kdtree::TreeShape s = tree.shape();
         EXPECT_EQ(s.leaves, s.inner_nodes + 1) << kind;
-        EXPECT_EQ(s.inner_nodes + s.leaves + 1, tree.nodes().size()) << kind;  // only the treelets' padding node unreachable
-        EXPECT_EQ(tree.padding_nodes(), 1u) << kind;
+        EXPECT_EQ(s.inner_nodes + s.leaves, tree.nodes().size()) << kind;  // no unreachable nodes
+        EXPECT_EQ(tree.padding_nodes(), 0u) << kind;
         EXPECT_LE(s.max_depth, kdtree::kMaxDepth) << kind;
         EXPECT_GE(double(s.references), double(scene.size())) << kind;  // every triangle is in some leaf
         EXPECT_GT(s.average_leaf_depth, 1.0) << kind;
@@ -431,9 +431,13 @@ TEST(KdTree, TreeletLayoutVisitsTheSameLeavesAndReturnsTheSameHits) {
 
 TEST(KdTree, TreeletLayoutPacksThreeLevelsIntoALine) {
     const Scene scene = test::random_triangles(test::scaled(4000), 73, -1, 1, 0.1f);
+    AccelConfig treelets;
+    treelets.params["layout"] = "treelets";
     for (const char* kind : kKinds) {
-        auto accel = build_accel(kind, scene);
-        const auto& nodes = dynamic_cast<const KdTree&>(*accel).nodes();
+        auto accel = build_accel(kind, scene, treelets);
+        const auto& tree = dynamic_cast<const KdTree&>(*accel);
+        const auto& nodes = tree.nodes();
+        EXPECT_EQ(tree.padding_nodes(), 1u) << kind;
         ASSERT_EQ(reinterpret_cast<uintptr_t>(nodes.data()) % 64, 0u) << kind;
         const auto line = [](uint32_t i) { return i / kdtree::kNodesPerLine; };
         size_t lines_opened = 0;
@@ -450,6 +454,9 @@ TEST(KdTree, TreeletLayoutPacksThreeLevelsIntoALine) {
         }
         EXPECT_GT(lines_opened, 0u) << kind;
     }
+    AccelConfig bad;
+    bad.params["layout"] = "van-emde-boas";
+    EXPECT_THROW(build_accel("kdtree-sah", scene, bad), std::invalid_argument);
     // The layout of a single leaf is that leaf.
     const KdNode leaf = KdNode::leaf(0, 3);
     const auto one = kdtree::treelet_layout(std::span(&leaf, 1));

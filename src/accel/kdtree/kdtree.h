@@ -27,8 +27,9 @@ struct TreeShape {
     size_t references = 0;
 };
 
-/// How the nodes lie in memory: the builders' depth-first order, or cache-line
-/// treelets (kdtree/treelet.h). The same tree and the same hits either way.
+/// How the nodes lie in memory: the builders' depth-first order (the default),
+/// or cache-line treelets (kdtree/treelet.h, the `layout=treelets` parameter,
+/// which traced no faster; docs/kdtree.md). The same tree and hits either way.
 enum class NodeOrder { depth_first, treelets };
 
 class KdTree final : public Accel {
@@ -37,7 +38,7 @@ public:
     /// constants the SAH cost figure is reported with; `simd_leaves` picks the
     /// SIMD or the scalar leaf test of single rays.
     KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_traversal, float k_intersect,
-           bool simd_leaves = true, NodeOrder order = NodeOrder::treelets);
+           bool simd_leaves = true, NodeOrder order = NodeOrder::depth_first);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;

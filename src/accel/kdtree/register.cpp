@@ -18,7 +18,7 @@ int max_depth(const AccelConfig& config, int fallback) {
 }
 
 kdtree::NodeOrder node_order(const AccelConfig& config) {
-    return config.choice("layout", "treelets", {"treelets", "depth-first"}) == "treelets"
+    return config.choice("layout", "depth-first", {"depth-first", "treelets"}) == "treelets"
                ? kdtree::NodeOrder::treelets
                : kdtree::NodeOrder::depth_first;
 }
@@ -82,8 +82,10 @@ void add_simple_kdtree(std::vector<AccelInfo>& registry, const std::string& name
 }  // namespace
 
 void register_kdtree(std::vector<AccelInfo>& registry) {
-    add_kdtree(registry, "kdtree-sah", "kd-tree, Wald & Havran O(N log N) SAH build with perfect splits, 8-byte nodes",
-               make_sah);
+    AccelInfo& sah = add_kdtree(registry, "kdtree-sah",
+                                "kd-tree, Wald & Havran O(N log N) SAH build with perfect splits, 8-byte nodes", make_sah);
+    // The same tree with its nodes in cache-line treelets: the suites check that it finds the same hits.
+    sah.add_variant("treelets", {.params = {{"layout", "treelets"}}});
     add_simple_kdtree(registry, "kdtree-median", kdtree::SimpleBuildConfig::Split::median,
                       "kd-tree split at the median of the triangle centres (largest axis)");
     add_simple_kdtree(registry, "kdtree-middle", kdtree::SimpleBuildConfig::Split::middle,
