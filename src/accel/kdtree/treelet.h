@@ -1,10 +1,11 @@
-// The cache-line treelet layout of the kd-tree's nodes: Havran's
-// "cache-aligned subtree" layout (Havran, "Heuristic Ray Shooting
-// Algorithms", 2000, section 7.4; also van Emde Boas-like layouts of
-// Gil & Itai, 1999), fitted to the 8-byte node of node.h. A 64-byte line
-// holds 8 nodes, four sibling pairs: a pair and, breadth first, the pairs of
-// its children and grandchildren that fit. A ray that descends three levels
-// then touches one line where the depth-first layout touches up to three.
+// The cache-line treelet layout of the kd-tree's nodes: the cache-aligned
+// subtrees of Havran's thesis ("Heuristic Ray Shooting Algorithms", 2000;
+// a van Emde Boas-like layout cut at one cache line), fitted to the 8-byte
+// node of node.h. A 64-byte line holds 8 nodes, four sibling pairs: a pair,
+// then breadth first its children's pairs and a grandchild pair. A ray that
+// descends from a pair that opens a line touches one line for three levels
+// where the depth-first order may touch three. (Measured no faster than the
+// depth-first order, so it is the `layout=treelets` option; docs/kdtree.md.)
 //
 // The root sits at node 0 and node 1 is an unreachable empty leaf, so every
 // sibling pair starts on a 16-byte boundary and no pair straddles a line.
