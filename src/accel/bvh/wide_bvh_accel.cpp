@@ -145,7 +145,7 @@ void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::strin
     scalar.capabilities.has_frustum = false;
     info.add_variant("quantised", {.params = {{"nodes", "quantised"}}});
     AccelVariant& quantised_scalar =
-        info.add_variant("quantised_scalar", {.params = {{"nodes", "quantised"}, {"kernel", "scalar"}}});
+        info.add_variant("quantised-scalar", {.params = {{"nodes", "quantised"}, {"kernel", "scalar"}}});
     quantised_scalar.capabilities.has_packets = false;
     quantised_scalar.capabilities.has_frustum = false;
     add_builder_variants(info);
