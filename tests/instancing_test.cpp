@@ -1,9 +1,11 @@
 // Instancing: the scene model (geometry/instances.h) and the two-level
 // structure (accel/instanced.h) over several bottom structures, against the
 // brute-force walk over every placement, on scenes with non-uniform scale,
-// mirroring, large translations and nesting; and the graph's errors.
+// mirroring, large translations and nesting; moving placements at random
+// ray times; and the graph's errors.
 #include <gtest/gtest.h>
 
+#include <functional>
 #include <random>
 
 #include "accel/bvh/binned_sah_builder.h"
@@ -60,6 +62,31 @@ InstancedScene random_instanced(uint32_t seed, size_t n, bool nested, float spre
     return s;
 }
 
+/// random_instanced with moving placements: every other mesh placed at the
+/// root, and the inner group's first two, get a close map (moved, turned
+/// about a random axis by up to 60 degrees, rescaled by up to 30 %): one
+/// moving placement on every path. With `every_level` the root's group
+/// placements move too, so paths move in two or three levels.
+InstancedScene moving_instanced(uint32_t seed, size_t n, bool nested, bool every_level = false) {
+    InstancedScene s = random_instanced(seed, n, nested);
+    std::mt19937 rng(seed + 100);
+    std::uniform_real_distribution<float> u(-1, 1);
+    auto move = [&](Placement& p, float spread) {
+        const Vec3 axis = normalize(Vec3{u(rng), u(rng), u(rng)} + Vec3{0, 0.01f, 0});
+        const float grow = 1.0f + 0.3f * u(rng);
+        p.close = Affine::translation(Vec3{u(rng), u(rng), u(rng)} * spread) * p.transform *
+                  Affine::rotation(axis, 60.0f * u(rng)) * Affine::scaling({grow, grow, grow});
+    };
+    for (size_t i = 0; i < n; i += 2) move(s.groups[0].placements[i], 1.5f);
+    if (nested) {
+        move(s.groups[1].placements[0], 0.8f);
+        move(s.groups[1].placements[1], 0.8f);
+        if (every_level)
+            for (size_t i = n; i < s.groups[0].placements.size(); ++i) move(s.groups[0].placements[i], 1.5f);
+    }
+    return s;
+}
+
 /// Rays from around the scene's box towards random points inside it, some with a finite window.
 std::vector<Ray> rays_through(const BBox& box, size_t n, uint32_t seed) {
     std::mt19937 rng(seed);
@@ -86,12 +113,12 @@ bool instanced_agree(const Hit& a, const InstanceHit& ia, const Hit& b, const In
 }
 
 void expect_matches_reference(const InstancedScene& scene, const InstancedAccel& accel, std::span<const Ray> rays,
-                              const std::string& what) {
+                              const std::string& what, std::span<const float> times = {}) {
     for (Query q : {Query::closest, Query::any}) {
         std::vector<Hit> want(rays.size()), got(rays.size());
         std::vector<InstanceHit> want_ids(rays.size()), got_ids(rays.size());
-        trace_instanced_reference(scene, q, rays, want, want_ids);
-        accel.trace_instanced(q, rays, got, got_ids);
+        trace_instanced_reference(scene, q, rays, want, want_ids, times);
+        accel.trace_instanced(q, rays, got, got_ids, times);
         size_t hits = 0, bad = 0, other_ids = 0;
         for (size_t i = 0; i < rays.size(); ++i) {
             hits += want[i].is_hit();
@@ -463,7 +490,205 @@ TEST(InstancingBuiltin, ForestsAreDeterministicAndNested) {
     expect_matches_reference(nested, accel, rays, "forest-nested-3");
 }
 
+/// Where to aim rays at a moving scene: its box at shutter open, tighter than
+/// bounds()'s box of boxes over the shutter, so that enough rays hit.
+BBox aim_box(const InstancedScene& scene) {
+    InstancedScene still = scene;
+    for (InstanceGroup& g : still.groups)
+        for (Placement& p : g.placements) p.close.reset();
+    return still.bounds();
+}
+
+std::vector<float> random_times(size_t n, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(0, 1);
+    std::vector<float> times(n);
+    for (float& t : times) t = u(rng);
+    times[0] = 0.0f;  // the ends of the shutter
+    times[1] = 1.0f;
+    return times;
+}
+
+class InstancingMotionBottom : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(InstancingMotionBottom, MovingPlacementsMatchTheReferenceAtRandomTimes) {
+    for (bool nested : {false, true}) {
+        const InstancedScene scene = moving_instanced(17, 24, nested);
+        const auto rays = rays_through(aim_box(scene), test::scaled(1500), 19);
+        const auto times = random_times(rays.size(), 23);
+        for (const char* nesting : {"keep", "collapse"}) {
+            AccelConfig config;
+            config.params["nesting"] = nesting;
+            const InstancedAccel accel(scene, instanced_options(GetParam(), config));
+            EXPECT_TRUE(accel.moving());
+            expect_matches_reference(scene, accel, rays,
+                                     std::string(GetParam()) + (nested ? " nested " : " flat ") + nesting, times);
+        }
+    }
+}
+
+INSTANTIATE_TEST_SUITE_P(Bottoms, InstancingMotionBottom, ::testing::Values("bvh8", "kdtree-sah"));
+
+TEST(InstancingMotion, PathsMovingInSeveralLevelsMatchTheReference) {
+    const InstancedScene scene = moving_instanced(29, 12, true, true);
+    const auto rays = rays_through(aim_box(scene), test::scaled(1500), 31);
+    const auto times = random_times(rays.size(), 37);
+    const InstancedAccel accel(scene, {});
+    expect_matches_reference(scene, accel, rays, "moving in three levels", times);
+    // One level of two time steps cannot hold a motion composed of two: refused, naming the instance.
+    AccelConfig collapse;
+    collapse.params["nesting"] = "collapse";
+    EXPECT_THROW(InstancedAccel(scene, instanced_options("bvh8", collapse)), InputError);
+    EXPECT_THROW(scene.flatten(), InputError);
+}
+
+TEST(InstancingMotion, ThreadCountsGiveBitIdenticalHits) {
+    const InstancedScene scene = moving_instanced(41, 30, true);
+    const auto rays = rays_through(aim_box(scene), test::scaled(1500), 43);
+    const auto times = random_times(rays.size(), 47);
+    const InstancedAccel accel(scene, {});
+    for (Query q : {Query::closest, Query::any}) {
+        std::vector<Hit> hits[2], flat[2];
+        std::vector<InstanceHit> ids[2];
+        for (unsigned t : {1u, 2u}) {
+            hits[t - 1].resize(rays.size());
+            flat[t - 1].resize(rays.size());
+            ids[t - 1].resize(rays.size());
+            with_threads(t, [&] {
+                accel.trace_instanced(q, rays, hits[t - 1], ids[t - 1], times);
+                accel.trace(q, rays, times, flat[t - 1]);  // Accel::trace at the rays' times
+            });
+        }
+        for (size_t i = 0; i < rays.size(); ++i) {
+            ASSERT_EQ(hits[0][i].t, hits[1][i].t) << i;
+            ASSERT_EQ(hits[0][i].prim, hits[1][i].prim) << i;
+            ASSERT_EQ(hits[0][i].u, hits[1][i].u) << i;
+            ASSERT_EQ(ids[0][i].inst, ids[1][i].inst) << i;
+            ASSERT_EQ(flat[0][i].t, hits[0][i].t) << i;
+            ASSERT_EQ(flat[1][i].prim, hits[0][i].prim) << i;
+        }
+    }
+}
+
+TEST(InstancingMotion, TheShutterEndsAreTheStillScenesOfTheOpenAndCloseMaps) {
+    const InstancedScene scene = moving_instanced(53, 24, true);
+    InstancedScene at_open = scene, at_close = scene;
+    for (InstanceGroup& g : at_open.groups)
+        for (Placement& p : g.placements) p.close.reset();
+    for (InstanceGroup& g : at_close.groups)
+        for (Placement& p : g.placements)
+            if (p.close) p.transform = *p.close, p.close.reset();
+    ASSERT_FALSE(at_open.moving());
+    const auto rays = rays_through(aim_box(scene), test::scaled(1500), 59);
+    for (const char* nesting : {"keep", "collapse"}) {
+        AccelConfig config;
+        config.params["nesting"] = nesting;
+        const InstancedAccel moving(scene, instanced_options("bvh8", config));
+        for (const auto& [still_scene, time] : {std::pair{&at_open, 0.0f}, std::pair{&at_close, 1.0f}}) {
+            const InstancedAccel still(*still_scene, instanced_options("bvh8", config));
+            const std::vector<float> times(rays.size(), time);
+            for (Query q : {Query::closest, Query::any}) {
+                std::vector<Hit> a(rays.size()), b(rays.size());
+                std::vector<InstanceHit> ia(rays.size()), ib(rays.size());
+                moving.trace_instanced(q, rays, a, ia, times);
+                still.trace_instanced(q, rays, b, ib);
+                size_t hits = 0;
+                for (size_t i = 0; i < rays.size(); ++i) {
+                    hits += b[i].is_hit();
+                    ASSERT_EQ(a[i].is_hit(), b[i].is_hit()) << nesting << " t=" << time << " ray " << i;
+                    if (q == Query::any || !b[i].is_hit()) continue;
+                    ASSERT_EQ(a[i].t, b[i].t) << nesting << " t=" << time << " ray " << i;
+                    ASSERT_EQ(a[i].prim, b[i].prim) << i;
+                    ASSERT_EQ(ia[i].inst, ib[i].inst) << i;
+                }
+                EXPECT_GT(hits, rays.size() / 10);
+            }
+        }
+    }
+}
+
+TEST(InstancingMotion, BoundsHoldTheMovingTrianglesThroughTheShutter) {
+    const InstancedScene scene = moving_instanced(61, 16, true, true);
+    const BBox box = scene.bounds();
+    // Every world vertex at 33 times, carried down its path as the tracers carry rays up it.
+    std::function<void(uint32_t, const Affine&, float)> visit = [&](uint32_t g, const Affine& to_world, float t) {
+        for (const Placement& p : scene.groups[g].placements) {
+            const Affine m = to_world * p.at(t);
+            if (p.object.kind == ObjectRef::Kind::group) {
+                visit(p.object.index, m, t);
+                continue;
+            }
+            for (const Vec3& v : scene.geometries[p.object.index].positions) {
+                const Vec3 w = m.point(v);
+                for (int a = 0; a < 3; ++a) ASSERT_TRUE(w[a] >= box.lo[a] && w[a] <= box.hi[a]) << t;
+            }
+        }
+    };
+    for (int k = 0; k <= 32; ++k) visit(scene.root, Affine::identity(), k / 32.0f);
+}
+
+TEST(InstancingMotion, RejectsCloseMapsSingularSomewhereInTheShutter) {
+    auto with_close = [](const Affine& close) {
+        InstancedScene s = two_groups();
+        s.groups[1].placements[0].close = close;
+        return s;
+    };
+    EXPECT_NO_THROW(with_close(Affine::rotation({0, 1, 0}, 90.0f)).validate());
+    Affine nan = Affine::identity();
+    nan.m[0][3] = std::numeric_limits<float>::infinity();
+    expect_input_error(with_close(nan), "tree/leaf: the transform at close is not finite");
+    expect_input_error(with_close(Affine::scaling({1, 1, 0})), "the transform at close is singular");
+    // A mirror at close: the determinant goes from 1 to -1 through 0.
+    expect_input_error(with_close(Affine::scaling({-1, 1, 1})), "turns singular within the shutter");
+    // Half a turn: (1-t) I + t R(180) is singular at t = 1/2 though both ends have determinant 1.
+    expect_input_error(with_close(Affine::rotation({0, 0, 1}, 180.0f)), "turns singular within the shutter");
+    // Positive at both ends and at every t = k/64, negative in a window inside
+    // (0.505, 0.51): found at the cubic's extreme, not at the samples.
+    expect_input_error(with_close(Affine::scaling({-0.9802f, -0.9608f, 1})), "turns singular within the shutter");
+    EXPECT_THROW(InstancedAccel(with_close(Affine::scaling({-1, 1, 1})), {}), InputError);
+}
+
+TEST(InstancingBuiltin, TheMovingForestMovesEveryModelAndStaysOnTheSamePlaces) {
+    const InstancedScene still = load_instanced_scene("builtin:forest-30");
+    const InstancedScene moving = load_instanced_scene("builtin:forest-motion-30");
+    ASSERT_TRUE(moving.moving());
+    const auto& a = still.groups[still.root].placements;
+    const auto& b = moving.groups[moving.root].placements;
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i + 1 < a.size(); ++i) {  // the ground (last) holds still
+        EXPECT_EQ(a[i].transform.m, b[i].transform.m) << i;
+        ASSERT_TRUE(b[i].moving()) << i;
+    }
+    EXPECT_FALSE(b.back().moving());
+    const Scene flat = moving.flatten();
+    EXPECT_EQ(flat.time_step_count(), 2u);
+    const InstancedAccel accel(moving, {});
+    const auto rays = rays_through(moving.bounds(), test::scaled(400), 67);
+    expect_matches_reference(moving, accel, rays, "forest-motion-30", random_times(rays.size(), 71));
+}
+
 #ifdef RAYSIFT_HAVE_EMBREE
+TEST(InstancingEmbree, EmbreesMovingInstancesFindTheSameHits) {
+    for (bool nested : {false, true}) {
+        const InstancedScene scene = moving_instanced(73, 30, nested);
+        const auto embree = build_embree_instanced(scene, {});
+        const InstancedAccel ours(scene, {});
+        const auto rays = rays_through(aim_box(scene), 3000, 79);
+        const auto times = random_times(rays.size(), 83);
+        for (Query q : {Query::closest, Query::any}) {
+            std::vector<Hit> a(rays.size()), b(rays.size());
+            embree->trace(q, rays, times, a);
+            ours.trace(q, rays, times, b);
+            const Agreement agreement = compare_hits(a, b, q);
+            size_t hits = 0;
+            for (const Hit& h : b) hits += h.is_hit();
+            EXPECT_GT(hits, rays.size() / 10);
+            EXPECT_GE(agreement.fraction(), 0.995) << (nested ? "nested" : "flat") << (q == Query::closest ? " closest" : " any");
+        }
+    }
+    EXPECT_THROW(build_embree_instanced(moving_instanced(73, 12, true, true), {}), InputError);
+}
+
 TEST(InstancingEmbree, EmbreesInstancingFindsTheSameHits) {
     for (const char* spec : {"builtin:forest-40", "builtin:forest-nested-4"}) {
         const InstancedScene scene = load_instanced_scene(spec);

@@ -285,6 +285,14 @@ int run_bench(const BenchFlags& flags) {
                 const auto tracer = build_instanced_accel(*bench_scene.instanced, {"bvh8"});
                 const Scene surface = surface_proxy(*bench_scene.instanced, *tracer, primary_rays(camera));
                 w = make_workloads(surface, *build_accel("bvh8", surface), camera, flags.seed, order);
+                if (bench_scene.instanced->moving()) {  // moving instances: each ray at its own time in the shutter
+                    auto at_random = [&](const std::vector<Ray>& rays, std::vector<float>& t) {
+                        for (size_t i = 0; i < rays.size(); ++i) t.push_back(shutter_time(flags.seed, i));
+                    };
+                    at_random(w.primary, times.primary);
+                    at_random(w.shadow, times.shadow);
+                    at_random(w.diffuse, times.diffuse);
+                }
                 workloads = {{"primary", Query::closest, &w.primary, &times.primary},
                              {"shadow", Query::any, &w.shadow, &times.shadow},
                              {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};

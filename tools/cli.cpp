@@ -215,10 +215,6 @@ std::string best_tracer_name(const Scene& scene) {
     return "brute-force";
 }
 
-namespace {
-
-/// A time in [0, 1) for pixel `pixel`: 24 bits of the splitmix64 finaliser
-/// (Steele, Lea and Flood, OOPSLA 2014) of (seed, pixel).
 float shutter_time(uint64_t seed, uint64_t pixel) {
     uint64_t x = (seed * 0x9E3779B97F4A7C15ull) ^ (pixel + 0x7F4A7C15ull);
     x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
@@ -226,8 +222,6 @@ float shutter_time(uint64_t seed, uint64_t pixel) {
     x ^= x >> 31;
     return float(x >> 40) * 0x1p-24f;
 }
-
-}  // namespace
 
 WorkloadTimes workload_times(const Scene& scene, const Accel& tracer, const std::vector<Ray>& primary,
                              uint64_t seed) {

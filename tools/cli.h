@@ -76,6 +76,9 @@ std::string best_tracer_name(const Scene& scene);
 /// static scene; for a moving one a time per ray, uniform in the shutter
 /// [0, 1] from a hash of (seed, pixel), a pixel's shadow and diffuse rays at
 /// its primary ray's time. `tracer` must be the one that made the workloads.
+/// A time in [0, 1) for pixel `pixel`: 24 bits of the splitmix64 finaliser
+/// (Steele, Lea and Flood, OOPSLA 2014) of (seed, pixel).
+float shutter_time(uint64_t seed, uint64_t pixel);
 struct WorkloadTimes {
     std::vector<float> primary, shadow, diffuse;
 };

@@ -221,7 +221,7 @@ int run_trace(const TraceFlags& flags) {
             for (const auto& [key, value] : accel->stats().figures) figures[key] = rounded(value, 4);
             if (const auto* two = dynamic_cast<const InstancedAccel*>(accel.get()); two && !flags.out.empty()) {
                 ids.resize(rays.size());
-                two->trace_instanced(query, rays, hits, ids);
+                two->trace_instanced(query, rays, hits, ids, timed.times);
             } else if (two_level && !flags.out.empty()) {
                 throw std::invalid_argument("--output on an instanced scene needs a raysift structure (" +
                                             flags.accel + " reports no instance ids)");

@@ -1,5 +1,6 @@
 // The instanced scene model (geometry/instances.h): affine maps, validation
-// of the instance graph, and walks over its leaf placements.
+// of the instance graph (and of moving placements' maps over the shutter),
+// and walks over its leaf placements.
 #include "raysift/geometry/instances.h"
 
 #include <cmath>
@@ -117,7 +118,52 @@ Affine Affine::operator*(const Affine& inner) const {
     return out;
 }
 
+Affine Affine::lerp(const Affine& a, const Affine& b, float t) {
+    Affine out;
+    const float s = 1.0f - t;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 4; ++c) out.m[r][c] = s * a.m[r][c] + t * b.m[r][c];
+    return out;
+}
+
 namespace {
+
+/// Why a moving placement's map is unusable somewhere in the shutter, or
+/// empty. det((1-t) M0 + t M1) is a cubic in t: it keeps its sign on [0, 1]
+/// when it does at both ends and at its extremes inside. The extremes are
+/// found from the cubic through its values at t = 0, 1/3, 2/3, 1 (Newton's
+/// forward differences); besides them 64 evenly spaced times are checked,
+/// each as the tracers compute the map (Affine::lerp, then the determinant).
+std::string motion_fault(const Placement& p) {
+    if (!p.close->is_finite()) return "the transform at close is not finite";
+    auto det_at = [&](double t) { return p.at(float(t)).determinant(); };
+    const double d0 = det_at(0.0);
+    if (!(std::fabs(p.close->determinant()) > 1e-30)) return "the transform at close is singular (determinant 0)";
+    auto keeps_sign = [&](double t) {
+        const double d = det_at(t);
+        return std::fabs(d) > 1e-30 && (d > 0) == (d0 > 0);
+    };
+    auto fault_at = [&](double t) {
+        return "the interpolated transform turns singular within the shutter (its determinant changes sign by t = " +
+               std::to_string(t) + ")";
+    };
+    for (int k = 1; k <= 64; ++k)
+        if (!keeps_sign(k / 64.0)) return fault_at(k / 64.0);
+    // p(s) at s = 3t: f0 + D1 s + D2 s(s-1)/2 + D3 s(s-1)(s-2)/6; p'(s) = a s^2 + b s + c.
+    const double f0 = d0, f1 = det_at(1.0 / 3), f2 = det_at(2.0 / 3), f3 = det_at(1.0);
+    const double d1 = f1 - f0, d2 = f2 - 2 * f1 + f0, d3 = f3 - 3 * f2 + 3 * f1 - f0;
+    const double a = d3 / 2, b = d2 - d3, c = d1 - d2 / 2 + d3 / 3;
+    std::vector<double> roots;
+    if (a != 0) {
+        const double disc = b * b - 4 * a * c;
+        if (disc >= 0) roots = {(-b - std::sqrt(disc)) / (2 * a), (-b + std::sqrt(disc)) / (2 * a)};
+    } else if (b != 0) {
+        roots = {-c / b};
+    }
+    for (double s : roots)
+        if (s > 0 && s < 3 && !keeps_sign(s / 3)) return fault_at(s / 3);
+    return {};
+}
 
 std::string placement_label(const std::string& who, const InstanceGroup& g, size_t i) {
     const Placement& p = g.placements[i];
@@ -139,6 +185,8 @@ void check_group(const InstancedScene& s, const std::string& who, uint32_t g, ui
         if (!p.transform.is_finite()) throw fail("the transform is not finite");
         const double det = p.transform.determinant();
         if (!(std::fabs(det) > 1e-30)) throw fail("the transform is singular (determinant 0)");
+        if (p.moving())
+            if (const std::string fault = motion_fault(p); !fault.empty()) throw fail(fault);
         if (depth + 1 > s.max_depth)
             throw fail("instances nested deeper than the maximum depth " + std::to_string(s.max_depth));
         if (p.object.kind == ObjectRef::Kind::geometry) {
@@ -188,7 +236,47 @@ void walk(const InstancedScene& s, uint32_t g, const Affine& to_world, uint32_t&
     }
 }
 
+using MotionVisit = std::function<void(uint32_t, uint32_t, const Affine&, const Affine&, uint32_t)>;
+
+void walk_motion(const InstancedScene& s, uint32_t g, const Affine& open, const Affine& close, uint32_t moving,
+                 uint32_t& next, const MotionVisit& fn) {
+    for (const Placement& p : s.groups[g].placements) {
+        const Affine m0 = open * p.transform, m1 = close * (p.moving() ? *p.close : p.transform);
+        const uint32_t n = moving + (p.moving() ? 1 : 0);
+        if (p.object.kind == ObjectRef::Kind::geometry) fn(next++, p.object.index, m0, m1, n);
+        else walk_motion(s, p.object.index, m0, m1, n, next, fn);
+    }
+}
+
+/// Group g's box in its own space over the whole shutter: the union of its
+/// placements' object boxes carried by the open and the close map (see bounds()).
+BBox group_box(const InstancedScene& s, uint32_t g, const std::vector<BBox>& geometry_boxes,
+               std::vector<std::optional<BBox>>& memo) {
+    if (memo[g]) return *memo[g];
+    BBox out;
+    for (const Placement& p : s.groups[g].placements) {
+        const BBox b = p.object.kind == ObjectRef::Kind::geometry ? geometry_boxes[p.object.index]
+                                                                  : group_box(s, p.object.index, geometry_boxes, memo);
+        out.extend(p.transform.box(b));
+        if (p.moving()) out.extend(p.close->box(b));
+    }
+    memo[g] = out;
+    return out;
+}
+
 }  // namespace
+
+bool InstancedScene::moving() const {
+    for (const InstanceGroup& g : groups)
+        for (const Placement& p : g.placements)
+            if (p.moving()) return true;
+    return false;
+}
+
+void InstancedScene::for_each_instance_motion(const MotionVisit& fn) const {
+    uint32_t next = 0;
+    walk_motion(*this, root, Affine::identity(), Affine::identity(), 0, next, fn);
+}
 
 uint64_t InstancedScene::leaf_count(uint32_t group) const {
     std::vector<uint64_t> memo(groups.size(), std::numeric_limits<uint64_t>::max());
@@ -224,21 +312,38 @@ Scene InstancedScene::flatten(std::vector<uint64_t>* first_prim, std::vector<uin
     Scene flat;
     flat.name = name + " (flattened)";
     flat.view = view;
-    for_each_instance([&](uint32_t, uint32_t geom, const Affine& m) {
+    const bool moves = moving();
+    std::vector<Vec3> at_close;
+    for_each_instance_motion([&](uint32_t inst, uint32_t geom, const Affine& m, const Affine& m_close,
+                                 uint32_t moving_on_path) {
+        if (moving_on_path > 1)
+            throw InputError(name + ": instance " + std::to_string(inst) +
+                             " moves in two levels, which a flattened scene of two time steps cannot follow");
         const Scene& g = geometries[geom];
         if (first_prim) first_prim->push_back(flat.size());
         if (geometry_of) geometry_of->push_back(geom);
         const auto base = uint32_t(flat.positions.size());
         for (const Vec3& p : g.positions) flat.positions.push_back(m.point(p));
+        if (moves)
+            for (const Vec3& p : g.positions) at_close.push_back(m_close.point(p));
         for (const auto& t : g.indices) flat.indices.push_back({base + t[0], base + t[1], base + t[2]});
     });
+    // One moving placement on a path: the world map A M(t) B is linear in t, so every vertex moves linearly.
+    if (moves) flat.time_steps = {flat.positions, std::move(at_close)};
     return flat;
 }
 
 BBox InstancedScene::bounds() const {
+    // A moving scene level by level: a point p of a box B moves to
+    // M(t) p = (1-t) M0 p + t M1 p, a convex combination of two points of the
+    // box around M0 B and M1 B, which is convex.
     std::vector<BBox> geometry_bounds;
     for (const Scene& g : geometries) geometry_bounds.push_back(g.bounds());
-    BBox out;
+    if (moving()) {
+        std::vector<std::optional<BBox>> memo(groups.size());
+        return group_box(*this, root, geometry_bounds, memo);
+    }
+    BBox out;  // a still scene: each instance's box under its composed map, tighter than box of boxes
     for_each_instance([&](uint32_t, uint32_t geom, const Affine& m) { out.extend(m.box(geometry_bounds[geom])); });
     return out;
 }

@@ -1,7 +1,7 @@
 // Instanced scenes (io/instanced.h): the dispatch by spec, and the built-in
 // forests, seeded random placements of the shipped models (the Utah teapot
 // and the Stanford bunny) or of given meshes on a ground quad, flat or
-// through one nested group.
+// through one nested group, or moving over the shutter (forest-motion-N).
 #include "raysift/io/instanced.h"
 
 #include <cmath>
@@ -42,13 +42,24 @@ Affine stand_up(const Scene& mesh) {
     return Affine::scaling({s, s, s}) * Affine::translation({-b.center().x, -b.lo.y, -b.center().z});
 }
 
-/// A model at a random place in the square of side `side`, turned and sized at random.
-Placement random_placement(Random& rng, uint32_t geometry, const Affine& base, float side) {
+/// The map of a model at `at`, turned by `yaw` degrees about y and sized `size`.
+Affine model_map(const Vec3& at, float yaw, float size, const Affine& base) {
+    return Affine::translation(at) * Affine::rotation({0, 1, 0}, yaw) * Affine::scaling({size, size, size}) * base;
+}
+
+/// A model at a random place in the square of side `side`, turned and sized
+/// at random; with `motion` (its own generator, so the forest's places stay
+/// those of forest-N) it moves by up to 1.2 units across and 0.6 up, turning
+/// by up to 40 degrees, over the shutter.
+Placement random_placement(Random& rng, uint32_t geometry, const Affine& base, float side, Random* motion = nullptr) {
     const Vec3 at{rng.uniform(-0.5f, 0.5f) * side, 0.0f, rng.uniform(-0.5f, 0.5f) * side};
     const float yaw = rng.uniform(0.0f, 360.0f), size = rng.uniform(0.6f, 1.6f);
-    return {{ObjectRef::Kind::geometry, geometry},
-            Affine::translation(at) * Affine::rotation({0, 1, 0}, yaw) * Affine::scaling({size, size, size}) * base,
-            {}};
+    Placement p{{ObjectRef::Kind::geometry, geometry}, model_map(at, yaw, size, base), {}};
+    if (motion) {
+        const Vec3 step{motion->uniform(-1.2f, 1.2f), motion->uniform(0.0f, 0.6f), motion->uniform(-1.2f, 1.2f)};
+        p.close = model_map(at + step, yaw + motion->uniform(-40.0f, 40.0f), size, base);
+    }
+    return p;
 }
 
 Scene ground(float side) {
@@ -85,7 +96,7 @@ void add_models(InstancedScene& s, const std::string& paths) {
     }
 }
 
-InstancedScene forest(uint64_t n, const std::string& paths, bool nested) {
+InstancedScene forest(uint64_t n, const std::string& paths, bool nested, bool moving = false) {
     InstancedScene s;
     add_models(s, paths);
     const auto models = uint32_t(s.geometries.size());
@@ -93,7 +104,7 @@ InstancedScene forest(uint64_t n, const std::string& paths, bool nested) {
     for (const Scene& m : s.geometries) bases.push_back(stand_up(m));
     // About one model per 3 x 3 units (a grove of 16 per 12 x 12).
     const float side = 3.0f * std::sqrt(float(n) * (nested ? float(kGroveSize) : 1.0f));
-    Random rng{42};
+    Random rng{42}, motion{7};
     s.groups.push_back({"root", {}});
     if (nested) {
         s.groups.push_back({"grove", {}});
@@ -103,7 +114,7 @@ InstancedScene forest(uint64_t n, const std::string& paths, bool nested) {
     std::vector<Placement>& top = s.groups[0].placements;
     top.reserve(n + 1);
     for (uint64_t i = 0; i < n; ++i) {
-        Placement p = random_placement(rng, uint32_t(i % models), bases[i % models], side);
+        Placement p = random_placement(rng, uint32_t(i % models), bases[i % models], side, moving ? &motion : nullptr);
         if (nested) p.object = {ObjectRef::Kind::group, 1};
         top.push_back(std::move(p));
     }
@@ -120,6 +131,8 @@ InstancedScene builtin_instanced_scene(const std::string& name) {
     InstancedScene s;
     if (name.rfind("forest-nested-", 0) == 0) {
         s = forest(parse_count(name.substr(14), name), "", true);
+    } else if (name.rfind("forest-motion-", 0) == 0) {
+        s = forest(parse_count(name.substr(14), name), "", false, true);
     } else if (name.rfind("forest-", 0) == 0) {
         const std::string rest = name.substr(7);
         const size_t colon = rest.find(':');
@@ -128,7 +141,7 @@ InstancedScene builtin_instanced_scene(const std::string& name) {
             throw InputError("builtin:" + name + ": expected mesh files after ':' (e.g. forest-100:dragon.ply)");
         s = forest(parse_count(rest.substr(0, colon), name), paths, false);
     } else {
-        throw InputError("unknown instanced builtin scene '" + name + "' (known: forest-N, forest-N:MESHES, forest-nested-N)");
+        throw InputError("unknown instanced builtin scene '" + name + "' (known: forest-N, forest-N:MESHES, forest-nested-N, forest-motion-N)");
     }
     s.name = "builtin:" + name;
     return s;
@@ -137,7 +150,8 @@ InstancedScene builtin_instanced_scene(const std::string& name) {
 std::vector<std::pair<std::string, std::string>> instanced_scene_names() {
     return {{"forest-N", "instanced: N placements of the teapot and bunny on a ground (seeded), e.g. forest-1000"},
             {"forest-N:MESHES", "instanced: the same with the given mesh files, e.g. forest-1000000:dragon.ply.gz"},
-            {"forest-nested-N", "instanced, two levels: N placements of a grove of 16 models"}};
+            {"forest-nested-N", "instanced, two levels: N placements of a grove of 16 models"},
+            {"forest-motion-N", "instanced, moving: forest-N with every model sliding, rising and turning over the shutter"}};
 }
 
 bool is_instanced_spec(const std::string& spec) {

@@ -14,6 +14,11 @@
 // transformed (a geometry's eight octant boxes, a group's BVH nodes at
 // depth 3), tighter than its transformed root box. Of equal t the hit with
 // the smaller (inst, prim) wins, so hits do not depend on traversal order.
+//
+// A moving placement's box is the union of its boxes under the open and the
+// close map: each object point moves as (1-t) M0 p + t M1 p, between two
+// points of that box, which is convex. A ray reaching it is carried by the
+// inverse of the map interpolated at the ray's time, computed per ray.
 #pragma once
 
 #include <memory>
@@ -50,9 +55,10 @@ public:
     InstancedAccel(const InstancedScene& scene, const InstancedOptions& options);
     ~InstancedAccel() override;
 
-    /// trace() with the instance and geometry of every hit.
+    /// trace() with the instance and geometry of every hit; `times` (one per
+    /// ray, or empty for time 0) are the rays' times in the shutter.
     void trace_instanced(Query query, std::span<const Ray> rays, std::span<Hit> hits,
-                         std::span<InstanceHit> instance_hits) const;
+                         std::span<InstanceHit> instance_hits, std::span<const float> times = {}) const;
 
     bool counts_traversal() const override { return false; }
     uint64_t memory_bytes() const override;
@@ -63,14 +69,19 @@ public:
     /// A placement record: 48 bytes of inverse map, the object, the first leaf placement id below it.
     struct Record {
         Affine to_object;
-        uint32_t object;       ///< geometry index, or kGroupBit | group index
+        uint32_t object;       ///< geometry index, or kGroupBit | group index; kMovingBit when it moves
         uint32_t leaf_offset;  ///< inst of its first leaf placement, relative to the group
     };
     static constexpr uint32_t kGroupBit = 0x80000000u;
+    /// A moving placement: its level's motion maps at the record's slot carry the ray, not to_object.
+    static constexpr uint32_t kMovingBit = 0x40000000u;
+    static constexpr uint32_t kIndexMask = ~(kGroupBit | kMovingBit);
 
 protected:
     void trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
                      TraversalCounters* counters) const override;
+    void trace_chunk_at(Query query, TraceMode mode, std::span<const Ray> rays, std::span<const float> times,
+                        std::span<Hit> hits, TraversalCounters* counters) const override;
 
 private:
     /// One group's top level (src/accel/instance/): a wide BVH whose leaves index its records.
@@ -82,20 +93,23 @@ private:
         InstanceHit ids;
     };
 
-    /// A placement of a level being built: its map, object (kGroupBit for a group) and leaf offset.
+    /// A placement of a level being built: its map (and its map at close
+    /// when it moves, else null), object (kGroupBit for a group) and leaf offset.
     struct Entry {
         const Affine* to_parent;
         uint32_t object;
         uint32_t offset;
+        const Affine* to_parent_close = nullptr;
     };
     void build_level(uint32_t group, std::vector<uint8_t>& built);
     void build_collapsed_root();
     void fill_level(Level& level, std::span<const Entry> entries);
-    Best trace_ray(Query query, const Ray& ray) const;
+    Best trace_ray(Query query, const Ray& ray, float time) const;
     /// Traverses level `group` in its own space; true when an any-hit query is done.
-    bool trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const;
-    /// Carries the ray into one placement's object and traces it there; true when an any-hit query is done.
-    bool trace_record(const Record& rec, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const;
+    bool trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base, Best& best) const;
+    /// Carries the ray into the object of record `i` of `level` and traces it there; true when an any-hit query is done.
+    bool trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, float time, uint32_t leaf_base,
+                      Best& best) const;
 
     const InstancedScene& scene_;
     InstancedOptions options_;
@@ -128,8 +142,10 @@ std::vector<Affine> instance_transforms(const InstancedScene& scene);
 
 /// The ground truth for instanced scenes: every leaf placement of every ray,
 /// the ray carried down the instance graph exactly as InstancedAccel carries
-/// it, every triangle of the geometry tested by brute force.
+/// it (at the ray's time: `times` one per ray, or empty for time 0), every
+/// triangle of the geometry tested by brute force.
 void trace_instanced_reference(const InstancedScene& scene, Query query, std::span<const Ray> rays,
-                               std::span<Hit> hits, std::span<InstanceHit> instance_hits);
+                               std::span<Hit> hits, std::span<InstanceHit> instance_hits,
+                               std::span<const float> times = {});
 
 }  // namespace raysift

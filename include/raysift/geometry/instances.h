@@ -11,6 +11,10 @@
 // triangle within its geometry. validate() rejects cycles, dangling ids,
 // singular or non-finite transforms and nesting deeper than max_depth with
 // an InputError naming the placement.
+//
+// A moving placement also holds its map at shutter close (the first is at
+// open); at ray time t in [0, 1] its map is the entry-wise interpolation
+// (1-t) M0 + t M1, as Embree interpolates an instance of two time steps.
 #pragma once
 
 #include <array>
@@ -57,6 +61,8 @@ struct Affine {
     Affine inverse() const;
     /// This map after `inner`: p -> this(inner(p)).
     Affine operator*(const Affine& inner) const;
+    /// The entry-wise interpolation (1-t) a + t b, in float (every tracer and the reference compute it so).
+    static Affine lerp(const Affine& a, const Affine& b, float t);
 };
 
 /// What a placement puts in place: geometry `index` or group `index`.
@@ -68,8 +74,13 @@ struct ObjectRef {
 
 struct Placement {
     ObjectRef object;
-    Affine transform;  ///< object space to the parent's space
+    Affine transform;  ///< object space to the parent's space (at shutter open when it moves)
     std::string name;  ///< for messages: the node, object or line it came from
+    std::optional<Affine> close{};  ///< the map at shutter close, for a moving placement
+
+    bool moving() const { return close.has_value(); }
+    /// The map at ray time `time` in [0, 1] (`transform` for a still placement).
+    Affine at(float time) const { return close ? Affine::lerp(transform, *close, time) : transform; }
 };
 
 struct InstanceGroup {
@@ -93,8 +104,19 @@ public:
     /// Throws InputError (naming the scene, or `source` when given, the file
     /// it came from, and the placement) on a cycle, a dangling id, a singular
     /// or non-finite transform, nesting deeper than max_depth, or more leaf
-    /// placements than ids.
+    /// placements than ids; for a moving placement also a close map that is
+    /// singular or non-finite, or whose interpolation with the open map turns
+    /// singular within the shutter (its determinant, a cubic in t, changes sign).
     void validate(const std::string& source = {}) const;
+
+    /// Whether any placement moves.
+    bool moving() const;
+    /// Calls fn(inst, geometry, world map at open, world map at close,
+    /// moving placements on its path) for every leaf placement in `inst`
+    /// order. With at most one moving placement on the path the world map
+    /// is the interpolation of the two ends at every time; with more it is not.
+    void for_each_instance_motion(
+        const std::function<void(uint32_t, uint32_t, const Affine&, const Affine&, uint32_t)>& fn) const;
 
     /// Leaf placements of group g (every path from it to a geometry).
     uint64_t leaf_count(uint32_t group) const;
@@ -106,9 +128,11 @@ public:
     void for_each_instance(const std::function<void(uint32_t, uint32_t, const Affine&)>& fn) const;
     /// One flat scene over all world triangles, placements in `inst` order,
     /// each geometry's triangles in order; first_prim (when given) receives
-    /// each instance's first triangle in it, and its geometry.
+    /// each instance's first triangle in it, and its geometry. A moving
+    /// scene flattens to two time steps (its world maps at open and close);
+    /// InputError where a path holds two moving placements (not linear in t).
     Scene flatten(std::vector<uint64_t>* first_prim = nullptr, std::vector<uint32_t>* geometry_of = nullptr) const;
-    /// World bounds of every placed triangle.
+    /// World bounds of every placed triangle (over the whole shutter).
     BBox bounds() const;
 };
 

@@ -8,7 +8,9 @@
 // An instanced scene (geometry/instances.h) becomes Embree's instancing:
 // one Embree scene per geometry, and one RTC_GEOMETRY_TYPE_INSTANCE per leaf
 // placement (its composed object-to-world map), with geometry id = inst, in
-// a top scene: one instance level, as Embree is built by default.
+// a top scene: one instance level, as Embree is built by default. A moving
+// instance has two time steps (its world maps at open and close), which
+// Embree interpolates entry-wise at the ray's time.
 //
 // A moving scene becomes Embree's motion blur: one vertex buffer per time
 // step (rtcSetGeometryTimeStepCount, buffer slot k for step k), and every
@@ -27,6 +29,7 @@
 #include <string>
 #include <vector>
 
+#include "raysift/core/error.h"
 #include "raysift/core/ray_time.h"
 
 namespace raysift {
@@ -359,10 +362,21 @@ void EmbreeAccel::build_instanced(const InstancedScene& scene) {
         rtcCommitScene(mesh_scenes_[g]);
         check(device_, "building a geometry's scene");
     }
-    scene.for_each_instance([&](uint32_t inst, uint32_t g, const Affine& to_world) {
+    // A moving instance gets two time steps, its world maps at open and close,
+    // which Embree interpolates entry-wise; one moving placement on the path
+    // composes to a map linear in t, so those two ends are exact.
+    scene.for_each_instance_motion([&](uint32_t inst, uint32_t g, const Affine& to_world, const Affine& at_close,
+                                       uint32_t moving_on_path) {
+        if (moving_on_path > 1)
+            throw InputError(scene.name + ": embree: instance " + std::to_string(inst) +
+                             " moves in two levels, which one instance level of two time steps cannot follow");
         if (!mesh_scenes_[g]) return;
         RTCGeometry instance = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_INSTANCE);
         rtcSetGeometryInstancedScene(instance, mesh_scenes_[g]);
+        if (moving_on_path == 1) {
+            rtcSetGeometryTimeStepCount(instance, 2);
+            rtcSetGeometryTransform(instance, 1, RTC_FORMAT_FLOAT3X4_ROW_MAJOR, &at_close.m[0][0]);
+        }
         rtcSetGeometryTransform(instance, 0, RTC_FORMAT_FLOAT3X4_ROW_MAJOR, &to_world.m[0][0]);
         rtcCommitGeometry(instance);
         rtcAttachGeometryByID(scene_, instance, inst);
@@ -508,6 +522,7 @@ std::unique_ptr<Accel> build_embree_instanced(const InstancedScene& scene, const
     const auto start = std::chrono::steady_clock::now();
     auto accel = std::make_unique<EmbreeAccel>(scene, config);
     accel->set_build_ms(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    accel->set_moving(scene.moving());  // rays carry their times to the moving instances
     return accel;
 }
 

@@ -20,6 +20,7 @@
 #include "accel/instance/top_level.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
+#include "raysift/core/ray_time.h"
 
 namespace raysift {
 
@@ -96,10 +97,16 @@ struct InstancedAccel::Gate {
     bvh::WideNode<kGateWidth> node;
 };
 
+/// A moving placement's maps at shutter open and close (object to parent).
+struct MotionMaps {
+    Affine open, close;
+};
+
 struct InstancedAccel::Level {
     std::vector<instance::TopNode> nodes;   ///< nodes[0] is the root
     bvh::detail::BuildArray<Record> records;  ///< in leaf order: a leaf's range indexes them directly
-    std::vector<BBox> cover;                ///< a few boxes covering the group in its own space
+    std::vector<MotionMaps> motion;         ///< by record slot where any placement moves; empty otherwise
+    std::vector<BBox> cover;                ///< a few boxes covering the group in its own space (whole shutter)
 };
 
 InstancedAccel::~InstancedAccel() = default;
@@ -109,6 +116,7 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
     if (options_.top_max_leaf < 1 || options_.top_max_leaf > 16)
         throw std::invalid_argument("instancing: top_max_leaf must be 1..16");
     scene.validate();
+    set_moving(scene.moving());
     const size_t geometries = scene.geometries.size();
     bottoms_.resize(geometries);
     geometry_cover_.resize(geometries);
@@ -171,22 +179,35 @@ void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
     for (const Placement& p : placements) {
         const bool is_group = p.object.kind == ObjectRef::Kind::group;
         if (is_group ? !levels_[p.object.index].nodes.empty() : !geometry_cover_[p.object.index].empty())
-            entries.push_back({&p.transform, is_group ? (kGroupBit | p.object.index) : p.object.index, offset});
+            entries.push_back({&p.transform, is_group ? (kGroupBit | p.object.index) : p.object.index, offset,
+                               p.moving() ? &*p.close : nullptr});
         offset += is_group ? uint32_t(group_leaves_[p.object.index]) : 1u;
     }
     fill_level(levels_[group], entries);
 }
 
 void InstancedAccel::build_collapsed_root() {
-    // Every leaf placement with its composed map, in one level (Embree's one instance level).
-    std::vector<Affine> to_world;
+    // Every leaf placement with its composed map, in one level (Embree's one
+    // instance level); a path with one moving placement composes to A M(t) B,
+    // linear in t, so its world maps at open and close interpolate it.
+    std::vector<Affine> to_world, to_world_close;
     std::vector<Entry> entries;
-    scene_.for_each_instance([&](uint32_t inst, uint32_t geom, const Affine& m) {
+    std::vector<uint8_t> moves;
+    scene_.for_each_instance_motion([&](uint32_t inst, uint32_t geom, const Affine& m0, const Affine& m1,
+                                        uint32_t moving_on_path) {
+        if (moving_on_path > 1)
+            throw InputError(scene_.name + ": nesting=collapse: instance " + std::to_string(inst) +
+                             " moves in two levels, whose composed motion is not linear (use nesting=keep)");
         if (geometry_cover_[geom].empty()) return;
-        to_world.push_back(m);
+        to_world.push_back(m0);
+        to_world_close.push_back(m1);
+        moves.push_back(moving_on_path == 1);
         entries.push_back({nullptr, geom, inst});
     });
-    for (size_t i = 0; i < entries.size(); ++i) entries[i].to_parent = &to_world[i];
+    for (size_t i = 0; i < entries.size(); ++i) {
+        entries[i].to_parent = &to_world[i];
+        if (moves[i]) entries[i].to_parent_close = &to_world_close[i];
+    }
     fill_level(levels_[scene_.root], entries);
 }
 
@@ -198,8 +219,10 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
     parallel_for(entries.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t r = lo; r < hi; ++r) {
             const Entry& e = entries[r];
-            const bool is_group = e.object & kGroupBit;
-            boxes[r] = placed_box(*e.to_parent, is_group ? levels_[e.object & ~kGroupBit].cover : geometry_cover_[e.object]);
+            const std::vector<BBox>& cover =
+                e.object & kGroupBit ? levels_[e.object & kIndexMask].cover : geometry_cover_[e.object];
+            boxes[r] = placed_box(*e.to_parent, cover);
+            if (e.to_parent_close) boxes[r].extend(placed_box(*e.to_parent_close, cover));  // the shutter's hull
             centres[r] = boxes[r].center();
         }
     });
@@ -220,34 +243,49 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
         for (size_t k = lo; k < hi; ++k) slot[tree.prims[k]] = uint32_t(k);
     });
     level.records = bvh::detail::BuildArray<Record>(tree.prims.size());
+    const bool any_moves =
+        std::any_of(entries.begin(), entries.end(), [](const Entry& e) { return e.to_parent_close != nullptr; });
+    if (any_moves) level.motion.resize(entries.size());
     parallel_for(entries.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) {
             const Entry& e = entries[i];
-            level.records[slot[i]] = {e.to_parent->inverse(), e.object, e.offset};
+            level.records[slot[i]] = {e.to_parent->inverse(), e.object | (e.to_parent_close ? kMovingBit : 0u),
+                                      e.offset};
+            if (e.to_parent_close) level.motion[slot[i]] = {*e.to_parent, *e.to_parent_close};
         }
     });
     level.cover = tree_cover(tree.nodes);
     level.nodes = instance::collapse_top(tree);
 }
 
-bool InstancedAccel::trace_record(const Record& rec, Query query, const Ray& ray, uint32_t leaf_base,
-                                  Best& best) const {
-    Ray local = rec.to_object.ray(ray);
+bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, float time,
+                                  uint32_t leaf_base, Best& best) const {
+    const Record& rec = level.records[i];
+    Ray local;
+    if (rec.object & kMovingBit) {
+        // The map at the ray's time, inverted per ray (as the reference does).
+        const MotionMaps& m = level.motion[i];
+        local = Affine::lerp(m.open, m.close, time).inverse().ray(ray);
+    } else {
+        local = rec.to_object.ray(ray);
+    }
     local.tmax = std::min(ray.tmax, best.hit.t);
     const uint32_t inst = leaf_base + rec.leaf_offset;
-    if (rec.object & kGroupBit) return trace_level(rec.object & ~kGroupBit, query, local, inst, best);
+    const uint32_t object = rec.object & kIndexMask;
+    if (rec.object & kGroupBit) return trace_level(object, query, local, time, inst, best);
     const bvh::detail::NodeRay<kGateWidth, true> gate_ray(local);
     alignas(32) float tnear[kGateWidth];
-    if (!bvh::detail::intersect_node(gates_[rec.object].node, gate_ray, local.tmax, tnear)) return false;
+    if (!bvh::detail::intersect_node(gates_[object].node, gate_ray, local.tmax, tnear)) return false;
     Hit h;
-    bottoms_[rec.object]->trace_serial(query, {&local, 1}, {&h, 1});
+    bottoms_[object]->trace_serial(query, {&local, 1}, {&h, 1});
     if (!h.is_hit() || (query == Query::closest && !instance_precedes(h.t, inst, h.prim, best.hit, best.ids)))
         return false;
-    best = {h, {inst, rec.object}};
+    best = {h, {inst, object}};
     return query == Query::any;
 }
 
-bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, uint32_t leaf_base, Best& best) const {
+bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base,
+                                 Best& best) const {
     const Level& level = levels_[group];
     if (level.nodes.empty()) return false;
     const instance::TopRay top_ray(ray);
@@ -285,7 +323,7 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, ui
         } else {
             const uint32_t end = instance::TopRef::first(cur) + instance::TopRef::count(cur);
             for (uint32_t i = instance::TopRef::first(cur); i < end; ++i)
-                if (trace_record(level.records[i], query, ray, leaf_base, best)) return true;
+                if (trace_record(level, i, query, ray, time, leaf_base, best)) return true;
         }
         while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
         if (sp == 0) return false;
@@ -293,31 +331,37 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, ui
     }
 }
 
-InstancedAccel::Best InstancedAccel::trace_ray(Query query, const Ray& ray) const {
+InstancedAccel::Best InstancedAccel::trace_ray(Query query, const Ray& ray, float time) const {
     Best best;
     if (!is_traceable(ray)) return best;
     best.hit.t = ray.tmax;  // the window's end: a first hit at exactly tmax is taken (its prim beats kInvalidPrim)
-    trace_level(scene_.root, query, ray, 0, best);
+    trace_level(scene_.root, query, ray, time, 0, best);
     if (!best.hit.is_hit()) best = Best{};
     return best;
 }
 
-void InstancedAccel::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
-                                 TraversalCounters*) const {
+void InstancedAccel::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
+                                 TraversalCounters* counters) const {
+    trace_chunk_at(query, mode, rays, {}, hits, counters);
+}
+
+void InstancedAccel::trace_chunk_at(Query query, TraceMode, std::span<const Ray> rays, std::span<const float> times,
+                                    std::span<Hit> hits, TraversalCounters*) const {
     for (size_t i = 0; i < rays.size(); ++i) {
-        const Best b = trace_ray(query, rays[i]);
+        const Best b = trace_ray(query, rays[i], ray_time(times, i));
         hits[i] = b.hit;
         if (options_.flat_prim_ids && b.hit.is_hit()) hits[i].prim = uint32_t(first_flat_prim_[b.ids.inst] + b.hit.prim);
     }
 }
 
 void InstancedAccel::trace_instanced(Query query, std::span<const Ray> rays, std::span<Hit> hits,
-                                     std::span<InstanceHit> instance_hits) const {
-    if (hits.size() != rays.size() || instance_hits.size() != rays.size())
-        throw std::invalid_argument("trace_instanced: hits and rays differ in size");
+                                     std::span<InstanceHit> instance_hits, std::span<const float> times) const {
+    if (hits.size() != rays.size() || instance_hits.size() != rays.size() ||
+        (!times.empty() && times.size() != rays.size()))
+        throw std::invalid_argument("trace_instanced: hits, times and rays differ in size");
     parallel_for(rays.size(), kChunk, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) {
-            const Best b = trace_ray(query, rays[i]);
+            const Best b = trace_ray(query, rays[i], ray_time(times, i));
             hits[i] = b.hit;
             instance_hits[i] = b.ids;
         }
@@ -327,7 +371,8 @@ void InstancedAccel::trace_instanced(Query query, std::span<const Ray> rays, std
 uint64_t InstancedAccel::top_level_bytes() const {
     uint64_t bytes = 0;
     for (const Level& l : levels_)
-        bytes += l.nodes.size() * sizeof(instance::TopNode) + l.records.size() * sizeof(Record);
+        bytes += l.nodes.size() * sizeof(instance::TopNode) + l.records.size() * sizeof(Record) +
+                 l.motion.size() * sizeof(MotionMaps);
     return bytes;
 }
 
@@ -341,8 +386,11 @@ uint64_t InstancedAccel::memory_bytes() const {
 AccelStats InstancedAccel::stats() const {
     AccelStats s{build_ms(), memory_bytes(), {}};
     const double instances = double(scene_.instance_count());
-    uint64_t records = 0;
-    for (const Level& l : levels_) records += l.records.size();
+    uint64_t records = 0, moving_records = 0;
+    for (const Level& l : levels_) {
+        records += l.records.size();
+        for (size_t i = 0; i < l.records.size(); ++i) moving_records += (l.records[i].object & kMovingBit) ? 1 : 0;
+    }
     s.figures = {{"instances", instances},
                  {"geometries", double(scene_.geometries.size())},
                  {"unique triangles", double(scene_.unique_triangles())},
@@ -351,6 +399,8 @@ AccelStats InstancedAccel::stats() const {
                  {"top-level bytes per placement", records ? double(top_level_bytes()) / double(records) : 0.0},
                  {"top-level bytes per instance", instances > 0 ? double(top_level_bytes()) / instances : 0.0},
                  {"top-level width", double(instance::kTopWidth)},
+                 {"instance motion", 1.0},  // every bottom: the placements move, the geometries do not
+                 {"moving placements", double(moving_records)},
                  {"bottom-level bytes", double(memory_bytes() - top_level_bytes())},
                  {"bytes per instance", instances > 0 ? double(memory_bytes()) / instances : 0.0}};
     return s;
@@ -364,14 +414,14 @@ struct ReferenceWalk {
     const std::vector<uint64_t>& leaves;  // per group
     Query query;
 
-    void group(uint32_t g, const Ray& ray, uint32_t leaf_base, Hit& best, InstanceHit& ids) const {
+    void group(uint32_t g, const Ray& ray, float time, uint32_t leaf_base, Hit& best, InstanceHit& ids) const {
         uint32_t offset = 0;
         for (const Placement& p : scene.groups[g].placements) {
-            Ray local = p.transform.inverse().ray(ray);
+            Ray local = p.at(time).inverse().ray(ray);
             local.tmax = std::min(ray.tmax, best.is_hit() ? best.t : ray.tmax);
             const uint32_t inst = leaf_base + offset;
             if (p.object.kind == ObjectRef::Kind::group) {
-                group(p.object.index, local, inst, best, ids);
+                group(p.object.index, local, time, inst, best, ids);
                 offset += uint32_t(leaves[p.object.index]);
                 continue;
             }
@@ -389,7 +439,8 @@ struct ReferenceWalk {
 }  // namespace
 
 void trace_instanced_reference(const InstancedScene& scene, Query query, std::span<const Ray> rays,
-                               std::span<Hit> hits, std::span<InstanceHit> instance_hits) {
+                               std::span<Hit> hits, std::span<InstanceHit> instance_hits,
+                               std::span<const float> times) {
     scene.validate();
     std::vector<std::unique_ptr<BruteForce>> brute(scene.geometries.size());
     for (size_t i = 0; i < brute.size(); ++i)
@@ -401,7 +452,7 @@ void trace_instanced_reference(const InstancedScene& scene, Query query, std::sp
         for (size_t i = lo; i < hi; ++i) {
             Hit best;
             InstanceHit ids;
-            if (is_traceable(rays[i])) walk.group(scene.root, rays[i], 0, best, ids);
+            if (is_traceable(rays[i])) walk.group(scene.root, rays[i], ray_time(times, i), 0, best, ids);
             hits[i] = best;
             instance_hits[i] = ids;
         }
