@@ -32,6 +32,10 @@
 
 namespace raysift {
 
+namespace bvh {
+struct BoxRay;
+}
+
 /// What a hit on an instanced scene adds to Hit: the .hits v2 ids (io/ray_files.h),
 /// inst the leaf placement (depth first), geom the geometry; Hit::prim is the triangle within it.
 using InstanceHit = HitIds;
@@ -108,8 +112,8 @@ private:
     /// Traverses level `group` in its own space; true when an any-hit query is done.
     bool trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base, Best& best) const;
     /// Carries the ray into the object of record `i` of `level` and traces it there; true when an any-hit query is done.
-    bool trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, float time, uint32_t leaf_base,
-                      Best& best) const;
+    bool trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, const bvh::BoxRay& box_ray,
+                      float time, uint32_t leaf_base, Best& best) const;
 
     const InstancedScene& scene_;
     InstancedOptions options_;

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <bit>
 #include <functional>
+#include <limits>
 #include <numeric>
 #include <stdexcept>
 
@@ -97,10 +98,34 @@ struct InstancedAccel::Gate {
     bvh::WideNode<kGateWidth> node;
 };
 
-/// A moving placement's maps at shutter open and close (object to parent).
+/// A moving placement's maps at shutter open and close (object to parent),
+/// and its boxes in the parent at both ends, each widened by the rounding of
+/// their interpolation: every point of the object is at time t inside
+/// (1-t) open_box + t close_box, since M(t) p = (1-t) M0 p + t M1 p (linear
+/// bounds, as Embree's motion BVH), tested before the map is inverted.
 struct MotionMaps {
     Affine open, close;
+    BBox open_box, close_box;
 };
+
+/// The two end boxes widened by 8 ulps of the largest coordinate either holds,
+/// more than the float interpolation of the planes strays (two roundings).
+void widen_for_interpolation(BBox& a, BBox& b) {
+    for (int k = 0; k < 3; ++k) {
+        const float magnitude = std::max({std::fabs(a.lo[k]), std::fabs(a.hi[k]), std::fabs(b.lo[k]), std::fabs(b.hi[k])});
+        const float pad = 8.0f * std::numeric_limits<float>::epsilon() * magnitude;
+        a.lo[k] -= pad, b.lo[k] -= pad;
+        a.hi[k] += pad, b.hi[k] += pad;
+    }
+}
+
+/// Whether the ray meets the placement's box at its time (the robust slab test on the interpolated box).
+bool meets_box_at(const MotionMaps& m, const bvh::BoxRay& ray, float time, float tmax) {
+    const float s = 1.0f - time;
+    const Vec3 lo = m.open_box.lo * s + m.close_box.lo * time, hi = m.open_box.hi * s + m.close_box.hi * time;
+    float tnear;
+    return bvh::intersect_box(ray, lo, hi, tmax, tnear);
+}
 
 struct InstancedAccel::Level {
     std::vector<instance::TopNode> nodes;   ///< nodes[0] is the root
@@ -251,20 +276,28 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
             const Entry& e = entries[i];
             level.records[slot[i]] = {e.to_parent->inverse(), e.object | (e.to_parent_close ? kMovingBit : 0u),
                                       e.offset};
-            if (e.to_parent_close) level.motion[slot[i]] = {*e.to_parent, *e.to_parent_close};
+            if (e.to_parent_close) {
+                const std::vector<BBox>& cover =
+                    e.object & kGroupBit ? levels_[e.object & kIndexMask].cover : geometry_cover_[e.object];
+                MotionMaps m{*e.to_parent, *e.to_parent_close, placed_box(*e.to_parent, cover),
+                             placed_box(*e.to_parent_close, cover)};
+                widen_for_interpolation(m.open_box, m.close_box);
+                level.motion[slot[i]] = m;
+            }
         }
     });
     level.cover = tree_cover(tree.nodes);
     level.nodes = instance::collapse_top(tree);
 }
 
-bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, float time,
-                                  uint32_t leaf_base, Best& best) const {
+bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, const Ray& ray,
+                                  const bvh::BoxRay& box_ray, float time, uint32_t leaf_base, Best& best) const {
     const Record& rec = level.records[i];
     Ray local;
     if (rec.object & kMovingBit) {
-        // The map at the ray's time, inverted per ray (as the reference does).
+        // The map at the ray's time, inverted per ray (as the reference does), where the box at that time is met.
         const MotionMaps& m = level.motion[i];
+        if (!meets_box_at(m, box_ray, time, best.hit.t)) return false;
         local = Affine::lerp(m.open, m.close, time).inverse().ray(ray);
     } else {
         local = rec.to_object.ray(ray);
@@ -323,7 +356,7 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
         } else {
             const uint32_t end = instance::TopRef::first(cur) + instance::TopRef::count(cur);
             for (uint32_t i = instance::TopRef::first(cur); i < end; ++i)
-                if (trace_record(level, i, query, ray, time, leaf_base, best)) return true;
+                if (trace_record(level, i, query, ray, top_ray.box, time, leaf_base, best)) return true;
         }
         while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
         if (sp == 0) return false;
