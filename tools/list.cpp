@@ -40,6 +40,13 @@ Json variant_json(const AccelVariant& v) {
     return j;
 }
 
+/// How many levels of a path may move on an instanced scene: any, as a
+/// bottom of the two-level structure (nesting=keep); one, for Embree's one
+/// instance level of two time steps (docs/instancing.md).
+std::string instance_motion(const AccelInfo& info) {
+    return info.name == "embree" ? "one level" : "any levels";
+}
+
 Json accel_json(const AccelInfo& info) {
     Json j{{"kind", "accel"},
            {"name", info.name},
@@ -47,6 +54,7 @@ Json accel_json(const AccelInfo& info) {
            {"reference", info.reference},
            {"watertight", info.watertight}};
     add_capabilities(j, info.capabilities);
+    j["instance_motion"] = instance_motion(info);
     Json variants = Json::array();
     for (const auto& v : info.variants) variants.push_back(variant_json(v));
     j["variants"] = variants;
@@ -74,8 +82,8 @@ std::string yes_no(bool b) {
 }
 
 void print_accel_tables() {
-    Table accels({"accelerator", "reference", "watertight", "counts", "packets", "frustum", "motion", "variants",
-                  "description"});
+    Table accels({"accelerator", "reference", "watertight", "counts", "packets", "frustum", "motion",
+                  "instance motion", "variants", "description"});
     Table variants({"variant", "flags", "packets"});
     for (const auto& info : accel_registry()) {
         std::string names;
@@ -86,7 +94,8 @@ void print_accel_tables() {
         }
         const AccelCapabilities& c = info.capabilities;
         accels.add({info.name, yes_no(info.reference), yes_no(info.watertight), yes_no(c.counts_traversal),
-                    yes_no(c.has_packets), yes_no(c.has_frustum), yes_no(c.motion), names, info.description});
+                    yes_no(c.has_packets), yes_no(c.has_frustum), yes_no(c.motion), instance_motion(info), names,
+                    info.description});
     }
     accels.print();
     std::cout << '\n';
