@@ -1,8 +1,10 @@
 // InstancedAccel (accel/instanced.h): the two-level structure after Wald,
 // Benthin and Slusallek (PVG 2003), top levels built with the binned SAH
 // builder of Wald (IEEE RT 2007) and collapsed into quantised wide nodes
-// (top_level.h), boxes tested with Ize's robust slab test (JCGT 2013); and
-// the brute-force-over-placements reference.
+// (top_level.h), boxes tested with Ize's robust slab test (JCGT 2013);
+// moving placements (two maps interpolated at the ray's time, as Embree's
+// two-step instances) tested by their linear bounds in the leaves; and the
+// brute-force-over-placements reference.
 #include "raysift/accel/instanced.h"
 
 #include <algorithm>
@@ -98,6 +100,8 @@ struct InstancedAccel::Gate {
     bvh::WideNode<kGateWidth> node;
 };
 
+namespace {
+
 /// A moving placement's maps at shutter open and close (object to parent),
 /// and its boxes in the parent at both ends, each widened by the rounding of
 /// their interpolation: every point of the object is at time t inside
@@ -126,6 +130,8 @@ bool meets_box_at(const MotionMaps& m, const bvh::BoxRay& ray, float time, float
     float tnear;
     return bvh::intersect_box(ray, lo, hi, tmax, tnear);
 }
+
+}  // namespace
 
 struct InstancedAccel::Level {
     std::vector<instance::TopNode> nodes;   ///< nodes[0] is the root
