@@ -280,7 +280,7 @@ int run_bench(const BenchFlags& flags) {
                     workloads.push_back({stem, ray_file_query(stem), &files[i].rays, &files[i].times});
                 }
             } else if (bench_scene.two_level()) {
-                w = instanced_workloads(*bench_scene.instanced, camera, flags.seed, order, progress);
+                w = instanced_workloads(*bench_scene.instanced, camera, flags.seed, order, progress, times);
                 workloads = {{"primary", Query::closest, &w.primary, &times.primary},
                              {"shadow", Query::any, &w.shadow, &times.shadow},
                              {"diffuse", Query::closest, &w.diffuse, &times.diffuse}};

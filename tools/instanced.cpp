@@ -22,11 +22,21 @@ Scene flat_scene_for(const InstancedScene& scene, bool flatten) {
 }
 
 Workloads instanced_workloads(const InstancedScene& scene, const Camera& camera, uint64_t seed, RayOrder order,
-                              Progress& progress) {
+                              Progress& progress, WorkloadTimes& times) {
     progress.set(scene.name + ": making the workloads with the two-level bvh8");
     const auto tracer = build_instanced_accel(scene, {"bvh8"});
     const Scene surface = surface_proxy(scene, *tracer, primary_rays(camera));
-    return make_workloads(surface, *build_accel("bvh8", surface), camera, seed, order);
+    Workloads w = make_workloads(surface, *build_accel("bvh8", surface), camera, seed, order);
+    times = {};
+    if (scene.moving()) {
+        auto at_random = [&](const std::vector<Ray>& rays, std::vector<float>& t) {
+            for (size_t i = 0; i < rays.size(); ++i) t.push_back(shutter_time(seed, i));
+        };
+        at_random(w.primary, times.primary);
+        at_random(w.shadow, times.shadow);
+        at_random(w.diffuse, times.diffuse);
+    }
+    return w;
 }
 
 std::unique_ptr<Accel> build_instanced(const InstancedScene& scene, const std::string& name, const AccelConfig& config) {

@@ -9,8 +9,7 @@
 
 #include "raysift/accel/instanced.h"
 #include "raysift/io/instanced.h"
-#include "output.h"
-#include "raysift/render/camera.h"
+#include "cli.h"
 #include "raysift/render/workloads.h"
 #include "raysift/render/world.h"
 
@@ -25,9 +24,10 @@ void add_flatten_flag(CLI::App& cmd, bool& flatten);
 Scene flat_scene_for(const InstancedScene& scene, bool flatten);
 /// The benchmark workloads of an instanced scene (bench, rays): those of the
 /// world triangles the primary rays hit through the two-level bvh8, the
-/// rays flattening would give.
+/// rays flattening would give; where instances move, `times` gets each ray
+/// a time in the shutter (the surfaces are those at shutter open).
 Workloads instanced_workloads(const InstancedScene& scene, const Camera& camera, uint64_t seed, RayOrder order,
-                              Progress& progress);
+                              Progress& progress, WorkloadTimes& times);
 /// `name` built over the instanced scene: embree's instancing, or the two-level structure over `name`.
 std::unique_ptr<Accel> build_instanced(const InstancedScene& scene, const std::string& name, const AccelConfig& config);
 

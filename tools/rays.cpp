@@ -44,7 +44,7 @@ int run_rays(const RaysFlags& flags) {
         Workloads w;
         WorkloadTimes times;
         if (instanced) {
-            w = instanced_workloads(*instanced, camera, flags.seed, parse_ray_order(flags.ray_order), progress);
+            w = instanced_workloads(*instanced, camera, flags.seed, parse_ray_order(flags.ray_order), progress, times);
         } else {
             progress.set(scene.name + ": building " + tracer_name);
             auto tracer = build_accel(tracer_name, scene);
@@ -59,7 +59,7 @@ int run_rays(const RaysFlags& flags) {
         write_rays((dir / "shadow.rays").string(), w.shadow, times.shadow);
         write_rays((dir / "diffuse.rays").string(), w.diffuse, times.diffuse);
         record = {{"scene", scene.name},       {"triangles", scene.size()},
-                  {"tracer", tracer_name},     {"time_steps", scene.time_step_count()},
+                  {"tracer", tracer_name},     {"time_steps", instanced && instanced->moving() ? 2 : scene.time_step_count()},
                   {"width", camera.width},     {"height", camera.height},
                   {"seed", flags.seed},        {"ray_order", flags.ray_order},
                   {"dir", flags.out_dir},      {"primary", w.primary.size()},
