@@ -22,7 +22,6 @@
 
 #include <bit>
 #include <cstdint>
-#include <cstring>
 #include <vector>
 
 #include "accel/bvh/binary_bvh.h"
@@ -95,17 +94,6 @@ namespace detail {
 
 using Lanes = bvh::detail::Lanes<kTopWidth>;
 
-/// N grid steps as floats.
-inline Lanes::V load_steps(const uint8_t* q) {
-#if defined(__AVX2__)
-    return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(q))));
-#else
-    int32_t word;
-    std::memcpy(&word, q, 4);
-    return _mm_cvtepi32_ps(_mm_cvtepu8_epi32(_mm_cvtsi32_si128(word)));
-#endif
-}
-
 /// The mask of the slots that hold a child.
 inline uint32_t used_slots(const TopNode& node) {
 #if defined(__AVX2__)
@@ -127,8 +115,8 @@ inline uint32_t intersect_top_node(const TopNode& node, const TopRay& r, float t
     for (int a = 0; a < 3; ++a) {
         const L::V origin = L::set1(node.origin[a]), scale = L::set1(step_of(node.exponent[a]));
         const L::V org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
-        const L::V near_plane = L::add(origin, L::mul(detail::load_steps(node.q[r.near_row[a]]), scale));
-        const L::V far_plane = L::add(origin, L::mul(detail::load_steps(node.q[r.far_row[a]]), scale));
+        const L::V near_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.near_row[a]]), scale));
+        const L::V far_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.far_row[a]]), scale));
         tn = L::max(L::mul(L::sub(near_plane, org), inv), tn);  // tn when the product is NaN
         tf = L::min(L::mul(L::sub(far_plane, org), inv), tf);
     }
