@@ -8,6 +8,9 @@
 // ratios. RAYSIFT_MOTION_RAYS names a folder holding moving-fast/ and
 // moving-slow/, each with primary, shadow and diffuse .rays (docs/motion.md
 // gives the commands); without it nothing is registered.
+// RAYSIFT_MOTION_BASELINE=KEY=VALUE[,KEY=VALUE] also traces a motion-bvh
+// with those parameters in every iteration, after the other two, and
+// reports its ratio as baseline_vs_embree (fastest traces).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -48,18 +51,34 @@ double thread_ms() {
     return double(t.tv_sec) * 1e3 + double(t.tv_nsec) * 1e-6;
 }
 
-const Accel& built(const std::string& scene, const std::string& accel) {
-    static std::map<std::pair<std::string, std::string>, std::unique_ptr<Accel>> cache;  // one build per pair
-    auto& a = cache[{scene, accel}];
-    if (!a) with_threads(1, [&] { a = build_accel(accel, moving_scene(scene)); });
+/// `accel` built over `scene`, with `params` ("KEY=VALUE,KEY=VALUE", or empty).
+const Accel& built(const std::string& scene, const std::string& accel, const std::string& params = "") {
+    static std::map<std::string, std::unique_ptr<Accel>> cache;  // one build per scene, structure and parameters
+    auto& a = cache[scene + "/" + accel + ":" + params];
+    if (!a) {
+        AccelConfig config;
+        for (size_t at = 0; at < params.size();) {
+            const size_t end = std::min(params.find(',', at), params.size());
+            const std::string kv = params.substr(at, end - at);
+            const size_t eq = kv.find('=');
+            if (eq != std::string::npos) config.params[kv.substr(0, eq)] = kv.substr(eq + 1);
+            at = end + 1;
+        }
+        with_threads(1, [&] { a = build_accel(accel, moving_scene(scene), config); });
+    }
     return *a;
 }
+
+/// RAYSIFT_MOTION_BASELINE: parameters of a second motion-bvh traced in the
+/// same iterations (e.g. collapse=greedy), or null.
+const char* baseline_params() { return std::getenv("RAYSIFT_MOTION_BASELINE"); }
 
 void BM_MotionVsEmbree(benchmark::State& state, std::string scene, std::string rays_path, Query query) {
     const TimedRays& rays = rays_of(rays_path);
     const Accel &embree = built(scene, "embree"), &motion = built(scene, "motion-bvh");
+    const Accel* baseline = baseline_params() ? &built(scene, "motion-bvh", baseline_params()) : nullptr;
     std::vector<Hit> hits(rays.rays.size());
-    std::vector<double> embree_ms, motion_ms, ratio;
+    std::vector<double> embree_ms, motion_ms, baseline_ms, ratio;
     for (auto _ : state)
         with_threads(1, [&] {
             const double t0 = thread_ms();
@@ -67,8 +86,11 @@ void BM_MotionVsEmbree(benchmark::State& state, std::string scene, std::string r
             const double t1 = thread_ms();
             motion.trace(query, rays.rays, rays.times, hits);
             const double t2 = thread_ms();
+            if (baseline) baseline->trace(query, rays.rays, rays.times, hits);
+            const double t3 = thread_ms();
             embree_ms.push_back(t1 - t0);
             motion_ms.push_back(t2 - t1);
+            baseline_ms.push_back(t3 - t2);
             ratio.push_back((t1 - t0) / (t2 - t1));
         });
     std::sort(ratio.begin(), ratio.end());
@@ -78,6 +100,7 @@ void BM_MotionVsEmbree(benchmark::State& state, std::string scene, std::string r
     state.counters["motion_ms"] = m;
     state.counters["vs_embree"] = e / m;
     state.counters["vs_embree_median"] = ratio[ratio.size() / 2];
+    if (baseline) state.counters["baseline_vs_embree"] = e / *std::min_element(baseline_ms.begin(), baseline_ms.end());
     state.SetItemsProcessed(state.iterations() * int64_t(rays.rays.size()));
 }
 

@@ -8,6 +8,7 @@
 // count. Brute force itself is checked against a triangle moving in z.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <numbers>
@@ -322,6 +323,57 @@ TEST(Motion, MovingBuiltinsAreDeterministicAndTraceLikeBruteForce) {
         for (const RegistryVariant& v : motion_variants())
             if (v.is_default() && v.info->name != "brute-force")
                 expect_agrees_at_times(v, a, rays, times, std::string(name) + " " + v.label());
+    }
+}
+
+}  // namespace
+
+namespace {
+
+/// Triangle ids in the leaves of `tree` (indexed leaves), sorted; and the
+/// wide nodes' children in all.
+std::vector<uint32_t> leaf_prims_of(const motion::MotionBvh<8>& tree, size_t& children) {
+    std::vector<uint32_t> prims;
+    for (const auto& block : tree.index_blocks)
+        for (uint32_t p : block.prim)
+            if (p != kInvalidPrim) prims.push_back(p);
+    children = 0;
+    for (const auto& node : tree.nodes)
+        for (const auto& c : node.child) children += c.bits != motion::MotionRef::kEmpty;
+    std::sort(prims.begin(), prims.end());
+    return prims;
+}
+
+TEST(Motion, SahCollapseKeepsEveryReferenceInFullerNodes) {
+    // The SAH collapse spreads the same binary tree over the wide nodes'
+    // slots (merging small subtrees into leaves of at most eight
+    // triangles): the leaves hold the same references as the greedy
+    // collapse's, in fewer nodes whose slots are fuller, and it traces
+    // like brute force (the greedy collapse too).
+    const Scene scene = linear_motion(scaled(3000), 1.5f, 111);
+    motion::MotionOptions options;
+    options.indexed_leaves = true;
+    const auto sah = motion::MotionBvh<8>::build(scene, options);
+    options.sah_collapse = false;
+    const auto greedy = motion::MotionBvh<8>::build(scene, options);
+    size_t sah_children = 0, greedy_children = 0;
+    EXPECT_EQ(leaf_prims_of(sah, sah_children), leaf_prims_of(greedy, greedy_children));
+    EXPECT_EQ(sah.references, greedy.references);
+    EXPECT_LT(sah.nodes.size(), greedy.nodes.size());
+    EXPECT_GT(double(sah_children) / double(sah.nodes.size()), double(greedy_children) / double(greedy.nodes.size()));
+
+    const auto rays = rays_into(scene, scaled(2000), 112);
+    const auto times = times_for(rays.size(), scene, 113);
+    const auto reference = build_accel("brute-force", scene);
+    for (const char* collapse : {"sah", "greedy"}) {
+        const auto accel = build_accel("motion-bvh", scene, {.params = {{"collapse", collapse}}});
+        std::vector<Hit> want(rays.size()), got(rays.size());
+        reference->trace(Query::closest, rays, times, want);
+        accel->trace(Query::closest, rays, times, got);
+        size_t exact = 0;
+        for (size_t i = 0; i < rays.size(); ++i)
+            exact += got[i].prim == want[i].prim && (!got[i].is_hit() || got[i].t == want[i].t);
+        EXPECT_EQ(exact, rays.size()) << "collapse=" << collapse;
     }
 }
 

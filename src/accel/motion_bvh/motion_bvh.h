@@ -123,6 +123,7 @@ struct MotionOptions {
     uint32_t max_leaf = 8;        ///< triangles per leaf at most (two blocks)
     uint32_t bins = 16;           ///< object-split bins per axis
     bool indexed_leaves = false;  ///< leaves index one shared copy of the vertices (moving scenes)
+    bool sah_collapse = true;     ///< wide nodes by the SAH collapse (false: greedy, largest child opened first)
 };
 
 /// A time segment of the shutter, [previous segment's t1, t1], and the root

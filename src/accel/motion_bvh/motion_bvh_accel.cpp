@@ -442,11 +442,12 @@ template class MotionBvhAccel<8>;
 namespace {
 
 std::unique_ptr<Accel> make_motion_bvh(const Scene& scene, const AccelConfig& config) {
-    config.require_known({"temporal-splits", "bounds", "width", "leaves"});
+    config.require_known({"temporal-splits", "bounds", "width", "leaves", "collapse"});
     MotionOptions options;
     options.temporal_splits = config.flag("temporal-splits", true);
     options.shutter_boxes = config.choice("bounds", "linear", {"linear", "shutter"}) == "shutter";
     options.indexed_leaves = config.choice("leaves", "indexed", {"indexed", "blocks"}) == "indexed";
+    options.sah_collapse = config.choice("collapse", "sah", {"sah", "greedy"}) == "sah";
     options.bins = config.quality == Quality::low ? 8 : config.quality == Quality::high ? 32 : 16;
     if (config.choice("width", "8", {"4", "8"}) == "4") return std::make_unique<MotionBvhAccel<4>>(scene, options);
     return std::make_unique<MotionBvhAccel<8>>(scene, options);
