@@ -294,19 +294,22 @@ TEST(Motion, MotionBvhIsTheSameForAnyThreadCount) {
 }
 
 TEST(Motion, RaysAtTheTimeSegmentBoundaryAgree) {
-    // On fast motion the root splits time, so the tree has one root per time
-    // segment and a ray starts at the one its time falls in; at the boundary
-    // (and one ulp either side) either root must give brute force's hits.
+    // On fast motion the root splits time and its halves split it again, so
+    // the tree has one root per quarter of the shutter and a ray starts at
+    // the one its time falls in; at a boundary (and one ulp either side)
+    // either root must give brute force's hits.
     const Scene scene = builtin_scene("moving-fast");
     const auto accel = build_accel("motion-bvh", scene);
     double segments = 0;
     for (const auto& [name, value] : accel->stats().figures)
         if (name == "time_segments") segments = value;
-    ASSERT_GE(segments, 2.0) << "the root splits time on fast motion";
+    ASSERT_EQ(segments, 4.0) << "the root and its halves split time on fast motion";
     const auto rays = rays_into(scene, scaled(96), 93);
     std::vector<float> times(rays.size());
-    for (size_t i = 0; i < times.size(); ++i)
-        times[i] = i % 3 == 0 ? 0.5f : i % 3 == 1 ? std::nextafter(0.5f, 0.0f) : std::nextafter(0.5f, 1.0f);
+    for (size_t i = 0; i < times.size(); ++i) {
+        const float boundary = 0.25f * float(1 + (i / 3) % 3);
+        times[i] = i % 3 == 0 ? boundary : std::nextafter(boundary, i % 3 == 1 ? 0.0f : 1.0f);
+    }
     for (const RegistryVariant& v : motion_variants())
         if (v.info->name == "motion-bvh") expect_agrees_at_times(v, scene, rays, times, "boundary " + v.label());
 }
@@ -349,7 +352,7 @@ TEST(Motion, SahCollapseKeepsEveryReferenceInFullerNodes) {
     // slots (merging small subtrees into leaves of at most eight
     // triangles): the leaves hold the same references as the greedy
     // collapse's, in fewer nodes whose slots are fuller, and it traces
-    // like brute force (the greedy collapse too).
+    // like brute force (the greedy collapse and two time segments too).
     const Scene scene = linear_motion(scaled(3000), 1.5f, 111);
     motion::MotionOptions options;
     options.indexed_leaves = true;
@@ -365,15 +368,17 @@ TEST(Motion, SahCollapseKeepsEveryReferenceInFullerNodes) {
     const auto rays = rays_into(scene, scaled(2000), 112);
     const auto times = times_for(rays.size(), scene, 113);
     const auto reference = build_accel("brute-force", scene);
-    for (const char* collapse : {"sah", "greedy"}) {
-        const auto accel = build_accel("motion-bvh", scene, {.params = {{"collapse", collapse}}});
+    for (const char* collapse : {"collapse=sah", "collapse=greedy", "segments=2"}) {
+        const std::string kv = collapse;
+        const auto accel =
+            build_accel("motion-bvh", scene, {.params = {{kv.substr(0, kv.find('=')), kv.substr(kv.find('=') + 1)}}});
         std::vector<Hit> want(rays.size()), got(rays.size());
         reference->trace(Query::closest, rays, times, want);
         accel->trace(Query::closest, rays, times, got);
         size_t exact = 0;
         for (size_t i = 0; i < rays.size(); ++i)
             exact += got[i].prim == want[i].prim && (!got[i].is_hit() || got[i].t == want[i].t);
-        EXPECT_EQ(exact, rays.size()) << "collapse=" << collapse;
+        EXPECT_EQ(exact, rays.size()) << collapse;
     }
 }
 

@@ -8,9 +8,11 @@
 // time, so Simpson's rule is exact); a child of a temporal split is entered
 // only by the rays of its half, so its weight is also scaled by the share
 // of the parent's time range it covers. Object splits are binned on the
-// centroids of the boxes at the middle of the time range. Temporal splits
-// repeat references, so they are limited to time ranges of at least 1/64
-// of the shutter and to one extra reference per scene triangle in all.
+// centroids of the boxes at the middle of the time range. Where the root
+// splits time, its halves split it again (four time segments, as Embree
+// cuts the shutter at every step of a five-step scene). Temporal splits
+// repeat references, so below those they are limited to time ranges of at
+// least 1/64 of the shutter and to one extra reference per scene triangle.
 //
 // The build is sequential and decides only on its own input, so the tree is
 // the same for any thread count (the leaves are filled in parallel, each
@@ -87,7 +89,7 @@ public:
           options_(options),
           steps_(uint32_t(scene.time_step_count())),
           linear_(scene.moving() && !options.shutter_boxes),
-          budget_(scene.size()) {}
+          budget_(scene.size() * (options.segments == 4 ? 4 : 1)) {}  // the segments', then one per triangle
 
     void run() {
         std::vector<PrimRef> refs(scene_.size());
@@ -275,7 +277,10 @@ private:
                 const double temporal = area * share + subtree_sah(early, t0, tm, level + 1, share * f) +
                                         subtree_sah(late, tm, t1, level + 1, share * (1 - f));
                 take = temporal < object;
+                root_split_ = take;
             }
+            // Four segments: where the root split time, its halves split it again.
+            if (!trial_ && level == 2 && root_split_ && options_.segments == 4) take = true;
             if (take) {
                 budget_ -= n;
                 ++temporal_splits;
@@ -340,6 +345,7 @@ private:
         return cost;
     }
 
+    bool root_split_ = false;  ///< the root took a temporal split
     bool trial_ = false;  ///< inside subtree_sah: object splits only
     const Scene& scene_;
     const MotionOptions& options_;

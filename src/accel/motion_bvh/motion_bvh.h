@@ -122,6 +122,9 @@ struct MotionOptions {
     bool shutter_boxes = false;   ///< static boxes over the whole shutter (no linear bounds)
     uint32_t max_leaf = 8;        ///< triangles per leaf at most (two blocks)
     uint32_t bins = 16;           ///< object-split bins per axis
+    /// Time segments at most: 4 splits the root's halves again where the
+    /// root splits time (as Embree cuts the shutter at every time step), 2 only the root.
+    uint32_t segments = 4;
     bool indexed_leaves = false;  ///< leaves index one shared copy of the vertices (moving scenes)
     bool sah_collapse = true;     ///< wide nodes by the SAH collapse (false: greedy, largest child opened first)
 };

@@ -442,12 +442,13 @@ template class MotionBvhAccel<8>;
 namespace {
 
 std::unique_ptr<Accel> make_motion_bvh(const Scene& scene, const AccelConfig& config) {
-    config.require_known({"temporal-splits", "bounds", "width", "leaves", "collapse"});
+    config.require_known({"temporal-splits", "bounds", "width", "leaves", "collapse", "segments"});
     MotionOptions options;
     options.temporal_splits = config.flag("temporal-splits", true);
     options.shutter_boxes = config.choice("bounds", "linear", {"linear", "shutter"}) == "shutter";
     options.indexed_leaves = config.choice("leaves", "indexed", {"indexed", "blocks"}) == "indexed";
     options.sah_collapse = config.choice("collapse", "sah", {"sah", "greedy"}) == "sah";
+    options.segments = config.choice("segments", "4", {"2", "4"}) == "4" ? 4 : 2;
     options.bins = config.quality == Quality::low ? 8 : config.quality == Quality::high ? 32 : 16;
     if (config.choice("width", "8", {"4", "8"}) == "4") return std::make_unique<MotionBvhAccel<4>>(scene, options);
     return std::make_unique<MotionBvhAccel<8>>(scene, options);
@@ -459,8 +460,8 @@ void register_motion_bvh(std::vector<AccelInfo>& registry) {
     AccelInfo& info = registry.emplace_back(AccelInfo{
         .name = "motion-bvh",
         .description = "8-wide motion-blur BVH: linear bounds interpolated per ray, STBVH temporal splits by a motion "
-                       "SAH, leaves interpolated at the ray's time (width=4, temporal-splits=off, bounds=shutter, "
-                       "leaves=blocks)",
+                       "SAH, four time segments, an SAH collapse, leaves interpolated at the ray's time (width=4, "
+                       "temporal-splits=off, bounds=shutter, leaves=blocks, segments=2, collapse=greedy)",
         .factory = make_motion_bvh,
         .capabilities = {.counts_traversal = true, .has_packets = false, .motion = true}});
     info.add_variant("no-temporal-splits", {.params = {{"temporal-splits", "off"}}});
