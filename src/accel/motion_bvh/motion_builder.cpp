@@ -8,11 +8,12 @@
 // time, so Simpson's rule is exact); a child of a temporal split is entered
 // only by the rays of its half, so its weight is also scaled by the share
 // of the parent's time range it covers. Object splits are binned on the
-// centroids of the boxes at the middle of the time range. Where the root
-// splits time, its halves split it again (four time segments, as Embree
-// cuts the shutter at every step of a five-step scene). Temporal splits
-// repeat references, so below those they are limited to time ranges of at
-// least 1/64 of the shutter and to one extra reference per scene triangle.
+// centroids of the boxes at the middle of the time range. Temporal splits
+// repeat references, so they are limited to time ranges of at least 1/64
+// of the shutter and to one extra reference per scene triangle in all;
+// beyond that, where the root splits time its halves split it again (four
+// time segments, as Embree cuts the shutter at every step of a five-step
+// scene).
 //
 // The build is sequential and decides only on its own input, so the tree is
 // the same for any thread count (the leaves are filled in parallel, each
@@ -89,7 +90,7 @@ public:
           options_(options),
           steps_(uint32_t(scene.time_step_count())),
           linear_(scene.moving() && !options.shutter_boxes),
-          budget_(scene.size() * (options.segments == 4 ? 4 : 1)) {}  // the segments', then one per triangle
+          budget_(scene.size()) {}
 
     void run() {
         std::vector<PrimRef> refs(scene_.size());
@@ -259,7 +260,10 @@ private:
         // A temporal split, where the motion SAH prefers it to the best object split.
         std::vector<PrimRef> early, late;
         float tm = 0;
-        if (sah && !trial_ && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan && budget_ >= n) {
+        // Four segments: where the root split time, its halves split it again.
+        const bool segment_split = !trial_ && level == 2 && root_split_ && options_.segments == 4;
+        if (sah && !trial_ && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan &&
+            (budget_ >= n || segment_split)) {
             tm = split_time(t0, t1);
             early = rebound(refs, t0, tm);
             late = rebound(refs, tm, t1);
@@ -279,10 +283,9 @@ private:
                 take = temporal < object;
                 root_split_ = take;
             }
-            // Four segments: where the root split time, its halves split it again.
-            if (!trial_ && level == 2 && root_split_ && options_.segments == 4) take = true;
+            take = take || segment_split;
             if (take) {
-                budget_ -= n;
+                if (!segment_split) budget_ -= n;
                 ++temporal_splits;
                 sah_ += area * share;
                 refs = {};
@@ -351,7 +354,7 @@ private:
     const MotionOptions& options_;
     uint32_t steps_;
     bool linear_;
-    uint64_t budget_;  ///< references temporal splits may still add
+    uint64_t budget_;  ///< references temporal splits may still add (the segments' own splits aside)
     double sah_ = 0;
 };
 
