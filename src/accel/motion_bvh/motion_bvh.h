@@ -15,9 +15,14 @@
 //   only enters the children whose range holds its time. The builder picks
 //   object or temporal splits by a motion SAH over linear bounds (the area
 //   of a linear box averaged over its time range); at the root it compares
-//   the trees both choices build. The temporal splits at the top of the tree
-//   cut the shutter into time segments, each with its own root: a ray
+//   the trees both choices build, and where the root splits time its halves
+//   split it again. These temporal splits at the top of the tree cut the
+//   shutter into (up to four) time segments, each with its own root: a ray
 //   starts at the root of its segment.
+// - The binary tree becomes N-wide nodes by the SAH collapse of Ylitie,
+//   Karras and Laine ("Efficient Incoherent Ray Traversal on GPUs Through
+//   Compressed Wide BVHs", HPG 2017): a dynamic program spreads each
+//   subtree over the slots of the node above it for the least motion SAH.
 // - Leaves index one shared copy of the vertices at every time step (as
 //   Embree's indexed motion-blur triangles do; leaves=blocks instead keeps
 //   each leaf's triangles at every step of its time range in
@@ -30,7 +35,9 @@
 // bounds=shutter (static boxes bounding each triangle over the whole
 // shutter: a plain BVH over swept boxes, the baseline of docs/motion.md)
 // width=4 and leaves=blocks; registered as the variants no-temporal-splits,
-// shutter-bounds, width-4 and block-leaves.
+// shutter-bounds, width-4 and block-leaves. segments=2 (the root's split
+// only) and collapse=greedy (open the largest child until the node is full)
+// are the tree before those two changes.
 #pragma once
 
 #include <cstdint>
