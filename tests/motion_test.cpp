@@ -277,20 +277,26 @@ TEST(Motion, TemporalSplitsWhereMotionIsFast) {
 }
 
 TEST(Motion, MotionBvhIsTheSameForAnyThreadCount) {
-    const Scene scene = spinning(3000, 5, 101);
-    const auto rays = rays_into(scene, 2000, 102);
-    const auto times = times_for(rays.size(), scene, 103);
-    std::vector<std::pair<std::string, double>> figures[2];
-    std::vector<Hit> hits[2] = {std::vector<Hit>(rays.size()), std::vector<Hit>(rays.size())};
-    const unsigned threads[2] = {1, 4};
-    for (int i = 0; i < 2; ++i)
-        with_threads(threads[i], [&] {
-            const auto accel = build_accel("motion-bvh", scene);
-            figures[i] = accel->stats().figures;
-            accel->trace(Query::closest, rays, times, hits[i]);
-        });
-    EXPECT_EQ(figures[0], figures[1]) << "the same tree";
-    EXPECT_EQ(std::memcmp(hits[0].data(), hits[1].data(), rays.size() * sizeof(Hit)), 0) << "the same hits";
+    // Spinning triangles, and fast motion (four time segments).
+    for (const Scene& scene : {spinning(3000, 5, 101), builtin_scene("moving-fast")}) {
+        const auto rays = rays_into(scene, 2000, 102);
+        const auto times = times_for(rays.size(), scene, 103);
+        std::vector<std::pair<std::string, double>> figures[3];
+        std::vector<Hit> hits[3];
+        const unsigned threads[3] = {1, 2, 4};
+        for (int i = 0; i < 3; ++i)
+            with_threads(threads[i], [&] {
+                const auto accel = build_accel("motion-bvh", scene);
+                figures[i] = accel->stats().figures;
+                hits[i].resize(rays.size());
+                accel->trace(Query::closest, rays, times, hits[i]);
+            });
+        for (int i = 1; i < 3; ++i) {
+            EXPECT_EQ(figures[0], figures[i]) << scene.name << ": the same tree";
+            EXPECT_EQ(std::memcmp(hits[0].data(), hits[i].data(), rays.size() * sizeof(Hit)), 0)
+                << scene.name << ": the same hits";
+        }
+    }
 }
 
 TEST(Motion, RaysAtTheTimeSegmentBoundaryAgree) {
