@@ -355,9 +355,8 @@ std::vector<uint32_t> leaf_prims_of(const motion::MotionBvh<8>& tree, size_t& ch
 
 TEST(Motion, SahCollapseKeepsEveryReferenceInFullerNodes) {
     // The SAH collapse spreads the same binary tree over the wide nodes'
-    // slots (merging small subtrees into leaves of at most eight
-    // triangles): the leaves hold the same references as the greedy
-    // collapse's, in fewer nodes whose slots are fuller, and it traces
+    // slots: the leaves hold the same references as the greedy collapse's,
+    // in fewer nodes whose slots are fuller, and it traces
     // like brute force (the greedy collapse and two time segments too).
     const Scene scene = linear_motion(scaled(3000), 1.5f, 111);
     motion::MotionOptions options;

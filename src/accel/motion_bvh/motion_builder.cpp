@@ -60,11 +60,6 @@ struct PrimRef {
     Vec3 centroid() const { return box.at_middle().center(); }
 };
 
-/// A leaf's triangles: leaf_prims[first, first + count).
-struct LeafRange {
-    uint32_t first, count;
-};
-
 struct BinaryNode {
     LinearBox box;
     float t0, t1;    ///< the node's time range
@@ -363,52 +358,36 @@ private:
 /// The SAH collapse (Ylitie, Karras and Laine, "Efficient Incoherent Ray
 /// Traversal on GPUs Through Compressed Wide BVHs", HPG 2017) chooses by
 /// dynamic programming, for every binary node, how to spread its subtree
-/// over the slots of the wide node above it, and which small subtrees
-/// (at most max_leaf triangles, no temporal split inside) become one leaf,
-/// for the least motion SAH of the wide tree: 1 per wide node, 1 per block
-/// of four triangles, each weighted by its linear box's expected area times
-/// its share of the shutter.
+/// over the slots of the wide node above it, for the least motion SAH of
+/// the wide tree: 1 per wide node, 1 per block of four triangles, each
+/// weighted by its linear box's expected area times its share of the
+/// shutter. The leaves are the binary tree's (merging a subtree into one
+/// leaf, as Ylitie et al. do, never paid here: the binary build makes a
+/// leaf of every node of at most four triangles, and a leaf of two blocks
+/// costs more than two leaves of one).
 template <int N>
 class CollapsePlan {
 public:
-    CollapsePlan(const BinaryBuilder& binary, uint32_t max_leaf) : bin_(binary) {
+    explicit CollapsePlan(const BinaryBuilder& binary) : bin_(binary) {
         const size_t count = binary.nodes.size();
         cost_.assign(count * (N + 1), 0.0);
         split_.assign(count * (N + 1), 0);
         inner_split_.assign(count, 0);
-        as_leaf_.assign(count, 0);
-        prims_.assign(count, 0);
-        first_.assign(count, 0);
-        constexpr uint32_t kNotMergeable = 0xFFFFFFFFu;
         for (size_t i = count; i-- > 0;) {  // children follow their parents
             const BinaryNode& b = binary.nodes[i];
             const double w = weight(b);
             if (b.is_leaf()) {
-                prims_[i] = b.count;
-                first_[i] = b.first;
-                as_leaf_[i] = 1;
                 for (int k = 1; k <= N; ++k) cost(i, k) = w * blocks_cost(b.count);
                 continue;
             }
             const uint32_t l = b.first, r = b.first + 1;
-            const BinaryNode &bl = binary.nodes[l], &br = binary.nodes[r];
-            const bool same_time = bl.t0 == b.t0 && bl.t1 == b.t1 && br.t0 == b.t0 && br.t1 == b.t1;
-            prims_[i] = same_time && prims_[l] != kNotMergeable && prims_[r] != kNotMergeable
-                            ? prims_[l] + prims_[r]
-                            : kNotMergeable;
-            first_[i] = first_[l];
             double inner = std::numeric_limits<double>::infinity();
             inner_split_[i] = 1;
             for (int k = 1; k < N; ++k) {
                 const double c = cost(l, k) + cost(r, N - k);
                 if (c < inner) inner = c, inner_split_[i] = uint8_t(k);
             }
-            inner += w;
-            double one = inner;
-            if (prims_[i] <= max_leaf) {
-                const double leaf = w * blocks_cost(prims_[i]);
-                if (leaf <= inner) one = leaf, as_leaf_[i] = 1;
-            }
+            const double one = inner + w;  // the subtree as one wide node
             cost(i, 1) = one;
             for (int k = 2; k <= N; ++k) {
                 double best = one;
@@ -426,7 +405,7 @@ public:
     static double weight(const BinaryNode& b) { return b.box.expected_area() * double(b.t1 - b.t0); }
 
     /// The slots of the wide node over inner binary node `bin`: binary nodes,
-    /// each a leaf (leaf()) or the root of a wide child node.
+    /// each a leaf or the root of a wide child node.
     int children(uint32_t bin, uint32_t* kids) const {
         const uint32_t l = bin_.nodes[bin].first;
         int count = 0;
@@ -434,9 +413,6 @@ public:
         spread(l + 1, N - inner_split_[bin], kids, count);
         return count;
     }
-    bool leaf(uint32_t bin) const { return as_leaf_[bin]; }
-    uint32_t leaf_first(uint32_t bin) const { return first_[bin]; }
-    uint32_t leaf_count(uint32_t bin) const { return prims_[bin]; }
 
 private:
     double& cost(size_t node, int slots) { return cost_[node * (N + 1) + size_t(slots)]; }
@@ -454,8 +430,7 @@ private:
 
     const BinaryBuilder& bin_;
     std::vector<double> cost_;
-    std::vector<uint8_t> split_, inner_split_, as_leaf_;
-    std::vector<uint32_t> prims_, first_;
+    std::vector<uint8_t> split_, inner_split_;
 };
 
 /// Collapses the binary tree into N-wide nodes (by the collapse plan, or
@@ -465,7 +440,7 @@ class Collapser {
 public:
     Collapser(const BinaryBuilder& binary, const Scene& scene, const MotionOptions& options, MotionBvh<N>& out)
         : bin_(binary), scene_(scene), linear_(out.linear), moving_(scene.moving()), out_(out) {
-        if (options.sah_collapse) plan_.emplace(binary, options.max_leaf);
+        if (options.sah_collapse) plan_.emplace(binary);
     }
 
     void run() {
@@ -575,16 +550,9 @@ private:
 
     static double weight(const BinaryNode& b) { return b.box.expected_area() * double(b.t1 - b.t0); }
 
-    /// Whether binary node `bin` is a leaf of the wide tree.
-    bool is_leaf(uint32_t bin) const { return plan_ ? plan_->leaf(bin) : bin_.nodes[bin].is_leaf(); }
-
-    /// A leaf over binary node `bin`: a binary leaf, or (SAH collapse) a
-    /// subtree's triangles, which lie next to each other in leaf_prims.
     MotionRef emit_leaf(uint32_t bin) {
         const BinaryNode& b = bin_.nodes[bin];
-        const LeafRange range = plan_ ? LeafRange{plan_->leaf_first(bin), plan_->leaf_count(bin)}
-                                      : LeafRange{b.first, b.count};
-        MotionLeaf leaf{block_count_, uint16_t(blocks_for(range.count)), 0, 1};
+        MotionLeaf leaf{block_count_, uint16_t(blocks_for(b.count)), 0, 1};
         if (moving_) {
             const uint32_t steps = out_.time_steps;
             const uint32_t first = step_index(b.t0, steps), last = step_index(b.t1, steps) + 1;
@@ -592,8 +560,8 @@ private:
             leaf.steps = uint16_t(last - first + 1);
         }
         block_count_ += uint32_t(leaf.blocks) * (out_.indexed ? 1 : leaf.steps);
-        out_.references += range.count;
-        leaf_ranges_.push_back(range);
+        out_.references += b.count;
+        leaf_bins_.push_back(bin);
         out_.leaves.push_back(leaf);
         if (out_.indexed) {
             if (leaf.first_block >= MotionRef::kTwoBlocks) throw std::length_error("motion-bvh: too many leaf blocks");
@@ -609,7 +577,7 @@ private:
         for (int j = 0; j < count; ++j) {
             set_child(index, j, bin_.nodes[kids[j]]);
             MotionRef ref;
-            if (is_leaf(kids[j])) {
+            if (bin_.nodes[kids[j]].is_leaf()) {
                 ref = emit_leaf(kids[j]);
             } else {
                 ref = MotionRef::inner(uint32_t(out_.nodes.size()));
@@ -618,7 +586,7 @@ private:
             out_.nodes[index].child[j] = ref;
         }
         for (int j = 0; j < count; ++j)
-            if (!is_leaf(kids[j])) fill_node(out_.nodes[index].child[j].index(), kids[j]);
+            if (!bin_.nodes[kids[j]].is_leaf()) fill_node(out_.nodes[index].child[j].index(), kids[j]);
     }
 
     /// The plan's children, largest weight first (the order any-hit rays visit).
@@ -657,11 +625,11 @@ private:
         if (out_.indexed) return fill_indexed();
         out_.blocks.resize(block_count_);
         parallel_for(out_.leaves.size(), 1024, [&](size_t lo, size_t hi) {
-            for (size_t i = lo; i < hi; ++i) fill_leaf(out_.leaves[i], leaf_ranges_[i]);
+            for (size_t i = lo; i < hi; ++i) fill_leaf(out_.leaves[i], bin_.nodes[leaf_bins_[i]]);
         });
     }
 
-    void fill_leaf(const MotionLeaf& leaf, const LeafRange& b) {
+    void fill_leaf(const MotionLeaf& leaf, const BinaryNode& b) {
         constexpr uint32_t w = TriangleBlock::kWidth;
         for (uint32_t s = 0; s < leaf.steps; ++s) {
             TriangleBlock* blk = &out_.blocks[leaf.first_block + s * leaf.blocks];
@@ -697,7 +665,7 @@ private:
         parallel_for(out_.leaves.size(), 1024, [&](size_t lo, size_t hi) {
             for (size_t i = lo; i < hi; ++i) {
                 const MotionLeaf& leaf = out_.leaves[i];
-                const LeafRange& b = leaf_ranges_[i];
+                const BinaryNode& b = bin_.nodes[leaf_bins_[i]];
                 IndexBlock* blk = &out_.index_blocks[leaf.first_block];
                 for (uint32_t k = 0; k < leaf.blocks; ++k)
                     for (int l = 0; l < 4; ++l) {
@@ -718,7 +686,7 @@ private:
     bool linear_, moving_;
     MotionBvh<N>& out_;
     std::optional<CollapsePlan<N>> plan_;
-    std::vector<LeafRange> leaf_ranges_;
+    std::vector<uint32_t> leaf_bins_;
     uint32_t block_count_ = 0;
 };
 
