@@ -8,6 +8,7 @@
 // count. Brute force itself is checked against a triangle moving in z.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <numbers>
@@ -276,36 +277,45 @@ TEST(Motion, TemporalSplitsWhereMotionIsFast) {
 }
 
 TEST(Motion, MotionBvhIsTheSameForAnyThreadCount) {
-    const Scene scene = spinning(3000, 5, 101);
-    const auto rays = rays_into(scene, 2000, 102);
-    const auto times = times_for(rays.size(), scene, 103);
-    std::vector<std::pair<std::string, double>> figures[2];
-    std::vector<Hit> hits[2] = {std::vector<Hit>(rays.size()), std::vector<Hit>(rays.size())};
-    const unsigned threads[2] = {1, 4};
-    for (int i = 0; i < 2; ++i)
-        with_threads(threads[i], [&] {
-            const auto accel = build_accel("motion-bvh", scene);
-            figures[i] = accel->stats().figures;
-            accel->trace(Query::closest, rays, times, hits[i]);
-        });
-    EXPECT_EQ(figures[0], figures[1]) << "the same tree";
-    EXPECT_EQ(std::memcmp(hits[0].data(), hits[1].data(), rays.size() * sizeof(Hit)), 0) << "the same hits";
+    // Spinning triangles, and fast motion (four time segments).
+    for (const Scene& scene : {spinning(3000, 5, 101), builtin_scene("moving-fast")}) {
+        const auto rays = rays_into(scene, 2000, 102);
+        const auto times = times_for(rays.size(), scene, 103);
+        std::vector<std::pair<std::string, double>> figures[3];
+        std::vector<Hit> hits[3];
+        const unsigned threads[3] = {1, 2, 4};
+        for (int i = 0; i < 3; ++i)
+            with_threads(threads[i], [&] {
+                const auto accel = build_accel("motion-bvh", scene);
+                figures[i] = accel->stats().figures;
+                hits[i].resize(rays.size());
+                accel->trace(Query::closest, rays, times, hits[i]);
+            });
+        for (int i = 1; i < 3; ++i) {
+            EXPECT_EQ(figures[0], figures[i]) << scene.name << ": the same tree";
+            EXPECT_EQ(std::memcmp(hits[0].data(), hits[i].data(), rays.size() * sizeof(Hit)), 0)
+                << scene.name << ": the same hits";
+        }
+    }
 }
 
 TEST(Motion, RaysAtTheTimeSegmentBoundaryAgree) {
-    // On fast motion the root splits time, so the tree has one root per time
-    // segment and a ray starts at the one its time falls in; at the boundary
-    // (and one ulp either side) either root must give brute force's hits.
+    // On fast motion the root splits time and its halves split it again, so
+    // the tree has one root per quarter of the shutter and a ray starts at
+    // the one its time falls in; at a boundary (and one ulp either side)
+    // either root must give brute force's hits.
     const Scene scene = builtin_scene("moving-fast");
     const auto accel = build_accel("motion-bvh", scene);
     double segments = 0;
     for (const auto& [name, value] : accel->stats().figures)
         if (name == "time_segments") segments = value;
-    ASSERT_GE(segments, 2.0) << "the root splits time on fast motion";
+    ASSERT_EQ(segments, 4.0) << "the root and its halves split time on fast motion";
     const auto rays = rays_into(scene, scaled(96), 93);
     std::vector<float> times(rays.size());
-    for (size_t i = 0; i < times.size(); ++i)
-        times[i] = i % 3 == 0 ? 0.5f : i % 3 == 1 ? std::nextafter(0.5f, 0.0f) : std::nextafter(0.5f, 1.0f);
+    for (size_t i = 0; i < times.size(); ++i) {
+        const float boundary = 0.25f * float(1 + (i / 3) % 3);
+        times[i] = i % 3 == 0 ? boundary : std::nextafter(boundary, i % 3 == 1 ? 0.0f : 1.0f);
+    }
     for (const RegistryVariant& v : motion_variants())
         if (v.info->name == "motion-bvh") expect_agrees_at_times(v, scene, rays, times, "boundary " + v.label());
 }
@@ -322,6 +332,58 @@ TEST(Motion, MovingBuiltinsAreDeterministicAndTraceLikeBruteForce) {
         for (const RegistryVariant& v : motion_variants())
             if (v.is_default() && v.info->name != "brute-force")
                 expect_agrees_at_times(v, a, rays, times, std::string(name) + " " + v.label());
+    }
+}
+
+}  // namespace
+
+namespace {
+
+/// Triangle ids in the leaves of `tree` (indexed leaves), sorted; and the
+/// wide nodes' children in all.
+std::vector<uint32_t> leaf_prims_of(const motion::MotionBvh<8>& tree, size_t& children) {
+    std::vector<uint32_t> prims;
+    for (const auto& block : tree.index_blocks)
+        for (uint32_t p : block.prim)
+            if (p != kInvalidPrim) prims.push_back(p);
+    children = 0;
+    for (const auto& node : tree.nodes)
+        for (const auto& c : node.child) children += c.bits != motion::MotionRef::kEmpty;
+    std::sort(prims.begin(), prims.end());
+    return prims;
+}
+
+TEST(Motion, SahCollapseKeepsEveryReferenceInFullerNodes) {
+    // The SAH collapse spreads the same binary tree over the wide nodes'
+    // slots: the leaves hold the same references as the greedy collapse's,
+    // in fewer nodes whose slots are fuller, and it traces
+    // like brute force (the greedy collapse and two time segments too).
+    const Scene scene = linear_motion(scaled(3000), 1.5f, 111);
+    motion::MotionOptions options;
+    options.indexed_leaves = true;
+    const auto sah = motion::MotionBvh<8>::build(scene, options);
+    options.sah_collapse = false;
+    const auto greedy = motion::MotionBvh<8>::build(scene, options);
+    size_t sah_children = 0, greedy_children = 0;
+    EXPECT_EQ(leaf_prims_of(sah, sah_children), leaf_prims_of(greedy, greedy_children));
+    EXPECT_EQ(sah.references, greedy.references);
+    EXPECT_LT(sah.nodes.size(), greedy.nodes.size());
+    EXPECT_GT(double(sah_children) / double(sah.nodes.size()), double(greedy_children) / double(greedy.nodes.size()));
+
+    const auto rays = rays_into(scene, scaled(2000), 112);
+    const auto times = times_for(rays.size(), scene, 113);
+    const auto reference = build_accel("brute-force", scene);
+    for (const char* collapse : {"collapse=sah", "collapse=greedy", "segments=2"}) {
+        const std::string kv = collapse;
+        const auto accel =
+            build_accel("motion-bvh", scene, {.params = {{kv.substr(0, kv.find('=')), kv.substr(kv.find('=') + 1)}}});
+        std::vector<Hit> want(rays.size()), got(rays.size());
+        reference->trace(Query::closest, rays, times, want);
+        accel->trace(Query::closest, rays, times, got);
+        size_t exact = 0;
+        for (size_t i = 0; i < rays.size(); ++i)
+            exact += got[i].prim == want[i].prim && (!got[i].is_hit() || got[i].t == want[i].t);
+        EXPECT_EQ(exact, rays.size()) << collapse;
     }
 }
 

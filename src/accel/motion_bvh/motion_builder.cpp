@@ -10,7 +10,10 @@
 // of the parent's time range it covers. Object splits are binned on the
 // centroids of the boxes at the middle of the time range. Temporal splits
 // repeat references, so they are limited to time ranges of at least 1/64
-// of the shutter and to one extra reference per scene triangle in all.
+// of the shutter and to one extra reference per scene triangle in all;
+// beyond that, where the root splits time its halves split it again (four
+// time segments, as Embree cuts the shutter at every step of a five-step
+// scene).
 //
 // The build is sequential and decides only on its own input, so the tree is
 // the same for any thread count (the leaves are filled in parallel, each
@@ -18,6 +21,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -251,7 +255,10 @@ private:
         // A temporal split, where the motion SAH prefers it to the best object split.
         std::vector<PrimRef> early, late;
         float tm = 0;
-        if (sah && !trial_ && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan && budget_ >= n) {
+        // Four segments: where the root split time, its halves split it again.
+        const bool segment_split = !trial_ && level == 2 && root_split_ && options_.segments == 4;
+        if (sah && !trial_ && linear_ && options_.temporal_splits && t1 - t0 >= 2 * kMinTimeSpan &&
+            (budget_ >= n || segment_split)) {
             tm = split_time(t0, t1);
             early = rebound(refs, t0, tm);
             late = rebound(refs, tm, t1);
@@ -269,9 +276,11 @@ private:
                 const double temporal = area * share + subtree_sah(early, t0, tm, level + 1, share * f) +
                                         subtree_sah(late, tm, t1, level + 1, share * (1 - f));
                 take = temporal < object;
+                root_split_ = take;
             }
+            take = take || segment_split;
             if (take) {
-                budget_ -= n;
+                if (!segment_split) budget_ -= n;
                 ++temporal_splits;
                 sah_ += area * share;
                 refs = {};
@@ -334,22 +343,105 @@ private:
         return cost;
     }
 
+    bool root_split_ = false;  ///< the root took a temporal split
     bool trial_ = false;  ///< inside subtree_sah: object splits only
     const Scene& scene_;
     const MotionOptions& options_;
     uint32_t steps_;
     bool linear_;
-    uint64_t budget_;  ///< references temporal splits may still add
+    uint64_t budget_;  ///< references temporal splits may still add (the segments' own splits aside)
     double sah_ = 0;
 };
 
-/// Collapses the binary tree into N-wide nodes (the largest child opened
-/// first, as bvh/wide_bvh.cpp) and fills the leaves' blocks.
+/// How a binary tree becomes N-wide nodes. The greedy collapse opens the
+/// child of largest weight until the node is full, as bvh/wide_bvh.cpp does.
+/// The SAH collapse (Ylitie, Karras and Laine, "Efficient Incoherent Ray
+/// Traversal on GPUs Through Compressed Wide BVHs", HPG 2017) chooses by
+/// dynamic programming, for every binary node, how to spread its subtree
+/// over the slots of the wide node above it, for the least motion SAH of
+/// the wide tree: 1 per wide node, 1 per block of four triangles, each
+/// weighted by its linear box's expected area times its share of the
+/// shutter. The leaves are the binary tree's (merging a subtree into one
+/// leaf, as Ylitie et al. do, never paid here: the binary build makes a
+/// leaf of every node of at most four triangles, and a leaf of two blocks
+/// costs more than two leaves of one).
+template <int N>
+class CollapsePlan {
+public:
+    explicit CollapsePlan(const BinaryBuilder& binary) : bin_(binary) {
+        const size_t count = binary.nodes.size();
+        cost_.assign(count * (N + 1), 0.0);
+        split_.assign(count * (N + 1), 0);
+        inner_split_.assign(count, 0);
+        for (size_t i = count; i-- > 0;) {  // children follow their parents
+            const BinaryNode& b = binary.nodes[i];
+            const double w = weight(b);
+            if (b.is_leaf()) {
+                for (int k = 1; k <= N; ++k) cost(i, k) = w * blocks_cost(b.count);
+                continue;
+            }
+            const uint32_t l = b.first, r = b.first + 1;
+            double inner = std::numeric_limits<double>::infinity();
+            inner_split_[i] = 1;
+            for (int k = 1; k < N; ++k) {
+                const double c = cost(l, k) + cost(r, N - k);
+                if (c < inner) inner = c, inner_split_[i] = uint8_t(k);
+            }
+            const double one = inner + w;  // the subtree as one wide node
+            cost(i, 1) = one;
+            for (int k = 2; k <= N; ++k) {
+                double best = one;
+                uint8_t best_split = 0;
+                for (int j = 1; j < k; ++j) {
+                    const double c = cost(l, j) + cost(r, k - j);
+                    if (c < best) best = c, best_split = uint8_t(j);
+                }
+                cost(i, k) = best;
+                split_[i * (N + 1) + k] = best_split;
+            }
+        }
+    }
+
+    static double weight(const BinaryNode& b) { return b.box.expected_area() * double(b.t1 - b.t0); }
+
+    /// The slots of the wide node over inner binary node `bin`: binary nodes,
+    /// each a leaf or the root of a wide child node.
+    int children(uint32_t bin, uint32_t* kids) const {
+        const uint32_t l = bin_.nodes[bin].first;
+        int count = 0;
+        spread(l, inner_split_[bin], kids, count);
+        spread(l + 1, N - inner_split_[bin], kids, count);
+        return count;
+    }
+
+private:
+    double& cost(size_t node, int slots) { return cost_[node * (N + 1) + size_t(slots)]; }
+
+    void spread(uint32_t bin, int slots, uint32_t* kids, int& count) const {
+        const uint8_t j = split_[bin * (N + 1) + size_t(slots)];
+        if (slots == 1 || j == 0 || bin_.nodes[bin].is_leaf()) {
+            kids[count++] = bin;
+            return;
+        }
+        const uint32_t l = bin_.nodes[bin].first;
+        spread(l, j, kids, count);
+        spread(l + 1, slots - j, kids, count);
+    }
+
+    const BinaryBuilder& bin_;
+    std::vector<double> cost_;
+    std::vector<uint8_t> split_, inner_split_;
+};
+
+/// Collapses the binary tree into N-wide nodes (by the collapse plan, or
+/// greedily) and fills the leaves' blocks.
 template <int N>
 class Collapser {
 public:
-    Collapser(const BinaryBuilder& binary, const Scene& scene, MotionBvh<N>& out)
-        : bin_(binary), scene_(scene), linear_(out.linear), moving_(scene.moving()), out_(out) {}
+    Collapser(const BinaryBuilder& binary, const Scene& scene, const MotionOptions& options, MotionBvh<N>& out)
+        : bin_(binary), scene_(scene), linear_(out.linear), moving_(scene.moving()), out_(out) {
+        if (options.sah_collapse) plan_.emplace(binary);
+    }
 
     void run() {
         std::vector<uint32_t> tops;
@@ -480,6 +572,36 @@ private:
 
     void fill_node(uint32_t index, uint32_t bin) {
         uint32_t kids[N];
+        const int count = plan_ ? planned_children(bin, kids) : greedy_children(bin, kids);
+        set_times(index, bin_.nodes[bin], kids, count);
+        for (int j = 0; j < count; ++j) {
+            set_child(index, j, bin_.nodes[kids[j]]);
+            MotionRef ref;
+            if (bin_.nodes[kids[j]].is_leaf()) {
+                ref = emit_leaf(kids[j]);
+            } else {
+                ref = MotionRef::inner(uint32_t(out_.nodes.size()));
+                out_.nodes.push_back(empty_node());
+            }
+            out_.nodes[index].child[j] = ref;
+        }
+        for (int j = 0; j < count; ++j)
+            if (!bin_.nodes[kids[j]].is_leaf()) fill_node(out_.nodes[index].child[j].index(), kids[j]);
+    }
+
+    /// The plan's children, largest weight first (the order any-hit rays visit).
+    int planned_children(uint32_t bin, uint32_t* kids) const {
+        const int count = plan_->children(bin, kids);
+        const auto key = [&](uint32_t k) {
+            const double w = weight(bin_.nodes[k]);
+            return w == w ? w : -1.0;  // NaN last
+        };
+        std::stable_sort(kids, kids + count, [&](uint32_t a, uint32_t b) { return key(a) > key(b); });
+        return count;
+    }
+
+    /// Opens the inner child of largest weight until the node is full.
+    int greedy_children(uint32_t bin, uint32_t* kids) const {
         int count = 2;
         kids[0] = bin_.nodes[bin].first;
         kids[1] = kids[0] + 1;
@@ -495,21 +617,7 @@ private:
             kids[best] = first;
             kids[count++] = first + 1;
         }
-        set_times(index, bin_.nodes[bin], kids, count);
-        for (int j = 0; j < count; ++j) {
-            const BinaryNode& k = bin_.nodes[kids[j]];
-            set_child(index, j, k);
-            MotionRef ref;
-            if (k.is_leaf()) {
-                ref = emit_leaf(kids[j]);
-            } else {
-                ref = MotionRef::inner(uint32_t(out_.nodes.size()));
-                out_.nodes.push_back(empty_node());
-            }
-            out_.nodes[index].child[j] = ref;
-        }
-        for (int j = 0; j < count; ++j)
-            if (!bin_.nodes[kids[j]].is_leaf()) fill_node(out_.nodes[index].child[j].index(), kids[j]);
+        return count;
     }
 
     /// Each leaf's blocks: its own, so the parallel fill is deterministic.
@@ -577,6 +685,7 @@ private:
     const Scene& scene_;
     bool linear_, moving_;
     MotionBvh<N>& out_;
+    std::optional<CollapsePlan<N>> plan_;
     std::vector<uint32_t> leaf_bins_;
     uint32_t block_count_ = 0;
 };
@@ -597,7 +706,7 @@ MotionBvh<N> MotionBvh<N>::build(const Scene& scene, const MotionOptions& option
     binary.run();
     out.sah_cost = binary.sah_cost;
     out.temporal_splits = binary.temporal_splits;
-    Collapser<N>(binary, scene, out).run();
+    Collapser<N>(binary, scene, options, out).run();
     out.leaf_count = out.leaves.size();
     if (out.indexed) out.leaves = {};  // the references name the blocks
     out.depth = binary.depth;

@@ -15,9 +15,14 @@
 //   only enters the children whose range holds its time. The builder picks
 //   object or temporal splits by a motion SAH over linear bounds (the area
 //   of a linear box averaged over its time range); at the root it compares
-//   the trees both choices build. The temporal splits at the top of the tree
-//   cut the shutter into time segments, each with its own root: a ray
+//   the trees both choices build, and where the root splits time its halves
+//   split it again. These temporal splits at the top of the tree cut the
+//   shutter into (up to four) time segments, each with its own root: a ray
 //   starts at the root of its segment.
+// - The binary tree becomes N-wide nodes by the SAH collapse of Ylitie,
+//   Karras and Laine ("Efficient Incoherent Ray Traversal on GPUs Through
+//   Compressed Wide BVHs", HPG 2017): a dynamic program spreads each
+//   subtree over the slots of the node above it for the least motion SAH.
 // - Leaves index one shared copy of the vertices at every time step (as
 //   Embree's indexed motion-blur triangles do; leaves=blocks instead keeps
 //   each leaf's triangles at every step of its time range in
@@ -30,7 +35,9 @@
 // bounds=shutter (static boxes bounding each triangle over the whole
 // shutter: a plain BVH over swept boxes, the baseline of docs/motion.md)
 // width=4 and leaves=blocks; registered as the variants no-temporal-splits,
-// shutter-bounds, width-4 and block-leaves.
+// shutter-bounds, width-4 and block-leaves. segments=2 (the root's split
+// only) and collapse=greedy (open the largest child until the node is full)
+// are the tree before those two changes.
 #pragma once
 
 #include <cstdint>
@@ -122,7 +129,11 @@ struct MotionOptions {
     bool shutter_boxes = false;   ///< static boxes over the whole shutter (no linear bounds)
     uint32_t max_leaf = 8;        ///< triangles per leaf at most (two blocks)
     uint32_t bins = 16;           ///< object-split bins per axis
+    /// Time segments at most: 4 splits the root's halves again where the
+    /// root splits time (as Embree cuts the shutter at every time step), 2 only the root.
+    uint32_t segments = 4;
     bool indexed_leaves = false;  ///< leaves index one shared copy of the vertices (moving scenes)
+    bool sah_collapse = true;     ///< wide nodes by the SAH collapse (false: greedy, largest child opened first)
 };
 
 /// A time segment of the shutter, [previous segment's t1, t1], and the root
