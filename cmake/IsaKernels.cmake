@@ -16,14 +16,17 @@
 # (empty without dispatch).
 
 # Folders under src/accel/ that belong to the common part: the reference
-# backend, the dispatch itself, and the instanced scenes' top level (not a
-# registered structure: it is reached directly, so only its v2 copy would run).
+# backend, the dispatch itself, and the instanced scenes' two-level structure
+# (not a registered structure: it is built directly), whose traversal alone
+# (RAYSIFT_KERNEL_EXTRA_SOURCES) is compiled per level and installed by the
+# level's entry.
 set(RAYSIFT_COMMON_ACCEL_DIRS embree isa instance)
+set(RAYSIFT_KERNEL_EXTRA_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/accel/instance/traversal.cpp)
 set(RAYSIFT_KERNEL_ENTRY ${CMAKE_CURRENT_SOURCE_DIR}/src/accel/isa/kernels_entry.cpp)
 
 function(raysift_kernel_sources out_var)
   file(GLOB entries LIST_DIRECTORIES true CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/accel/*)
-  set(sources ${RAYSIFT_KERNEL_ENTRY})
+  set(sources ${RAYSIFT_KERNEL_ENTRY} ${RAYSIFT_KERNEL_EXTRA_SOURCES})
   foreach(entry IN LISTS entries)
     get_filename_component(name ${entry} NAME)
     if(IS_DIRECTORY ${entry} AND NOT name IN_LIST RAYSIFT_COMMON_ACCEL_DIRS)

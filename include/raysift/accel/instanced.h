@@ -53,6 +53,10 @@ struct InstancedOptions {
     bool flat_prim_ids = false;
 };
 
+namespace instance {
+void install_traversal();
+}
+
 class InstancedAccel final : public Accel {
 public:
     /// Validates the scene (InputError) and builds; the scene must outlive the structure.
@@ -105,6 +109,12 @@ private:
         uint32_t offset;
         const Affine* to_parent_close = nullptr;
     };
+    friend void instance::install_traversal();
+    /// The traversal of rays (src/accel/instance/traversal.cpp, compiled at
+    /// every kernel level; the chosen level's copy is the one called): hits,
+    /// and instance ids when `instance_hits` is not empty.
+    static void trace_rays(const InstancedAccel& accel, Query query, std::span<const Ray> rays,
+                           std::span<const float> times, std::span<Hit> hits, std::span<InstanceHit> instance_hits);
     void build_level(uint32_t group, std::vector<uint8_t>& built);
     void build_collapsed_root();
     void fill_level(Level& level, std::span<const Entry> entries);

@@ -1,9 +1,9 @@
 // InstancedAccel (accel/instanced.h): the two-level structure after Wald,
 // Benthin and Slusallek (PVG 2003), top levels built with the binned SAH
 // builder of Wald (IEEE RT 2007) and collapsed into quantised wide nodes
-// (top_level.h), boxes tested with Ize's robust slab test (JCGT 2013);
-// moving placements (two maps interpolated at the ray's time, as Embree's
-// two-step instances) tested by their linear bounds in the leaves; and the
+// (top_level.h); moving placements (two maps interpolated at the ray's
+// time, as Embree's two-step instances) bounded linearly in the leaves; the
+// traversal is traversal.cpp's, at the chosen kernel level; and the
 // brute-force-over-placements reference.
 #include "raysift/accel/instanced.h"
 
@@ -20,7 +20,7 @@
 #include "accel/bvh/binned_sah_builder.h"
 #include "accel/bvh/build_memory.h"
 #include "accel/bvh/morton_builder.h"
-#include "accel/instance/top_level.h"
+#include "accel/instance/two_level.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/core/ray_time.h"
@@ -29,17 +29,8 @@ namespace raysift {
 
 namespace {
 
-constexpr int kGateWidth = 8;  // the octant cover's eight boxes
-
 /// Depth of the BVH nodes that cover a group in its parent (up to 2^3 boxes).
 constexpr int kCoverDepth = 3;
-
-/// The order of instanced hits: nearer, or as near with a smaller (inst, prim).
-bool instance_precedes(float t, uint32_t inst, uint32_t prim, const Hit& best, const InstanceHit& best_ids) {
-    if (t != best.t) return t < best.t;
-    if (inst != best_ids.inst) return inst < best_ids.inst;
-    return prim < best.prim;
-}
 
 /// Eight boxes covering a mesh: its triangles split by the octant of their centroid in the mesh's box.
 std::vector<BBox> octant_cover(const Scene& mesh) {
@@ -92,26 +83,6 @@ bvh::BinaryBvh build_top(std::span<const BBox> boxes, std::span<const Vec3> cent
     return bvh::BinnedSahBuilder::build({boxes, centres}, config);
 }
 
-}  // namespace
-
-/// A geometry's cover boxes in one wide node: a ray carried into the
-/// geometry's space that misses them all is not handed to its structure.
-struct InstancedAccel::Gate {
-    bvh::WideNode<kGateWidth> node;
-};
-
-namespace {
-
-/// A moving placement's maps at shutter open and close (object to parent),
-/// and its boxes in the parent at both ends, each widened by the rounding of
-/// their interpolation: every point of the object is at time t inside
-/// (1-t) open_box + t close_box, since M(t) p = (1-t) M0 p + t M1 p (linear
-/// bounds, as Embree's motion BVH), tested before the map is inverted.
-struct MotionMaps {
-    Affine open, close;
-    BBox open_box, close_box;
-};
-
 /// The two end boxes widened by 8 ulps of the largest coordinate either holds,
 /// more than the float interpolation of the planes strays (two roundings).
 void widen_for_interpolation(BBox& a, BBox& b) {
@@ -123,22 +94,9 @@ void widen_for_interpolation(BBox& a, BBox& b) {
     }
 }
 
-/// Whether the ray meets the placement's box at its time (the robust slab test on the interpolated box).
-bool meets_box_at(const MotionMaps& m, const bvh::BoxRay& ray, float time, float tmax) {
-    const float s = 1.0f - time;
-    const Vec3 lo = m.open_box.lo * s + m.close_box.lo * time, hi = m.open_box.hi * s + m.close_box.hi * time;
-    float tnear;
-    return bvh::intersect_box(ray, lo, hi, tmax, tnear);
-}
-
 }  // namespace
 
-struct InstancedAccel::Level {
-    std::vector<instance::TopNode> nodes;   ///< nodes[0] is the root
-    bvh::detail::BuildArray<Record> records;  ///< in leaf order: a leaf's range indexes them directly
-    std::vector<MotionMaps> motion;         ///< by record slot where any placement moves; empty otherwise
-    std::vector<BBox> cover;                ///< a few boxes covering the group in its own space (whole shutter)
-};
+instance::TraceRays instance::installed_trace_rays = nullptr;
 
 InstancedAccel::~InstancedAccel() = default;
 
@@ -147,6 +105,7 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
     if (options_.top_max_leaf < 1 || options_.top_max_leaf > 16)
         throw std::invalid_argument("instancing: top_max_leaf must be 1..16");
     scene.validate();
+    accel_registry();  // made once: its kernel level installs the traversal
     set_moving(scene.moving());
     const size_t geometries = scene.geometries.size();
     bottoms_.resize(geometries);
@@ -160,8 +119,8 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
         if (placed[i]) geometry_cover_[i] = octant_cover(scene.geometries[i]);  // none for an empty mesh
     gates_.resize(geometries);
     for (size_t i = 0; i < geometries; ++i) {
-        bvh::WideNode<kGateWidth>& node = gates_[i].node;
-        for (int j = 0; j < kGateWidth; ++j) {
+        bvh::WideNode<instance::kGateWidth>& node = gates_[i].node;
+        for (int j = 0; j < instance::kGateWidth; ++j) {
             const BBox b = j < int(geometry_cover_[i].size()) ? geometry_cover_[i][j] : BBox::empty();
             for (int a = 0; a < 3; ++a) node.bounds[2 * a][j] = b.lo[a], node.bounds[2 * a + 1][j] = b.hi[a];
         }
@@ -285,7 +244,7 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
             if (e.to_parent_close) {
                 const std::vector<BBox>& cover =
                     e.object & kGroupBit ? levels_[e.object & kIndexMask].cover : geometry_cover_[e.object];
-                MotionMaps m{*e.to_parent, *e.to_parent_close, placed_box(*e.to_parent, cover),
+                instance::MotionMaps m{*e.to_parent, *e.to_parent_close, placed_box(*e.to_parent, cover),
                              placed_box(*e.to_parent_close, cover)};
                 widen_for_interpolation(m.open_box, m.close_box);
                 level.motion[slot[i]] = m;
@@ -296,89 +255,6 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
     level.nodes = instance::collapse_top(tree);
 }
 
-bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, const Ray& ray,
-                                  const bvh::BoxRay& box_ray, float time, uint32_t leaf_base, Best& best) const {
-    const Record& rec = level.records[i];
-    Ray local;
-    if (rec.object & kMovingBit) {
-        // The map at the ray's time, inverted per ray (as the reference does), where the box at that time is met.
-        const MotionMaps& m = level.motion[i];
-        if (!meets_box_at(m, box_ray, time, best.hit.t)) return false;
-        local = Affine::lerp(m.open, m.close, time).inverse().ray(ray);
-    } else {
-        local = rec.to_object.ray(ray);
-    }
-    local.tmax = std::min(ray.tmax, best.hit.t);
-    const uint32_t inst = leaf_base + rec.leaf_offset;
-    const uint32_t object = rec.object & kIndexMask;
-    if (rec.object & kGroupBit) return trace_level(object, query, local, time, inst, best);
-    const bvh::detail::NodeRay<kGateWidth, true> gate_ray(local);
-    alignas(32) float tnear[kGateWidth];
-    if (!bvh::detail::intersect_node(gates_[object].node, gate_ray, local.tmax, tnear)) return false;
-    Hit h;
-    bottoms_[object]->trace_serial(query, {&local, 1}, {&h, 1});
-    if (!h.is_hit() || (query == Query::closest && !instance_precedes(h.t, inst, h.prim, best.hit, best.ids)))
-        return false;
-    best = {h, {inst, object}};
-    return query == Query::any;
-}
-
-bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base,
-                                 Best& best) const {
-    const Level& level = levels_[group];
-    if (level.nodes.empty()) return false;
-    const instance::TopRay top_ray(ray);
-    const instance::TopNode* nodes = level.nodes.data();
-    bvh::detail::StackEntry stack[bvh::detail::kStackSize];
-    int sp = 0;
-    uint32_t cur = 0;  // the root
-    while (true) {
-        if (!instance::TopRef::is_leaf(cur)) {
-            const instance::TopNode& node = nodes[cur];
-            alignas(32) float tnear[instance::kTopWidth];
-            uint32_t mask = instance::intersect_top_node(node, top_ray, best.hit.t, tnear);
-            if (mask) {
-                const int first = std::countr_zero(mask);
-                mask &= mask - 1;
-                if (!mask) {
-                    cur = node.child[first];
-                    continue;
-                }
-                // Closest hit: the nearest child descended first, the farthest deepest
-                // on the stack (insertion sort); any hit: in slot order.
-                const int base = sp;
-                stack[sp++] = {node.child[first], tnear[first]};
-                for (; mask; mask &= mask - 1) {
-                    const int j = std::countr_zero(mask);
-                    const bvh::detail::StackEntry e{node.child[j], tnear[j]};
-                    int k = sp++;
-                    if (query == Query::closest)
-                        for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
-                    stack[k] = e;
-                }
-                cur = stack[--sp].ref;
-                continue;
-            }
-        } else {
-            const uint32_t end = instance::TopRef::first(cur) + instance::TopRef::count(cur);
-            for (uint32_t i = instance::TopRef::first(cur); i < end; ++i)
-                if (trace_record(level, i, query, ray, top_ray.box, time, leaf_base, best)) return true;
-        }
-        while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
-        if (sp == 0) return false;
-        cur = stack[--sp].ref;
-    }
-}
-
-InstancedAccel::Best InstancedAccel::trace_ray(Query query, const Ray& ray, float time) const {
-    Best best;
-    if (!is_traceable(ray)) return best;
-    best.hit.t = ray.tmax;  // the window's end: a first hit at exactly tmax is taken (its prim beats kInvalidPrim)
-    trace_level(scene_.root, query, ray, time, 0, best);
-    if (!best.hit.is_hit()) best = Best{};
-    return best;
-}
-
 void InstancedAccel::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
                                  TraversalCounters* counters) const {
     trace_chunk_at(query, mode, rays, {}, hits, counters);
@@ -386,11 +262,7 @@ void InstancedAccel::trace_chunk(Query query, TraceMode mode, std::span<const Ra
 
 void InstancedAccel::trace_chunk_at(Query query, TraceMode, std::span<const Ray> rays, std::span<const float> times,
                                     std::span<Hit> hits, TraversalCounters*) const {
-    for (size_t i = 0; i < rays.size(); ++i) {
-        const Best b = trace_ray(query, rays[i], ray_time(times, i));
-        hits[i] = b.hit;
-        if (options_.flat_prim_ids && b.hit.is_hit()) hits[i].prim = uint32_t(first_flat_prim_[b.ids.inst] + b.hit.prim);
-    }
+    instance::installed_trace_rays(*this, query, rays, times, hits, {});
 }
 
 void InstancedAccel::trace_instanced(Query query, std::span<const Ray> rays, std::span<Hit> hits,
@@ -399,11 +271,9 @@ void InstancedAccel::trace_instanced(Query query, std::span<const Ray> rays, std
         (!times.empty() && times.size() != rays.size()))
         throw std::invalid_argument("trace_instanced: hits, times and rays differ in size");
     parallel_for(rays.size(), kChunk, [&](size_t lo, size_t hi) {
-        for (size_t i = lo; i < hi; ++i) {
-            const Best b = trace_ray(query, rays[i], ray_time(times, i));
-            hits[i] = b.hit;
-            instance_hits[i] = b.ids;
-        }
+        instance::installed_trace_rays(*this, query, rays.subspan(lo, hi - lo),
+                                       times.empty() ? times : times.subspan(lo, hi - lo),
+                                       hits.subspan(lo, hi - lo), instance_hits.subspan(lo, hi - lo));
     });
 }
 
@@ -411,7 +281,7 @@ uint64_t InstancedAccel::top_level_bytes() const {
     uint64_t bytes = 0;
     for (const Level& l : levels_)
         bytes += l.nodes.size() * sizeof(instance::TopNode) + l.records.size() * sizeof(Record) +
-                 l.motion.size() * sizeof(MotionMaps);
+                 l.motion.size() * sizeof(instance::MotionMaps);
     return bytes;
 }
 
@@ -469,7 +339,7 @@ struct ReferenceWalk {
             Hit h;
             brute[p.object.index]->trace_serial(query, {&local, 1}, {&h, 1});
             if (!h.is_hit()) continue;
-            const bool better = !best.is_hit() || instance_precedes(h.t, inst, h.prim, best, ids);
+            const bool better = !best.is_hit() || instance::instance_precedes(h.t, inst, h.prim, best, ids);
             if (better && (query == Query::closest || !best.is_hit())) best = h, ids = {inst, p.object.index};
         }
     }

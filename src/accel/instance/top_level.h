@@ -14,8 +14,8 @@
 // true box. The slab test on that box is then the robust test on a box
 // holding the child.
 //
-// N is 8 where AVX2 is compiled (one 256-bit test per node), 4 otherwise
-// (SSE4.1, which x86-64-v2 has).
+// N is 8 at every level: one 256-bit test per node where AVX2 is compiled,
+// two 128-bit ones otherwise (SSE4.1, which x86-64-v2 has).
 #pragma once
 
 #include <immintrin.h>
@@ -29,11 +29,9 @@
 
 namespace raysift::instance {
 
-#if defined(__AVX2__)
+/// Children per top node: 8, tested in one AVX2 register or two SSE ones,
+/// so that every kernel level builds and reads the same nodes.
 inline constexpr int kTopWidth = 8;
-#else
-inline constexpr int kTopWidth = 4;
-#endif
 
 /// A child of a top node: an inner node's index, or a leaf (top bit) of
 /// count() records from first(); kEmpty for an unused slot.
@@ -52,7 +50,7 @@ struct TopRef {
 
 /// An N-wide node: its 8-bit grid per axis (the origin and the step 2^exponent),
 /// the children's planes on that grid in rows lo.x, hi.x, lo.y, hi.y, lo.z,
-/// hi.z, and the child refs. 56 bytes at N = 4, 96 at 8.
+/// hi.z, and the child refs. 96 bytes.
 struct TopNode {
     float origin[3];
     int8_t exponent[3];  ///< -126..127: the step is a normal float
@@ -92,37 +90,45 @@ struct TopRay {
 
 namespace detail {
 
-using Lanes = bvh::detail::Lanes<kTopWidth>;
+/// Lanes [first, first + W) of `node` against the ray, W = 8 (AVX2) or 4: the mask of those hit (bit 0 = lane first).
+template <int W>
+inline uint32_t intersect_top_lanes(const TopNode& node, int first, const TopRay& r, float tmax, float* tnear) {
+    using L = bvh::detail::Lanes<W>;
+    typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+    for (int a = 0; a < 3; ++a) {
+        const auto origin = L::set1(node.origin[a]), scale = L::set1(step_of(node.exponent[a]));
+        const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
+        const auto near_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.near_row[a]] + first), scale));
+        const auto far_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.far_row[a]] + first), scale));
+        tn = L::max(L::mul(L::sub(near_plane, org), inv), tn);  // tn when the product is NaN
+        tf = L::min(L::mul(L::sub(far_plane, org), inv), tf);
+    }
+    tf = L::add(tf, L::mul(L::abs(tf), L::set1(bvh::kFarWidening)));
+    L::store(tnear + first, tn);
+    return L::le_mask(tn, tf);
+}
 
 /// The mask of the slots that hold a child.
 inline uint32_t used_slots(const TopNode& node) {
-#if defined(__AVX2__)
-    const __m256i refs = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(node.child));
-    return ~uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(refs, _mm256_set1_epi32(-1))))) & 0xFFu;
-#else
-    const __m128i refs = _mm_loadu_si128(reinterpret_cast<const __m128i*>(node.child));
-    return ~uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(refs, _mm_set1_epi32(-1))))) & 0xFu;
-#endif
+    uint32_t mask = 0;
+    for (int j = 0; j < kTopWidth; ++j) mask |= uint32_t(node.child[j] != TopRef::kEmpty) << j;
+    return mask;
 }
 
 }  // namespace detail
 
 /// Tests the ray against every child of `node` in [tmin, tmax]: the mask of
-/// the children hit, their entry distances written to tnear (N floats, aligned).
+/// the children hit, their entry distances written to tnear (8 floats,
+/// 32-byte aligned). One 8-lane test with AVX2, two 4-lane ones without; the
+/// same operations per lane either way, so the same mask.
 inline uint32_t intersect_top_node(const TopNode& node, const TopRay& r, float tmax, float* tnear) {
-    using L = detail::Lanes;
-    L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
-    for (int a = 0; a < 3; ++a) {
-        const L::V origin = L::set1(node.origin[a]), scale = L::set1(step_of(node.exponent[a]));
-        const L::V org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
-        const L::V near_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.near_row[a]]), scale));
-        const L::V far_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.far_row[a]]), scale));
-        tn = L::max(L::mul(L::sub(near_plane, org), inv), tn);  // tn when the product is NaN
-        tf = L::min(L::mul(L::sub(far_plane, org), inv), tf);
-    }
-    tf = L::add(tf, L::mul(L::abs(tf), L::set1(bvh::kFarWidening)));
-    L::store(tnear, tn);
-    return L::le_mask(tn, tf) & detail::used_slots(node);
+#if defined(__AVX2__)
+    const uint32_t hit = detail::intersect_top_lanes<8>(node, 0, r, tmax, tnear);
+#else
+    const uint32_t hit = detail::intersect_top_lanes<4>(node, 0, r, tmax, tnear) |
+                         detail::intersect_top_lanes<4>(node, 4, r, tmax, tnear) << 4;
+#endif
+    return hit & detail::used_slots(node);
 }
 
 }  // namespace raysift::instance

@@ -8,6 +8,7 @@
 #include "accel/bvh/bvh.h"
 #include "accel/directional/directional.h"
 #include "accel/grid/grids.h"
+#include "accel/instance/two_level.h"
 #include "accel/kdtree/kdtree.h"
 #include "accel/motion_bvh/motion_bvh.h"
 #include "accel/octree/octree.h"
@@ -30,4 +31,5 @@ extern "C" void RAYSIFT_ENTRY_NAME(RAYSIFT_KERNEL_ISA)(std::vector<raysift::Acce
     register_bounding_volumes(r);
     motion::register_motion_bvh(r);
     register_directional(r);
+    instance::install_traversal();  // the two-level structure is not registered, but traced at this level too
 }
