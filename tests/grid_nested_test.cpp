@@ -82,14 +82,17 @@ TEST(StadiumScene, IsAnObjectOfExtentOneInAnOpenBoxSTimesItsSize) {
 }
 
 TEST(NestedGrid, LevelsFollowASmallObjectSoItsCellsStayFineAtAnyRoomSize) {
-    // The triangles tested per ray aimed at the sphere stay about the same
-    // from a room 10 times its size to one 100,000 times, the hierarchy
-    // growing deeper instead.
+    // root=scene: the triangles tested per ray aimed at the sphere stay about
+    // the same from a room 10 times its size to one 100,000 times, the
+    // hierarchy growing deeper instead.
     std::vector<double> tested;
     uint32_t previous_depth = 0;
+    NestedGrid::Config config;
+    config.root_over_small = false;
     for (const char* name : {"stadium-10", "stadium-1000", "stadium-100000"}) {
         const Scene scene = builtin_scene(name);
-        const NestedGrid grid(scene, {});
+        const NestedGrid grid(scene, config);
+        EXPECT_EQ(grid.grids().front().large_count, 0u);
         const auto rays = rays_at_object(scene, test::scaled(2000), 1);
         tested.push_back(triangles_per_ray(grid, rays));
         EXPECT_GE(deepest_level(grid), previous_depth) << name;
@@ -98,6 +101,30 @@ TEST(NestedGrid, LevelsFollowASmallObjectSoItsCellsStayFineAtAnyRoomSize) {
     }
     EXPECT_GE(previous_depth, 2u);
     EXPECT_LT(tested.back(), 3 * tested.front());
+}
+
+TEST(NestedGrid, ARootOverTheSmallTrianglesIsTheSameAtAnyRoomSize) {
+    // root=small: the room's floor and walls (10 triangles, each spanning the
+    // scene on two axes) are the root's large triangles and the root grid
+    // lies over the sphere, so the hierarchy and the triangles tested per
+    // ray aimed at the sphere do not change with the room's size.
+    std::vector<double> tested;
+    std::vector<uint32_t> depth;
+    for (const char* name : {"stadium-10", "stadium-1000", "stadium-100000"}) {
+        const Scene scene = builtin_scene(name);
+        const NestedGrid grid(scene, {});
+        const auto& root = grid.grids().front();
+        EXPECT_EQ(root.large_count, 10u) << name;
+        const Vec3 d = root.frame.hi() - root.frame.lo;
+        EXPECT_LT(std::max({d.x, d.y, d.z}), 1.1f) << name << ": the root grid is not over the sphere";
+        const auto rays = rays_at_object(scene, test::scaled(2000), 1);
+        tested.push_back(triangles_per_ray(grid, rays));
+        depth.push_back(deepest_level(grid));
+        EXPECT_LT(tested.back(), 100.0) << name;
+    }
+    EXPECT_EQ(depth.front(), depth.back());
+    EXPECT_LT(tested.back(), 1.1 * tested.front());
+    EXPECT_GT(tested.back(), 0.9 * tested.front());
 }
 
 TEST(NestedGrid, AgreesWithBruteForceInAHugeRoom) {

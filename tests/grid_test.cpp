@@ -401,6 +401,41 @@ TEST(IrregularGrid, EveryVoxelLiesInTheGrownBoxOfItsCellAndHoldsNoOtherTriangle)
     }
 }
 
+TEST(IrregularGrid, CellBlocksGiveTheHitsOfTheReferences) {
+    // triangles=blocks tests each cell's own copies without the mailbox:
+    // the same closest hit, bit for bit, as the references through the
+    // mailbox, for the lanes and the scalar test, and any-hit rays agree on
+    // whether they hit.
+    Scene scene = test::random_triangles(test::scaled(4000), 29, -0.05f, 0.05f, 0.01f);
+    scene.append(test::random_triangles(20, 30, -50, 50, 20));
+    auto rays = random_rays(test::scaled(4000), 31, 0.1f);
+    auto far = random_rays(test::scaled(4000), 32, 60);
+    rays.insert(rays.end(), far.begin(), far.end());
+    for (bool simd : {true, false}) {
+        IrregularGrid::Config refs_config, blocks_config;
+        refs_config.blocks = false;
+        refs_config.simd = blocks_config.simd = simd;
+        const IrregularGrid refs(scene, refs_config), blocks(scene, blocks_config);
+        EXPECT_EQ(refs.refs(), blocks.refs());
+        EXPECT_GT(blocks.memory_bytes(), refs.memory_bytes());
+        std::vector<Hit> a(rays.size()), b(rays.size());
+        refs.intersect(rays, a);
+        blocks.intersect(rays, b);
+        size_t hit = 0;
+        for (size_t i = 0; i < rays.size(); ++i) {
+            hit += a[i].is_hit();
+            ASSERT_EQ(a[i].prim, b[i].prim) << "ray " << i;
+            ASSERT_EQ(a[i].t, b[i].t) << "ray " << i;
+            ASSERT_EQ(a[i].u, b[i].u) << "ray " << i;
+            ASSERT_EQ(a[i].v, b[i].v) << "ray " << i;
+        }
+        EXPECT_GT(hit, rays.size() / 10);
+        refs.occluded(rays, a);
+        blocks.occluded(rays, b);
+        for (size_t i = 0; i < rays.size(); ++i) ASSERT_EQ(a[i].is_hit(), b[i].is_hit()) << "ray " << i;
+    }
+}
+
 TEST(IrregularGrid, ResumedLookupsGiveTheFullLookup) {
     // A ray's walk looks each voxel up from the octant node it shares with
     // the last one. On stadium-100000, whose sphere is refined some twelve

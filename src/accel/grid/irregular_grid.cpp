@@ -562,11 +562,33 @@ void IrregularGrid::build_cells(Build& b) {
         for (size_t i = lo; i < hi; ++i)
             if (!(slots_[i] & kOctants)) slots_[i] = final_id[b.owner[slots_[i]]];
     });
+    if (config_.blocks) build_blocks();
+}
+
+void IrregularGrid::build_blocks() {
+    block_first_.resize(cells_.size() + 1);
+    uint32_t offset = 0;
+    for (size_t i = 0; i < cells_.size(); ++i) {
+        block_first_[i] = offset;
+        offset += blocks_for(cells_[i].end - cells_[i].begin);
+    }
+    block_first_[cells_.size()] = offset;
+    blocks_.resize(offset);
+    parallel_for(cells_.size(), 1024, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) {
+            TriangleBlock* out = blocks_.data() + block_first_[i];
+            for (uint32_t k = 0, j = cells_[i].begin; j < cells_[i].end; ++k, ++j) {
+                if (k % TriangleBlock::kWidth == 0) out[k / TriangleBlock::kWidth] = TriangleBlock::empty();
+                out[k / TriangleBlock::kWidth].set(int(k % TriangleBlock::kWidth), triangles_[refs_[j]], refs_[j]);
+            }
+        }
+    });
 }
 
 uint64_t IrregularGrid::memory_bytes() const {
     return triangles_.size() * sizeof(Triangle) + top_map_.size() * sizeof(TopEntry) +
-           slots_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) + refs_.size() * sizeof(uint32_t);
+           slots_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) + refs_.size() * sizeof(uint32_t) +
+           block_first_.size() * sizeof(uint32_t) + blocks_.size() * sizeof(TriangleBlock);
 }
 
 AccelStats IrregularGrid::stats() const {
@@ -722,11 +744,10 @@ struct IrregularGrid::RayWalk {
 
     /// Visits the current cell and moves to the next. Returns true when the ray is done.
     bool step() {
-        const Cell& cell = g.cells_[g.slot_near(v, path)];
+        const uint32_t slot = g.slot_near(v, path);
+        const Cell& cell = g.cells_[slot];
         sink.node();
-        if (test_cell_triangles<kQuery, kCount>(g.refs_.data() + cell.begin, cell.end - cell.begin, g.triangles_.data(),
-                                                s, sink))
-            return true;
+        if (test_triangles(cell, slot)) return true;
         int axis;
         const double t_exit = exit.leave(cell, axis);
         const int32_t next = r.dir[axis] > 0.0f ? cell.hi[axis] : cell.lo[axis] - 1;
@@ -737,6 +758,19 @@ struct IrregularGrid::RayWalk {
     }
 
     Hit hit() const { return s.best.is_hit() ? s.best : Hit::miss(); }
+
+    /// The cell's triangles: its blocks, or its references (with the mailbox). True when an any query is done.
+    bool test_triangles(const Cell& cell, uint32_t slot) {
+        if (g.blocks_.empty() || cell.begin == cell.end)
+            return test_cell_triangles<kQuery, kCount>(g.refs_.data() + cell.begin, cell.end - cell.begin,
+                                                       g.triangles_.data(), s, sink);
+        sink.triangle(cell.end - cell.begin);
+        const TriangleBlock* b = g.blocks_.data() + g.block_first_[slot];
+        const uint32_t n = g.block_first_[slot + 1] - g.block_first_[slot];
+        const bool found = s.lanes ? intersect_block_run<true, kQuery>(b, n, s.ray, s.tmin, s.best)
+                                   : intersect_block_run<false, kQuery>(b, n, s.ray, s.tmin, s.best);
+        return kQuery == Query::any && found;
+    }
 };
 
 // The rays of a chunk, kWalks at a time, one cell of each in turn: a walk is
@@ -794,18 +828,20 @@ void register_irregular_grid(std::vector<AccelInfo>& registry) {
                   .description = "irregular grid (Pérard-Gayot et al. 2017): merged and expanded cells",
                   .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
                       config.require_known(
-                          {"top_lambda", "leaf_lambda", "max_depth", "refine_depth", "refine_leaf", "mailbox", "kernel"});
+                          {"top_lambda", "leaf_lambda", "max_depth", "refine_depth", "refine_leaf", "triangles", "mailbox", "kernel"});
                       IrregularGrid::Config c;
                       c.top_lambda = config.number("top_lambda", c.top_lambda, {1e-4, 1e2});
                       c.leaf_lambda = config.number("leaf_lambda", c.leaf_lambda, {1e-3, 1e3});
                       c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 10}));
                       c.refine_depth = int(config.whole_number("refine_depth", c.refine_depth, {0, 20}));
                       c.refine_leaf = uint32_t(config.whole_number("refine_leaf", c.refine_leaf, {1, 1 << 20}));
+                      c.blocks = config.choice("triangles", "blocks", {"blocks", "refs"}) == "blocks";
                       read_cell_options(config, c);
                       return std::make_unique<IrregularGrid>(scene, c);
                   },
                   .capabilities = {.counts_traversal = true, .has_packets = false}});
     add_cell_variants(info);
+    info.add_variant("refs", {.params = {{"triangles", "refs"}}});
 }
 
 }  // namespace raysift::grid

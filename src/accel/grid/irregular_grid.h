@@ -41,6 +41,7 @@
 #include "raysift/accel/accel.h"
 #include "accel/grid/cell_lists.h"
 #include "accel/grid/grid_frame.h"
+#include "geometry/triangle_lanes.h"
 
 namespace raysift::grid {
 
@@ -67,6 +68,10 @@ public:
         /// Crytek Sponza); copies of one triangle made 2,000 per triangle.
         double reference_budget = 32;
         bool mailbox = true;
+        /// Each cell's triangles copied into its own TriangleBlocks (triangles=blocks), tested with
+        /// one contiguous load per four, without the mailbox; or read through references into one
+        /// shared array and gathered (triangles=refs). docs/grids.md has both's figures.
+        bool blocks = true;
         /// Cell triangles through the lane kernel (kernel=simd) or the scalar test (kernel=scalar).
         bool simd = true;
     };
@@ -179,6 +184,8 @@ private:
     GridFrame octant_frame(const std::array<int32_t, 3>& lo, int32_t size) const;
     double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
     void build_cells(Build& b);
+    /// triangles=blocks: each cell's triangles copied into its blocks, in refs_' order.
+    void build_blocks();
     template <Query kQuery, bool kCount, class Box>
     struct RayWalk;
     template <Query kQuery, bool kCount, class Box>
@@ -195,6 +202,9 @@ private:
     std::vector<uint32_t> slots_;
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
+    /// triangles=blocks: cell i's triangles are blocks_[block_first_[i], block_first_[i + 1]), refs_' order
+    std::vector<uint32_t> block_first_;
+    std::vector<TriangleBlock> blocks_;
     size_t base_cells_ = 0;  ///< cells before merging
     size_t octant_nodes_ = 0;  ///< base cells split in octants
 };

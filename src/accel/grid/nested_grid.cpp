@@ -58,11 +58,13 @@ NestedGrid::NestedGrid(const Scene& scene, const Config& config) : config_(confi
     });
     const double n = double(std::max<size_t>(1, scene.size()));
     std::vector<Job> jobs(1);
-    jobs[0].box = grid_bounds(scene.bounds());
+    scene_box_ = grid_bounds(scene.bounds());
+    jobs[0].box = scene_box_;
+    if (config_.root_over_small) split_root(jobs[0], scene.bounds());
     while (!jobs.empty()) {
         // Each level shares reference_budget x n references, in proportion to each grid's triangles.
         double triangles = 0;
-        for (const Job& j : jobs) triangles += j.parent == kNoParent ? n : double(j.ids.size());
+        for (const Job& j : jobs) triangles += j.parent == kNoParent && j.ids.empty() ? n : double(j.ids.size());
         const double budget_per_triangle = config.reference_budget * n / triangles;
         std::vector<Built> built(jobs.size());
         parallel_for(jobs.size(), 1, [&](size_t lo, size_t hi) {
@@ -73,13 +75,42 @@ NestedGrid::NestedGrid(const Scene& scene, const Config& config) : config_(confi
     make_degenerate_unhittable(triangles_);
 }
 
+// The root job over the triangles that are not large in the scene's bounds
+// (not grown: a floor spans them exactly), the large ones (the walls and
+// floor of a room) kept in the root's own list; unchanged where there are
+// none, or nothing else.
+void NestedGrid::split_root(Job& root, const BBox& scene) const {
+    std::vector<uint32_t> small;
+    BBox bounds;
+    for (uint32_t id = 0; id < triangles_.size(); ++id) {
+        if (large_in(triangles_[id], scene)) {
+            root.large.push_back(id);
+        } else {
+            small.push_back(id);
+            bounds.extend(triangles_[id].bbox());
+        }
+    }
+    if (root.large.empty() || small.empty()) {
+        root.large.clear();
+        return;
+    }
+    root.ids = std::move(small);
+    root.box = grid_bounds(bounds);
+}
+
 NestedGrid::Built NestedGrid::build_grid(const Job& job, double budget_per_triangle) const {
     Built b;
     if (job.parent == kNoParent) {
-        const double n = double(triangles_.size());
+        const double n = double(job.ids.empty() ? triangles_.size() : job.ids.size());
         const auto res = grid_resolution(job.box, n, config_.root_lambda);
-        b.frame = GridFrame::over(job.box, fit_resolution_to_budget(job.box, res, budget_per_triangle * n, triangles_));
-        b.lists = insert_triangles(b.frame, triangles_);
+        if (job.ids.empty()) {
+            b.frame = GridFrame::over(job.box, fit_resolution_to_budget(job.box, res, budget_per_triangle * n, triangles_));
+            b.lists = insert_triangles(b.frame, triangles_);
+        } else {
+            b.frame = GridFrame::over(
+                job.box, fit_resolution_to_budget(job.box, res, budget_per_triangle * n, triangles_, job.ids));
+            b.lists = insert_triangles(b.frame, triangles_, job.ids);
+        }
         return b;
     }
     const double count = double(job.ids.size());
@@ -212,9 +243,21 @@ struct NestedGrid::RayWalk {
     int depth = 0;
     Level levels[kMaxLevels];
 
-    RayWalk(const NestedGrid& grid, const Ray& ray, float t0, TraversalCounters* counters)
-        : g(grid), r(ray), s(ray, grid.config_.simd), sink{counters} {
-        enter(grid.grids_.front(), t0, ray.tmax);
+    RayWalk(const NestedGrid& grid, const Ray& ray, TraversalCounters* counters)
+        : g(grid), r(ray), s(ray, grid.config_.simd), sink{counters} {}
+
+    /// Tests the root's large triangles and enters the root grid from t0.
+    /// Returns true when the ray is done before that (a hit of an any query,
+    /// or it misses the root grid's box).
+    bool begin(float t0) {
+        const Grid& root = g.grids_.front();
+        if (root.large_count && test_cell_triangles<kQuery, kCount>(g.refs_.data() + root.large_first,
+                                                                    root.large_count, g.triangles_.data(), s, sink))
+            return true;
+        float l0, l1;
+        if (!clip_to_box(r, root.frame.lo, root.frame.hi(), l0, l1)) return true;
+        enter(root, std::max(l0, t0), r.tmax);
+        return false;
     }
 
     void enter(const Grid& grid, float t_start, float t_last) {
@@ -277,7 +320,6 @@ void NestedGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, Trav
     std::optional<Walk> walks[kWalks];
     size_t ray_of[kWalks] = {};
     size_t next_ray = 0;
-    const Grid& root = grids_.front();
     // Starts the next ray that enters the root grid in slot k; false when none is left.
     const auto start = [&](int k) {
         while (next_ray < rays.size()) {
@@ -287,8 +329,12 @@ void NestedGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, Trav
             if (!is_traceable(ray) || triangles_.empty()) continue;
             const DdaRay r(ray);
             float t0, t1;
-            if (!clip_to_box(r, root.frame.lo, root.frame.hi(), t0, t1)) continue;
-            walks[k].emplace(*this, ray, t0, kCount ? counters + i : nullptr);
+            if (!clip_to_box(r, scene_box_.lo, scene_box_.hi, t0, t1)) continue;
+            walks[k].emplace(*this, ray, kCount ? counters + i : nullptr);
+            if (walks[k]->begin(t0)) {
+                hits[i] = walks[k]->hit();
+                continue;
+            }
             ray_of[k] = i;
             return true;
         }
@@ -321,17 +367,19 @@ void register_nested_grid(std::vector<AccelInfo>& registry) {
         AccelInfo{.name = "grid-nested",
                   .description = "nested grids (Jevans and Wyvill 1989): crowded cells are grids, to any depth",
                   .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
-                      config.require_known({"lambda", "root_lambda", "max_leaf", "max_depth", "mailbox", "kernel"});
+                      config.require_known({"lambda", "root_lambda", "max_leaf", "max_depth", "root", "mailbox", "kernel"});
                       NestedGrid::Config c;
                       c.lambda = config.number("lambda", c.lambda, {1e-2, 1e2});
                       c.root_lambda = config.number("root_lambda", c.root_lambda, {1e-4, 1e2});
                       c.max_leaf = uint32_t(config.whole_number("max_leaf", c.max_leaf, {1, 1000}));
                       c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 10}));
+                      c.root_over_small = config.choice("root", "small", {"small", "scene"}) == "small";
                       read_cell_options(config, c);
                       return std::make_unique<NestedGrid>(scene, c);
                   },
                   .capabilities = {.counts_traversal = true, .has_packets = false}});
     add_cell_variants(info);
+    info.add_variant("scene-root", {.params = {{"root", "scene"}}});
 }
 
 }  // namespace raysift::grid

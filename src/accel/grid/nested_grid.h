@@ -58,6 +58,12 @@ public:
         /// boxes (fit_resolution_to_budget); a child grid gets its level's
         /// budget in proportion to its triangles.
         double reference_budget = 16;
+        /// The root grid lies over the triangles that are not large in the
+        /// scene's box (root=small; the large ones, the walls and floor of a
+        /// room, are tested first by every ray), so that a small object in a
+        /// huge room is not cut across several root cells; or over the whole
+        /// scene (root=scene). docs/grids.md has both's figures.
+        bool root_over_small = true;
         bool mailbox = true;
         /// Cell triangles through the lane kernel (kernel=simd) or the scalar test (kernel=scalar).
         bool simd = true;
@@ -95,6 +101,7 @@ protected:
 private:
     struct Job;
     struct Built;
+    void split_root(Job& root, const BBox& scene) const;
     Built build_grid(const Job& job, double budget_per_triangle) const;
     Job divide(const GridFrame& f, int x, int y, int z, std::span<const uint32_t> ids, uint32_t depth) const;
     std::vector<Job> place(const std::vector<Job>& jobs, std::vector<Built>& built);
@@ -110,6 +117,7 @@ private:
     std::vector<Grid> grids_;
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
+    BBox scene_box_;  ///< where a ray must pass to meet any triangle (the root's large ones included)
 };
 
 /// Registers "grid-nested".
