@@ -73,6 +73,12 @@ NestedGrid::NestedGrid(const Scene& scene, const Config& config) : config_(confi
         jobs = place(jobs, built);
     }
     make_degenerate_unhittable(triangles_);
+    const Grid& root = grids_.front();
+    root_large_.assign(blocks_for(root.large_count), TriangleBlock::empty());
+    for (uint32_t k = 0; k < root.large_count; ++k) {
+        const uint32_t id = refs_[root.large_first + k];
+        root_large_[k / TriangleBlock::kWidth].set(int(k % TriangleBlock::kWidth), triangles_[id], id);
+    }
 }
 
 // The root job over the triangles that are not large in the scene's bounds
@@ -189,7 +195,7 @@ std::vector<NestedGrid::Job> NestedGrid::place(const std::vector<Job>& jobs, std
 
 uint64_t NestedGrid::memory_bytes() const {
     return triangles_.size() * sizeof(Triangle) + grids_.size() * sizeof(Grid) + cells_.size() * sizeof(Cell) +
-           refs_.size() * sizeof(uint32_t);
+           refs_.size() * sizeof(uint32_t) + root_large_.size() * sizeof(TriangleBlock);
 }
 
 AccelStats NestedGrid::stats() const {
@@ -251,9 +257,13 @@ struct NestedGrid::RayWalk {
     /// or it misses the root grid's box).
     bool begin(float t0) {
         const Grid& root = g.grids_.front();
-        if (root.large_count && test_cell_triangles<kQuery, kCount>(g.refs_.data() + root.large_first,
-                                                                    root.large_count, g.triangles_.data(), s, sink))
-            return true;
+        if (root.large_count) {  // in no other cell: no mailbox needed
+            sink.triangle(root.large_count);
+            const uint32_t n = uint32_t(g.root_large_.size());
+            const bool found = s.lanes ? intersect_block_run<true, kQuery>(g.root_large_.data(), n, s.ray, s.tmin, s.best)
+                                       : intersect_block_run<false, kQuery>(g.root_large_.data(), n, s.ray, s.tmin, s.best);
+            if (kQuery == Query::any && found) return true;
+        }
         float l0, l1;
         if (!clip_to_box(r, root.frame.lo, root.frame.hi(), l0, l1)) return true;
         enter(root, std::max(l0, t0), r.tmax);

@@ -117,6 +117,7 @@ private:
     std::vector<Grid> grids_;
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
+    std::vector<TriangleBlock> root_large_;  ///< the root's large triangles, in refs_' order, as blocks
     BBox scene_box_;  ///< where a ray must pass to meet any triangle (the root's large ones included)
 };
 
