@@ -27,7 +27,8 @@
 //     one more per octant level where the base was refined.
 // O(n + references + base cells x rounds). Traversal: look the current voxel
 // up (from the deepest octant node it shares with the ray's last voxel),
-// test the cell's triangles, accept a hit up to where the ray leaves the
+// test the cell's triangles (its own TriangleBlocks by default, or its
+// references, gathered), accept a hit up to where the ray leaves the
 // cell's grown box, and step to the voxel beyond that exit point (both in
 // double, where the lattice's planes are exact at any distance from the
 // grid's corner); a chunk's rays walk four at a time, a cell of each in turn.

@@ -5,8 +5,11 @@
 // itself a uniform grid, to any depth, so a small dense object in a huge
 // room is divided as finely as it would be alone.
 //
-// Build, level by level: the root grid over the scene by the uniform grid's
-// density rule (grid_frame.h, root_lambda) and reference budget. A cell's
+// Build, level by level: the root grid by the uniform grid's density rule
+// (grid_frame.h, root_lambda) and reference budget, over the triangles that
+// are not large in the scene's bounds (root=small; the large ones, a room's
+// floor and walls, are the root's own, tested first by every ray as
+// TriangleBlocks), or over the whole scene (root=scene). A cell's
 // large triangles (spanning it on two axes: a floor, a wall) stay in the
 // cell, as objects sit in the grid of their size in Cazals, Drettakis and
 // Puech, "Filtering, Clustering and Hierarchy Construction", EG 1995; every
