@@ -212,18 +212,25 @@ TEST(NestedGrid, RejectsUnknownAndBadParameters) {
 TEST(IrregularGrid, RefinedBaseFollowsASmallObjectInAHugeRoom) {
     // Without octants the sphere at S = 1,000 falls into a few base cells of
     // one top cell and a ray tests thousands of triangles; with them the
-    // base cells fit the sphere and a ray tests a few dozen.
+    // base cells fit the sphere and a ray tests a few dozen. (With the
+    // room's floor and walls in the cells, large=cells: set apart, the top
+    // grid lies over the sphere alone; the last lines check that too.)
     const Scene scene = builtin_scene("stadium-1000");
     const auto rays = rays_at_object(scene, test::scaled(1000), 4);
-    IrregularGrid::Config uniform;
+    IrregularGrid::Config uniform, octants;
     uniform.refine_depth = 0;
-    const IrregularGrid flat(scene, uniform), refined(scene, {});
+    uniform.large_apart = octants.large_apart = false;
+    const IrregularGrid flat(scene, uniform), refined(scene, octants);
     EXPECT_EQ(stat_figure(flat.stats(), "octant_splits"), 0.0);
     EXPECT_GT(stat_figure(refined.stats(), "octant_splits"), 0.0);
     const double before = triangles_per_ray(flat, rays), after = triangles_per_ray(refined, rays);
     EXPECT_GT(before, 1000.0);
     EXPECT_LT(after, 100.0);
     test::expect_agrees_with_brute_force(refined, scene, rays, "stadium-1000");
+    uniform.large_apart = true;
+    const IrregularGrid apart(scene, uniform);
+    EXPECT_LT(triangles_per_ray(apart, rays), 100.0);
+    test::expect_agrees_with_brute_force(apart, scene, rays, "stadium-1000");
 }
 
 TEST(IrregularGrid, RefinedBaseAgreesWithBruteForceInAHugeRoom) {

@@ -299,21 +299,51 @@ IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_
     parallel_for(scene.size(), 1 << 14, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
     });
-    const BBox box = grid_bounds(scene.bounds());
-    const double budget = config.reference_budget * double(std::max<size_t>(1, scene.size()));
-    const auto res = grid_resolution(box, double(scene.size()), config.top_lambda, 256, 1 << 20);
-    top_ = GridFrame::over(box, fit_resolution_to_budget(box, res, budget, triangles_));
+    scene_box_ = grid_bounds(scene.bounds());
+    const std::vector<uint32_t> small = config.large_apart ? set_large_apart(scene.bounds()) : std::vector<uint32_t>{};
+    BBox box = scene_box_;
+    if (!small.empty()) {
+        box = BBox{};
+        for (uint32_t id : small) box.extend(triangles_[id].bbox());
+        box = grid_bounds(box);
+    }
+    const size_t n = small.empty() ? scene.size() : small.size();
+    const double budget = config.reference_budget * double(std::max<size_t>(1, n));
+    const auto res = grid_resolution(box, double(n), config.top_lambda, 256, 1 << 20);
+    top_ = GridFrame::over(box, small.empty() ? fit_resolution_to_budget(box, res, budget, triangles_)
+                                              : fit_resolution_to_budget(box, res, budget, triangles_, small));
     depth_ = lattice_depth(config, top_.res);
     for (int a = 0; a < 3; ++a) {
         vres_[a] = top_.res[a] << depth_;
         voxel_[a] = top_.cell[a] / float(1 << depth_);  // a power of two: voxel planes fall on the top cells' planes
     }
-    Build b(*this, refine(base_cells(insert_triangles(top_, triangles_), budget)));
+    Build b(*this, refine(base_cells(small.empty() ? insert_triangles(top_, triangles_)
+                                                   : insert_triangles(top_, triangles_, small),
+                                     budget)));
     base_cells_ = b.base.size.size();
     b.lay_out_base_cells();
     b.merge();
     build_cells(b);
     make_degenerate_unhittable(triangles_);
+}
+
+// The triangles large in the scene's bounds (spanning them on two axes: a
+// room's floor and walls) as blocks of their own, tested first by every ray;
+// returns the others, over which the grid is built (none: no triangle set
+// apart, where there is no large one or nothing else).
+std::vector<uint32_t> IrregularGrid::set_large_apart(const BBox& scene) {
+    std::vector<uint32_t> large, small;
+    const Vec3 d = scene.diagonal();
+    for (uint32_t id = 0; id < triangles_.size(); ++id) {
+        const Vec3 e = intersection(scene, triangles_[id].bbox()).diagonal();
+        (int(e.x >= d.x) + int(e.y >= d.y) + int(e.z >= d.z) >= 2 ? large : small).push_back(id);
+    }
+    if (large.empty() || small.empty()) return {};
+    large_.assign(blocks_for(uint32_t(large.size())), TriangleBlock::empty());
+    for (size_t k = 0; k < large.size(); ++k)
+        large_[k / TriangleBlock::kWidth].set(int(k % TriangleBlock::kWidth), triangles_[large[k]], large[k]);
+    large_count_ = uint32_t(large.size());
+    return small;
 }
 
 // How much finer than the density rule a top cell's base cells must be so
@@ -588,7 +618,8 @@ void IrregularGrid::build_blocks() {
 uint64_t IrregularGrid::memory_bytes() const {
     return triangles_.size() * sizeof(Triangle) + top_map_.size() * sizeof(TopEntry) +
            slots_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) + refs_.size() * sizeof(uint32_t) +
-           block_first_.size() * sizeof(uint32_t) + blocks_.size() * sizeof(TriangleBlock);
+           block_first_.size() * sizeof(uint32_t) + blocks_.size() * sizeof(TriangleBlock) +
+           large_.size() * sizeof(TriangleBlock);
 }
 
 AccelStats IrregularGrid::stats() const {
@@ -759,6 +790,16 @@ struct IrregularGrid::RayWalk {
 
     Hit hit() const { return s.best.is_hit() ? s.best : Hit::miss(); }
 
+    /// The triangles set apart (in no cell: no mailbox). True when an any query is done.
+    bool test_large() {
+        if (g.large_.empty()) return false;
+        sink.triangle(g.large_count_);
+        const uint32_t n = uint32_t(g.large_.size());
+        const bool found = s.lanes ? intersect_block_run<true, kQuery>(g.large_.data(), n, s.ray, s.tmin, s.best)
+                                   : intersect_block_run<false, kQuery>(g.large_.data(), n, s.ray, s.tmin, s.best);
+        return kQuery == Query::any && found;
+    }
+
     /// The cell's triangles: its blocks, or its references (with the mailbox). True when an any query is done.
     bool test_triangles(const Cell& cell, uint32_t slot) {
         if (g.blocks_.empty() || cell.begin == cell.end)
@@ -792,9 +833,14 @@ void IrregularGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, T
             hits[i] = Hit::miss();
             if (!is_traceable(ray) || triangles_.empty()) continue;
             const DdaRay r(ray);
-            float t0, t1;
-            if (!clip_to_box(r, top_.lo, top_.hi(), t0, t1)) continue;
-            walks[k].emplace(*this, ray, t0, kCount ? counters + i : nullptr);
+            float t0, t1, g0, g1;
+            if (!clip_to_box(r, scene_box_.lo, scene_box_.hi, t0, t1)) continue;
+            const bool in_grid = clip_to_box(r, top_.lo, top_.hi(), g0, g1);
+            walks[k].emplace(*this, ray, in_grid ? g0 : t0, kCount ? counters + i : nullptr);
+            if (walks[k]->test_large() || !in_grid) {
+                hits[i] = walks[k]->hit();
+                continue;
+            }
             ray_of[k] = i;
             return true;
         }
@@ -828,7 +874,8 @@ void register_irregular_grid(std::vector<AccelInfo>& registry) {
                   .description = "irregular grid (Pérard-Gayot et al. 2017): merged and expanded cells",
                   .factory = [](const Scene& scene, const AccelConfig& config) -> std::unique_ptr<Accel> {
                       config.require_known(
-                          {"top_lambda", "leaf_lambda", "max_depth", "refine_depth", "refine_leaf", "triangles", "mailbox", "kernel"});
+                          {"top_lambda", "leaf_lambda", "max_depth", "refine_depth", "refine_leaf", "triangles", "large", "mailbox",
+                           "kernel"});
                       IrregularGrid::Config c;
                       c.top_lambda = config.number("top_lambda", c.top_lambda, {1e-4, 1e2});
                       c.leaf_lambda = config.number("leaf_lambda", c.leaf_lambda, {1e-3, 1e3});
@@ -836,12 +883,14 @@ void register_irregular_grid(std::vector<AccelInfo>& registry) {
                       c.refine_depth = int(config.whole_number("refine_depth", c.refine_depth, {0, 20}));
                       c.refine_leaf = uint32_t(config.whole_number("refine_leaf", c.refine_leaf, {1, 1 << 20}));
                       c.blocks = config.choice("triangles", "blocks", {"blocks", "refs"}) == "blocks";
+                      c.large_apart = config.choice("large", "apart", {"apart", "cells"}) == "apart";
                       read_cell_options(config, c);
                       return std::make_unique<IrregularGrid>(scene, c);
                   },
                   .capabilities = {.counts_traversal = true, .has_packets = false}});
     add_cell_variants(info);
     info.add_variant("refs", {.params = {{"triangles", "refs"}}});
+    info.add_variant("large-in-cells", {.params = {{"large", "cells"}}});
 }
 
 }  // namespace raysift::grid

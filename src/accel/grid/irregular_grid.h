@@ -73,6 +73,10 @@ public:
         /// one contiguous load per four, without the mailbox; or read through references into one
         /// shared array and gathered (triangles=refs). docs/grids.md has both's figures.
         bool blocks = true;
+        /// The triangles large in the scene's bounds (a room's floor and walls) set apart as
+        /// blocks that every ray tests first, the grid built over the others (large=apart), or
+        /// in the grid's cells as the others (large=cells). docs/grids.md has both's figures.
+        bool large_apart = true;
         /// Cell triangles through the lane kernel (kernel=simd) or the scalar test (kernel=scalar).
         bool simd = true;
     };
@@ -187,6 +191,7 @@ private:
     void build_cells(Build& b);
     /// triangles=blocks: each cell's triangles copied into its blocks, in refs_' order.
     void build_blocks();
+    std::vector<uint32_t> set_large_apart(const BBox& scene);
     template <Query kQuery, bool kCount, class Box>
     struct RayWalk;
     template <Query kQuery, bool kCount, class Box>
@@ -206,6 +211,9 @@ private:
     /// triangles=blocks: cell i's triangles are blocks_[block_first_[i], block_first_[i + 1]), refs_' order
     std::vector<uint32_t> block_first_;
     std::vector<TriangleBlock> blocks_;
+    std::vector<TriangleBlock> large_;  ///< large=apart: the triangles set apart, tested first by every ray
+    uint32_t large_count_ = 0;
+    BBox scene_box_;  ///< where a ray must pass to meet any triangle
     size_t base_cells_ = 0;  ///< cells before merging
     size_t octant_nodes_ = 0;  ///< base cells split in octants
 };
