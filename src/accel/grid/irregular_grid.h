@@ -2,6 +2,9 @@
 // virtual grid, after Pérard-Gayot, Kalojanov and Slusallek, "GPU Ray
 // Tracing using Irregular Grids", Eurographics 2017, here on the CPU.
 //
+// The triangles large in the scene's bounds (spanning them on two axes: a
+// room's floor and walls) are set apart as blocks every ray tests first, and
+// the grid is built over the others (large=apart), as grid-nested's root.
 // Build, in four steps, each parallel and deterministic for any thread count:
 //  1. base cells: a two-level grid (Kalojanov et al. 2011) whose every top
 //     cell (density rule, top_lambda) is split into 2^d cells per axis, d from
