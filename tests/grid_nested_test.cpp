@@ -82,14 +82,17 @@ TEST(StadiumScene, IsAnObjectOfExtentOneInAnOpenBoxSTimesItsSize) {
 }
 
 TEST(NestedGrid, LevelsFollowASmallObjectSoItsCellsStayFineAtAnyRoomSize) {
-    // The triangles tested per ray aimed at the sphere stay about the same
-    // from a room 10 times its size to one 100,000 times, the hierarchy
-    // growing deeper instead.
+    // root=scene: the triangles tested per ray aimed at the sphere stay about
+    // the same from a room 10 times its size to one 100,000 times, the
+    // hierarchy growing deeper instead.
     std::vector<double> tested;
     uint32_t previous_depth = 0;
+    NestedGrid::Config config;
+    config.root_over_small = false;
     for (const char* name : {"stadium-10", "stadium-1000", "stadium-100000"}) {
         const Scene scene = builtin_scene(name);
-        const NestedGrid grid(scene, {});
+        const NestedGrid grid(scene, config);
+        EXPECT_EQ(grid.grids().front().large_count, 0u);
         const auto rays = rays_at_object(scene, test::scaled(2000), 1);
         tested.push_back(triangles_per_ray(grid, rays));
         EXPECT_GE(deepest_level(grid), previous_depth) << name;
@@ -98,6 +101,30 @@ TEST(NestedGrid, LevelsFollowASmallObjectSoItsCellsStayFineAtAnyRoomSize) {
     }
     EXPECT_GE(previous_depth, 2u);
     EXPECT_LT(tested.back(), 3 * tested.front());
+}
+
+TEST(NestedGrid, ARootOverTheSmallTrianglesIsTheSameAtAnyRoomSize) {
+    // root=small: the room's floor and walls (10 triangles, each spanning the
+    // scene on two axes) are the root's large triangles and the root grid
+    // lies over the sphere, so the hierarchy and the triangles tested per
+    // ray aimed at the sphere do not change with the room's size.
+    std::vector<double> tested;
+    std::vector<uint32_t> depth;
+    for (const char* name : {"stadium-10", "stadium-1000", "stadium-100000"}) {
+        const Scene scene = builtin_scene(name);
+        const NestedGrid grid(scene, {});
+        const auto& root = grid.grids().front();
+        EXPECT_EQ(root.large_count, 10u) << name;
+        const Vec3 d = root.frame.hi() - root.frame.lo;
+        EXPECT_LT(std::max({d.x, d.y, d.z}), 1.1f) << name << ": the root grid is not over the sphere";
+        const auto rays = rays_at_object(scene, test::scaled(2000), 1);
+        tested.push_back(triangles_per_ray(grid, rays));
+        depth.push_back(deepest_level(grid));
+        EXPECT_LT(tested.back(), 100.0) << name;
+    }
+    EXPECT_EQ(depth.front(), depth.back());
+    EXPECT_LT(tested.back(), 1.1 * tested.front());
+    EXPECT_GT(tested.back(), 0.9 * tested.front());
 }
 
 TEST(NestedGrid, AgreesWithBruteForceInAHugeRoom) {
@@ -185,18 +212,25 @@ TEST(NestedGrid, RejectsUnknownAndBadParameters) {
 TEST(IrregularGrid, RefinedBaseFollowsASmallObjectInAHugeRoom) {
     // Without octants the sphere at S = 1,000 falls into a few base cells of
     // one top cell and a ray tests thousands of triangles; with them the
-    // base cells fit the sphere and a ray tests a few dozen.
+    // base cells fit the sphere and a ray tests a few dozen. (With the
+    // room's floor and walls in the cells, large=cells: set apart, the top
+    // grid lies over the sphere alone; the last lines check that too.)
     const Scene scene = builtin_scene("stadium-1000");
     const auto rays = rays_at_object(scene, test::scaled(1000), 4);
-    IrregularGrid::Config uniform;
+    IrregularGrid::Config uniform, octants;
     uniform.refine_depth = 0;
-    const IrregularGrid flat(scene, uniform), refined(scene, {});
+    uniform.large_apart = octants.large_apart = false;
+    const IrregularGrid flat(scene, uniform), refined(scene, octants);
     EXPECT_EQ(stat_figure(flat.stats(), "octant_splits"), 0.0);
     EXPECT_GT(stat_figure(refined.stats(), "octant_splits"), 0.0);
     const double before = triangles_per_ray(flat, rays), after = triangles_per_ray(refined, rays);
     EXPECT_GT(before, 1000.0);
     EXPECT_LT(after, 100.0);
     test::expect_agrees_with_brute_force(refined, scene, rays, "stadium-1000");
+    uniform.large_apart = true;
+    const IrregularGrid apart(scene, uniform);
+    EXPECT_LT(triangles_per_ray(apart, rays), 100.0);
+    test::expect_agrees_with_brute_force(apart, scene, rays, "stadium-1000");
 }
 
 TEST(IrregularGrid, RefinedBaseAgreesWithBruteForceInAHugeRoom) {

@@ -2,6 +2,9 @@
 // virtual grid, after Pérard-Gayot, Kalojanov and Slusallek, "GPU Ray
 // Tracing using Irregular Grids", Eurographics 2017, here on the CPU.
 //
+// The triangles large in the scene's bounds (spanning them on two axes: a
+// room's floor and walls) are set apart as blocks every ray tests first, and
+// the grid is built over the others (large=apart), as grid-nested's root.
 // Build, in four steps, each parallel and deterministic for any thread count:
 //  1. base cells: a two-level grid (Kalojanov et al. 2011) whose every top
 //     cell (density rule, top_lambda) is split into 2^d cells per axis, d from
@@ -27,7 +30,8 @@
 //     one more per octant level where the base was refined.
 // O(n + references + base cells x rounds). Traversal: look the current voxel
 // up (from the deepest octant node it shares with the ray's last voxel),
-// test the cell's triangles, accept a hit up to where the ray leaves the
+// test the cell's triangles (its own TriangleBlocks by default, or its
+// references, gathered), accept a hit up to where the ray leaves the
 // cell's grown box, and step to the voxel beyond that exit point (both in
 // double, where the lattice's planes are exact at any distance from the
 // grid's corner); a chunk's rays walk four at a time, a cell of each in turn.
@@ -41,6 +45,7 @@
 #include "raysift/accel/accel.h"
 #include "accel/grid/cell_lists.h"
 #include "accel/grid/grid_frame.h"
+#include "geometry/triangle_lanes.h"
 
 namespace raysift::grid {
 
@@ -67,6 +72,14 @@ public:
         /// Crytek Sponza); copies of one triangle made 2,000 per triangle.
         double reference_budget = 32;
         bool mailbox = true;
+        /// Each cell's triangles copied into its own TriangleBlocks (triangles=blocks), tested with
+        /// one contiguous load per four, without the mailbox; or read through references into one
+        /// shared array and gathered (triangles=refs). docs/grids.md has both's figures.
+        bool blocks = true;
+        /// The triangles large in the scene's bounds (a room's floor and walls) set apart as
+        /// blocks that every ray tests first, the grid built over the others (large=apart), or
+        /// in the grid's cells as the others (large=cells). docs/grids.md has both's figures.
+        bool large_apart = true;
         /// Cell triangles through the lane kernel (kernel=simd) or the scalar test (kernel=scalar).
         bool simd = true;
     };
@@ -179,6 +192,9 @@ private:
     GridFrame octant_frame(const std::array<int32_t, 3>& lo, int32_t size) const;
     double occupancy_zoom(const CellLists& top, size_t t, int x, int y, int z) const;
     void build_cells(Build& b);
+    /// triangles=blocks: each cell's triangles copied into its blocks, in refs_' order.
+    void build_blocks();
+    std::vector<uint32_t> set_large_apart(const BBox& scene);
     template <Query kQuery, bool kCount, class Box>
     struct RayWalk;
     template <Query kQuery, bool kCount, class Box>
@@ -195,6 +211,12 @@ private:
     std::vector<uint32_t> slots_;
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
+    /// triangles=blocks: cell i's triangles are blocks_[block_first_[i], block_first_[i + 1]), refs_' order
+    std::vector<uint32_t> block_first_;
+    std::vector<TriangleBlock> blocks_;
+    std::vector<TriangleBlock> large_;  ///< large=apart: the triangles set apart, tested first by every ray
+    uint32_t large_count_ = 0;
+    BBox scene_box_;  ///< where a ray must pass to meet any triangle
     size_t base_cells_ = 0;  ///< cells before merging
     size_t octant_nodes_ = 0;  ///< base cells split in octants
 };

@@ -5,8 +5,11 @@
 // itself a uniform grid, to any depth, so a small dense object in a huge
 // room is divided as finely as it would be alone.
 //
-// Build, level by level: the root grid over the scene by the uniform grid's
-// density rule (grid_frame.h, root_lambda) and reference budget. A cell's
+// Build, level by level: the root grid by the uniform grid's density rule
+// (grid_frame.h, root_lambda) and reference budget, over the triangles that
+// are not large in the scene's bounds (root=small; the large ones, a room's
+// floor and walls, are the root's own, tested first by every ray as
+// TriangleBlocks), or over the whole scene (root=scene). A cell's
 // large triangles (spanning it on two axes: a floor, a wall) stay in the
 // cell, as objects sit in the grid of their size in Cazals, Drettakis and
 // Puech, "Filtering, Clustering and Hierarchy Construction", EG 1995; every
@@ -58,6 +61,12 @@ public:
         /// boxes (fit_resolution_to_budget); a child grid gets its level's
         /// budget in proportion to its triangles.
         double reference_budget = 16;
+        /// The root grid lies over the triangles that are not large in the
+        /// scene's box (root=small; the large ones, the walls and floor of a
+        /// room, are tested first by every ray), so that a small object in a
+        /// huge room is not cut across several root cells; or over the whole
+        /// scene (root=scene). docs/grids.md has both's figures.
+        bool root_over_small = true;
         bool mailbox = true;
         /// Cell triangles through the lane kernel (kernel=simd) or the scalar test (kernel=scalar).
         bool simd = true;
@@ -95,6 +104,7 @@ protected:
 private:
     struct Job;
     struct Built;
+    void split_root(Job& root, const BBox& scene) const;
     Built build_grid(const Job& job, double budget_per_triangle) const;
     Job divide(const GridFrame& f, int x, int y, int z, std::span<const uint32_t> ids, uint32_t depth) const;
     std::vector<Job> place(const std::vector<Job>& jobs, std::vector<Built>& built);
@@ -110,6 +120,8 @@ private:
     std::vector<Grid> grids_;
     std::vector<Cell> cells_;
     std::vector<uint32_t> refs_;
+    std::vector<TriangleBlock> root_large_;  ///< the root's large triangles, in refs_' order, as blocks
+    BBox scene_box_;  ///< where a ray must pass to meet any triangle (the root's large ones included)
 };
 
 /// Registers "grid-nested".
