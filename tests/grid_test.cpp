@@ -414,6 +414,7 @@ TEST(IrregularGrid, CellBlocksGiveTheHitsOfTheReferences) {
     for (bool simd : {true, false}) {
         IrregularGrid::Config refs_config, blocks_config;
         refs_config.blocks = false;
+        blocks_config.blocks = true;
         refs_config.simd = blocks_config.simd = simd;
         const IrregularGrid refs(scene, refs_config), blocks(scene, blocks_config);
         EXPECT_EQ(refs.refs(), blocks.refs());

@@ -882,14 +882,14 @@ void register_irregular_grid(std::vector<AccelInfo>& registry) {
                       c.max_depth = int(config.whole_number("max_depth", c.max_depth, {0, 10}));
                       c.refine_depth = int(config.whole_number("refine_depth", c.refine_depth, {0, 20}));
                       c.refine_leaf = uint32_t(config.whole_number("refine_leaf", c.refine_leaf, {1, 1 << 20}));
-                      c.blocks = config.choice("triangles", "blocks", {"blocks", "refs"}) == "blocks";
+                      c.blocks = config.choice("triangles", "refs", {"blocks", "refs"}) == "blocks";
                       c.large_apart = config.choice("large", "apart", {"apart", "cells"}) == "apart";
                       read_cell_options(config, c);
                       return std::make_unique<IrregularGrid>(scene, c);
                   },
                   .capabilities = {.counts_traversal = true, .has_packets = false}});
     add_cell_variants(info);
-    info.add_variant("refs", {.params = {{"triangles", "refs"}}});
+    info.add_variant("blocks", {.params = {{"triangles", "blocks"}}});
     info.add_variant("large-in-cells", {.params = {{"large", "cells"}}});
 }
 

@@ -74,8 +74,9 @@ public:
         bool mailbox = true;
         /// Each cell's triangles copied into its own TriangleBlocks (triangles=blocks), tested with
         /// one contiguous load per four, without the mailbox; or read through references into one
-        /// shared array and gathered (triangles=refs). docs/grids.md has both's figures.
-        bool blocks = true;
+        /// shared array and gathered (triangles=refs, the default: blocks cost about three times
+        /// the memory on real scenes for a gain within the noise there). docs/grids.md has both's figures.
+        bool blocks = false;
         /// The triangles large in the scene's bounds (a room's floor and walls) set apart as
         /// blocks that every ray tests first, the grid built over the others (large=apart), or
         /// in the grid's cells as the others (large=cells). docs/grids.md has both's figures.
