@@ -192,6 +192,7 @@ TEST(Pbrt, SyntaxErrorsNameTheFileAndLine) {
     expect_error("Include \"nowhere.pbrt\"\n", "1: cannot read the included file");
     expect_error("WorldBegin\nShape \"plymesh\" \"string filename\" \"gone.ply\"\n", "2: plymesh: ");
     expect_error("Shape \"trianglemesh\" \"point3 P\" [ 0 0 0\n", "1: unterminated [");
+    expect_error("\"p\r\"\n", "1: unterminated string");  // a carriage return ends a line too
     expect_error("Shape \"trianglemesh\" \"point3 \" [ 0 0 0 ]\n", "1: expected a parameter \"TYPE NAME\"");
 }
 

@@ -38,8 +38,8 @@ std::vector<Token> tokenise(const std::string& text, const std::string& path) {
             while (i < text.size() && text[i] != '\n') ++i;
         } else if (c == '"') {
             const size_t end = text.find('"', i + 1);
-            if (end == std::string::npos || text.find('\n', i + 1) < end)
-                throw InputError::at(path, "unterminated string", line);
+            if (end == std::string::npos || text.find_first_of("\r\n", i + 1) < end)
+                throw InputError::at(path, "unterminated string", line);  // a string is on one line
             out.push_back({text.substr(i + 1, end - i - 1), true, line});
             i = end + 1;
         } else if (c == '[' || c == ']') {
