@@ -16,6 +16,7 @@
 #include "accel/grid/cell_lists.h"
 #include "accel/grid/cell_triangles.h"
 #include "accel/grid/dda.h"
+#include "accel/grid/interleaved_walks.h"
 #include "accel/grid/mailbox.h"
 #include "raysift/core/parallel.h"
 
@@ -814,48 +815,23 @@ struct IrregularGrid::RayWalk {
     }
 };
 
-// The rays of a chunk, kWalks at a time, one cell of each in turn: a walk is
-// one chain of dependent loads and arithmetic (voxel map, cell, exit point,
-// next voxel), and the walks of different rays overlap in the core. Every ray
-// takes the same steps as alone, so the hits are those of one ray at a time.
+// The rays of a chunk, four at a time, one cell of each in turn
+// (interleaved_walks.h): a walk's chain is the voxel map, the cell, the exit
+// point and the next voxel.
 template <Query kQuery, bool kCount, class Box>
 void IrregularGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
-    using Walk = RayWalk<kQuery, kCount, Box>;
-    constexpr int kWalks = 4;
-    std::optional<Walk> walks[kWalks];
-    size_t ray_of[kWalks] = {};
-    size_t next_ray = 0;
-    // Starts the next ray that enters the grid in slot k; false when none is left.
-    const auto start = [&](int k) {
-        while (next_ray < rays.size()) {
-            const size_t i = next_ray++;
-            const Ray& ray = rays[i];
-            hits[i] = Hit::miss();
-            if (!is_traceable(ray) || triangles_.empty()) continue;
-            const DdaRay r(ray);
-            float t0, t1, g0, g1;
-            if (!clip_to_box(r, scene_box_.lo, scene_box_.hi, t0, t1)) continue;
-            const bool in_grid = clip_to_box(r, top_.lo, top_.hi(), g0, g1);
-            walks[k].emplace(*this, ray, in_grid ? g0 : t0, kCount ? counters + i : nullptr);
-            if (walks[k]->test_large() || !in_grid) {
-                hits[i] = walks[k]->hit();
-                continue;
-            }
-            ray_of[k] = i;
-            return true;
-        }
-        walks[k].reset();
-        return false;
-    };
-    int active = 0;
-    for (int k = 0; k < kWalks; ++k) active += start(k);
-    while (active > 0) {
-        for (int k = 0; k < kWalks; ++k) {
-            if (!walks[k] || !walks[k]->step()) continue;
-            hits[ray_of[k]] = walks[k]->hit();
-            if (!start(k)) --active;
-        }
-    }
+    // A ray that meets a large triangle first, or passes the scene's box
+    // outside the grid, is done on entry.
+    walk_interleaved<4, RayWalk<kQuery, kCount, Box>>(rays, hits, [&](size_t i, auto& walk) {
+        const Ray& ray = rays[i];
+        if (!is_traceable(ray) || triangles_.empty()) return false;
+        const DdaRay r(ray);
+        float t0, t1, g0, g1;
+        if (!clip_to_box(r, scene_box_.lo, scene_box_.hi, t0, t1)) return false;
+        const bool in_grid = clip_to_box(r, top_.lo, top_.hi(), g0, g1);
+        walk.emplace(*this, ray, in_grid ? g0 : t0, kCount ? counters + i : nullptr);
+        return !walk->test_large() && in_grid;
+    });
 }
 
 void IrregularGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,

@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "accel/grid/cell_lists.h"
+#include "accel/grid/interleaved_walks.h"
 #include "accel/grid/mailbox.h"
 #include "raysift/core/parallel.h"
 #include "geometry/triangle_lanes.h"
@@ -320,46 +321,18 @@ struct NestedGrid::RayWalk {
     Hit hit() const { return s.best.is_hit() ? s.best : Hit::miss(); }
 };
 
-// The rays of a chunk, kWalks at a time, one cell of each in turn, so that
-// the dependent loads and the DDA arithmetic of different rays overlap in
-// the core. Every ray takes the same steps as alone.
+// The rays of a chunk, four at a time, one cell of each in turn (interleaved_walks.h).
 template <Query kQuery, bool kCount, class Box>
 void NestedGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters) const {
-    using Walk = RayWalk<kQuery, kCount, Box>;
-    constexpr int kWalks = 4;
-    std::optional<Walk> walks[kWalks];
-    size_t ray_of[kWalks] = {};
-    size_t next_ray = 0;
-    // Starts the next ray that enters the root grid in slot k; false when none is left.
-    const auto start = [&](int k) {
-        while (next_ray < rays.size()) {
-            const size_t i = next_ray++;
-            const Ray& ray = rays[i];
-            hits[i] = Hit::miss();
-            if (!is_traceable(ray) || triangles_.empty()) continue;
-            const DdaRay r(ray);
-            float t0, t1;
-            if (!clip_to_box(r, scene_box_.lo, scene_box_.hi, t0, t1)) continue;
-            walks[k].emplace(*this, ray, kCount ? counters + i : nullptr);
-            if (walks[k]->begin(t0)) {
-                hits[i] = walks[k]->hit();
-                continue;
-            }
-            ray_of[k] = i;
-            return true;
-        }
-        walks[k].reset();
-        return false;
-    };
-    int active = 0;
-    for (int k = 0; k < kWalks; ++k) active += start(k);
-    while (active > 0) {
-        for (int k = 0; k < kWalks; ++k) {
-            if (!walks[k] || !walks[k]->step()) continue;
-            hits[ray_of[k]] = walks[k]->hit();
-            if (!start(k)) --active;
-        }
-    }
+    walk_interleaved<4, RayWalk<kQuery, kCount, Box>>(rays, hits, [&](size_t i, auto& walk) {
+        const Ray& ray = rays[i];
+        if (!is_traceable(ray) || triangles_.empty()) return false;
+        const DdaRay r(ray);
+        float t0, t1;
+        if (!clip_to_box(r, scene_box_.lo, scene_box_.hi, t0, t1)) return false;
+        walk.emplace(*this, ray, kCount ? counters + i : nullptr);
+        return !walk->begin(t0);  // done on entry when its large triangles end it
+    });
 }
 
 void NestedGrid::trace_chunk(Query query, TraceMode, std::span<const Ray> rays, std::span<Hit> hits,
