@@ -64,23 +64,6 @@ struct MotionRay {
 template <int N>
 inline constexpr bool kLanes = N == 4 || simd::kHave8;
 
-/// A plane line `base + slope * time` in N lanes: one fused multiply-add
-/// where the target has it (rounded once instead of twice; the 64-ulp
-/// widening of the planes covers either).
-template <int N>
-inline auto plane_at(typename bvh::detail::Lanes<N>::V base, typename bvh::detail::Lanes<N>::V slope,
-                     typename bvh::detail::Lanes<N>::V time) {
-#if defined(__FMA__)
-    if constexpr (N == 8)
-        return _mm256_fmadd_ps(slope, time, base);
-    else
-        return _mm_fmadd_ps(slope, time, base);
-#else
-    using L = bvh::detail::Lanes<N>;
-    return L::add(base, L::mul(slope, time));
-#endif
-}
-
 /// The ray against every child of `node` at its time (kLinear) or against
 /// the start boxes (static boxes); returns the mask of hit children and
 /// writes their entry distances to tnear.
@@ -98,8 +81,10 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
         for (int a = 0; a < 3; ++a) {
             auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
             if constexpr (kLinear) {
-                near = plane_at<N>(near, L::load(node.rows[kDelta + r.near_row[a]]), time);
-                far = plane_at<N>(far, L::load(node.rows[kDelta + r.far_row[a]]), time);
+                // The planes at the time: one fused multiply-add where the target has
+                // it (rounded once instead of twice; the 64-ulp widening covers either).
+                near = L::fmadd(L::load(node.rows[kDelta + r.near_row[a]]), time, near);
+                far = L::fmadd(L::load(node.rows[kDelta + r.far_row[a]]), time, far);
             }
             const auto org = L::set1(r.box.org[a]);
             tn = L::max(L::mul(L::sub(near, org), L::set1(r.box.inv_dir[a])), tn);
