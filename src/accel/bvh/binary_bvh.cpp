@@ -34,4 +34,23 @@ double BinaryBvh::sah_cost(const SahCosts& costs) const {
     return root > 0 ? sum / root : 0.0;
 }
 
+int BinaryBvh::open_largest_children(uint32_t bin, int width, uint32_t* kids) const {
+    int count = 2;
+    kids[0] = nodes[bin].index;
+    kids[1] = kids[0] + 1;
+    while (count < width) {
+        int best = -1;
+        float best_area = -1;
+        for (int j = 0; j < count; ++j) {
+            const Bvh2Node& k = nodes[kids[j]];
+            if (!k.is_leaf() && k.bbox().area() > best_area) best = j, best_area = k.bbox().area();
+        }
+        if (best < 0) break;
+        const uint32_t first = nodes[kids[best]].index;
+        kids[best] = first;
+        kids[count++] = first + 1;
+    }
+    return count;
+}
+
 }  // namespace raysift::bvh

@@ -46,6 +46,11 @@ struct BinaryBvh {
     /// SAH cost: sum over inner nodes of traversal * area + over leaves of
     /// intersection * count * area, divided by the root's area.
     double sah_cost(const SahCosts& costs = {}) const;
+    /// The children of a wide node over inner node `bin`, as the collapse of
+    /// Wald, Benthin and Boulos (IRT 2008) picks them: from bin's two
+    /// children, the inner child of largest area opened until there are
+    /// `width`. Writes them to kids (room for `width`) and returns how many.
+    int open_largest_children(uint32_t bin, int width, uint32_t* kids) const;
 };
 
 /// The primitive-agnostic input of a builder: one box and one centre per

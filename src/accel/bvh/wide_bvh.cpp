@@ -100,21 +100,7 @@ private:
     void fill_node(uint32_t index, uint32_t bin, uint32_t depth) {
         sah_ += binary_.nodes[bin].bbox().area();
         uint32_t kids[N];
-        int count = 2;
-        kids[0] = binary_.nodes[bin].index;
-        kids[1] = kids[0] + 1;
-        while (count < N) {  // open the largest inner child
-            int best = -1;
-            float best_area = -1;
-            for (int j = 0; j < count; ++j) {
-                const Bvh2Node& k = binary_.nodes[kids[j]];
-                if (!k.is_leaf() && k.bbox().area() > best_area) best = j, best_area = k.bbox().area();
-            }
-            if (best < 0) break;
-            const uint32_t first = binary_.nodes[kids[best]].index;
-            kids[best] = first;
-            kids[count++] = first + 1;
-        }
+        const int count = binary_.open_largest_children(bin, N, kids);
         for (int j = 0; j < count; ++j) {
             const Bvh2Node& k = binary_.nodes[kids[j]];
             set_child(index, j, k.bbox());

@@ -10,6 +10,7 @@
 // together, then their subtrees depth-first, so siblings share pages.
 #pragma once
 
+#include <bit>
 #include <cstdint>
 #include <vector>
 
@@ -50,6 +51,12 @@ struct alignas(N == 8 ? 64 : 16) WideNode {
 };
 static_assert(sizeof(WideNode<4>) == 112 && sizeof(WideNode<8>) == 256, "wide nodes fill whole lines");
 
+/// 2^e for a normal float's exponent (-126..127), built from its bits: the
+/// grid step of the quantised nodes here and of the instanced top level.
+inline float power_of_two(int e) {
+    return std::bit_cast<float>(uint32_t(e + 127) << 23);
+}
+
 /// A quantised wide node: plane = origin[a] + q * 2^exponent[a] for the rows
 /// of WideNode (lo.x, hi.x, lo.y, ...), each q rounded outward, so the planes
 /// enclose the child's box. The origin is a multiple of the step within 2^24
@@ -68,8 +75,7 @@ struct alignas(64) QuantNode {
     uint8_t q[6][N];
     ChildRef child[N];
 
-    static float scale_of(int e) { return std::bit_cast<float>(uint32_t(e + 127) << 23); }
-    float plane(int row, int j) const { return origin[row / 2] + float(q[row][j]) * scale_of(exponent[row / 2]); }
+    float plane(int row, int j) const { return origin[row / 2] + float(q[row][j]) * power_of_two(exponent[row / 2]); }
 };
 static_assert(sizeof(QuantNode<4>) == 64 && sizeof(QuantNode<8>) == 128, "quantised nodes fill whole lines");
 

@@ -30,14 +30,14 @@ void grid_axis(float lo, float hi, float& origin, int8_t& exponent) {
 
 /// The greatest step whose plane is at or below lo (step 0 is the origin, at or below any child's lo).
 uint8_t step_below(float origin, int8_t e, float lo) {
-    int q = int(std::clamp(std::floor((lo - origin) / step_of(e)), 0.0f, kSteps));
+    int q = int(std::clamp(std::floor((lo - origin) / bvh::power_of_two(e)), 0.0f, kSteps));
     while (q > 0 && dequantise(origin, e, uint8_t(q)) > lo) --q;
     return uint8_t(q);
 }
 
 /// The least step whose plane is at or above hi (step 255 reaches the node's hi).
 uint8_t step_above(float origin, int8_t e, float hi) {
-    int q = int(std::clamp(std::ceil((hi - origin) / step_of(e)), 0.0f, kSteps));
+    int q = int(std::clamp(std::ceil((hi - origin) / bvh::power_of_two(e)), 0.0f, kSteps));
     while (q < 255 && dequantise(origin, e, uint8_t(q)) < hi) ++q;
     return uint8_t(q);
 }
@@ -70,21 +70,7 @@ private:
     /// children get consecutive nodes, then their subtrees are filled.
     void fill_from(uint32_t index, uint32_t bin) {
         uint32_t kids[kTopWidth];
-        int count = 2;
-        kids[0] = tree_.nodes[bin].index;
-        kids[1] = kids[0] + 1;
-        while (count < kTopWidth) {  // open the largest inner child
-            int best = -1;
-            float best_area = -1;
-            for (int j = 0; j < count; ++j) {
-                const bvh::Bvh2Node& k = tree_.nodes[kids[j]];
-                if (!k.is_leaf() && k.bbox().area() > best_area) best = j, best_area = k.bbox().area();
-            }
-            if (best < 0) break;
-            const uint32_t first = tree_.nodes[kids[best]].index;
-            kids[best] = first;
-            kids[count++] = first + 1;
-        }
+        const int count = tree_.open_largest_children(bin, kTopWidth, kids);
         fill_node(index, kids, count);
         for (int j = 0; j < count; ++j)
             if (!tree_.nodes[kids[j]].is_leaf()) fill_from(out_[index].child[j], kids[j]);

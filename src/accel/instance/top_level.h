@@ -20,7 +20,6 @@
 
 #include <immintrin.h>
 
-#include <bit>
 #include <cstdint>
 #include <vector>
 
@@ -60,14 +59,9 @@ struct TopNode {
 };
 static_assert(sizeof(TopNode) == 16 + 10 * kTopWidth, "a top node is its grid, its steps and its refs");
 
-/// The grid step 2^e, built from its bits.
-inline float step_of(int8_t e) {
-    return std::bit_cast<float>(uint32_t(e + 127) << 23);
-}
-
 /// The plane a grid step stands for: origin + q * step (the product exact), as the traversal computes it.
 inline float dequantise(float origin, int8_t e, uint8_t q) {
-    return origin + float(q) * step_of(e);
+    return origin + float(q) * bvh::power_of_two(e);
 }
 
 /// Collapses `tree` (a leaf's range indexes the records directly) into wide
@@ -75,18 +69,9 @@ inline float dequantise(float origin, int8_t e, uint8_t q) {
 /// std::length_error beyond TopRef::kMaxRecords records.
 std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree);
 
-/// The per-ray part of the node test: the slab test's ray and which row is the near plane per axis.
-struct TopRay {
-    bvh::BoxRay box;
-    int near_row[3], far_row[3];
-
-    explicit TopRay(const Ray& r) : box(r) {
-        for (int a = 0; a < 3; ++a) {
-            near_row[a] = 2 * a + box.near_hi[a];
-            far_row[a] = 2 * a + 1 - box.near_hi[a];
-        }
-    }
-};
+/// The per-ray part of the node test: the slab test's ray and which row is
+/// the near plane per axis, as the wide BVH's node test has it.
+using TopRay = bvh::detail::NodeRay<kTopWidth, true>;
 
 namespace detail {
 
@@ -96,7 +81,7 @@ inline uint32_t intersect_top_lanes(const TopNode& node, int first, const TopRay
     using L = bvh::detail::Lanes<W>;
     typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
     for (int a = 0; a < 3; ++a) {
-        const auto origin = L::set1(node.origin[a]), scale = L::set1(step_of(node.exponent[a]));
+        const auto origin = L::set1(node.origin[a]), scale = L::set1(bvh::power_of_two(node.exponent[a]));
         const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
         const auto near_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.near_row[a]] + first), scale));
         const auto far_plane = L::add(origin, L::mul(L::bytes_to_float(node.q[r.far_row[a]] + first), scale));
