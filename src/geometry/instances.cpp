@@ -227,15 +227,6 @@ uint64_t leaves_of(const InstancedScene& s, uint32_t g, std::vector<uint64_t>& m
     return memo[g] = n;
 }
 
-void walk(const InstancedScene& s, uint32_t g, const Affine& to_world, uint32_t& next,
-          const std::function<void(uint32_t, uint32_t, const Affine&)>& fn) {
-    for (const Placement& p : s.groups[g].placements) {
-        const Affine m = to_world * p.transform;
-        if (p.object.kind == ObjectRef::Kind::geometry) fn(next++, p.object.index, m);
-        else walk(s, p.object.index, m, next, fn);
-    }
-}
-
 using MotionVisit = std::function<void(uint32_t, uint32_t, const Affine&, const Affine&, uint32_t)>;
 
 void walk_motion(const InstancedScene& s, uint32_t g, const Affine& open, const Affine& close, uint32_t moving,
@@ -304,8 +295,9 @@ uint64_t InstancedScene::virtual_triangles() const {
 }
 
 void InstancedScene::for_each_instance(const std::function<void(uint32_t, uint32_t, const Affine&)>& fn) const {
-    uint32_t next = 0;
-    walk(*this, root, Affine::identity(), next, fn);
+    for_each_instance_motion([&](uint32_t inst, uint32_t geom, const Affine& open, const Affine&, uint32_t) {
+        fn(inst, geom, open);
+    });
 }
 
 Scene InstancedScene::flatten(std::vector<uint64_t>* first_prim, std::vector<uint32_t>* geometry_of) const {
