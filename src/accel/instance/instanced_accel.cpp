@@ -203,14 +203,17 @@ void InstancedAccel::build_collapsed_root() {
 
 void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
     if (entries.empty()) return;
+    // The boxes covering a placement's object in its own space.
+    const auto cover_of = [&](const Entry& e) -> const std::vector<BBox>& {
+        return e.object & kGroupBit ? levels_[e.object & kIndexMask].cover : geometry_cover_[e.object];
+    };
     // Uninitialised, so that the parallel loops are the first to touch them.
     bvh::detail::BuildArray<BBox> boxes(entries.size());
     bvh::detail::BuildArray<Vec3> centres(entries.size());
     parallel_for(entries.size(), 4096, [&](size_t lo, size_t hi) {
         for (size_t r = lo; r < hi; ++r) {
             const Entry& e = entries[r];
-            const std::vector<BBox>& cover =
-                e.object & kGroupBit ? levels_[e.object & kIndexMask].cover : geometry_cover_[e.object];
+            const std::vector<BBox>& cover = cover_of(e);
             boxes[r] = placed_box(*e.to_parent, cover);
             if (e.to_parent_close) boxes[r].extend(placed_box(*e.to_parent_close, cover));  // the shutter's hull
             centres[r] = boxes[r].center();
@@ -242,10 +245,8 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
             level.records[slot[i]] = {e.to_parent->inverse(), e.object | (e.to_parent_close ? kMovingBit : 0u),
                                       e.offset};
             if (e.to_parent_close) {
-                const std::vector<BBox>& cover =
-                    e.object & kGroupBit ? levels_[e.object & kIndexMask].cover : geometry_cover_[e.object];
-                instance::MotionMaps m{*e.to_parent, *e.to_parent_close, placed_box(*e.to_parent, cover),
-                             placed_box(*e.to_parent_close, cover)};
+                instance::MotionMaps m{*e.to_parent, *e.to_parent_close, placed_box(*e.to_parent, cover_of(e)),
+                                       placed_box(*e.to_parent_close, cover_of(e))};
                 widen_for_interpolation(m.open_box, m.close_box);
                 level.motion[slot[i]] = m;
             }
