@@ -225,8 +225,11 @@ float shutter_time(uint64_t seed, uint64_t pixel) {
 
 WorkloadTimes workload_times(const Scene& scene, const Accel& tracer, const std::vector<Ray>& primary,
                              uint64_t seed) {
+    return scene.moving() ? pixel_times(tracer, primary, seed) : WorkloadTimes{};
+}
+
+WorkloadTimes pixel_times(const Accel& tracer, const std::vector<Ray>& primary, uint64_t seed) {
     WorkloadTimes times;
-    if (!scene.moving()) return times;
     // The secondary rays are those of the pixels the tracer hit at time 0, in pixel order.
     std::vector<Hit> hits(primary.size());
     tracer.intersect(primary, hits);

@@ -72,18 +72,20 @@ std::string best_tracer_name();
 /// The same for `scene`: for a moving scene, the first of those that traces motion.
 std::string best_tracer_name(const Scene& scene);
 
-/// The ray times of a scene's workloads (render/workloads.h): empty for a
-/// static scene; for a moving one a time per ray, uniform in the shutter
-/// [0, 1] from a hash of (seed, pixel), a pixel's shadow and diffuse rays at
-/// its primary ray's time. `tracer` must be the one that made the workloads.
 /// A time in [0, 1) for pixel `pixel`: 24 bits of the splitmix64 finaliser
 /// (Steele, Lea and Flood, OOPSLA 2014) of (seed, pixel).
 float shutter_time(uint64_t seed, uint64_t pixel);
 struct WorkloadTimes {
     std::vector<float> primary, shadow, diffuse;
 };
+/// The ray times of a scene's workloads (render/workloads.h): empty for a
+/// static scene; for a moving one pixel_times.
 WorkloadTimes workload_times(const Scene& scene, const Accel& tracer, const std::vector<Ray>& primary,
                              uint64_t seed);
+/// A time per ray, uniform in the shutter [0, 1] from a hash of (seed,
+/// pixel), a pixel's shadow and diffuse rays at its primary ray's time.
+/// `tracer` must be the one that made the workloads.
+WorkloadTimes pixel_times(const Accel& tracer, const std::vector<Ray>& primary, uint64_t seed);
 
 /// "--threads N" with its check (0 = all cores).
 void add_threads_flag(CLI::App& cmd, unsigned& threads);

@@ -26,16 +26,9 @@ Workloads instanced_workloads(const InstancedScene& scene, const Camera& camera,
     progress.set(scene.name + ": making the workloads with the two-level bvh8");
     const auto tracer = build_instanced_accel(scene, {"bvh8"});
     const Scene surface = surface_proxy(scene, *tracer, primary_rays(camera));
-    Workloads w = make_workloads(surface, *build_accel("bvh8", surface), camera, seed, order);
-    times = {};
-    if (scene.moving()) {
-        auto at_random = [&](const std::vector<Ray>& rays, std::vector<float>& t) {
-            for (size_t i = 0; i < rays.size(); ++i) t.push_back(shutter_time(seed, i));
-        };
-        at_random(w.primary, times.primary);
-        at_random(w.shadow, times.shadow);
-        at_random(w.diffuse, times.diffuse);
-    }
+    const auto surface_tracer = build_accel("bvh8", surface);
+    Workloads w = make_workloads(surface, *surface_tracer, camera, seed, order);
+    times = scene.moving() ? pixel_times(*surface_tracer, w.primary, seed) : WorkloadTimes{};
     return w;
 }
 

@@ -25,7 +25,8 @@ Scene flat_scene_for(const InstancedScene& scene, bool flatten);
 /// The benchmark workloads of an instanced scene (bench, rays): those of the
 /// world triangles the primary rays hit through the two-level bvh8, the
 /// rays flattening would give; where instances move, `times` gets each ray
-/// a time in the shutter (the surfaces are those at shutter open).
+/// its pixel's time in the shutter (pixel_times; the surfaces are those at
+/// shutter open).
 Workloads instanced_workloads(const InstancedScene& scene, const Camera& camera, uint64_t seed, RayOrder order,
                               Progress& progress, WorkloadTimes& times);
 /// `name` built over the instanced scene: embree's instancing, or the two-level structure over `name`.
