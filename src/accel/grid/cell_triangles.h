@@ -19,6 +19,23 @@
 
 namespace raysift::grid {
 
+/// Whether triangle `t` is large in `cell`: its bounds span the whole cell
+/// on two axes or more (a floor or a wall through the cell).
+inline bool large_in(const Triangle& t, const BBox& cell) {
+    const Vec3 d = cell.diagonal(), e = intersection(cell, t.bbox()).diagonal();
+    return int(e.x >= d.x) + int(e.y >= d.y) + int(e.z >= d.z) >= 2;
+}
+
+/// The triangles `ids` copied, in order, into blocks_for(ids.size()) blocks
+/// at `out` (a last block's empty lanes left empty). Made after
+/// make_degenerate_unhittable, so the copies are unhittable too.
+inline void fill_blocks(std::span<const uint32_t> ids, std::span<const Triangle> triangles, TriangleBlock* out) {
+    for (size_t k = 0; k < ids.size(); ++k) {
+        if (k % TriangleBlock::kWidth == 0) out[k / TriangleBlock::kWidth] = TriangleBlock::empty();
+        out[k / TriangleBlock::kWidth].set(int(k % TriangleBlock::kWidth), triangles[ids[k]], ids[k]);
+    }
+}
+
 /// Triangles per lane batch, and the fewest references worth gathering.
 inline constexpr unsigned kCellLaneWidth = 8;
 inline constexpr uint32_t kCellLanesMin = 3;

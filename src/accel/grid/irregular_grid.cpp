@@ -301,7 +301,8 @@ IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_
         for (size_t i = lo; i < hi; ++i) triangles_[i] = scene.triangle(i);
     });
     scene_box_ = grid_bounds(scene.bounds());
-    const std::vector<uint32_t> small = config.large_apart ? set_large_apart(scene.bounds()) : std::vector<uint32_t>{};
+    std::vector<uint32_t> large, small;
+    if (config.large_apart) split_large(scene.bounds(), large, small);
     BBox box = scene_box_;
     if (!small.empty()) {
         box = BBox{};
@@ -326,25 +327,20 @@ IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_
     b.merge();
     build_cells(b);
     make_degenerate_unhittable(triangles_);
+    // The blocks copy the triangles: made after the degenerate ones were made unhittable.
+    large_.resize(blocks_for(uint32_t(large.size())));
+    fill_blocks(large, triangles_, large_.data());
+    large_count_ = uint32_t(large.size());
+    if (config_.blocks) build_blocks();
 }
 
 // The triangles large in the scene's bounds (spanning them on two axes: a
-// room's floor and walls) as blocks of their own, tested first by every ray;
-// returns the others, over which the grid is built (none: no triangle set
-// apart, where there is no large one or nothing else).
-std::vector<uint32_t> IrregularGrid::set_large_apart(const BBox& scene) {
-    std::vector<uint32_t> large, small;
-    const Vec3 d = scene.diagonal();
-    for (uint32_t id = 0; id < triangles_.size(); ++id) {
-        const Vec3 e = intersection(scene, triangles_[id].bbox()).diagonal();
-        (int(e.x >= d.x) + int(e.y >= d.y) + int(e.z >= d.z) >= 2 ? large : small).push_back(id);
-    }
-    if (large.empty() || small.empty()) return {};
-    large_.assign(blocks_for(uint32_t(large.size())), TriangleBlock::empty());
-    for (size_t k = 0; k < large.size(); ++k)
-        large_[k / TriangleBlock::kWidth].set(int(k % TriangleBlock::kWidth), triangles_[large[k]], large[k]);
-    large_count_ = uint32_t(large.size());
-    return small;
+// room's floor and walls), set apart as blocks of their own that every ray
+// tests first, and the others, over which the grid is built; both empty
+// where there is no large one or nothing else (no triangle set apart).
+void IrregularGrid::split_large(const BBox& scene, std::vector<uint32_t>& large, std::vector<uint32_t>& small) const {
+    for (uint32_t id = 0; id < triangles_.size(); ++id) (large_in(triangles_[id], scene) ? large : small).push_back(id);
+    if (large.empty() || small.empty()) large.clear(), small.clear();
 }
 
 // How much finer than the density rule a top cell's base cells must be so
@@ -593,7 +589,6 @@ void IrregularGrid::build_cells(Build& b) {
         for (size_t i = lo; i < hi; ++i)
             if (!(slots_[i] & kOctants)) slots_[i] = final_id[b.owner[slots_[i]]];
     });
-    if (config_.blocks) build_blocks();
 }
 
 void IrregularGrid::build_blocks() {
@@ -606,13 +601,9 @@ void IrregularGrid::build_blocks() {
     block_first_[cells_.size()] = offset;
     blocks_.resize(offset);
     parallel_for(cells_.size(), 1024, [&](size_t lo, size_t hi) {
-        for (size_t i = lo; i < hi; ++i) {
-            TriangleBlock* out = blocks_.data() + block_first_[i];
-            for (uint32_t k = 0, j = cells_[i].begin; j < cells_[i].end; ++k, ++j) {
-                if (k % TriangleBlock::kWidth == 0) out[k / TriangleBlock::kWidth] = TriangleBlock::empty();
-                out[k / TriangleBlock::kWidth].set(int(k % TriangleBlock::kWidth), triangles_[refs_[j]], refs_[j]);
-            }
-        }
+        for (size_t i = lo; i < hi; ++i)
+            fill_blocks({refs_.data() + cells_[i].begin, cells_[i].end - cells_[i].begin}, triangles_,
+                        blocks_.data() + block_first_[i]);
     });
 }
 

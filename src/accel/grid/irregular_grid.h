@@ -195,7 +195,7 @@ private:
     void build_cells(Build& b);
     /// triangles=blocks: each cell's triangles copied into its blocks, in refs_' order.
     void build_blocks();
-    std::vector<uint32_t> set_large_apart(const BBox& scene);
+    void split_large(const BBox& scene, std::vector<uint32_t>& large, std::vector<uint32_t>& small) const;
     template <Query kQuery, bool kCount, class Box>
     struct RayWalk;
     template <Query kQuery, bool kCount, class Box>

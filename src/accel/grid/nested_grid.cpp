@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "accel/grid/cell_lists.h"
+#include "accel/grid/cell_triangles.h"
 #include "accel/grid/interleaved_walks.h"
 #include "accel/grid/mailbox.h"
 #include "raysift/core/parallel.h"
@@ -23,15 +24,6 @@ constexpr uint32_t kNoParent = ~0u;
 bool too_small_to_divide(const BBox& box) {
     const Vec3 d = box.diagonal();
     return GridFrame::over(box, {1, 1, 1}).margin > 0.01f * std::max({d.x, d.y, d.z});
-}
-
-/// Whether triangle `t` is large in `cell`: its bounds span the whole cell
-/// on two axes or more (a floor or a wall through the cell). Such a triangle stays in the cell, tested there, and
-/// does not stretch the child grid's box over the whole cell.
-bool large_in(const Triangle& t, const BBox& cell) {
-    const BBox b = intersection(cell, t.bbox());
-    const Vec3 d = cell.diagonal(), e = b.diagonal();
-    return int(e.x >= d.x) + int(e.y >= d.y) + int(e.z >= d.z) >= 2;
 }
 
 }  // namespace
@@ -75,11 +67,8 @@ NestedGrid::NestedGrid(const Scene& scene, const Config& config) : config_(confi
     }
     make_degenerate_unhittable(triangles_);
     const Grid& root = grids_.front();
-    root_large_.assign(blocks_for(root.large_count), TriangleBlock::empty());
-    for (uint32_t k = 0; k < root.large_count; ++k) {
-        const uint32_t id = refs_[root.large_first + k];
-        root_large_[k / TriangleBlock::kWidth].set(int(k % TriangleBlock::kWidth), triangles_[id], id);
-    }
+    root_large_.resize(blocks_for(root.large_count));
+    fill_blocks({refs_.data() + root.large_first, root.large_count}, triangles_, root_large_.data());
 }
 
 // The root job over the triangles that are not large in the scene's bounds
