@@ -1,4 +1,4 @@
-// Spatial splits (SBVH) and the reinsertion optimiser: the trees they make
+// Spatial splits (SBVH), pre-split references and the reinsertion optimiser: the trees they make
 // are valid (boxes nest, every triangle is covered by the leaves that hold
 // it), the replication budget holds, the trees are the same for one and two
 // threads, reinsertion never raises the SAH, and the `high` preset they make
@@ -15,6 +15,7 @@
 #include "raysift/accel/brute_force.h"
 #include "accel/bvh/binned_sah_builder.h"
 #include "accel/bvh/morton_builder.h"
+#include "accel/bvh/presplit.h"
 #include "accel/bvh/reinsertion.h"
 #include "accel/bvh/spatial_split_builder.h"
 #include "raysift/core/parallel.h"
@@ -280,4 +281,92 @@ TEST(BvhHighQuality, ParamsAreCheckedAndSweepStaysAvailable) {
     medium.params["builder"] = "sbvh";
     EXPECT_EQ(parse_options(medium, BvhOptions{}).builder, BuilderKind::sbvh);
     EXPECT_FALSE(parse_options(medium, BvhOptions{}).reinsert);
+}
+
+namespace {
+
+BvhOptions presplit_options(float budget, uint32_t max_leaf = 8) {
+    BvhOptions o;
+    o.builder = BuilderKind::binned;
+    o.presplit = budget;
+    o.max_leaf = max_leaf;
+    return o;
+}
+
+}  // namespace
+
+TEST(Presplit, TreeIsValidAndCoversEveryTriangle) {
+    const Scene scene = slivers(test::scaled(3000), 12);
+    const auto tris = triangles_of(scene);
+    for (uint32_t max_leaf : {1u, 8u}) {
+        SCOPED_TRACE("max_leaf " + std::to_string(max_leaf));
+        const size_t refs = expect_valid_tree(build_binary(scene, presplit_options(0.3f, max_leaf)), tris, max_leaf);
+        EXPECT_GT(refs, tris.size());  // slivers do get cut
+    }
+}
+
+TEST(Presplit, StaysWithinTheBudgetAndCutsEachTriangleWithinItsBox) {
+    const Scene scene = slivers(test::scaled(4000), 13);
+    const std::vector<BBox> boxes = scene.triangle_bounds();
+    for (float budget : {0.0f, 0.05f, 0.3f, 2.0f}) {
+        SCOPED_TRACE("budget " + std::to_string(budget));
+        const PresplitRefs refs = presplit_triangles(scene, budget);
+        ASSERT_EQ(refs.boxes.size(), refs.triangle.size());
+        ASSERT_EQ(refs.centers.size(), refs.triangle.size());
+        EXPECT_LE(double(refs.boxes.size()), std::floor(double(scene.size()) * (1.0 + budget)) + 0.5);
+        if (budget == 0.0f) {
+            EXPECT_EQ(refs.boxes.size(), scene.size());
+        }
+        std::vector<int> pieces(scene.size());
+        for (size_t i = 0; i < refs.boxes.size(); ++i) {
+            ++pieces[refs.triangle[i]];
+            EXPECT_TRUE(contains(boxes[refs.triangle[i]], refs.boxes[i])) << "reference " << i;
+            EXPECT_TRUE(i == 0 || refs.triangle[i - 1] <= refs.triangle[i]);  // in triangle order
+        }
+        for (size_t t = 0; t < scene.size(); ++t) EXPECT_GE(pieces[t], 1) << "triangle " << t;
+    }
+}
+
+TEST(Presplit, LowerSahThanUnsplitOnOverlappingTriangles) {
+    const Scene scene = slivers(test::scaled(4000), 14);
+    EXPECT_LT(build_binary(scene, presplit_options(0.3f)).sah_cost(), build_binary(scene, presplit_options(0)).sah_cost());
+}
+
+TEST(Presplit, HandlesDegenerateAndCoincidentTriangles) {
+    Scene scene;  // as the spatial split test: shared centroids, zero-area triangles, a plane of slivers
+    for (int i = 0; i < 60; ++i) scene.add_triangle({-1, -1, float(i)}, {1, -1, float(-i)}, {0, 2, 0});
+    for (int i = 0; i < 40; ++i) scene.add_triangle({float(i), 0, 0}, {float(i), 0, 0}, {float(i) + 1, 0, 0});
+    for (int i = 0; i < 40; ++i)
+        scene.add_triangle({-5, float(i) * 0.1f, 3}, {5, float(i) * 0.1f, 3}, {0, 0.05f + float(i) * 0.1f, 3});
+    const auto tris = triangles_of(scene);
+    expect_valid_tree(build_binary(scene, presplit_options(0.5f, 4)), tris, 4);
+    const PresplitRefs refs = presplit_triangles(scene, 4.0f);
+    std::vector<int> pieces(scene.size());
+    for (uint32_t t : refs.triangle) ++pieces[t];
+    for (size_t t = 60; t < 100; ++t) EXPECT_EQ(pieces[t], 1) << "zero-area triangle " << t << " was cut";
+}
+
+TEST(Presplit, SameReferencesAndTreeForOneAndTwoThreads) {
+    const Scene scene = slivers(test::scaled(20000), 15);
+    PresplitRefs one, two;
+    with_threads(1, [&] { one = presplit_triangles(scene, 0.3f); });
+    with_threads(2, [&] { two = presplit_triangles(scene, 0.3f); });
+    EXPECT_EQ(one.triangle, two.triangle);
+    ASSERT_EQ(one.boxes.size(), two.boxes.size());
+    EXPECT_EQ(0, std::memcmp(one.boxes.data(), two.boxes.data(), one.boxes.size() * sizeof(BBox)));
+    BinaryBvh t1, t2;
+    with_threads(1, [&] { t1 = build_binary(scene, presplit_options(0.3f)); });
+    with_threads(2, [&] { t2 = build_binary(scene, presplit_options(0.3f)); });
+    ASSERT_EQ(t1.nodes.size(), t2.nodes.size());
+    EXPECT_EQ(0, std::memcmp(t1.nodes.data(), t2.nodes.data(), t1.nodes.size() * sizeof(Bvh2Node)));
+    EXPECT_EQ(t1.prims, t2.prims);
+}
+
+TEST(Presplit, DefaultBvhsAgreeWithBruteForceOnSlivers) {
+    const Scene scene = slivers(test::scaled(2000), 16);
+    const std::vector<Ray> rays = random_rays(test::scaled(3000), 17);
+    for (const char* name : kBvhNames)
+        for (const char* kernel : {"simd", "scalar"})
+            expect_agrees_with_brute_force(*build_accel(name, scene, AccelConfig{Quality::medium, {{"kernel", kernel}}}),
+                                           scene, rays, std::string(name) + " " + kernel);
 }

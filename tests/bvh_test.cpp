@@ -487,8 +487,15 @@ TEST(Bvh, StatsDescribeTheTree) {
         EXPECT_NEAR(f["bytes_per_triangle"], double(s.memory_bytes) / double(scene.size()), 1e-6) << name;
         EXPECT_GE(f["refs_per_leaf"], 1.0) << name;
         EXPECT_LE(f["refs_per_leaf"], 8.0) << name;
-        EXPECT_NEAR(f["leaves"] * f["refs_per_leaf"], double(scene.size()), 1e-3) << name;
-        EXPECT_EQ(f["refs_per_triangle"], 1.0) << name;  // the default build has no spatial splits
+        EXPECT_NEAR(f["leaves"] * f["refs_per_leaf"], f["refs_per_triangle"] * double(scene.size()), 1e-3) << name;
+        // The default build cuts the largest triangles up first: at most 5 % more references.
+        EXPECT_GE(f["refs_per_triangle"], 1.0) << name;
+        EXPECT_LE(f["refs_per_triangle"], 1.05 + 1e-9) << name;
+        AccelConfig unsplit;
+        unsplit.params = {{"presplit", "0"}};
+        std::map<std::string, double> g;
+        for (const auto& [key, value] : build_accel(name, scene, unsplit)->stats().figures) g[key] = value;
+        EXPECT_EQ(g["refs_per_triangle"], 1.0) << name;  // each triangle in one leaf
         EXPECT_GT(f["sah_cost"], 1.0) << name;
         EXPECT_GE(f["depth"], std::log2(f["leaves"]) / std::log2(std::string(name) == "bvh2" ? 2 : 8)) << name;
     }

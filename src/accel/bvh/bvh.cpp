@@ -1,12 +1,14 @@
 // The BVH family's options, builder dispatch and registry entries.
 #include "accel/bvh/bvh.h"
 
+#include <algorithm>
 #include <memory>
 #include <stdexcept>
 
 #include "accel/bvh/binned_sah_builder.h"
 #include "accel/bvh/bvh2.h"
 #include "accel/bvh/morton_builder.h"
+#include "accel/bvh/presplit.h"
 #include "accel/bvh/reinsertion.h"
 #include "accel/bvh/spatial_split_builder.h"
 #include "accel/bvh/sweep_sah_builder.h"
@@ -41,15 +43,21 @@ BuilderKind parse_builder(const AccelConfig& config, BuilderKind fallback) {
 
 }  // namespace
 
+/// Pre-split references at `medium`: 5 % more than triangles. Dabrovic Sponza's primary rays took
+/// 41 ms against 53 unsplit (10 %: 40, 20 %: 39), for about 4 % more memory (docs/bvh.md).
+constexpr float kMediumPresplit = 0.05f;
+
 BvhOptions parse_options(const AccelConfig& config, const BvhOptions& defaults) {
-    config.require_known({"builder", "max_leaf", "bins", "kernel", "reinsert", "split_budget", "split_alpha"});
+    config.require_known(
+        {"builder", "max_leaf", "bins", "kernel", "reinsert", "split_budget", "split_alpha", "presplit"});
     BvhOptions o = defaults;
     switch (config.quality) {
         case Quality::low:
             o.builder = BuilderKind::morton;
             break;
-        case Quality::medium:
+        case Quality::medium:  // binned SAH over references with the largest triangles cut up first
             o.builder = BuilderKind::binned;
+            o.presplit = kMediumPresplit;
             break;
         case Quality::high:  // the best trees: spatial splits, then reinsertion
             o.builder = BuilderKind::sbvh;
@@ -60,6 +68,7 @@ BvhOptions parse_options(const AccelConfig& config, const BvhOptions& defaults) 
     o.reinsert = config.flag("reinsert", o.reinsert);
     o.split_budget = float(config.number("split_budget", o.split_budget, {0, 4}));
     o.split_alpha = float(config.number("split_alpha", o.split_alpha, {0, 1}));
+    o.presplit = float(config.number("presplit", o.presplit, {0, 4}));
     o.max_leaf = uint32_t(config.whole_number("max_leaf", o.max_leaf, {1, 32}));
     o.bins = uint32_t(config.whole_number("bins", o.bins, {2, 256}));
     o.simd = config.simd_kernel();
@@ -82,8 +91,24 @@ BinaryBvh build_spatial_splits(const Scene& scene, const BvhOptions& options) {
     return SpatialSplitBuilder::build(triangles, c);
 }
 
+/// The binned build over the references of presplit_triangles; leaves name scene triangles, each once.
+BinaryBvh build_presplit(const Scene& scene, const BvhOptions& options) {
+    const PresplitRefs refs = presplit_triangles(scene, options.presplit);
+    BinaryBvh bvh = BinnedSahBuilder::build({refs.boxes, refs.centers},
+                                            {options.bins, options.max_leaf, options.leaf_block, {}});
+    for (Bvh2Node& node : bvh.nodes) {
+        if (!node.is_leaf()) continue;
+        uint32_t* first = bvh.prims.data() + node.index;
+        for (uint32_t i = 0; i < node.count; ++i) first[i] = refs.triangle[first[i]];
+        std::sort(first, first + node.count);  // two pieces of one triangle in a leaf: test it once
+        node.count = uint32_t(std::unique(first, first + node.count) - first);
+    }
+    return bvh;
+}
+
 BinaryBvh build_with_builder(const Scene& scene, const BvhOptions& options) {
     if (options.builder == BuilderKind::sbvh) return build_spatial_splits(scene, options);
+    if (options.builder == BuilderKind::binned && options.presplit > 0) return build_presplit(scene, options);
     const std::vector<BBox> boxes = scene.triangle_bounds();
     const std::vector<Vec3> centers = scene.triangle_centroids();
     const BuildInput input{boxes, centers};

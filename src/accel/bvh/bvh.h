@@ -31,6 +31,9 @@ struct BvhOptions {
     /// sbvh: overlap (share of the root's area) that triggers spatial splits; 1e-4 measured the
     /// SAH of the paper's 1e-5 on the Sponzas and the Bunny at about half the build time.
     float split_alpha = 1e-4f;
+    /// binned: extra references cut from large triangles before the build (presplit.h), a share of the
+    /// triangle count; 0 is off.
+    float presplit = 0.0f;
     bool reinsert = false;  ///< run the reinsertion optimiser on the binary tree
     bool simd = true;
 };
