@@ -307,7 +307,8 @@ TEST(WideBvh, QuantisedNodeTestHitsEveryChildTheFullTestHits) {
         rays[1].org = {full.nodes[0].bounds[1][1], full.nodes[0].bounds[3][1], full.nodes[0].bounds[5][1]};  // a corner
         size_t grown = 0;
         for (const Ray& ray : rays) {
-            const detail::NodeRay<8, true> simd_ray(ray);
+            detail::NodeRay<8, true> simd_ray(ray);
+            simd_ray.fused = false;  // the full node's exact slab test (Ize), not its wider fused form
             const detail::NodeRay<8, false> scalar_ray(ray);
             for (size_t i = 0; i < full.nodes.size(); ++i) {
                 alignas(32) float tf[8], tq[8], ts[8];
@@ -326,6 +327,65 @@ TEST(WideBvh, QuantisedNodeTestHitsEveryChildTheFullTestHits) {
         }
         EXPECT_GT(grown, 0u) << name;  // the test can tell the two apart
     }
+}
+
+namespace {
+
+/// The slab test in double precision: whether the ray meets the box [lo, hi] within [tmin, tmax].
+bool meets_in_double(const Ray& r, const Vec3& lo, const Vec3& hi) {
+    double tn = r.tmin, tf = r.tmax;
+    for (int a = 0; a < 3; ++a) {
+        const double t0 = (double(lo[a]) - r.org[a]) / r.dir[a], t1 = (double(hi[a]) - r.org[a]) / r.dir[a];
+        tn = std::max(tn, std::min(t0, t1));
+        tf = std::min(tf, std::max(t0, t1));
+    }
+    return tn <= tf;
+}
+
+}  // namespace
+
+TEST(WideBvh, FusedNodeTestKeepsEveryBoxTheRayCrosses) {
+    // Boxes through a point of the ray (grazing: the point on a face, an edge
+    // or a corner), small boxes far from the origin, nearly axis-parallel
+    // directions: every box the double-precision slab test hits, the fused
+    // node test (and the exact one) hits.
+    std::mt19937 rng(71);
+    std::uniform_real_distribution<float> unit(-1, 1), size(0, 1);
+    size_t hits = 0;
+    for (size_t k = 0; k < test::scaled(20000); ++k) {
+        const float scale = std::ldexp(1.0f, int(size(rng) * 40) - 20);
+        Ray r{{unit(rng) * scale * 1e3f, unit(rng) * scale * 1e3f, unit(rng) * scale * 1e3f}, 0,
+              {unit(rng), unit(rng), unit(rng)}};
+        if (k % 3 == 0) r.dir[k % 9 / 3] = std::ldexp(unit(rng), -int(size(rng) * 100));  // nearly parallel
+        if (!is_traceable(r)) continue;
+        WideNode<8> node{};
+        for (int j = 0; j < 8; ++j) {
+            const Vec3 p = r.org + r.dir * (size(rng) * 2 * scale);
+            Vec3 lo, hi;
+            for (int a = 0; a < 3; ++a) {
+                const float w = size(rng) * scale * 1e-2f;
+                const int side = int(size(rng) * 3);  // the point on the lower face, the upper one, or inside
+                lo[a] = side == 0 ? p[a] : p[a] - w;
+                hi[a] = side == 1 ? p[a] : p[a] + w;
+                if (j >= 4) lo[a] += w * 0.5f * unit(rng), hi[a] = std::max(lo[a], hi[a]);  // near misses too
+            }
+            for (int a = 0; a < 3; ++a) node.bounds[2 * a][j] = lo[a], node.bounds[2 * a + 1][j] = hi[a];
+        }
+        detail::NodeRay<8, true> fused(r), exact(r);
+        exact.fused = false;
+        alignas(32) float tn[8];
+        const uint32_t f = detail::intersect_node<8, true>(node, fused, r.tmax, tn);
+        const uint32_t e = detail::intersect_node<8, true>(node, exact, r.tmax, tn);
+        for (int j = 0; j < 8; ++j) {
+            const Vec3 lo{node.bounds[0][j], node.bounds[2][j], node.bounds[4][j]};
+            const Vec3 hi{node.bounds[1][j], node.bounds[3][j], node.bounds[5][j]};
+            if (!meets_in_double(r, lo, hi)) continue;
+            ++hits;
+            ASSERT_TRUE(f >> j & 1) << "ray " << k << " box " << j << ": the fused test loses it";
+            ASSERT_TRUE(e >> j & 1) << "ray " << k << " box " << j << ": the exact test loses it";
+        }
+    }
+    EXPECT_GT(hits, size_t(test::scaled(20000)));
 }
 
 TEST(WideBvh, BoxesSpanningTheFloatRangeKeepFullNodes) {

@@ -9,7 +9,9 @@
 
 #include <immintrin.h>
 
+#include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <type_traits>
@@ -55,6 +57,10 @@ struct Lanes<4> {
         return _mm_add_ps(_mm_mul_ps(a, b), c);
 #endif
     }
+#if defined(__FMA__)
+    /// a * b - c, rounded once.
+    static V fmsub(V a, V b, V c) { return _mm_fmsub_ps(a, b, c); }
+#endif
 };
 
 #if defined(__AVX2__)
@@ -85,11 +91,20 @@ struct Lanes<8> {
         return _mm256_add_ps(_mm256_mul_ps(a, b), c);
 #endif
     }
+#if defined(__FMA__)
+    static V fmsub(V a, V b, V c) { return _mm256_fmsub_ps(a, b, c); }
+#endif
 };
 #endif
 
 template <int N, bool kSimd>
 inline constexpr bool kUseLanes = kSimd && (N == 4 || simd::kHave8);
+
+#if defined(__FMA__)
+inline constexpr bool kHaveFusedNodeTest = true;
+#else
+inline constexpr bool kHaveFusedNodeTest = false;
+#endif
 
 /// The per-ray part of the node test.
 template <int N, bool kSimd>
@@ -97,25 +112,57 @@ struct NodeRay {
     BoxRay box;
     int near_row[3], far_row[3];
     alignas(16) float org[4], inv_dir[4];  ///< x, y, z, 0: the quantised node test's per-node setup runs on them
+    /// The fused form of the full node test (below): org * inv_dir per axis, the
+    /// largest of their magnitudes, and whether the form applies to this ray.
+    float org_inv[3];
+    float org_inv_max = 0;
+    bool fused = false;
 
     explicit NodeRay(const Ray& r) : box(r) {
+        bool finite = true;
         for (int a = 0; a < 3; ++a) {
             near_row[a] = 2 * a + box.near_hi[a];
             far_row[a] = 2 * a + 1 - box.near_hi[a];
             org[a] = box.org[a];
             inv_dir[a] = box.inv_dir[a];
+            org_inv[a] = box.org[a] * box.inv_dir[a];
+            org_inv_max = std::max(org_inv_max, std::fabs(org_inv[a]));
+            finite = finite && std::isfinite(box.inv_dir[a]);
         }
         org[3] = inv_dir[3] = 0;
+        fused = kHaveFusedNodeTest && finite && std::isfinite(org_inv_max);
     }
 };
 
 /// Tests the ray against every child box of `node`; returns the mask of hit
 /// children and writes their entry distances to tnear.
+///
+/// With FMA, for a ray whose 1/dir is finite on every axis, a plane's distance
+/// is one fused b * inv - org * inv (as Embree's node test), rounded once
+/// after the product org * inv: each distance is then within u |t| + u
+/// |org * inv| of (b - org) * inv, besides the u |t| of the reciprocal (u the
+/// unit roundoff), so widening the far distance by 2 gamma(3) (|tfar| +
+/// max |org * inv|) keeps every box the ray crosses (6 u against the 4 u |t|
+/// + 2 u max |org * inv| the two distances' errors can add up to). Other rays
+/// (a zero direction component, whose slab-plane NaN rule needs the
+/// difference first) take Ize's form below.
 template <int N, bool kSimd>
 inline uint32_t intersect_node(const WideNode<N>& node, const NodeRay<N, kSimd>& r, float tmax, float* tnear) {
     if constexpr (kUseLanes<N, kSimd>) {
         using L = Lanes<N>;
         typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
+#if defined(__FMA__)
+        if (r.fused) {
+            for (int a = 0; a < 3; ++a) {
+                const auto org_inv = L::set1(r.org_inv[a]), inv = L::set1(r.box.inv_dir[a]);
+                tn = L::max(L::fmsub(L::load(node.bounds[r.near_row[a]]), inv, org_inv), tn);
+                tf = L::min(L::fmsub(L::load(node.bounds[r.far_row[a]]), inv, org_inv), tf);
+            }
+            tf = L::fmadd(L::add(L::abs(tf), L::set1(r.org_inv_max)), L::set1(kFarWidening), tf);
+            L::store(tnear, tn);
+            return L::le_mask(tn, tf);
+        }
+#endif
         for (int a = 0; a < 3; ++a) {
             const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
             tn = L::max(L::mul(L::sub(L::load(node.bounds[r.near_row[a]]), org), inv), tn);
