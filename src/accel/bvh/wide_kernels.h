@@ -338,6 +338,17 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
                     cur = node.child[first];
                     continue;
                 }
+                if constexpr (kQuery == Query::closest) {
+                    const int second = std::countr_zero(mask);
+                    if (!(mask & (mask - 1))) {  // two children, the commonest case: no sort
+                        const bool first_nearer = tnear[first] <= tnear[second];
+                        const int near = first_nearer ? first : second, far = first_nearer ? second : first;
+                        stack[sp++] = {node.child[far].bits, tnear[far]};
+                        prefetch_child<Node>(bvh, node.child[far]);
+                        cur = node.child[near];
+                        continue;
+                    }
+                }
                 const int base = sp;
                 stack[sp++] = {node.child[first].bits, tnear[first]};
                 prefetch_child<Node>(bvh, node.child[first]);
