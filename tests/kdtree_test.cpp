@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cstring>
 #include <random>
 
@@ -72,10 +73,98 @@ TEST(KdTree, NodeIsEightBytesAndRoundTrips) {
     EXPECT_EQ(inner.axis(), 2);
     EXPECT_EQ(inner.split(), -1.25f);
     EXPECT_EQ(inner.left_child(), 12345u);
+    EXPECT_EQ(inner.empty_children(), 0u);
     const KdNode leaf = KdNode::leaf(KdNode::kMaxIndex, 77);
     EXPECT_TRUE(leaf.is_leaf());
+    EXPECT_FALSE(leaf.is_empty_leaf());
     EXPECT_EQ(leaf.first_ref(), KdNode::kMaxIndex);
     EXPECT_EQ(leaf.ref_count(), 77u);
+    // The empty-children bits sit between the axis and the child index and change neither.
+    const KdNode empty = KdNode::leaf(5, 0);
+    EXPECT_TRUE(empty.is_empty_leaf());
+    const KdNode big = KdNode::inner(1, 3.5f, KdNode::kMaxNode);
+    for (int bits = 0; bits < 4; ++bits) {
+        const KdNode marked = big.with_empty_children(bits & 1 ? empty : leaf, bits & 2 ? empty : inner);
+        EXPECT_EQ(marked.empty_children(), uint32_t(bits));
+        EXPECT_FALSE(marked.is_leaf());
+        EXPECT_EQ(marked.axis(), 1);
+        EXPECT_EQ(marked.split(), 3.5f);
+        EXPECT_EQ(marked.left_child(), KdNode::kMaxNode);
+    }
+}
+
+/// The leaves a ray's interval reaches, front to back, every one of them
+/// loaded and visited (the traversal without the empty-children bits), as
+/// long as no hit is found: the reference for what traverse() may skip.
+std::vector<uint32_t> every_leaf_on_the_ray(const KdNode* nodes, const kdtree::TraversalRay& r) {
+    struct Entry {
+        uint32_t node;
+        float t_near, t_far;
+    };
+    std::vector<Entry> stack{{0, r.t_near, r.t_far}};
+    std::vector<uint32_t> leaves;
+    while (!stack.empty()) {
+        Entry e = stack.back();
+        stack.pop_back();
+        while (!nodes[e.node].is_leaf()) {
+            const KdNode n = nodes[e.node];
+            const float t = (n.split() - r.org[n.axis()]) * r.inv_dir[n.axis()];
+            const uint32_t near_side = (r.near_sides >> n.axis()) & 1u;
+            const uint32_t near = n.left_child() + near_side, far = n.left_child() + 1 - near_side;
+            if (t > e.t_far + r.eps) {
+                e.node = near;
+            } else if (t < e.t_near - r.eps) {
+                e.node = far;
+            } else {
+                stack.push_back({far, t > e.t_near ? t : e.t_near, e.t_far});
+                e = {near, e.t_near, t < e.t_far ? t : e.t_far};
+            }
+        }
+        leaves.push_back(e.node);
+    }
+    return leaves;
+}
+
+TEST(KdTree, EmptyLeavesArePassedWithoutAVisit) {
+    // The empty-children bits say exactly which children are empty leaves, and
+    // traverse() visits the non-empty leaves of the full walk, in its order.
+    const Scene scene = test::random_triangles(test::scaled(3000), 59, -1, 1, 0.1f);
+    std::vector<Ray> rays = random_rays(test::scaled(2000), 61, 1.5f);
+    for (const char* kind : kKinds) {
+        for (const char* layout : {"depth-first", "treelets"}) {
+            AccelConfig config;
+            config.params["layout"] = layout;
+            auto accel = build_accel(kind, scene, config);
+            const auto& tree = dynamic_cast<const KdTree&>(*accel);
+            const KdNode* nodes = tree.nodes().data();
+            size_t marked = 0, skipped = 0;
+            for (const KdNode& n : tree.nodes()) {
+                if (n.is_leaf()) continue;
+                for (uint32_t k = 0; k < 2; ++k)
+                    ASSERT_EQ((n.empty_children() >> k) & 1u, nodes[n.left_child() + k].is_empty_leaf() ? 1u : 0u);
+                marked += std::popcount(n.empty_children());
+            }
+            // The object-median tree has no empty leaves; the other two cut empty space off.
+            const bool cuts_empty_space = std::string(kind) != "kdtree-median";
+            EXPECT_EQ(marked > 0, cuts_empty_space) << kind << " " << layout;
+            for (const Ray& ray : rays) {
+                kdtree::TraversalRay tr;
+                if (!tr.setup(ray, tree.bounds())) continue;
+                std::vector<uint32_t> expected;
+                for (uint32_t leaf : every_leaf_on_the_ray(nodes, tr))
+                    if (!nodes[leaf].is_empty_leaf()) expected.push_back(nodes[leaf].first_ref());
+                std::vector<uint32_t> got;
+                kdtree::traverse(nodes, tr, CounterSink<false>{}, [&](KdNode leaf, float, float) {
+                    got.push_back(leaf.first_ref());
+                    EXPECT_FALSE(leaf.is_empty_leaf());
+                    return INFINITY;
+                });
+                ASSERT_EQ(got, expected) << kind << " " << layout;
+                skipped += every_leaf_on_the_ray(nodes, tr).size() - expected.size();
+            }
+            EXPECT_EQ(skipped > 0, cuts_empty_space) << kind << " " << layout;
+        }
+    }
 }
 
 TEST(KdTree, RandomRaysAgreeWithBruteForce) {

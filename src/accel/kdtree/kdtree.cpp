@@ -40,6 +40,8 @@ KdTree::KdTree(const Scene& scene, KdLayout layout, std::string kind, float k_tr
         next += blocks_for(n.ref_count());
     }
     if (order == NodeOrder::treelets) nodes_ = treelet_layout(nodes_);
+    for (KdNode& n : nodes_)
+        if (!n.is_leaf()) n = n.with_empty_children(nodes_[n.left_child()], nodes_[n.left_child() + 1]);
 }
 
 uint64_t KdTree::memory_bytes() const {
@@ -123,6 +125,24 @@ bool KdTree::has_packets() const {
     return kHavePackets;
 }
 
+namespace {
+
+/// A leaf's blocks against one ray, in [tmin, best.t]: folds the nearest hit
+/// into `best` and returns the distance beyond which the walk skips cells
+/// (the nearest hit so far; -inf ends an any-hit walk).
+template <Query kQuery, bool kSimd, bool kCount>
+RAYSIFT_LANE_INLINE float test_leaf(const TriangleBlock* blocks, KdNode leaf, const LaneRay& lray, float tmin,
+                                    Hit& best, CounterSink<kCount> sink) {
+    sink.triangle(leaf.ref_count());
+    const TriangleBlock* b = blocks + leaf.first_ref() / TriangleBlock::kWidth;
+    if (!intersect_block_run<kSimd, kQuery, true>(b, blocks_for(leaf.ref_count()), lray, tmin, best))
+        return best.t;  // cells starting beyond the nearest hit cannot hold a nearer one
+    if constexpr (kQuery == Query::any) return -INFINITY;
+    return best.t;
+}
+
+}  // namespace
+
 template <Query kQuery, bool kCount, bool kSimd>
 Hit KdTree::trace_ray(const Ray& ray, CounterSink<kCount> sink, uint32_t start) const {
     Hit hit;
@@ -130,15 +150,9 @@ Hit KdTree::trace_ray(const Ray& ray, CounterSink<kCount> sink, uint32_t start) 
     TraversalRay tr;
     if (!tr.setup(ray, bounds_)) return hit;
     const LaneRay lray(ray);
-    const TriangleBlock* blocks = blocks_.data();
     hit.t = ray.tmax;  // the hit so far: its t is the current tmax
     traverse(nodes_.data(), tr, sink, [&](KdNode leaf, float, float) {
-        sink.triangle(leaf.ref_count());
-        const TriangleBlock* b = blocks + leaf.first_ref() / TriangleBlock::kWidth;
-        if (!intersect_block_run<kSimd, kQuery>(b, blocks_for(leaf.ref_count()), lray, ray.tmin, hit))
-            return hit.t;  // cells starting beyond the nearest hit cannot hold a nearer one
-        if constexpr (kQuery == Query::any) return -INFINITY;
-        return hit.t;
+        return test_leaf<kQuery, kSimd>(blocks_.data(), leaf, lray, ray.tmin, hit, sink);
     }, start);
     if (!hit.is_hit()) hit = Hit::miss();
     return hit;

@@ -4,10 +4,11 @@
 //
 // An inner node holds its split position (a float) and one 32-bit word with
 // the index of its two children, which sit side by side (left at c, right at
-// c + 1), and the split axis in the low two bits. A leaf holds its reference
-// count in the first word and the offset of its references in the second,
-// with 3 in the low two bits. Nodes are laid out depth first, sibling pairs
-// together, so a subtree is one contiguous run of memory.
+// c + 1), two bits that say which of them is an empty leaf (so the traversal
+// need not load it) and the split axis in the low two bits. A leaf holds its
+// reference count in the first word and the offset of its references in the
+// second, with 3 in the low two bits. Nodes are laid out depth first, sibling
+// pairs together, so a subtree is one contiguous run of memory.
 #pragma once
 
 #include <bit>
@@ -24,18 +25,28 @@ namespace raysift::kdtree {
 class KdNode {
 public:
     static constexpr uint32_t kLeafTag = 3;
-    /// Children and reference offsets have 30 bits.
+    /// Reference offsets have 30 bits.
     static constexpr uint32_t kMaxIndex = (1u << 30) - 1;
+    /// Child indices have 28 bits.
+    static constexpr uint32_t kMaxNode = (1u << 28) - 1;
 
     static KdNode inner(int axis, float split, uint32_t left_child) {
-        return {std::bit_cast<uint32_t>(split), (left_child << 2) | uint32_t(axis)};
+        return {std::bit_cast<uint32_t>(split), (left_child << 4) | uint32_t(axis)};
     }
     static KdNode leaf(uint32_t first_ref, uint32_t count) { return {count, (first_ref << 2) | kLeafTag}; }
 
     bool is_leaf() const { return (word_ & 3u) == kLeafTag; }
+    bool is_empty_leaf() const { return is_leaf() && data_ == 0; }
     int axis() const { return int(word_ & 3u); }
     float split() const { return std::bit_cast<float>(data_); }
-    uint32_t left_child() const { return word_ >> 2; }
+    uint32_t left_child() const { return word_ >> 4; }
+    /// Of an inner node: bit k set when child k (0 left, 1 right) is an empty leaf.
+    uint32_t empty_children() const { return (word_ >> 2) & 3u; }
+    /// This inner node with its empty-children bits set from its children.
+    KdNode with_empty_children(const KdNode& left, const KdNode& right) const {
+        const uint32_t bits = (left.is_empty_leaf() ? 1u : 0u) | (right.is_empty_leaf() ? 2u : 0u);
+        return {data_, (word_ & ~(3u << 2)) | (bits << 2)};
+    }
     uint32_t first_ref() const { return word_ >> 2; }
     uint32_t ref_count() const { return data_; }
 
@@ -78,7 +89,7 @@ struct KdLayout {
     /// Makes `slot` an inner node and returns the index of its (new) left child.
     uint32_t set_inner(uint32_t slot, int axis, float split) {
         const uint32_t c = uint32_t(nodes.size());
-        if (c + 2 > KdNode::kMaxIndex) throw std::length_error("kd-tree: too many nodes");
+        if (c + 2 > KdNode::kMaxNode) throw std::length_error("kd-tree: too many nodes");
         nodes[slot] = KdNode::inner(axis, split, c);
         nodes.resize(c + 2);
         return c;
@@ -89,6 +100,8 @@ struct KdLayout {
     void place(uint32_t slot, const KdLayout& sub) {
         const uint32_t node_base = uint32_t(nodes.size()) - 1;  // sub's node k >= 1 goes to node_base + k
         const uint32_t ref_base = uint32_t(refs.size());
+        if (nodes.size() + sub.nodes.size() > KdNode::kMaxNode) throw std::length_error("kd-tree: too many nodes");
+        if (refs.size() + sub.refs.size() > KdNode::kMaxIndex) throw std::length_error("kd-tree: too many references");
         auto relocate = [&](KdNode n) {
             return n.is_leaf() ? KdNode::leaf(n.first_ref() + ref_base, n.ref_count())
                                : KdNode::inner(n.axis(), n.split(), n.left_child() + node_base);

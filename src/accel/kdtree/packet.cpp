@@ -52,8 +52,9 @@ bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits, uint32_t s
         }
         if (!inside) continue;
         for (int a = 0; a < 3; ++a) {
-            if (signs[a] < 0) signs[a] = int(tr[i].near_offset[a]);
-            if (signs[a] != int(tr[i].near_offset[a])) return false;
+            const int side = int((tr[i].near_sides >> a) & 1u);
+            if (signs[a] < 0) signs[a] = side;
+            if (signs[a] != side) return false;
         }
         tn_lanes[i] = tr[i].t_near;
         tf_lanes[i] = tr[i].t_far;

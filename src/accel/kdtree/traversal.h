@@ -40,22 +40,26 @@ inline constexpr float kCullEpsilon = 1.0f / (1 << 20);
 /// Deepest tree the traversal stack holds (each level pushes at most one entry).
 inline constexpr int kMaxDepth = 62;
 
-/// The per-ray part of traversal: reciprocal direction, near-child offsets,
+/// The per-ray part of traversal: reciprocal direction, near-child sides,
 /// and the ray's interval inside the scene box.
 struct TraversalRay {
     Vec3 org;
     Vec3 inv_dir;
-    uint32_t near_offset[3];  ///< 0: the left child comes first along the ray, 1: the right one
+    /// Bit a: 0 when the left child of a split in axis a comes first along the
+    /// ray, 1 when the right one does (a register, not an array: the near
+    /// child's index is then one shift and add away from the node's word).
+    uint32_t near_sides;
     float t_near, t_far, eps;
 
     /// Clips the ray to the scene box; false when it misses it.
     bool setup(const Ray& ray, const BBox& box) {
         org = ray.org;
+        near_sides = 0;
         float tn = ray.tmin, tf = ray.tmax;
         for (int a = 0; a < 3; ++a) {
             const float inv = 1.0f / ray.dir[a];
             inv_dir[a] = inv;
-            near_offset[a] = std::signbit(ray.dir[a]) ? 1u : 0u;
+            near_sides |= (std::signbit(ray.dir[a]) ? 1u : 0u) << a;
             if (std::isinf(inv)) {
                 // Parallel to this slab: inside it (closed) or never.
                 if (org[a] < box.lo[a] || org[a] > box.hi[a]) return false;
@@ -74,53 +78,94 @@ struct TraversalRay {
     }
 };
 
-/// Visits the leaves the ray passes through, front to back. `leaf(node,
-/// t_near, t_far)` tests a leaf and returns the distance beyond which nothing
-/// is wanted any more (the nearest hit so far; -inf to end the traversal):
-/// pending cells starting beyond it are skipped. The walk starts at node
-/// `start` with the ray's whole interval: the root, or a node above which
-/// the ray visits one child at each level (frustum.h's entry point).
-template <bool kCount, class Leaf>
-inline void traverse(const KdNode* nodes, const TraversalRay& r, CounterSink<kCount> sink, Leaf&& leaf,
-                     uint32_t start = 0) {
+/// Where a walk stands: the current cell (node and interval), the pending
+/// far cells, and the distance beyond which cells are skipped (the nearest
+/// hit so far).
+struct WalkState {
     struct Entry {
         uint32_t node;
         float t_near, t_far;
     };
     Entry stack[kMaxDepth + 2];
     int top = 0;
-    uint32_t index = start;
-    float tn = r.t_near, tf = r.t_far;
-    const float eps = r.eps;
-    for (;;) {
-        KdNode n = nodes[index];
-        while (!n.is_leaf()) {
-            sink.node();
-            const int axis = n.axis();
-            const float t = (n.split() - r.org[axis]) * r.inv_dir[axis];
-            const uint32_t near = n.left_child() + r.near_offset[axis];
-            const uint32_t far = n.left_child() + 1 - r.near_offset[axis];
-            if (t > tf + eps) {
-                index = near;  // the plane lies beyond the interval
-            } else if (t < tn - eps) {
-                index = far;  // the plane lies before it
-            } else {
-                // Both; NaN (the ray lies in the plane) lands here with the whole interval.
-                stack[top++] = {far, t > tn ? t : tn, tf};
-                index = near;
-                tf = t < tf ? t : tf;
-            }
-            n = nodes[index];
+    uint32_t index = 0;
+    float tn = 0, tf = 0;
+    float cull = INFINITY;
+
+    WalkState(const TraversalRay& r, uint32_t start) : index(start), tn(r.t_near), tf(r.t_far) {}
+
+    /// One inner node: moves to the child the interval goes on in, pushing
+    /// the far one when both are wanted. An empty child (the node's
+    /// empty-children bits) is passed without loading it; false when neither
+    /// child is left to visit, and the next cell is popped.
+    bool descend(KdNode n, const TraversalRay& r) {
+        const int axis = n.axis();
+        const float t = (n.split() - r.org[axis]) * r.inv_dir[axis];
+        const uint32_t near_side = (r.near_sides >> axis) & 1u;
+        const uint32_t near = n.left_child() + near_side;
+        const uint32_t far = n.left_child() + 1 - near_side;
+        const uint32_t empty = n.empty_children();
+        const bool near_empty = (empty >> near_side) & 1u, far_empty = (empty >> (1u - near_side)) & 1u;
+        if (t > tf + r.eps) {
+            index = near;  // the plane lies beyond the interval
+            return !near_empty;
         }
-        sink.node();
-        const float cull = leaf(n, tn, tf);
+        if (t < tn - r.eps) {
+            index = far;  // the plane lies before it
+            return !far_empty;
+        }
+        // Both; NaN (the ray lies in the plane) lands here with the whole interval.
+        if (near_empty) {
+            // On to the far cell, as if it had been pushed and popped.
+            tn = t > tn ? t : tn;
+            index = far;
+            return !far_empty && !(tn > cull);
+        }
+        if (!far_empty) stack[top++] = {far, t > tn ? t : tn, tf};
+        index = near;
+        tf = t < tf ? t : tf;
+        return true;
+    }
+
+    /// The next pending cell that starts before `cull`; false when none is left.
+    bool pop() {
         do {
-            if (top == 0) return;
+            if (top == 0) return false;
             --top;
         } while (stack[top].t_near > cull);
         index = stack[top].node;
         tn = stack[top].t_near;
         tf = stack[top].t_far;
+        return true;
+    }
+};
+
+/// Visits the non-empty leaves the ray passes through, front to back (an
+/// inner node's empty-children bits let it pass its empty leaves without
+/// loading them; a start node that is an empty leaf is still visited).
+/// `leaf(node, t_near, t_far)` tests a leaf and returns the distance beyond
+/// which nothing is wanted any more (the nearest hit so far; -inf to end the
+/// traversal): pending cells starting beyond it are skipped. The walk
+/// starts at node `start` with the ray's whole interval: the root, or a node
+/// above which the ray visits one child at each level (frustum.h's entry
+/// point).
+template <bool kCount, class Leaf>
+inline void traverse(const KdNode* nodes, const TraversalRay& r, CounterSink<kCount> sink, Leaf&& leaf,
+                     uint32_t start = 0) {
+    WalkState w(r, start);
+    for (;;) {
+        KdNode n = nodes[w.index];
+        for (;;) {
+            if (n.is_leaf()) {
+                sink.node();
+                w.cull = leaf(n, w.tn, w.tf);
+                break;
+            }
+            sink.node();
+            if (!w.descend(n, r)) break;
+            n = nodes[w.index];
+        }
+        if (!w.pop()) return;
     }
 }
 

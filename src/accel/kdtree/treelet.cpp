@@ -42,7 +42,7 @@ NodeArray treelet_layout(std::span<const KdNode> nodes) {
         }
         const KdNode parent = nodes[p.parent];
         const uint32_t first = uint32_t(out.size());
-        if (first + 2 > KdNode::kMaxIndex) throw std::length_error("kd-tree: too many nodes");
+        if (first + 2 > KdNode::kMaxNode) throw std::length_error("kd-tree: too many nodes");
         out[p.placed_parent] = KdNode::inner(parent.axis(), parent.split(), first);
         for (uint32_t k = 0; k < 2; ++k) {
             const uint32_t child = parent.left_child() + k;
