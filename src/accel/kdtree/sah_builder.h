@@ -31,12 +31,14 @@ namespace raysift::kdtree {
 
 struct SahBuildConfig {
     /// Cost of one traversal step and of one ray/triangle test. Wald & Havran
-    /// used 15 : 20; the leaf test here runs four or eight triangles in SIMD
-    /// lanes (geometry/triangle_lanes.h), so a leaf of a few triangles costs about
-    /// one test, and measured on the four shared scenes (docs/kdtree.md)
-    /// 60 : 20 traces as fast as 25 : 20 or 40 : 20 on the Sponzas and faster
-    /// on the Bunny and the dragon, with a third to a half of the memory.
-    float k_traversal = 60.0f;
+    /// used 15 : 20; the leaf test here runs 4, 8 or 16 triangles in SIMD
+    /// lanes (geometry/triangle_lanes.h), and the traversal's counters put a
+    /// node step at 6 to 8 lane tests (docs/kdtree.md): measured on the four
+    /// shared scenes, 100 : 20 traces the Bunny and the dragon 8-9 % faster
+    /// than 60 : 20, Crytek Sponza as fast, Dabrovic Sponza 7 % slower (still
+    /// above 0.9x Embree), with three quarters of the memory; 140 and 200
+    /// gain a little more on the meshes and lose more on Dabrovic Sponza.
+    float k_traversal = 100.0f;
     float k_intersect = 20.0f;
     /// Fraction of the cost taken off a split that cuts off empty space
     /// (Wald & Havran: lambda = 0.8).
