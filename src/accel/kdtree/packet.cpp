@@ -108,46 +108,63 @@ bool trace_packet(const PacketTree& tree, const Ray* rays, Hit* hits, uint32_t s
             // Unordered compares: NaN (a ray in the plane) wants both children.
             const int want_near = _mm256_movemask_ps(_mm256_cmp_ps(t, _mm256_sub_ps(tn, eps), _CMP_NLT_UQ)) & active;
             const int want_far = _mm256_movemask_ps(_mm256_cmp_ps(t, _mm256_add_ps(tf, eps), _CMP_NGT_UQ)) & active;
+            // An empty child (the node's empty-children bits) is passed without loading it, as in traversal.h.
+            const uint32_t empty = n.empty_children();
+            const bool near_empty = (empty >> p.near_offset[axis]) & 1u;
+            const bool far_empty = (empty >> (1u - p.near_offset[axis])) & 1u;
             if (!want_far) {
+                if (near_empty) goto next_cell;
                 index = near;
             } else if (!want_near) {
+                if (far_empty) goto next_cell;
                 index = far;
+            } else if (near_empty) {
+                // On to the far cell, as if it had been pushed and popped.
+                if (far_empty) goto next_cell;
+                tn = _mm256_max_ps(t, tn);
+                index = far;
+                active = active_lanes(tn, tf);
+                if (!active) goto next_cell;
             } else {
-                stack[top].t_near = _mm256_max_ps(t, tn);  // max/min give the second operand on NaN
-                stack[top].t_far = tf;
-                stack[top].node = far;
-                ++top;
+                if (!far_empty) {
+                    stack[top].t_near = _mm256_max_ps(t, tn);  // max/min give the second operand on NaN
+                    stack[top].t_far = tf;
+                    stack[top].node = far;
+                    ++top;
+                }
                 tf = _mm256_min_ps(t, tf);
                 index = near;
                 active = want_near;
             }
             n = tree.nodes[index];
         }
-        // Leaf: every triangle against the active lanes.
-        const uint32_t first = n.first_ref(), end = first + n.ref_count();
-        for (uint32_t r = first; r < end && active; ++r) {
-            const TriangleBlock& block = tree.blocks[r / TriangleBlock::kWidth];
-            const int slot = int(r % TriangleBlock::kWidth);
-            uint32_t hit =
-                intersect_triangle_packet<8, kQuery>(block, slot, tri, tmin_v, uint32_t(active) & uniform, best);
-            for (uint32_t s = uint32_t(active) & ~uniform; s; s &= s - 1) {
-                const int i = std::countr_zero(s);
-                TriangleHit h;
-                const uint32_t prim = block.prim[slot];
-                if (!intersect_triangle(*scalar_ray[i], block.vertex(0, slot), block.vertex(1, slot),
-                                        block.vertex(2, slot), rays[i].tmin, best.t[i], h))
-                    continue;
-                if (kQuery == Query::closest && !precedes(h.t, prim, best.t[i], best.prim[i])) continue;
-                best.t[i] = h.t, best.u[i] = h.u, best.v[i] = h.v, best.prim[i] = prim;
-                best.found |= 1u << i;
-                hit |= 1u << i;
+        {  // leaf: every triangle against the active lanes
+            const uint32_t first = n.first_ref(), end = first + n.ref_count();
+            for (uint32_t r = first; r < end && active; ++r) {
+                const TriangleBlock& block = tree.blocks[r / TriangleBlock::kWidth];
+                const int slot = int(r % TriangleBlock::kWidth);
+                uint32_t hit =
+                    intersect_triangle_packet<8, kQuery>(block, slot, tri, tmin_v, uint32_t(active) & uniform, best);
+                for (uint32_t s = uint32_t(active) & ~uniform; s; s &= s - 1) {
+                    const int i = std::countr_zero(s);
+                    TriangleHit h;
+                    const uint32_t prim = block.prim[slot];
+                    if (!intersect_triangle(*scalar_ray[i], block.vertex(0, slot), block.vertex(1, slot),
+                                            block.vertex(2, slot), rays[i].tmin, best.t[i], h))
+                        continue;
+                    if (kQuery == Query::closest && !precedes(h.t, prim, best.t[i], best.prim[i])) continue;
+                    best.t[i] = h.t, best.u[i] = h.u, best.v[i] = h.v, best.prim[i] = prim;
+                    best.found |= 1u << i;
+                    hit |= 1u << i;
+                }
+                if constexpr (kQuery == Query::any) {
+                    done |= int(hit);
+                    active &= ~int(hit);
+                }
             }
-            if constexpr (kQuery == Query::any) {
-                done |= int(hit);
-                active &= ~int(hit);
-            }
+            if ((done & live) == live) break;
         }
-        if ((done & live) == live) break;
+    next_cell:
         do {
             if (top == 0) goto finished;
             --top;
