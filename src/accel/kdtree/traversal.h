@@ -3,7 +3,9 @@
 // TA^B_rec) as Wald and pbrt write it: per inner node one subtraction and
 // one multiply give the distance to the split plane, which decides whether
 // the ray interval [t_near, t_far] visits the near child, the far child or
-// both (the far one pushed with its own interval).
+// both (the far one pushed with its own interval). An inner node marks its
+// children that are empty leaves (node.h), and the walk passes them without
+// loading them: it goes on into the other child, or pops.
 //
 // Robustness, and why each case is handled the way it is:
 // - a zero (or subnormal) direction component gives an infinite reciprocal,
