@@ -121,6 +121,11 @@ private:
     Best trace_ray(Query query, const Ray& ray, float time) const;
     /// Traverses level `group` in its own space; true when an any-hit query is done.
     bool trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base, Best& best) const;
+    /// The mask of records[0, n) (n <= 4) worth trace_record: the ray carried
+    /// into each one's object space meets its geometry's box within [tmin,
+    /// tmax] (four placements in one SSE test), or the record moves or
+    /// places a group (tested there).
+    uint32_t leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const;
     /// Carries the ray into the object of record `i` of `level` and traces it there; true when an any-hit query is done.
     bool trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, const bvh::BoxRay& box_ray,
                       float time, uint32_t leaf_base, Best& best) const;

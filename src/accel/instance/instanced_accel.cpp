@@ -124,6 +124,9 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
             const BBox b = j < int(geometry_cover_[i].size()) ? geometry_cover_[i][j] : BBox::empty();
             for (int a = 0; a < 3; ++a) node.bounds[2 * a][j] = b.lo[a], node.bounds[2 * a + 1][j] = b.hi[a];
         }
+        BBox all;
+        for (const BBox& b : geometry_cover_[i]) all.extend(b);
+        for (int a = 0; a < 3 && !all.is_empty(); ++a) gates_[i].lo[a] = all.lo[a], gates_[i].hi[a] = all.hi[a];
     }
     levels_.resize(scene.groups.size());
     for (uint32_t g = 0; g < scene.groups.size(); ++g) group_leaves_.push_back(scene.leaf_count(g));
@@ -144,6 +147,7 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
                 build_level(scene.root, built);
             }
         });
+    for (size_t i = 0; i < geometries; ++i) gates_[i].tree = instance::wide_bottom(bottoms_[i].get());
     if (options_.flat_prim_ids) {
         if (scene.virtual_triangles() >= kInvalidPrim)
             throw InputError(scene.name + ": too many triangles to number them flat (flat_prim_ids)");

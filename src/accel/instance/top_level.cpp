@@ -81,6 +81,7 @@ private:
         BBox all;
         for (int j = 0; j < count; ++j) all.extend(tree_.nodes[kids[j]].bbox());
         TopNode& node = out_[index];
+        node.valid = uint8_t((1u << count) - 1);
         for (int a = 0; a < 3; ++a) grid_axis(all.lo[a], all.hi[a], node.origin[a], node.exponent[a]);
         for (int j = 0; j < count; ++j)
             for (int a = 0; a < 3; ++a) {

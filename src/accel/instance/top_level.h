@@ -48,12 +48,12 @@ struct TopRef {
 };
 
 /// An N-wide node: its 8-bit grid per axis (the origin and the step 2^exponent),
-/// the children's planes on that grid in rows lo.x, hi.x, lo.y, hi.y, lo.z,
-/// hi.z, and the child refs. 96 bytes.
+/// the mask of its used slots, the children's planes on that grid in rows
+/// lo.x, hi.x, lo.y, hi.y, lo.z, hi.z, and the child refs. 96 bytes.
 struct TopNode {
     float origin[3];
     int8_t exponent[3];  ///< -126..127: the step is a normal float
-    uint8_t unused = 0;
+    uint8_t valid = 0;   ///< bit j set where slot j holds a child
     uint8_t q[6][kTopWidth];
     uint32_t child[kTopWidth];
 };
@@ -93,13 +93,6 @@ inline uint32_t intersect_top_lanes(const TopNode& node, int first, const TopRay
     return L::le_mask(tn, tf);
 }
 
-/// The mask of the slots that hold a child.
-inline uint32_t used_slots(const TopNode& node) {
-    uint32_t mask = 0;
-    for (int j = 0; j < kTopWidth; ++j) mask |= uint32_t(node.child[j] != TopRef::kEmpty) << j;
-    return mask;
-}
-
 }  // namespace detail
 
 /// Tests the ray against every child of `node` in [tmin, tmax]: the mask of
@@ -113,7 +106,7 @@ inline uint32_t intersect_top_node(const TopNode& node, const TopRay& r, float t
     const uint32_t hit = detail::intersect_top_lanes<4>(node, 0, r, tmax, tnear) |
                          detail::intersect_top_lanes<4>(node, 4, r, tmax, tnear) << 4;
 #endif
-    return hit & detail::used_slots(node);
+    return hit & node.valid;
 }
 
 }  // namespace raysift::instance

@@ -13,6 +13,62 @@
 #include "raysift/core/ray_time.h"
 
 namespace raysift {
+namespace {
+
+/// A bvh8 bottom's single-ray trace (its trace_serial, WideBvhAccel's
+/// trace_ray) walked inline, on the node ray the gate was tested with.
+template <Query kQuery>
+Hit trace_wide(const bvh::WideBvh<instance::kGateWidth>& tree, const Ray& local,
+               const bvh::detail::NodeRay<instance::kGateWidth, true>& node_ray) {
+    Hit hit;
+    if (!is_traceable(local)) return hit;
+    const LaneRay lane_ray(local);
+    float tmax = local.tmax;
+    bvh::detail::traverse_subtree<instance::kGateWidth, true, kQuery, false>(tree, bvh::ChildRef::inner(0), node_ray,
+                                                                             lane_ray, tmax, hit, CounterSink<false>{});
+    return hit;
+}
+
+}  // namespace
+
+uint32_t InstancedAccel::leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const {
+    // Lanes past n repeat record 0 and are masked out.
+    const Record* rec[4];
+    for (int l = 0; l < 4; ++l) rec[l] = &records[l < n ? l : 0];
+    uint32_t forced = 0;  // moving and group records: their own tests decide
+    for (int l = 0; l < n; ++l) forced |= uint32_t((rec[l]->object & (kGroupBit | kMovingBit)) != 0) << l;
+    // Column k of each map row, one record per lane; the map's arithmetic
+    // as Affine::ray's (no contraction), so the carried ray is its ray.
+    __m128 org[3], inv[3];
+    for (int row = 0; row < 3; ++row) {
+        __m128 c0 = _mm_loadu_ps(rec[0]->to_object.m[row].data()), c1 = _mm_loadu_ps(rec[1]->to_object.m[row].data());
+        __m128 c2 = _mm_loadu_ps(rec[2]->to_object.m[row].data()), c3 = _mm_loadu_ps(rec[3]->to_object.m[row].data());
+        _MM_TRANSPOSE4_PS(c0, c1, c2, c3);
+        const auto times = [](__m128 c, float f) { return _mm_mul_ps(c, _mm_set1_ps(f)); };
+        org[row] = _mm_add_ps(
+            _mm_add_ps(_mm_add_ps(times(c0, ray.org.x), times(c1, ray.org.y)), times(c2, ray.org.z)), c3);
+        const __m128 dir = _mm_add_ps(_mm_add_ps(times(c0, ray.dir.x), times(c1, ray.dir.y)), times(c2, ray.dir.z));
+        inv[row] = _mm_div_ps(_mm_set1_ps(1.0f), dir);
+    }
+    // The geometries' boxes, one per lane (group records read geometry 0's: forced anyway).
+    __m128 lo[4], hi[4];
+    for (int l = 0; l < 4; ++l) {
+        const Gate& g = gates_[rec[l]->object & kGroupBit ? 0 : rec[l]->object & kIndexMask];
+        lo[l] = _mm_load_ps(g.lo), hi[l] = _mm_load_ps(g.hi);
+    }
+    _MM_TRANSPOSE4_PS(lo[0], lo[1], lo[2], lo[3]);
+    _MM_TRANSPOSE4_PS(hi[0], hi[1], hi[2], hi[3]);
+    // Ize's robust slabs, as bvh::detail::intersect_node: the near plane by the sign of 1/dir.
+    __m128 tn = _mm_set1_ps(ray.tmin), tf = _mm_set1_ps(tmax);
+    for (int a = 0; a < 3; ++a) {
+        const __m128 near_plane = _mm_blendv_ps(lo[a], hi[a], inv[a]), far_plane = _mm_blendv_ps(hi[a], lo[a], inv[a]);
+        tn = _mm_max_ps(_mm_mul_ps(_mm_sub_ps(near_plane, org[a]), inv[a]), tn);  // tn when the product is NaN
+        tf = _mm_min_ps(_mm_mul_ps(_mm_sub_ps(far_plane, org[a]), inv[a]), tf);
+    }
+    tf = _mm_add_ps(tf, _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), tf), _mm_set1_ps(bvh::kFarWidening)));
+    const uint32_t met = uint32_t(_mm_movemask_ps(_mm_cmple_ps(tn, tf)));
+    return (met | forced) & ((1u << n) - 1);
+}
 
 bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, const Ray& ray,
                                   const bvh::BoxRay& box_ray, float time, uint32_t leaf_base, Best& best) const {
@@ -30,11 +86,16 @@ bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, c
     const uint32_t inst = leaf_base + rec.leaf_offset;
     const uint32_t object = rec.object & kIndexMask;
     if (rec.object & kGroupBit) return trace_level(object, query, local, time, inst, best);
+    const Gate& gate = gates_[object];
     const bvh::detail::NodeRay<instance::kGateWidth, true> gate_ray(local);
     alignas(32) float tnear[instance::kGateWidth];
-    if (!bvh::detail::intersect_node(gates_[object].node, gate_ray, local.tmax, tnear)) return false;
+    if (!bvh::detail::intersect_node(gate.node, gate_ray, local.tmax, tnear)) return false;
     Hit h;
-    bottoms_[object]->trace_serial(query, {&local, 1}, {&h, 1});
+    if (gate.tree)
+        h = query == Query::closest ? trace_wide<Query::closest>(*gate.tree, local, gate_ray)
+                                    : trace_wide<Query::any>(*gate.tree, local, gate_ray);
+    else
+        bottoms_[object]->trace_serial(query, {&local, 1}, {&h, 1});
     if (!h.is_hit() || (query == Query::closest && !instance::instance_precedes(h.t, inst, h.prim, best.hit, best.ids)))
         return false;
     best = {h, {inst, object}};
@@ -79,8 +140,11 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
             }
         } else {
             const uint32_t end = instance::TopRef::first(cur) + instance::TopRef::count(cur);
-            for (uint32_t i = instance::TopRef::first(cur); i < end; ++i)
-                if (trace_record(level, i, query, ray, top_ray.box, time, leaf_base, best)) return true;
+            for (uint32_t i = instance::TopRef::first(cur); i < end; i += 4)
+                for (uint32_t m = leaf_candidates(&level.records[i], int(std::min(end - i, 4u)), ray, best.hit.t); m;
+                     m &= m - 1)
+                    if (trace_record(level, i + std::countr_zero(m), query, ray, top_ray.box, time, leaf_base, best))
+                        return true;
         }
         while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
         if (sp == 0) return false;

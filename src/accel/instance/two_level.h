@@ -6,6 +6,7 @@
 #pragma once
 
 #include <span>
+#include <typeinfo>
 #include <vector>
 
 #include "accel/bvh/build_memory.h"
@@ -44,6 +45,17 @@ inline bool meets_box_at(const MotionMaps& m, const bvh::BoxRay& ray, float time
     return bvh::intersect_box(ray, lo, hi, tmax, tnear);
 }
 
+/// The tree of `bottom` where it is a non-empty bvh8 with SIMD kernels
+/// (kernel=scalar has no frustum kernel), which the traversal then walks
+/// inline with the node ray of the gate, without the virtual call; null
+/// otherwise. Its type is found by typeid, which compares by name: the
+/// kernel sets of the other levels hold copies of the class (docs/isa.md).
+inline const bvh::WideBvh<kGateWidth>* wide_bottom(const Accel* bottom) {
+    if (!bottom || typeid(*bottom) != typeid(bvh::WideBvhAccel<kGateWidth>)) return nullptr;
+    const auto& wide = static_cast<const bvh::WideBvhAccel<kGateWidth>&>(*bottom);
+    return wide.has_frustum() && !wide.tree().empty() ? &wide.tree() : nullptr;
+}
+
 /// Traces rays[i] at times[i] (time 0 when empty) through `accel`: hits[i],
 /// and instance_hits[i] when given (else, with flat_prim_ids, the flat triangle id in hits[i]).
 using TraceRays = void (*)(const InstancedAccel& accel, Query query, std::span<const Ray> rays,
@@ -59,8 +71,15 @@ void install_traversal();
 
 /// A geometry's cover boxes in one wide node: a ray carried into the
 /// geometry's space that misses them all is not handed to its structure.
+/// Where that structure is bvh8 with its SIMD kernels, `tree` is its tree,
+/// which the traversal walks inline (instance::wide_bottom).
+/// `lo` and `hi` (x, y, z, 0) bound the whole cover: a leaf's placements
+/// are first tested against their geometries' boxes side by side
+/// (InstancedAccel::leaf_candidates).
 struct InstancedAccel::Gate {
     bvh::WideNode<instance::kGateWidth> node;
+    const bvh::WideBvh<instance::kGateWidth>* tree = nullptr;
+    alignas(16) float lo[4] = {}, hi[4] = {};
 };
 
 struct InstancedAccel::Level {
