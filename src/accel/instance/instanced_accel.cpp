@@ -13,6 +13,7 @@
 #include <limits>
 #include <numeric>
 #include <stdexcept>
+#include <utility>
 
 #include <tbb/parallel_invoke.h>
 
@@ -172,7 +173,7 @@ void InstancedAccel::build_level(uint32_t group, std::vector<uint8_t>& built) {
     uint32_t offset = 0;
     for (const Placement& p : placements) {
         const bool is_group = p.object.kind == ObjectRef::Kind::group;
-        if (is_group ? !levels_[p.object.index].nodes.empty() : !geometry_cover_[p.object.index].empty())
+        if (is_group ? !levels_[p.object.index].empty() : !geometry_cover_[p.object.index].empty())
             entries.push_back({&p.transform, is_group ? (kGroupBit | p.object.index) : p.object.index, offset,
                                p.moving() ? &*p.close : nullptr});
         offset += is_group ? uint32_t(group_leaves_[p.object.index]) : 1u;
@@ -258,6 +259,10 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
     });
     level.cover = tree_cover(tree.nodes);
     level.nodes = instance::collapse_top(tree);
+    // Where placements are groups, each stands for many instances: float
+    // planes there cost few bytes per instance and spare every node test
+    // its decoding (docs/instancing.md).
+    if (places_groups) level.full = instance::widen_top(std::exchange(level.nodes, {}));
 }
 
 void InstancedAccel::trace_chunk(Query query, TraceMode mode, std::span<const Ray> rays, std::span<Hit> hits,
@@ -285,7 +290,8 @@ void InstancedAccel::trace_instanced(Query query, std::span<const Ray> rays, std
 uint64_t InstancedAccel::top_level_bytes() const {
     uint64_t bytes = 0;
     for (const Level& l : levels_)
-        bytes += l.nodes.size() * sizeof(instance::TopNode) + l.records.size() * sizeof(Record) +
+        bytes += l.nodes.size() * sizeof(instance::TopNode) + l.full.size() * sizeof(l.full[0]) +
+                 l.records.size() * sizeof(Record) +
                  l.motion.size() * sizeof(instance::MotionMaps);
     return bytes;
 }

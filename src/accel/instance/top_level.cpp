@@ -117,4 +117,18 @@ std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree) {
     return nodes;
 }
 
+std::vector<bvh::WideNode<kTopWidth>> widen_top(const std::vector<TopNode>& nodes) {
+    constexpr float kInf = std::numeric_limits<float>::infinity();
+    std::vector<bvh::WideNode<kTopWidth>> wide(nodes.size());
+    for (size_t i = 0; i < nodes.size(); ++i)
+        for (int j = 0; j < kTopWidth; ++j) {
+            const TopNode& n = nodes[i];
+            wide[i].child[j].bits = n.child[j];
+            for (int row = 0; row < 6; ++row)
+                wide[i].bounds[row][j] = n.valid >> j & 1 ? dequantise(n.origin[row / 2], n.exponent[row / 2], n.q[row][j])
+                                                          : (row % 2 ? -kInf : kInf);
+        }
+    return wide;
+}
+
 }  // namespace raysift::instance

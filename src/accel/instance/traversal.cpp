@@ -105,31 +105,33 @@ bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, c
 bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base,
                                  Best& best) const {
     const Level& level = levels_[group];
-    if (level.nodes.empty()) return false;
+    if (level.empty()) return false;
     const instance::TopRay top_ray(ray);
-    const instance::TopNode* nodes = level.nodes.data();
+    const bool full = !level.full.empty();
     bvh::detail::StackEntry stack[bvh::detail::kStackSize];
     int sp = 0;
     uint32_t cur = 0;  // the root
     while (true) {
         if (!instance::TopRef::is_leaf(cur)) {
-            const instance::TopNode& node = nodes[cur];
             alignas(32) float tnear[instance::kTopWidth];
-            uint32_t mask = instance::intersect_top_node(node, top_ray, best.hit.t, tnear);
+            const uint32_t node = cur;
+            uint32_t mask = full ? bvh::detail::intersect_node(level.full[node], top_ray, best.hit.t, tnear)
+                                 : instance::intersect_top_node(level.nodes[node], top_ray, best.hit.t, tnear);
+            const auto child = [&](int j) { return full ? level.full[node].child[j].bits : level.nodes[node].child[j]; };
             if (mask) {
                 const int first = std::countr_zero(mask);
                 mask &= mask - 1;
                 if (!mask) {
-                    cur = node.child[first];
+                    cur = child(first);
                     continue;
                 }
                 // Closest hit: the nearest child descended first, the farthest deepest
                 // on the stack (insertion sort); any hit: in slot order.
                 const int base = sp;
-                stack[sp++] = {node.child[first], tnear[first]};
+                stack[sp++] = {child(first), tnear[first]};
                 for (; mask; mask &= mask - 1) {
                     const int j = std::countr_zero(mask);
-                    const bvh::detail::StackEntry e{node.child[j], tnear[j]};
+                    const bvh::detail::StackEntry e{child(j), tnear[j]};
                     int k = sp++;
                     if (query == Query::closest)
                         for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
@@ -139,12 +141,20 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
                 continue;
             }
         } else {
-            const uint32_t end = instance::TopRef::first(cur) + instance::TopRef::count(cur);
-            for (uint32_t i = instance::TopRef::first(cur); i < end; i += 4)
-                for (uint32_t m = leaf_candidates(&level.records[i], int(std::min(end - i, 4u)), ray, best.hit.t); m;
-                     m &= m - 1)
-                    if (trace_record(level, i + std::countr_zero(m), query, ray, top_ray.box, time, leaf_base, best))
-                        return true;
+            const uint32_t first = instance::TopRef::first(cur), end = first + instance::TopRef::count(cur);
+            // A lone placement, or a level with moving ones (tested by their box at the ray's time), is
+            // entered directly; the others of a leaf pass leaf_candidates first.
+            if (end - first == 1 || !level.motion.empty()) {
+                for (uint32_t i = first; i < end; ++i)
+                    if (trace_record(level, i, query, ray, top_ray.box, time, leaf_base, best)) return true;
+            } else {
+                for (uint32_t i = first; i < end; i += 4)
+                    for (uint32_t m = leaf_candidates(&level.records[i], int(std::min(end - i, 4u)), ray, best.hit.t);
+                         m; m &= m - 1)
+                        if (trace_record(level, i + std::countr_zero(m), query, ray, top_ray.box, time, leaf_base,
+                                         best))
+                            return true;
+            }
         }
         while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
         if (sp == 0) return false;

@@ -83,10 +83,15 @@ struct InstancedAccel::Gate {
 };
 
 struct InstancedAccel::Level {
-    std::vector<instance::TopNode> nodes;      ///< nodes[0] is the root
+    /// nodes[0] is the root: quantised where the level places only
+    /// geometries, else with float planes in `full` (nodes empty).
+    std::vector<instance::TopNode> nodes;
+    std::vector<bvh::WideNode<instance::kTopWidth>> full;
     bvh::detail::BuildArray<Record> records;   ///< in leaf order: a leaf's range indexes them directly
     std::vector<instance::MotionMaps> motion;  ///< by record slot where any placement moves; empty otherwise
     std::vector<BBox> cover;                   ///< a few boxes covering the group in its own space (whole shutter)
+
+    bool empty() const { return nodes.empty() && full.empty(); }
 };
 
 }  // namespace raysift
