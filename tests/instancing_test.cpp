@@ -5,6 +5,7 @@
 // ray times; and the graph's errors.
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <functional>
 #include <random>
 
@@ -250,6 +251,7 @@ BBox check_top_subtree(const std::vector<instance::TopNode>& nodes, uint32_t ref
     }
     const instance::TopNode& node = nodes.at(ref);
     for (int j = 0; j < instance::kTopWidth; ++j) {
+        EXPECT_EQ(node.valid >> j & 1, node.child[j] != TopRef::kEmpty ? 1 : 0) << "slot " << j;
         if (node.child[j] == TopRef::kEmpty) continue;
         const BBox below = check_top_subtree(nodes, node.child[j], tree, boxes, reached);
         for (int a = 0; a < 3; ++a) {
@@ -259,6 +261,50 @@ BBox check_top_subtree(const std::vector<instance::TopNode>& nodes, uint32_t ref
         under.extend(below);
     }
     return under;
+}
+
+TEST(InstancingTopLevel, FloatPlaneNodesTestAsTheQuantisedOnes) {
+    // widen_top's nodes (levels that place groups) must give every ray the
+    // quantised nodes' masks and entry distances, bit for bit.
+    std::mt19937 rng(23);
+    std::uniform_real_distribution<float> u(0, 1);
+    std::vector<BBox> boxes;
+    std::vector<Vec3> centres;
+    for (int i = 0; i < 500; ++i) {
+        const Vec3 at = Vec3{-300.0f, 2e4f, 5.0f} + Vec3{u(rng), u(rng), u(rng)} * 100.0f;
+        const Vec3 d = Vec3{u(rng), u(rng), i % 4 == 0 ? 0.0f : u(rng)} * 3.0f;
+        boxes.push_back({at, at + d});
+        centres.push_back(boxes.back().center());
+    }
+    bvh::BinnedSahBuilder::Config config;
+    config.max_leaf = 1;
+    config.bins = 16;
+    const std::vector<instance::TopNode> nodes = instance::collapse_top(bvh::BinnedSahBuilder::build({boxes, centres}, config));
+    const std::vector<bvh::WideNode<instance::kTopWidth>> full = instance::widen_top(nodes);
+    ASSERT_EQ(full.size(), nodes.size());
+    BBox all;
+    for (const BBox& b : boxes) all.extend(b);
+    size_t hit_slots = 0;
+    const std::vector<Ray> rays = rays_through(all, 400, 5);
+    for (size_t i = 0; i < rays.size(); ++i) {
+        Ray ray = rays[i];
+        if (i % 7 == 0) ray.dir.y = 0.0f;  // a zero component: infinite reciprocals
+        const instance::TopRay top_ray(ray);
+        for (size_t n = 0; n < nodes.size(); ++n) {
+            alignas(32) float tq[instance::kTopWidth], tf[instance::kTopWidth];
+            const uint32_t mq = instance::intersect_top_node(nodes[n], top_ray, ray.tmax, tq);
+            const uint32_t mf = bvh::detail::intersect_node(full[n], top_ray, ray.tmax, tf);
+            ASSERT_EQ(mq, mf) << "node " << n;
+            for (int j = 0; j < instance::kTopWidth; ++j) {
+                EXPECT_EQ(full[n].child[j].bits, nodes[n].child[j]);
+                if (mq >> j & 1) {
+                    EXPECT_EQ(std::bit_cast<uint32_t>(tq[j]), std::bit_cast<uint32_t>(tf[j]));
+                }
+            }
+            hit_slots += std::popcount(mq);
+        }
+    }
+    EXPECT_GT(hit_slots, 1000u);  // the rays do meet the boxes
 }
 
 TEST(InstancingTopLevel, QuantisedChildBoxesHoldEveryPlacementBelowThem) {
