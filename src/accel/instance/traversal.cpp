@@ -105,7 +105,10 @@ bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, c
 bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base,
                                  Best& best) const {
     const Level& level = levels_[group];
-    if (level.empty()) return false;
+    // A ray carried to infinite or NaN terms stays so below (and finds no
+    // hit there); it is stopped here, before it meets a float-plane node's
+    // unused slot, which only finite terms miss.
+    if (level.empty() || !is_traceable(ray)) return false;
     const instance::TopRay top_ray(ray);
     const bool full = !level.full.empty();
     bvh::detail::StackEntry stack[bvh::detail::kStackSize];
