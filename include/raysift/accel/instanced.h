@@ -126,6 +126,11 @@ private:
     /// tmax] (four placements in one SSE test), or the record moves or
     /// places a group (tested there).
     uint32_t leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const;
+    /// The same for records [first, first + n) (n <= 4) of a level where
+    /// placements move: the moving ones whose box at the ray's time the ray
+    /// meets (the test trace_record makes, four at once), and the still ones.
+    uint32_t moving_candidates(const Level& level, uint32_t first, int n, const bvh::BoxRay& ray, float time,
+                               float tmax) const;
     /// Carries the ray into the object of record `i` of `level` and traces it there; true when an any-hit query is done.
     bool trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, const bvh::BoxRay& box_ray,
                       float time, uint32_t leaf_base, Best& best) const;

@@ -70,6 +70,41 @@ uint32_t InstancedAccel::leaf_candidates(const Record* records, int n, const Ray
     return (met | forced) & ((1u << n) - 1);
 }
 
+uint32_t InstancedAccel::moving_candidates(const Level& level, uint32_t first, int n, const bvh::BoxRay& ray,
+                                           float time, float tmax) const {
+    // Per lane its record's boxes at open and close (lanes past n repeat the first, masked out).
+    __m128 lo0[4], hi0[4], lo1[4], hi1[4];
+    uint32_t still = 0;  // no boxes at the ray's time: trace_record carries them
+    for (int l = 0; l < 4; ++l) {
+        const uint32_t i = first + uint32_t(l < n ? l : 0);
+        still |= uint32_t(!(level.records[i].object & kMovingBit)) << l;
+        const instance::MotionMaps& m = level.motion[i];
+        lo0[l] = _mm_setr_ps(m.open_box.lo.x, m.open_box.lo.y, m.open_box.lo.z, 0.0f);
+        hi0[l] = _mm_setr_ps(m.open_box.hi.x, m.open_box.hi.y, m.open_box.hi.z, 0.0f);
+        lo1[l] = _mm_setr_ps(m.close_box.lo.x, m.close_box.lo.y, m.close_box.lo.z, 0.0f);
+        hi1[l] = _mm_setr_ps(m.close_box.hi.x, m.close_box.hi.y, m.close_box.hi.z, 0.0f);
+    }
+    _MM_TRANSPOSE4_PS(lo0[0], lo0[1], lo0[2], lo0[3]);
+    _MM_TRANSPOSE4_PS(hi0[0], hi0[1], hi0[2], hi0[3]);
+    _MM_TRANSPOSE4_PS(lo1[0], lo1[1], lo1[2], lo1[3]);
+    _MM_TRANSPOSE4_PS(hi1[0], hi1[1], hi1[2], hi1[3]);
+    // instance::meets_box_at, lane-parallel: the box at the ray's time (the
+    // same products and sums), then the robust slab test on the parent's ray.
+    const __m128 s = _mm_set1_ps(1.0f - time), t = _mm_set1_ps(time);
+    __m128 tn = _mm_set1_ps(ray.tmin), tf = _mm_set1_ps(tmax);
+    for (int a = 0; a < 3; ++a) {
+        const __m128 lo = _mm_add_ps(_mm_mul_ps(lo0[a], s), _mm_mul_ps(lo1[a], t));
+        const __m128 hi = _mm_add_ps(_mm_mul_ps(hi0[a], s), _mm_mul_ps(hi1[a], t));
+        const __m128 org = _mm_set1_ps(ray.org[a]), inv = _mm_set1_ps(ray.inv_dir[a]);
+        const __m128 near_plane = ray.near_hi[a] ? hi : lo, far_plane = ray.near_hi[a] ? lo : hi;
+        tn = _mm_max_ps(_mm_mul_ps(_mm_sub_ps(near_plane, org), inv), tn);  // tn when the product is NaN
+        tf = _mm_min_ps(_mm_mul_ps(_mm_sub_ps(far_plane, org), inv), tf);
+    }
+    tf = _mm_add_ps(tf, _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), tf), _mm_set1_ps(bvh::kFarWidening)));
+    const uint32_t met = uint32_t(_mm_movemask_ps(_mm_cmple_ps(tn, tf)));
+    return (met | still) & ((1u << n) - 1);
+}
+
 bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, const Ray& ray,
                                   const bvh::BoxRay& box_ray, float time, uint32_t leaf_base, Best& best) const {
     const Record& rec = level.records[i];
@@ -145,18 +180,21 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
             }
         } else {
             const uint32_t first = instance::TopRef::first(cur), end = first + instance::TopRef::count(cur);
-            // A lone placement, or a level with moving ones (tested by their box at the ray's time), is
-            // entered directly; the others of a leaf pass leaf_candidates first.
-            if (end - first == 1 || !level.motion.empty()) {
-                for (uint32_t i = first; i < end; ++i)
-                    if (trace_record(level, i, query, ray, top_ray.box, time, leaf_base, best)) return true;
+            // A lone placement is entered directly; the others of a leaf pass
+            // leaf_candidates (or moving_candidates where placements move) first.
+            if (end - first == 1) {
+                if (trace_record(level, first, query, ray, top_ray.box, time, leaf_base, best)) return true;
             } else {
-                for (uint32_t i = first; i < end; i += 4)
-                    for (uint32_t m = leaf_candidates(&level.records[i], int(std::min(end - i, 4u)), ray, best.hit.t);
-                         m; m &= m - 1)
+                for (uint32_t i = first; i < end; i += 4) {
+                    const int n = int(std::min(end - i, 4u));
+                    uint32_t m = level.motion.empty()
+                                     ? leaf_candidates(&level.records[i], n, ray, best.hit.t)
+                                     : moving_candidates(level, i, n, top_ray.box, time, best.hit.t);
+                    for (; m; m &= m - 1)
                         if (trace_record(level, i + std::countr_zero(m), query, ray, top_ray.box, time, leaf_base,
                                          best))
                             return true;
+                }
             }
         }
         while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
