@@ -1,8 +1,12 @@
 // The traversal of the two-level structure (accel/instanced.h): a ray
-// walks each group's quantised wide top level (top_level.h; Ize's robust
-// slab test), is carried into a placement's object space by its inverse map
-// (interpolated at the ray's time where it moves) and handed to the
-// geometry's own structure. Compiled at every kernel level (docs/isa.md),
+// walks each group's wide top level (top_level.h: quantised planes, or
+// float ones where the level places groups; Ize's robust slab test), tests
+// a leaf's placements four at a time (carried into their spaces against
+// their geometries' boxes, or against their boxes at the ray's time where
+// they move), is carried into each placement that passes by its inverse
+// map (interpolated at the ray's time where it moves), gated by the
+// geometry's cover boxes and handed to the geometry's own structure (a
+// bvh8's traversal inline). Compiled at every kernel level (docs/isa.md),
 // each level installing its copy, so the top level runs 8 lanes wide with
 // AVX2 in a build that dispatches, as in a native one.
 #include <algorithm>
