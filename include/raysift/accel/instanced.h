@@ -3,8 +3,9 @@
 // interactive ray tracing of dynamic scenes" (PVG 2003) and Embree's and
 // OptiX's TLAS/BLAS: any registered structure as the bottom level of each
 // geometry, a binned SAH BVH (Wald 2007) over the placements' boxes at each
-// group collapsed into 4- or 8-wide nodes with 8-bit child boxes
-// (src/accel/instance/top_level.h), nested to the scene's depth.
+// group collapsed into 8-wide nodes with 8-bit child boxes (float ones in
+// a level that places groups; src/accel/instance/top_level.h), nested to
+// the scene's depth.
 //
 // A ray reaching a placement is carried into its object space by the
 // inverse affine map without renormalising the direction, so t is the same

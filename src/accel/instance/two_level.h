@@ -48,8 +48,9 @@ inline bool meets_box_at(const MotionMaps& m, const bvh::BoxRay& ray, float time
 /// The tree of `bottom` where it is a non-empty bvh8 with SIMD kernels
 /// (kernel=scalar has no frustum kernel), which the traversal then walks
 /// inline with the node ray of the gate, without the virtual call; null
-/// otherwise. Its type is found by typeid, which compares by name: the
-/// kernel sets of the other levels hold copies of the class (docs/isa.md).
+/// otherwise. Its width is the gate's: the two share one node ray. Its
+/// type is found by typeid, which compares by name: the kernel sets of the
+/// other levels hold copies of the class (docs/isa.md).
 inline const bvh::WideBvh<kGateWidth>* wide_bottom(const Accel* bottom) {
     if (!bottom || typeid(*bottom) != typeid(bvh::WideBvhAccel<kGateWidth>)) return nullptr;
     const auto& wide = static_cast<const bvh::WideBvhAccel<kGateWidth>&>(*bottom);
