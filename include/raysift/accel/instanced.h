@@ -3,8 +3,9 @@
 // interactive ray tracing of dynamic scenes" (PVG 2003) and Embree's and
 // OptiX's TLAS/BLAS: any registered structure as the bottom level of each
 // geometry, a binned SAH BVH (Wald 2007) over the placements' boxes at each
-// group collapsed into 4- or 8-wide nodes with 8-bit child boxes
-// (src/accel/instance/top_level.h), nested to the scene's depth.
+// group collapsed into 8-wide nodes with 8-bit child boxes (float ones in
+// a level that places groups; src/accel/instance/top_level.h), nested to
+// the scene's depth.
 //
 // A ray reaching a placement is carried into its object space by the
 // inverse affine map without renormalising the direction, so t is the same
@@ -121,6 +122,16 @@ private:
     Best trace_ray(Query query, const Ray& ray, float time) const;
     /// Traverses level `group` in its own space; true when an any-hit query is done.
     bool trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base, Best& best) const;
+    /// The mask of records[0, n) (n <= 4) worth trace_record: the ray carried
+    /// into each one's object space meets its geometry's box within [tmin,
+    /// tmax] (four placements in one SSE test), or the record moves or
+    /// places a group (tested there).
+    uint32_t leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const;
+    /// The same for records [first, first + n) (n <= 4) of a level where
+    /// placements move: the moving ones whose box at the ray's time the ray
+    /// meets (the test trace_record makes, four at once), and the still ones.
+    uint32_t moving_candidates(const Level& level, uint32_t first, int n, const bvh::BoxRay& ray, float time,
+                               float tmax) const;
     /// Carries the ray into the object of record `i` of `level` and traces it there; true when an any-hit query is done.
     bool trace_record(const Level& level, uint32_t i, Query query, const Ray& ray, const bvh::BoxRay& box_ray,
                       float time, uint32_t leaf_base, Best& best) const;

@@ -81,6 +81,7 @@ private:
         BBox all;
         for (int j = 0; j < count; ++j) all.extend(tree_.nodes[kids[j]].bbox());
         TopNode& node = out_[index];
+        node.valid = uint8_t((1u << count) - 1);
         for (int a = 0; a < 3; ++a) grid_axis(all.lo[a], all.hi[a], node.origin[a], node.exponent[a]);
         for (int j = 0; j < count; ++j)
             for (int a = 0; a < 3; ++a) {
@@ -114,6 +115,20 @@ std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree) {
     nodes.reserve(tree.nodes.size() / 2 / (kTopWidth - 1) + 2);
     TopCollapser(tree, nodes).run();
     return nodes;
+}
+
+std::vector<bvh::WideNode<kTopWidth>> widen_top(const std::vector<TopNode>& nodes) {
+    constexpr float kInf = std::numeric_limits<float>::infinity();
+    std::vector<bvh::WideNode<kTopWidth>> wide(nodes.size());
+    for (size_t i = 0; i < nodes.size(); ++i)
+        for (int j = 0; j < kTopWidth; ++j) {
+            const TopNode& n = nodes[i];
+            wide[i].child[j].bits = n.child[j];
+            for (int row = 0; row < 6; ++row)
+                wide[i].bounds[row][j] = n.valid >> j & 1 ? dequantise(n.origin[row / 2], n.exponent[row / 2], n.q[row][j])
+                                                          : (row % 2 ? -kInf : kInf);
+        }
+    return wide;
 }
 
 }  // namespace raysift::instance

@@ -1,8 +1,12 @@
 // The traversal of the two-level structure (accel/instanced.h): a ray
-// walks each group's quantised wide top level (top_level.h; Ize's robust
-// slab test), is carried into a placement's object space by its inverse map
-// (interpolated at the ray's time where it moves) and handed to the
-// geometry's own structure. Compiled at every kernel level (docs/isa.md),
+// walks each group's wide top level (top_level.h: quantised planes, or
+// float ones where the level places groups; Ize's robust slab test), tests
+// a leaf's placements four at a time (carried into their spaces against
+// their geometries' boxes, or against their boxes at the ray's time where
+// they move), is carried into each placement that passes by its inverse
+// map (interpolated at the ray's time where it moves), gated by the
+// geometry's cover boxes and handed to the geometry's own structure (a
+// bvh8's traversal inline). Compiled at every kernel level (docs/isa.md),
 // each level installing its copy, so the top level runs 8 lanes wide with
 // AVX2 in a build that dispatches, as in a native one.
 #include <algorithm>
@@ -13,6 +17,97 @@
 #include "raysift/core/ray_time.h"
 
 namespace raysift {
+namespace {
+
+/// A bvh8 bottom's single-ray trace (its trace_serial, WideBvhAccel's
+/// trace_ray) walked inline, on the node ray the gate was tested with.
+template <Query kQuery>
+Hit trace_wide(const bvh::WideBvh<instance::kGateWidth>& tree, const Ray& local,
+               const bvh::detail::NodeRay<instance::kGateWidth, true>& node_ray) {
+    Hit hit;
+    if (!is_traceable(local)) return hit;
+    const LaneRay lane_ray(local);
+    float tmax = local.tmax;
+    bvh::detail::traverse_subtree<instance::kGateWidth, true, kQuery, false>(tree, bvh::ChildRef::inner(0), node_ray,
+                                                                             lane_ray, tmax, hit, CounterSink<false>{});
+    return hit;
+}
+
+}  // namespace
+
+uint32_t InstancedAccel::leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const {
+    // Lanes past n repeat record 0 and are masked out.
+    const Record* rec[4];
+    for (int l = 0; l < 4; ++l) rec[l] = &records[l < n ? l : 0];
+    uint32_t forced = 0;  // moving and group records: their own tests decide
+    for (int l = 0; l < n; ++l) forced |= uint32_t((rec[l]->object & (kGroupBit | kMovingBit)) != 0) << l;
+    // Column k of each map row, one record per lane; the map's arithmetic
+    // as Affine::ray's (no contraction), so the carried ray is its ray.
+    __m128 org[3], inv[3];
+    for (int row = 0; row < 3; ++row) {
+        __m128 c0 = _mm_loadu_ps(rec[0]->to_object.m[row].data()), c1 = _mm_loadu_ps(rec[1]->to_object.m[row].data());
+        __m128 c2 = _mm_loadu_ps(rec[2]->to_object.m[row].data()), c3 = _mm_loadu_ps(rec[3]->to_object.m[row].data());
+        _MM_TRANSPOSE4_PS(c0, c1, c2, c3);
+        const auto times = [](__m128 c, float f) { return _mm_mul_ps(c, _mm_set1_ps(f)); };
+        org[row] = _mm_add_ps(
+            _mm_add_ps(_mm_add_ps(times(c0, ray.org.x), times(c1, ray.org.y)), times(c2, ray.org.z)), c3);
+        const __m128 dir = _mm_add_ps(_mm_add_ps(times(c0, ray.dir.x), times(c1, ray.dir.y)), times(c2, ray.dir.z));
+        inv[row] = _mm_div_ps(_mm_set1_ps(1.0f), dir);
+    }
+    // The geometries' boxes, one per lane (group records read geometry 0's: forced anyway).
+    __m128 lo[4], hi[4];
+    for (int l = 0; l < 4; ++l) {
+        const Gate& g = gates_[rec[l]->object & kGroupBit ? 0 : rec[l]->object & kIndexMask];
+        lo[l] = _mm_load_ps(g.lo), hi[l] = _mm_load_ps(g.hi);
+    }
+    _MM_TRANSPOSE4_PS(lo[0], lo[1], lo[2], lo[3]);
+    _MM_TRANSPOSE4_PS(hi[0], hi[1], hi[2], hi[3]);
+    // Ize's robust slabs, as bvh::detail::intersect_node: the near plane by the sign of 1/dir.
+    __m128 tn = _mm_set1_ps(ray.tmin), tf = _mm_set1_ps(tmax);
+    for (int a = 0; a < 3; ++a) {
+        const __m128 near_plane = _mm_blendv_ps(lo[a], hi[a], inv[a]), far_plane = _mm_blendv_ps(hi[a], lo[a], inv[a]);
+        tn = _mm_max_ps(_mm_mul_ps(_mm_sub_ps(near_plane, org[a]), inv[a]), tn);  // tn when the product is NaN
+        tf = _mm_min_ps(_mm_mul_ps(_mm_sub_ps(far_plane, org[a]), inv[a]), tf);
+    }
+    tf = _mm_add_ps(tf, _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), tf), _mm_set1_ps(bvh::kFarWidening)));
+    const uint32_t met = uint32_t(_mm_movemask_ps(_mm_cmple_ps(tn, tf)));
+    return (met | forced) & ((1u << n) - 1);
+}
+
+uint32_t InstancedAccel::moving_candidates(const Level& level, uint32_t first, int n, const bvh::BoxRay& ray,
+                                           float time, float tmax) const {
+    // Per lane its record's boxes at open and close (lanes past n repeat the first, masked out).
+    __m128 lo0[4], hi0[4], lo1[4], hi1[4];
+    uint32_t still = 0;  // no boxes at the ray's time: trace_record carries them
+    for (int l = 0; l < 4; ++l) {
+        const uint32_t i = first + uint32_t(l < n ? l : 0);
+        still |= uint32_t(!(level.records[i].object & kMovingBit)) << l;
+        const instance::MotionMaps& m = level.motion[i];
+        lo0[l] = _mm_setr_ps(m.open_box.lo.x, m.open_box.lo.y, m.open_box.lo.z, 0.0f);
+        hi0[l] = _mm_setr_ps(m.open_box.hi.x, m.open_box.hi.y, m.open_box.hi.z, 0.0f);
+        lo1[l] = _mm_setr_ps(m.close_box.lo.x, m.close_box.lo.y, m.close_box.lo.z, 0.0f);
+        hi1[l] = _mm_setr_ps(m.close_box.hi.x, m.close_box.hi.y, m.close_box.hi.z, 0.0f);
+    }
+    _MM_TRANSPOSE4_PS(lo0[0], lo0[1], lo0[2], lo0[3]);
+    _MM_TRANSPOSE4_PS(hi0[0], hi0[1], hi0[2], hi0[3]);
+    _MM_TRANSPOSE4_PS(lo1[0], lo1[1], lo1[2], lo1[3]);
+    _MM_TRANSPOSE4_PS(hi1[0], hi1[1], hi1[2], hi1[3]);
+    // instance::meets_box_at, lane-parallel: the box at the ray's time (the
+    // same products and sums), then the robust slab test on the parent's ray.
+    const __m128 s = _mm_set1_ps(1.0f - time), t = _mm_set1_ps(time);
+    __m128 tn = _mm_set1_ps(ray.tmin), tf = _mm_set1_ps(tmax);
+    for (int a = 0; a < 3; ++a) {
+        const __m128 lo = _mm_add_ps(_mm_mul_ps(lo0[a], s), _mm_mul_ps(lo1[a], t));
+        const __m128 hi = _mm_add_ps(_mm_mul_ps(hi0[a], s), _mm_mul_ps(hi1[a], t));
+        const __m128 org = _mm_set1_ps(ray.org[a]), inv = _mm_set1_ps(ray.inv_dir[a]);
+        const __m128 near_plane = ray.near_hi[a] ? hi : lo, far_plane = ray.near_hi[a] ? lo : hi;
+        tn = _mm_max_ps(_mm_mul_ps(_mm_sub_ps(near_plane, org), inv), tn);  // tn when the product is NaN
+        tf = _mm_min_ps(_mm_mul_ps(_mm_sub_ps(far_plane, org), inv), tf);
+    }
+    tf = _mm_add_ps(tf, _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), tf), _mm_set1_ps(bvh::kFarWidening)));
+    const uint32_t met = uint32_t(_mm_movemask_ps(_mm_cmple_ps(tn, tf)));
+    return (met | still) & ((1u << n) - 1);
+}
 
 bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, const Ray& ray,
                                   const bvh::BoxRay& box_ray, float time, uint32_t leaf_base, Best& best) const {
@@ -30,11 +125,16 @@ bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, c
     const uint32_t inst = leaf_base + rec.leaf_offset;
     const uint32_t object = rec.object & kIndexMask;
     if (rec.object & kGroupBit) return trace_level(object, query, local, time, inst, best);
+    const Gate& gate = gates_[object];
     const bvh::detail::NodeRay<instance::kGateWidth, true> gate_ray(local);
     alignas(32) float tnear[instance::kGateWidth];
-    if (!bvh::detail::intersect_node(gates_[object].node, gate_ray, local.tmax, tnear)) return false;
+    if (!bvh::detail::intersect_node(gate.node, gate_ray, local.tmax, tnear)) return false;
     Hit h;
-    bottoms_[object]->trace_serial(query, {&local, 1}, {&h, 1});
+    if (gate.tree)
+        h = query == Query::closest ? trace_wide<Query::closest>(*gate.tree, local, gate_ray)
+                                    : trace_wide<Query::any>(*gate.tree, local, gate_ray);
+    else
+        bottoms_[object]->trace_serial(query, {&local, 1}, {&h, 1});
     if (!h.is_hit() || (query == Query::closest && !instance::instance_precedes(h.t, inst, h.prim, best.hit, best.ids)))
         return false;
     best = {h, {inst, object}};
@@ -44,31 +144,36 @@ bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, c
 bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, float time, uint32_t leaf_base,
                                  Best& best) const {
     const Level& level = levels_[group];
-    if (level.nodes.empty()) return false;
+    // A ray carried to infinite or NaN terms stays so below (and finds no
+    // hit there); it is stopped here, before it meets a float-plane node's
+    // unused slot, which only finite terms miss.
+    if (level.empty() || !is_traceable(ray)) return false;
     const instance::TopRay top_ray(ray);
-    const instance::TopNode* nodes = level.nodes.data();
+    const bool full = !level.full.empty();
     bvh::detail::StackEntry stack[bvh::detail::kStackSize];
     int sp = 0;
     uint32_t cur = 0;  // the root
     while (true) {
         if (!instance::TopRef::is_leaf(cur)) {
-            const instance::TopNode& node = nodes[cur];
             alignas(32) float tnear[instance::kTopWidth];
-            uint32_t mask = instance::intersect_top_node(node, top_ray, best.hit.t, tnear);
+            const uint32_t node = cur;
+            uint32_t mask = full ? bvh::detail::intersect_node(level.full[node], top_ray, best.hit.t, tnear)
+                                 : instance::intersect_top_node(level.nodes[node], top_ray, best.hit.t, tnear);
+            const auto child = [&](int j) { return full ? level.full[node].child[j].bits : level.nodes[node].child[j]; };
             if (mask) {
                 const int first = std::countr_zero(mask);
                 mask &= mask - 1;
                 if (!mask) {
-                    cur = node.child[first];
+                    cur = child(first);
                     continue;
                 }
                 // Closest hit: the nearest child descended first, the farthest deepest
                 // on the stack (insertion sort); any hit: in slot order.
                 const int base = sp;
-                stack[sp++] = {node.child[first], tnear[first]};
+                stack[sp++] = {child(first), tnear[first]};
                 for (; mask; mask &= mask - 1) {
                     const int j = std::countr_zero(mask);
-                    const bvh::detail::StackEntry e{node.child[j], tnear[j]};
+                    const bvh::detail::StackEntry e{child(j), tnear[j]};
                     int k = sp++;
                     if (query == Query::closest)
                         for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
@@ -78,9 +183,23 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
                 continue;
             }
         } else {
-            const uint32_t end = instance::TopRef::first(cur) + instance::TopRef::count(cur);
-            for (uint32_t i = instance::TopRef::first(cur); i < end; ++i)
-                if (trace_record(level, i, query, ray, top_ray.box, time, leaf_base, best)) return true;
+            const uint32_t first = instance::TopRef::first(cur), end = first + instance::TopRef::count(cur);
+            // A lone placement is entered directly; the others of a leaf pass
+            // leaf_candidates (or moving_candidates where placements move) first.
+            if (end - first == 1) {
+                if (trace_record(level, first, query, ray, top_ray.box, time, leaf_base, best)) return true;
+            } else {
+                for (uint32_t i = first; i < end; i += 4) {
+                    const int n = int(std::min(end - i, 4u));
+                    uint32_t m = level.motion.empty()
+                                     ? leaf_candidates(&level.records[i], n, ray, best.hit.t)
+                                     : moving_candidates(level, i, n, top_ray.box, time, best.hit.t);
+                    for (; m; m &= m - 1)
+                        if (trace_record(level, i + std::countr_zero(m), query, ray, top_ray.box, time, leaf_base,
+                                         best))
+                            return true;
+                }
+            }
         }
         while (sp > 0 && stack[sp - 1].tnear > best.hit.t) --sp;
         if (sp == 0) return false;
