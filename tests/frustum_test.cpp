@@ -157,6 +157,24 @@ TEST(Frustum, RaysWithZeroDirectionComponentsMatchSingleRays) {
     expect_frustum_matches(s, rays, "zero components");
 }
 
+TEST(Frustum, CoherentGroupsAcrossTheWatertightAxisMatchSingleRays) {
+    // Tiles of 256 rays within a few degrees of a diagonal (|dir.x| = |dir.z|,
+    // or |dir.x| = |dir.y| = |dir.z|): one octant and one coherent group, but
+    // the watertight test's axis permutation differs between its rays, so the
+    // group's leaf batches hold only some of them. Dense small triangles put
+    // many rays of several lane packets into the same leaves.
+    const Scene s = test::random_triangles(test::scaled(4000), 23, -1, 1, 0.1f);
+    std::vector<Ray> rays;
+    for (const Vec3 axis : {Vec3{1, 0.2f, 1}, Vec3{-1, 1, -1}, Vec3{0.3f, -1, 1}})
+        for (int tile = 0; tile < 4; ++tile)
+            for (int i = 0; i < 16; ++i)
+                for (int j = 0; j < 16; ++j) {
+                    const Vec3 d = axis + Vec3{(i - 7.5f) * 0.004f, (j - 7.5f) * 0.004f, (i - j) * 0.002f};
+                    rays.push_back({axis * -3.0f + Vec3{0.1f * tile, -0.1f * tile, 0.05f * tile}, 0.0f, d});
+                }
+    expect_frustum_matches(s, rays, "diagonal groups");
+}
+
 TEST(Frustum, ShadowRaysFromSurfacePointsToOneLightMatchSingleRays) {
     const Scene s = load_scene("builtin:teapot-stadium");
     expect_frustum_matches(s, shadow_rays(s, tiled_rays(s, 96)), "shadow rays");

@@ -5,9 +5,12 @@
 
 #include <algorithm>
 #include <bit>
+#include <immintrin.h>
 #include <cmath>
+#include <new>
 
 #include "accel/frustum_groups.h"
+#include "packet_kernels.h"
 #include "packet_traversal.h"
 #include "wide_kernels.h"
 
@@ -89,6 +92,365 @@ uint32_t cull_node(const WideNode<N>& node, const RayInterval& f, const Rows& ro
         return mask & occupied;
     }
 }
+
+#if defined(__AVX2__)
+
+/// A lane packet of a large packet whose only rays still entering a subtree
+/// are at most this many goes on with single-ray traversal of those rays.
+constexpr int kSingleRayLanes = 2;
+/// A leaf is tested triangle by triangle against a batch of the rays that
+/// enter it when the batch has at least this many; fewer go one by one.
+constexpr int kPacketLeafLanes = 3;
+
+/// A child box for the rays of one octant: per axis its near and far plane.
+struct OctantBox {
+    float near[3], far[3];
+};
+
+/// The large-packet traversal (Wald, Boulos and Shirley 2007; Overbeck et
+/// al. 2008): the whole group walks the tree with one stack whose entries
+/// carry the range [first, last] of lane packets still active there. A
+/// node's children are culled by the frustum of that range (the group's,
+/// or the one packet's), pushed with the range, and when popped narrowed
+/// by the first- and last-active search: the packets of the range are
+/// tested in SIMD, from each end, against the box with the robust slab
+/// test of every ray, until one has a ray that enters before its current
+/// hit distance. Nothing below is tested for the packets outside. At a
+/// leaf the rays that enter it, from all the packets of the range, are
+/// gathered into batches of K lanes for the lane triangle kernel. The
+/// packets' lanes (origins, reciprocals, windows, the watertight shear) and
+/// frusta are set up once per group.
+template <int N, Query kQuery>
+class LargePacketTraversal {
+    static constexpr int K = kPacketWidth;
+    static constexpr int kMaxLanePackets = int(Accel::kChunk) / K;
+    using V = simd::F<K>;
+
+    struct LanePacket {
+        alignas(64) float org[3][K];
+        alignas(64) float dir[3][K];
+        alignas(64) float inv[3][K];
+        alignas(64) float tmin[K];
+        alignas(64) float tmax[K];  ///< the current hit distance of each lane (-inf past the group's end)
+    };
+
+    struct Entry {
+        uint32_t ref;
+        uint8_t first, last;  ///< the lane packets that may still enter it
+        OctantBox box;
+    };
+
+public:
+    LargePacketTraversal(const WideBvh<N>& bvh, const Ray* rays, Hit* hits, int count)
+        : bvh_(bvh),
+          rays_(rays),
+          hits_(hits),
+          count_(count),
+          packets_((count + K - 1) / K),
+          rows_(direction_octant(rays[0].dir)) {
+        for (int p = 0; p < packets_; ++p) {
+            load_packet(p);
+            group_.merge(lane_frusta_[p]);
+        }
+        group_.finish();
+        PacketLaneRays<K>& t = batch_.tri;
+        t.shear = {V{}, V{}, V{}};
+        std::fill(&t.org[0][0], &t.org[0][0] + 3 * K, 0.0f);
+    }
+
+    /// Traces the group; false (and nothing traced) where its directions
+    /// spread wider than acos(kMinCosine) from their mean: its frustum would
+    /// cull too little to pay for itself.
+    bool run() {
+        if (!directions_agree()) return false;
+        int sp = 0;
+        visit_inner(ChildRef::inner(0), 0, packets_ - 1, sp);
+        while (sp > 0) {
+            const Entry e = stack_[--sp];
+            int first = e.first, last = e.last;
+            uint32_t first_lanes = 0, last_lanes = 0;
+            for (; first <= last && !(first_lanes = enter(e.box, first)); ++first) {}
+            if (first > last) continue;
+            last_lanes = first_lanes;
+            if (last > first)
+                for (; last > first && !(last_lanes = enter(e.box, last)); --last) {}
+            if (last == first) last_lanes = first_lanes;
+            const ChildRef c{e.ref};
+            if (c.is_leaf()) {
+                visit_leaf(c, e.box, first, last, first_lanes, last_lanes);
+                if (kQuery == Query::any && !any_alive()) break;
+            } else if (first == last && std::popcount(first_lanes) <= kSingleRayLanes) {
+                trace_singles(c, first, first_lanes);
+            } else {
+                visit_inner(c, first, last, sp);
+            }
+        }
+        return true;
+    }
+
+private:
+    /// Packet p's lanes and frustum; lanes past the group's end repeat its
+    /// first ray (so the frustum holds), with a window that enters nothing.
+    void load_packet(int p) {
+        LanePacket& lp = lanes_[p];
+        const int base = p * K, n = std::min(K, count_ - base);
+        for (int l = 0; l < K; ++l) {
+            const Ray& r = rays_[base + (l < n ? l : 0)];
+            for (int a = 0; a < 3; ++a) lp.org[a][l] = r.org[a], lp.dir[a][l] = r.dir[a];
+            lp.tmin[l] = r.tmin;
+            lp.tmax[l] = l < n ? r.tmax : -INFINITY;
+        }
+        RayInterval& f = lane_frusta_[p];
+        f.tmin_lo = reduce_min(simd::load<K>(lp.tmin));
+        for (int a = 0; a < 3; ++a) {
+            const V o = simd::load<K>(lp.org[a]), d = simd::load<K>(lp.dir[a]);
+            f.org_lo[a] = reduce_min(o), f.org_hi[a] = -reduce_min(-o);
+            f.dir_lo[a] = reduce_min(d), f.dir_hi[a] = -reduce_min(-d);
+        }
+        f.finish();
+        for (int a = 0; a < 3; ++a) simd::store<K>(lp.inv[a], 1.0f / simd::load<K>(lp.dir[a]));
+        alive_[p] = n == K ? simd::kAll<K> : (1u << n) - 1;
+        new (&tri_[p]) PacketLaneRays<K>(alive_[p], lp.org, lp.dir);
+        PacketLaneRays<K>& b = batch_.tri;
+        if (p == 0) b.kx = tri_[0].kx, b.ky = tri_[0].ky, b.kz = tri_[0].kz;  // the group's permutation
+        const bool same = tri_[p].kx == b.kx && tri_[p].ky == b.ky && tri_[p].kz == b.kz;
+        shared_lanes_[p] = same ? tri_[p].lanes : 0;
+        made_[p] = 0;
+        tmax_hi_[p] = max_tmax(p);
+    }
+
+    /// The lanes of packet p still looking for hits that enter `box` before
+    /// their current hit distance: ray_box.h's robust slab test per lane.
+    uint32_t enter(const OctantBox& box, int p) const {
+        const LanePacket& lp = lanes_[p];
+        V tn = simd::load<K>(lp.tmin), tf = simd::load<K>(lp.tmax);
+        for (int a = 0; a < 3; ++a) {
+            const V org = simd::load<K>(lp.org[a]), inv = simd::load<K>(lp.inv[a]);
+            const V n = (box.near[a] - org) * inv, f = (box.far[a] - org) * inv;
+            tn = max_ps(n, tn);
+            tf = min_ps(f, tf);
+        }
+        const V magnitude = V(simd::I<K>(tf) & 0x7FFFFFFF);
+        tf = tf + magnitude * kFarWidening;
+        return simd::bits<K>(tn <= tf) & alive_[p];
+    }
+
+    /// Whether every direction lies within acos(kMinCosine) of the mean
+    /// (the sum of the directions): GroupTraversal::directions_agree, lane-parallel.
+    bool directions_agree() const {
+        V sum[3] = {};
+        for (int p = 0; p < packets_; ++p)
+            for (int a = 0; a < 3; ++a) sum[a] += simd::load<K>(lanes_[p].dir[a]);  // past the end: the first ray again
+        float mean[3];
+        for (int a = 0; a < 3; ++a) mean[a] = reduce_sum(sum[a]);
+        const float bound = kMinCosine * kMinCosine * (mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]);
+        for (int p = 0; p < packets_; ++p) {
+            const LanePacket& lp = lanes_[p];
+            V d = {}, len = {};
+            for (int a = 0; a < 3; ++a) {
+                const V c = simd::load<K>(lp.dir[a]);
+                d += c * mean[a];
+                len += c * c;
+            }
+            if (simd::bits<K>(d * d >= bound * len) != simd::kAll<K>) return false;
+        }
+        return true;
+    }
+
+    static float reduce_min(V v) {
+        float m = v[0];
+        for (int l = 1; l < K; ++l) m = std::min(m, v[l]);
+        return m;
+    }
+    static float reduce_sum(V v) {
+        float s = 0;
+        for (int l = 0; l < K; ++l) s += v[l];
+        return s;
+    }
+
+    /// maxps and minps: b where either is NaN, so a NaN distance is ignored, as in ray_box.h.
+    static V max_ps(V a, V b) {
+#if defined(__AVX512F__)
+        if constexpr (K == 16) return V(_mm512_maskz_max_ps(__mmask16(0xFFFF), __m512(a), __m512(b)));
+#endif
+        if constexpr (K == 8) return V(_mm256_max_ps(__m256(a), __m256(b)));
+        return simd::select<K>(a > b, a, b);
+    }
+    static V min_ps(V a, V b) {
+#if defined(__AVX512F__)
+        if constexpr (K == 16) return V(_mm512_maskz_min_ps(__mmask16(0xFFFF), __m512(a), __m512(b)));
+#endif
+        if constexpr (K == 8) return V(_mm256_min_ps(__m256(a), __m256(b)));
+        return simd::select<K>(a < b, a, b);
+    }
+
+    /// Pushes the children of node `c` that the frustum of packets [first,
+    /// last] may enter, the nearest (by the frustum's entry bound) on top.
+    void visit_inner(ChildRef c, int first, int last, int& sp) {
+        WideNode<N> expanded;
+        const WideNode<N>& node = bvh_.full_node(c.node(), expanded);
+        alignas(32) float tnear[N];
+        const RayInterval& f = first == last ? lane_frusta_[first] : group_;
+        uint32_t mask = cull_node(node, f, rows_, first == last ? tmax_hi_[first] : tmax_over(first, last), tnear);
+        const int base = sp;
+        for (; mask; mask &= mask - 1) {
+            const int j = std::countr_zero(mask);
+            Entry e;
+            e.ref = node.child[j].bits;
+            e.first = uint8_t(first), e.last = uint8_t(last);
+            for (int a = 0; a < 3; ++a) {
+                e.box.near[a] = node.bounds[rows_.near_row[a]][j];
+                e.box.far[a] = node.bounds[rows_.far_row[a]][j];
+            }
+            detail::prefetch_child(bvh_, node.child[j]);
+            int k = sp++;
+            if constexpr (kQuery == Query::closest)  // insertion sort: farthest deepest
+                for (; k > base && entry_tnear_[k - 1] < tnear[j]; --k) {
+                    stack_[k] = stack_[k - 1];
+                    entry_tnear_[k] = entry_tnear_[k - 1];
+                }
+            stack_[k] = e;
+            entry_tnear_[k] = tnear[j];
+        }
+    }
+
+    /// Every ray of packets [first, last] that enters the leaf against its
+    /// triangles. The rays that share the group's watertight permutation
+    /// (the first packet's) are gathered from all the packets into batches
+    /// of K lanes for the lane kernel, so a leaf that 12 rays of 4 packets
+    /// enter costs one test per triangle, not four; the others (and a batch
+    /// of fewer than kPacketLeafLanes) run the single-ray kernel.
+    void visit_leaf(ChildRef c, const OctantBox& box, int first, int last, uint32_t first_lanes,
+                    uint32_t last_lanes) {
+        int n = 0;
+        for (int p = first; p <= last; ++p) {
+            const uint32_t lanes = p == first ? first_lanes : p == last ? last_lanes : enter(box, p);
+            if (!lanes) continue;
+            const uint32_t shared = lanes & shared_lanes_[p];
+            for (uint32_t m = lanes & ~shared; m; m &= m - 1) intersect_single(c, p * K + std::countr_zero(m));
+            for (uint32_t m = shared; m; m &= m - 1) {
+                gather(n, p, std::countr_zero(m));
+                if (++n == K) flush(c, n), n = 0;
+            }
+        }
+        if (n) flush(c, n);
+    }
+
+    /// Batch lane b takes ray l of packet p.
+    void gather(int b, int p, int l) {
+        const PacketLaneRays<K>& t = tri_[p];
+        for (int k = 0; k < 3; ++k) batch_.tri.org[k][b] = t.org[k][l];
+        batch_.tri.shear.sx[b] = t.shear.sx[l];
+        batch_.tri.shear.sy[b] = t.shear.sy[l];
+        batch_.tri.shear.sz[b] = t.shear.sz[l];
+        batch_.tmin[b] = lanes_[p].tmin[l];
+        batch_.tmax[b] = lanes_[p].tmax[l];
+        batch_.hits[b].prim = hits_[p * K + l].prim;
+        batch_.ray[b] = uint16_t(p * K + l);
+    }
+
+    /// The n gathered rays against the leaf; their new hits go back to their packets.
+    void flush(ChildRef c, int n) {
+        if (n < kPacketLeafLanes) {
+            for (int b = 0; b < n; ++b) intersect_single(c, batch_.ray[b]);
+            return;
+        }
+        const uint32_t found = detail::intersect_leaf_lanes<N, K, kQuery>(bvh_, c, batch_.tri, batch_.tmin,
+                                                                         batch_.tmax, batch_.hits, (1u << n) - 1);
+        for (uint32_t m = found; m; m &= m - 1) {
+            const int b = std::countr_zero(m), i = batch_.ray[b];
+            took_hit(i, batch_.hits[b]);
+        }
+    }
+
+    /// Ray i against the leaf with the single-ray kernel.
+    void intersect_single(ChildRef c, int i) {
+        const int p = i / K, l = i % K;
+        Hit best{lanes_[p].tmax[l], hits_[i].prim, hits_[i].u, hits_[i].v};
+        if (detail::intersect_leaf<N, true, kQuery, false>(bvh_, c, lane_ray(p, l), lanes_[p].tmin[l], best,
+                                                           CounterSink<false>{}))
+            took_hit(i, best);
+    }
+
+    /// Ray i's new hit: its distance bounds the ray from now on (any-hit: the ray is done).
+    void took_hit(int i, const Hit& h) {
+        const int p = i / K, l = i % K;
+        hits_[i] = h;
+        lanes_[p].tmax[l] = h.t;
+        if constexpr (kQuery == Query::any) alive_[p] &= ~(1u << l);
+        tmax_hi_[p] = max_tmax(p);
+    }
+
+    /// The lanes of packet p finish the subtree under c as single rays.
+    void trace_singles(ChildRef c, int p, uint32_t lanes) {
+        LanePacket& lp = lanes_[p];
+        for (; lanes; lanes &= lanes - 1) {
+            const int l = std::countr_zero(lanes), i = p * K + l;
+            const detail::NodeRay<N, true> node_ray(rays_[i]);
+            if (detail::traverse_subtree<N, true, kQuery, false>(bvh_, c, node_ray, lane_ray(p, l), lp.tmax[l],
+                                                                 hits_[i], CounterSink<false>{}) &&
+                kQuery == Query::any)
+                alive_[p] &= ~(1u << l);
+        }
+        tmax_hi_[p] = max_tmax(p);
+    }
+
+    /// Ray l of packet p as the single-ray triangle test's ray, made when first needed.
+    const LaneRay& lane_ray(int p, int l) {
+        if (!((made_[p] >> l) & 1)) {
+            new (lane_rays_[p * K + l]) LaneRay(rays_[p * K + l]);
+            made_[p] |= 1u << l;
+        }
+        return *std::launder(reinterpret_cast<const LaneRay*>(lane_rays_[p * K + l]));
+    }
+
+    /// The largest current hit distance of packet p's active rays.
+    float max_tmax(int p) const {
+        float t = -INFINITY;
+        for (uint32_t m = alive_[p]; m; m &= m - 1) t = std::max(t, lanes_[p].tmax[std::countr_zero(m)]);
+        return t;
+    }
+
+    float tmax_over(int first, int last) const {
+        float t = -INFINITY;
+        for (int p = first; p <= last; ++p) t = std::max(t, tmax_hi_[p]);
+        return t;
+    }
+
+    bool any_alive() const {
+        uint32_t any = 0;
+        for (int p = 0; p < packets_; ++p) any |= alive_[p];
+        return any != 0;
+    }
+
+    const WideBvh<N>& bvh_;
+    const Ray* rays_;
+    Hit* hits_;
+    int count_, packets_;
+    Rows rows_;
+    RayInterval group_;                         ///< the group's frustum
+    RayInterval lane_frusta_[kMaxLanePackets];  ///< each packet's
+    LanePacket lanes_[kMaxLanePackets];
+    uint32_t alive_[kMaxLanePackets];  ///< rays still looking for hits (any-hit: not yet occluded)
+    float tmax_hi_[kMaxLanePackets];
+    uint32_t made_[kMaxLanePackets];  ///< lanes whose LaneRay is made
+    union {  // made in place: no constructor runs for the whole array
+        PacketLaneRays<K> tri_[kMaxLanePackets];
+    };
+    uint32_t shared_lanes_[kMaxLanePackets];  ///< lanes with the group's watertight permutation
+    /// The rays gathered for one lane-kernel test of a leaf, and where they came from.
+    struct Batch {
+        PacketLaneRays<K> tri{0, nullptr, nullptr};
+        alignas(64) float tmin[K] = {}, tmax[K] = {};
+        Hit hits[K];
+        uint16_t ray[K] = {};
+    } batch_;
+    alignas(LaneRay) unsigned char lane_rays_[Accel::kChunk][sizeof(LaneRay)];
+    Entry stack_[detail::kStackSize];
+    float entry_tnear_[detail::kStackSize];
+};
+
+#endif  // __AVX2__
 
 /// One octant's group of traceable rays through the tree.
 template <int N, Query kQuery, bool kCount>
@@ -246,7 +608,18 @@ void trace_frustum(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays
         return;
     }
     for_each_octant_group(rays, hits, counters, [&](std::span<const Ray> r, std::span<Hit> h, TraversalCounters* c) {
-        dispatch_kernel(query, c, [&]<Query kQ, bool kC>() { GroupTraversal<N, kQ, kC>(bvh, r, h, c).run(); });
+        dispatch_kernel(query, c, [&]<Query kQ, bool kC>() {
+#if defined(__AVX2__)
+            if constexpr (!kC) {
+                if (LargePacketTraversal<N, kQ>(bvh, r.data(), h.data(), int(r.size())).run()) return;
+                for (size_t i = 0; i < r.size(); i += kPacketWidth)  // a spread group: packets from the root
+                    resume_packet<N>(bvh, kQ, ChildRef::inner(0), r.data() + i,
+                                     int(std::min<size_t>(kPacketWidth, r.size() - i)), h.data() + i);
+                return;
+            }
+#endif
+            GroupTraversal<N, kQ, kC>(bvh, r, h, c).run();
+        });
     });
 }
 

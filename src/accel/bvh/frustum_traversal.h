@@ -7,20 +7,29 @@
 // Ramamoorthi and Mark, "Large Ray Packets for Real-Time Whitted Ray
 // Tracing" (2008).
 //
-// Each octant's rays form a group, cut into packets of consecutive rays (8,
-// or 16 with AVX-512). The group descends from the root by its interval
-// frustum alone (frustum_groups.h), one SIMD test per node, while the
-// frustum enters a single inner child: MLRTA's entry point, here the
-// deepest node above which every ray of the group follows one path. From
-// there each packet whose own frustum enters some child of the entry node
-// (a first-active test at packet level) resumes the packet traversal of
-// packet_traversal.h, or single rays where no packet kernel is compiled. A
-// group whose directions spread wider than about 8 degrees (diffuse
-// bounces) skips the descent: its frustum would cull nothing.
+// Each octant's rays form a group, cut into lane packets of consecutive rays
+// (16 with AVX-512, 8 with AVX2), whose origins, reciprocal directions,
+// windows and watertight shears are set up once. With AVX2 the whole group
+// walks the tree with one stack (the large packet of Wald et al. and
+// Overbeck et al.): a node's children are culled by the interval frustum
+// (frustum_groups.h) of the lane packets still active there, and a popped
+// entry's range of packets [first, last] is narrowed by the first- and
+// last-active search, each packet's rays tested in SIMD with the robust slab
+// test. At a leaf, the entering rays of all the packets are gathered into
+// full lane batches for the triangle kernel. A lane packet left alone with
+// at most two entering rays goes on with single rays. A group whose
+// directions spread wider than about 8 degrees (diffuse bounces) runs its
+// packets from the root (packet_traversal.h): its frustum would cull nothing.
 //
-// The frustum only culls, conservatively; leaves are tested by the packet
-// and single-ray kernels, so the hits are those of single-ray traversal
-// from the root.
+// Without AVX2 (the x86-64-v2 build), and for counted traversal, the group
+// descends from the root by its frustum alone, one SIMD test per node,
+// while the frustum enters a single inner child (MLRTA's entry point); from
+// there each packet whose own frustum enters some child of the entry node
+// resumes the packet traversal, or single rays.
+//
+// The frustum only culls, conservatively, and every ray's triangles are
+// tested by the lane kernels of the single-ray test, so the hits are those
+// of single-ray traversal from the root.
 //
 // Counted traversal (counters not null) counts each node of the descent
 // once for every active ray of the group, and finishes the packets with
