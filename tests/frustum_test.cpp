@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "accel/frustum_groups.h"
 #include "accel/kdtree/frustum.h"
 #include "accel/kdtree/kdtree.h"
 #include "adversarial_scenes.h"
@@ -178,6 +179,21 @@ TEST(Frustum, CoherentGroupsAcrossTheWatertightAxisMatchSingleRays) {
 TEST(Frustum, ShadowRaysFromSurfacePointsToOneLightMatchSingleRays) {
     const Scene s = load_scene("builtin:teapot-stadium");
     expect_frustum_matches(s, shadow_rays(s, tiled_rays(s, 96)), "shadow rays");
+}
+
+TEST(Frustum, OctantSortAgreesWithIsTraceableOnEveryKindOfFloat) {
+    const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+    const float values[] = {0.0f, -0.0f, 1.0f, -2.5f, 1e-40f, -1e-40f, std::numeric_limits<float>::max(),
+                            -std::numeric_limits<float>::max(), inf, -inf, nan};
+    std::mt19937 rng(29);
+    std::uniform_int_distribution<int> pick(0, int(std::size(values)) - 1);
+    for (int i = 0; i < 20000; ++i) {
+        Ray r;
+        float* f[8] = {&r.org.x, &r.org.y, &r.org.z, &r.tmin, &r.dir.x, &r.dir.y, &r.dir.z, &r.tmax};
+        for (float* x : f) *x = values[pick(rng)];
+        const int expected = is_traceable(r) ? direction_octant(r.dir) : 8;
+        ASSERT_EQ(octant_or_untraceable(r), expected) << i;
+    }
 }
 
 TEST(Frustum, UntraceableRaysMissAndLeaveTheOthersExact) {

@@ -14,9 +14,13 @@
 // bounds say nothing about it, which is conservative.
 #pragma once
 
+#include <immintrin.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <span>
 
 #include "raysift/accel/accel.h"
@@ -29,6 +33,30 @@ namespace raysift {
 /// (-0 included, as 1/-0 = -inf, which is how traversal picks near planes).
 inline int direction_octant(const Vec3& d) {
     return int(std::signbit(d.x)) | int(std::signbit(d.y)) << 1 | int(std::signbit(d.z)) << 2;
+}
+
+/// direction_octant(r.dir), or 8 where the ray is not traceable: is_traceable's
+/// tests without branches (a chunk's rays are sorted by it). With AVX, the
+/// 32-byte ray (org, tmin, dir, tmax) as one 8-lane vector.
+inline int octant_or_untraceable(const Ray& r) {
+#if defined(__AVX2__)
+    static_assert(sizeof(Ray) == 8 * sizeof(float) && offsetof(Ray, dir) == 4 * sizeof(float));
+    const __m256 v = _mm256_loadu_ps(&r.org.x);
+    const float big = std::numeric_limits<float>::max();
+    // Lanes 0-6 finite, tmax (lane 7) not NaN: |lane| <= limit is false for NaN.
+    const __m256 limit = _mm256_setr_ps(big, big, big, big, big, big, big, INFINITY);
+    const __m256 magnitude = _mm256_andnot_ps(_mm256_set1_ps(-0.0f), v);
+    const int finite = _mm256_movemask_ps(_mm256_cmp_ps(magnitude, limit, _CMP_LE_OQ));
+    const int nonzero_dir = (_mm256_movemask_ps(_mm256_cmp_ps(v, _mm256_setzero_ps(), _CMP_NEQ_OQ)) >> 4) & 7;
+    const bool ok = (finite == 0xFF) & (nonzero_dir != 0) & (r.tmin <= r.tmax);
+    return ok ? (_mm256_movemask_ps(v) >> 4) & 7 : 8;  // the sign bits of dir
+#else
+    const auto finite = [](float f) { return std::fabs(f) <= std::numeric_limits<float>::max(); };  // not inf, not NaN
+    const bool ok = finite(r.org.x) & finite(r.org.y) & finite(r.org.z) & finite(r.dir.x) & finite(r.dir.y) &
+                    finite(r.dir.z) & ((r.dir.x != 0.0f) | (r.dir.y != 0.0f) | (r.dir.z != 0.0f)) & finite(r.tmin) &
+                    !std::isnan(r.tmax) & (r.tmin <= r.tmax);
+    return ok ? direction_octant(r.dir) : 8;
+#endif
 }
 
 /// Interval bounds over a group of rays of one octant: add() the rays (or
@@ -91,7 +119,7 @@ void for_each_octant_group(std::span<const Ray> rays, std::span<Hit> hits, Trave
     uint8_t octant[Accel::kChunk];
     uint16_t start[10] = {};
     for (size_t i = 0; i < n; ++i) {
-        octant[i] = uint8_t(is_traceable(rays[i]) ? direction_octant(rays[i].dir) : 8);
+        octant[i] = uint8_t(octant_or_untraceable(rays[i]));
         ++start[octant[i] + 1];
     }
     if (start[octant[0] + 1] == n && octant[0] < 8) {
