@@ -236,13 +236,14 @@ private:
     }
 
     /// Whether every direction lies within acos(kMinCosine) of the mean
-    /// (the sum of the directions): GroupTraversal::directions_agree, lane-parallel.
-    bool directions_agree() const {
+    /// (the sum of the directions, kept for order_key):
+    /// GroupTraversal::directions_agree, lane-parallel.
+    bool directions_agree() {
         V sum[3] = {};
         for (int p = 0; p < packets_; ++p)
             for (int a = 0; a < 3; ++a) sum[a] += simd::load<K>(lanes_[p].dir[a]);  // past the end: the first ray again
-        float mean[3];
-        for (int a = 0; a < 3; ++a) mean[a] = reduce_sum(sum[a]);
+        const float* mean = mean_dir_;
+        for (int a = 0; a < 3; ++a) mean_dir_[a] = reduce_sum(sum[a]);
         const float bound = kMinCosine * kMinCosine * (mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]);
         for (int p = 0; p < packets_; ++p) {
             const LanePacket& lp = lanes_[p];
@@ -285,7 +286,7 @@ private:
     }
 
     /// Pushes the children of node `c` that the frustum of packets [first,
-    /// last] may enter, the nearest (by the frustum's entry bound) on top.
+    /// last] may enter, the nearest (order_key) on top.
     void visit_inner(ChildRef c, int first, int last, int& sp) {
         WideNode<N> expanded;
         const WideNode<N>& node = bvh_.full_node(c.node(), expanded);
@@ -304,14 +305,24 @@ private:
             }
             detail::prefetch_child(bvh_, node.child[j]);
             int k = sp++;
-            if constexpr (kQuery == Query::closest)  // insertion sort: farthest deepest
-                for (; k > base && entry_tnear_[k - 1] < tnear[j]; --k) {
+            if constexpr (kQuery == Query::closest) {  // insertion sort: farthest deepest
+                const float key = order_key(node, j);
+                for (; k > base && entry_key_[k - 1] < key; --k) {
                     stack_[k] = stack_[k - 1];
-                    entry_tnear_[k] = entry_tnear_[k - 1];
+                    entry_key_[k] = entry_key_[k - 1];
                 }
+                entry_key_[k] = key;
+            }
             stack_[k] = e;
-            entry_tnear_[k] = tnear[j];
         }
+    }
+
+    /// Where child j's box lies along the group's mean direction (twice its
+    /// centre, projected; packet_traversal.cpp's order): smaller is nearer.
+    float order_key(const WideNode<N>& node, int j) const {
+        float key = 0;
+        for (int a = 0; a < 3; ++a) key += (node.bounds[2 * a][j] + node.bounds[2 * a + 1][j]) * mean_dir_[a];
+        return key;
     }
 
     /// Every ray of packets [first, last] that enters the leaf against its
@@ -428,6 +439,7 @@ private:
     Hit* hits_;
     int count_, packets_;
     Rows rows_;
+    float mean_dir_[3] = {};  ///< the sum of the group's directions
     RayInterval group_;                         ///< the group's frustum
     RayInterval lane_frusta_[kMaxLanePackets];  ///< each packet's
     LanePacket lanes_[kMaxLanePackets];
@@ -447,7 +459,7 @@ private:
     } batch_;
     alignas(LaneRay) unsigned char lane_rays_[Accel::kChunk][sizeof(LaneRay)];
     Entry stack_[detail::kStackSize];
-    float entry_tnear_[detail::kStackSize];
+    float entry_key_[detail::kStackSize];  ///< the entries' order_key (closest hit)
 };
 
 #endif  // __AVX2__
@@ -518,7 +530,7 @@ private:
     /// Whether every direction lies within acos(kMinCosine) of the mean: a wider
     /// group's frustum culls too little to pay for itself, and its packets
     /// go on their own from the root.
-    bool directions_agree() const {
+    bool directions_agree() {
         // cos(d, mean) >= c, squared (both sides are positive: the rays share an octant).
         const Vec3 mean{mean_dir_[0], mean_dir_[1], mean_dir_[2]};
         const float bound = kMinCosine * kMinCosine * dot(mean, mean);
