@@ -120,7 +120,11 @@ struct OctantBox {
 /// gathered into batches of K lanes for the lane triangle kernel. The
 /// packets' lanes (origins, reciprocals, windows, the watertight shear) and
 /// frusta are set up once per group.
-template <int N, Query kQuery>
+///
+/// Counted (kCount): a ray counts a node for each inner node whose range of
+/// packets holds it, and for each leaf it enters, with that leaf's triangles;
+/// its lane packet's single rays count as single rays do.
+template <int N, Query kQuery, bool kCount>
 class LargePacketTraversal {
     static constexpr int K = kPacketWidth;
     static constexpr int kMaxLanePackets = int(Accel::kChunk) / K;
@@ -141,10 +145,11 @@ class LargePacketTraversal {
     };
 
 public:
-    LargePacketTraversal(const WideBvh<N>& bvh, const Ray* rays, Hit* hits, int count)
+    LargePacketTraversal(const WideBvh<N>& bvh, const Ray* rays, Hit* hits, TraversalCounters* counters, int count)
         : bvh_(bvh),
           rays_(rays),
           hits_(hits),
+          counters_(counters),
           count_(count),
           packets_((count + K - 1) / K),
           rows_(direction_octant(rays[0].dir)) {
@@ -290,6 +295,8 @@ private:
     void visit_inner(ChildRef c, int first, int last, int& sp) {
         WideNode<N> expanded;
         const WideNode<N>& node = bvh_.full_node(c.node(), expanded);
+        if constexpr (kCount)
+            for (int p = first; p <= last; ++p) count(p, alive_[p], 1, 0);
         alignas(32) float tnear[N];
         const RayInterval& f = first == last ? lane_frusta_[first] : group_;
         uint32_t mask = cull_node(node, f, rows_, first == last ? tmax_hi_[first] : tmax_over(first, last), tnear);
@@ -337,6 +344,7 @@ private:
         for (int p = first; p <= last; ++p) {
             const uint32_t lanes = p == first ? first_lanes : p == last ? last_lanes : enter(box, p);
             if (!lanes) continue;
+            if constexpr (kCount) count(p, lanes, 1, leaf_triangles(c));
             const uint32_t shared = lanes & shared_lanes_[p];
             for (uint32_t m = lanes & ~shared; m; m &= m - 1) intersect_single(c, p * K + std::countr_zero(m));
             for (uint32_t m = shared; m; m &= m - 1) {
@@ -398,12 +406,31 @@ private:
         for (; lanes; lanes &= lanes - 1) {
             const int l = std::countr_zero(lanes), i = p * K + l;
             const detail::NodeRay<N, true> node_ray(rays_[i]);
-            if (detail::traverse_subtree<N, true, kQuery, false>(bvh_, c, node_ray, lane_ray(p, l), lp.tmax[l],
-                                                                 hits_[i], CounterSink<false>{}) &&
+            const CounterSink<kCount> sink{kCount ? counters_ + i : nullptr};
+            if (detail::traverse_subtree<N, true, kQuery, kCount>(bvh_, c, node_ray, lane_ray(p, l), lp.tmax[l],
+                                                                  hits_[i], sink) &&
                 kQuery == Query::any)
                 alive_[p] &= ~(1u << l);
         }
         tmax_hi_[p] = max_tmax(p);
+    }
+
+    /// Adds nodes and triangles to the counters of packet p's rays in `lanes`.
+    void count(int p, uint32_t lanes, uint32_t nodes, uint32_t triangles) {
+        for (; lanes; lanes &= lanes - 1) {
+            TraversalCounters& c = counters_[p * K + std::countr_zero(lanes)];
+            c.nodes += nodes;
+            c.triangles += triangles;
+        }
+    }
+
+    /// The triangles of a leaf (its used block slots).
+    uint32_t leaf_triangles(ChildRef leaf) const {
+        uint32_t n = 0;
+        const TriangleBlock* blk = &bvh_.blocks[leaf.first_block()];
+        for (uint32_t k = 0; k < leaf.block_count(); ++k)
+            for (uint32_t prim : blk[k].prim) n += prim != kInvalidPrim;
+        return n;
     }
 
     /// Ray l of packet p as the single-ray triangle test's ray, made when first needed.
@@ -437,6 +464,7 @@ private:
     const WideBvh<N>& bvh_;
     const Ray* rays_;
     Hit* hits_;
+    TraversalCounters* counters_;
     int count_, packets_;
     Rows rows_;
     float mean_dir_[3] = {};  ///< the sum of the group's directions
@@ -622,9 +650,9 @@ void trace_frustum(const WideBvh<N>& bvh, Query query, std::span<const Ray> rays
     for_each_octant_group(rays, hits, counters, [&](std::span<const Ray> r, std::span<Hit> h, TraversalCounters* c) {
         dispatch_kernel(query, c, [&]<Query kQ, bool kC>() {
 #if defined(__AVX2__)
-            if constexpr (!kC) {
-                if (LargePacketTraversal<N, kQ>(bvh, r.data(), h.data(), int(r.size())).run()) return;
-                for (size_t i = 0; i < r.size(); i += kPacketWidth)  // a spread group: packets from the root
+            if (LargePacketTraversal<N, kQ, kC>(bvh, r.data(), h.data(), c, int(r.size())).run()) return;
+            if constexpr (!kC) {  // a spread group: packets from the root
+                for (size_t i = 0; i < r.size(); i += kPacketWidth)
                     resume_packet<N>(bvh, kQ, ChildRef::inner(0), r.data() + i,
                                      int(std::min<size_t>(kPacketWidth, r.size() - i)), h.data() + i);
                 return;

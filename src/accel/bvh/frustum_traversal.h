@@ -21,7 +21,7 @@
 // directions spread wider than about 8 degrees (diffuse bounces) runs its
 // packets from the root (packet_traversal.h): its frustum would cull nothing.
 //
-// Without AVX2 (the x86-64-v2 build), and for counted traversal, the group
+// Without AVX2 (the x86-64-v2 build), and for counted spread groups, the group
 // descends from the root by its frustum alone, one SIMD test per node,
 // while the frustum enters a single inner child (MLRTA's entry point); from
 // there each packet whose own frustum enters some child of the entry node
@@ -31,9 +31,11 @@
 // tested by the lane kernels of the single-ray test, so the hits are those
 // of single-ray traversal from the root.
 //
-// Counted traversal (counters not null) counts each node of the descent
-// once for every active ray of the group, and finishes the packets with
-// counted single rays, so its figures are per ray.
+// Counted traversal (counters not null) gives per-ray figures: in the large
+// packet a ray counts each inner node whose range of lane packets holds it
+// and each leaf it enters, with the leaf's triangles; in the descent, each
+// node once for every active ray, the packets then finished by counted
+// single rays.
 #pragma once
 
 #include <span>
