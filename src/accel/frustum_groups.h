@@ -117,15 +117,17 @@ void for_each_octant_group(std::span<const Ray> rays, std::span<Hit> hits, Trave
     std::fill(hits.begin(), hits.end(), Hit::miss());
     // Each ray's octant (8: untraceable), counted, then the rays sorted by it.
     uint8_t octant[Accel::kChunk];
-    uint16_t start[10] = {};
+    uint8_t all_and = 0xFF, all_or = 0;  // equal where every ray has the same octant
     for (size_t i = 0; i < n; ++i) {
         octant[i] = uint8_t(octant_or_untraceable(rays[i]));
-        ++start[octant[i] + 1];
+        all_and &= octant[i], all_or |= octant[i];
     }
-    if (start[octant[0] + 1] == n && octant[0] < 8) {
+    if (all_and == all_or && all_or < 8) {
         trace(rays, hits, counters);
         return;
     }
+    uint16_t start[10] = {};
+    for (size_t i = 0; i < n; ++i) ++start[octant[i] + 1];
     for (int o = 0; o < 9; ++o) start[o + 1] = uint16_t(start[o + 1] + start[o]);
     Ray group_rays[Accel::kChunk];
     Hit group_hits[Accel::kChunk];
