@@ -212,13 +212,15 @@ TEST_P(Adversarial, AgreesWithExactReferenceOnEveryRay) {
         auto accel = GetParam().build(pc.c.scene);
         std::vector<Hit> hits(pc.c.rays.size());
         for (Query query : {Query::closest, Query::any})
-            for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum}) {
+            for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum, TraceMode::stream}) {
                 if (mode == TraceMode::packet && !GetParam().variant->capabilities.has_packets) continue;
                 if (mode == TraceMode::frustum && !GetParam().variant->capabilities.has_frustum) continue;
+                if (mode == TraceMode::stream && !GetParam().variant->capabilities.has_stream) continue;
                 accel->trace(query, pc.c.rays, hits, {}, mode);
                 const std::string what = pc.c.name + (query == Query::closest ? " closest" : " occlusion") +
                                          (mode == TraceMode::packet    ? " packet"
                                           : mode == TraceMode::frustum ? " frustum"
+                                          : mode == TraceMode::stream  ? " stream"
                                                                        : "");
                 expect_verdict(info, label, pc, judge(pc, hits, query, label), what);
             }

@@ -445,7 +445,10 @@ long first_difference(std::span<const Hit> a, std::span<const Hit> b) {
 }
 
 const char* mode_name(TraceMode mode) {
-    return mode == TraceMode::packet ? "packet" : mode == TraceMode::frustum ? "frustum" : "single";
+    return mode == TraceMode::packet    ? "packet"
+           : mode == TraceMode::frustum ? "frustum"
+           : mode == TraceMode::stream  ? "stream"
+                                        : "single";
 }
 
 std::vector<Hit> trace(const Accel& accel, Query q, std::span<const Ray> rays, TraceMode mode = TraceMode::single,
@@ -504,6 +507,11 @@ protected:
     if (!capabilities().has_frustum)                                                               \
     GTEST_SKIP() << GetParam().label() << " has no frustum kernel, so frustum mode runs its packets " \
                  << "(PacketModeGivesTheSingleRayHits) or single rays"
+
+#define REQUIRE_STREAM()                                                                     \
+    if (!capabilities().has_stream)                                                          \
+    GTEST_SKIP() << GetParam().label() << " has no stream kernel, so stream mode runs its frustum " \
+                 << "or packet kernel, or single rays"
 
 #define REQUIRE_PACKETS()                                                                                  \
     if (!capabilities().has_packets)                                                                       \
@@ -656,6 +664,11 @@ TEST_P(Conformance, FrustumModeGivesTheSingleRayHits) {
     expect_mode_gives_single_ray_hits(TraceMode::frustum);
 }
 
+TEST_P(Conformance, StreamModeGivesTheSingleRayHits) {
+    REQUIRE_STREAM();
+    expect_mode_gives_single_ray_hits(TraceMode::stream);
+}
+
 TEST_P(Conformance, BatchesOfAnySizeGiveTheSameHits) {
     SKIP_FOR_THE_REFERENCE();
     const Workload& w = workload("random-3000");
@@ -666,7 +679,7 @@ TEST_P(Conformance, BatchesOfAnySizeGiveTheSameHits) {
                         6 * Accel::kChunk + 17}) {
         const size_t offset = std::min<size_t>(3, rays.size() - std::min(rays.size(), size));
         const size_t n = std::min(size, rays.size() - offset);
-        for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum}) {
+        for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::frustum, TraceMode::stream}) {
             const auto part = trace(*accel, Query::closest, rays.subspan(offset, n), mode);
             if (mode == TraceMode::single) {
                 const long i = first_difference(part, std::span<const Hit>(whole).subspan(offset, n));

@@ -22,6 +22,7 @@ void add_capabilities(Json& j, const AccelCapabilities& c) {
     j["counts_traversal"] = c.counts_traversal;
     j["has_packets"] = c.has_packets;
     j["has_frustum"] = c.has_frustum;
+    j["has_stream"] = c.has_stream;
     j["motion"] = c.motion;
 }
 
@@ -82,7 +83,7 @@ std::string yes_no(bool b) {
 }
 
 void print_accel_tables() {
-    Table accels({"accelerator", "reference", "watertight", "counts", "packets", "frustum", "motion",
+    Table accels({"accelerator", "reference", "watertight", "counts", "packets", "frustum", "stream", "motion",
                   "instance motion", "variants", "description"});
     Table variants({"variant", "flags", "packets"});
     for (const auto& info : accel_registry()) {
@@ -94,7 +95,7 @@ void print_accel_tables() {
         }
         const AccelCapabilities& c = info.capabilities;
         accels.add({info.name, yes_no(info.reference), yes_no(info.watertight), yes_no(c.counts_traversal),
-                    yes_no(c.has_packets), yes_no(c.has_frustum), yes_no(c.motion), instance_motion(info), names,
+                    yes_no(c.has_packets), yes_no(c.has_frustum), yes_no(c.has_stream), yes_no(c.motion), instance_motion(info), names,
                     info.description});
     }
     accels.print();

@@ -75,7 +75,8 @@ struct AccelConfig {
 ///   structure has a frustum kernel (has_frustum(): the wide BVHs and the
 ///   kd-trees); otherwise as packet;
 /// - stream: Embree's coherent stream API (rtcIntersect1M with the coherent
-///   flag) for the embree backend; every other structure runs it as frustum.
+///   flag) for the embree backend (has_stream()); every other structure runs
+///   it as frustum.
 enum class TraceMode { single, packet, frustum, stream };
 
 struct AccelStats {
@@ -173,11 +174,12 @@ void dispatch_kernel(Query query, const TraversalCounters* counters, Kernel&& ke
 using AccelFactory = std::function<std::unique_ptr<Accel>(const Scene&, const AccelConfig&)>;
 
 /// What a structure can do, known without building it. A built structure
-/// answers the same through its virtuals (counts_traversal(), has_packets(), has_frustum()).
+/// answers the same through its virtuals (counts_traversal(), has_packets(), has_frustum(), has_stream()).
 struct AccelCapabilities {
     bool counts_traversal = true;  ///< trace() with counters reports real figures
     bool has_packets = false;      ///< TraceMode::packet runs a packet kernel (compiled into this build)
     bool has_frustum = false;      ///< TraceMode::frustum runs a frustum kernel
+    bool has_stream = false;       ///< TraceMode::stream runs a stream kernel
     bool motion = false;           ///< traces rays through moving geometry (a motion structure)
 };
 

@@ -537,7 +537,7 @@ void register_embree(std::vector<AccelInfo>& registry) {
                   .reference = true,
                   .watertight = false,
                   // Embree picks its packet kernels at run time, so they exist in every build.
-                  .capabilities = {.counts_traversal = false, .has_packets = true, .motion = true}});
+                  .capabilities = {.counts_traversal = false, .has_packets = true, .has_stream = true, .motion = true}});
     info.add_variant("low", {.quality = Quality::low});    // the two-level BVH over a Morton-built mesh BVH
     info.add_variant("high", {.quality = Quality::high});  // spatial splits
 }
