@@ -538,8 +538,11 @@ TEST(KdTree, TreeletLayoutPacksThreeLevelsIntoALine) {
             if (c % kdtree::kNodesPerLine != 0) continue;
             // A pair that opens a line has its children's pairs in the same line.
             ++lines_opened;
-            for (uint32_t k = 0; k < 2; ++k)
-                if (!nodes[c + k].is_leaf()) EXPECT_EQ(line(nodes[c + k].left_child()), line(c)) << kind;
+            for (uint32_t k = 0; k < 2; ++k) {
+                if (!nodes[c + k].is_leaf()) {
+                    EXPECT_EQ(line(nodes[c + k].left_child()), line(c)) << kind;
+                }
+            }
         }
         EXPECT_GT(lines_opened, 0u) << kind;
     }

@@ -158,8 +158,11 @@ inline uint32_t intersect_node(const WideNode<N>& node, const NodeRay<N, kSimd>&
                 tn = L::max(L::fmsub(L::load(node.bounds[r.near_row[a]]), inv, org_inv), tn);
                 tf = L::min(L::fmsub(L::load(node.bounds[r.far_row[a]]), inv, org_inv), tf);
             }
-            tf = L::fmadd(L::add(L::abs(tf), L::set1(r.org_inv_max)), L::set1(kFarWidening), tf);
-            L::store(tnear, tn);
+            const auto slack = L::set1(r.org_inv_max), widening = L::set1(kFarWidening);
+            tf = L::fmadd(L::add(L::abs(tf), slack), widening, tf);
+            // The entry distance, lowered by the same bound: a child is dropped behind a hit
+            // (or ordered) only by where the ray surely enters it.
+            L::store(tnear, L::fmadd(L::add(L::abs(tn), slack), L::sub(L::set1(0.0f), widening), tn));
             return L::le_mask(tn, tf);
         }
 #endif
