@@ -265,7 +265,9 @@ BBox check_top_subtree(const std::vector<instance::TopNode>& nodes, uint32_t ref
 
 TEST(InstancingTopLevel, FloatPlaneNodesTestAsTheQuantisedOnes) {
     // widen_top's nodes (levels that place groups) must give every ray the
-    // quantised nodes' masks and entry distances, bit for bit.
+    // quantised nodes' masks and entry distances, bit for bit, in Ize's form
+    // of the full node test (its fused form is checked against exact slabs
+    // in WideBvh.FusedNodeTestKeepsEveryBoxTheRayCrosses).
     std::mt19937 rng(23);
     std::uniform_real_distribution<float> u(0, 1);
     std::vector<BBox> boxes;
@@ -290,10 +292,12 @@ TEST(InstancingTopLevel, FloatPlaneNodesTestAsTheQuantisedOnes) {
         Ray ray = rays[i];
         if (i % 7 == 0) ray.dir.y = 0.0f;  // a zero component: infinite reciprocals
         const instance::TopRay top_ray(ray);
+        instance::TopRay slab_ray = top_ray;
+        slab_ray.fused = false;
         for (size_t n = 0; n < nodes.size(); ++n) {
             alignas(32) float tq[instance::kTopWidth], tf[instance::kTopWidth];
             const uint32_t mq = instance::intersect_top_node(nodes[n], top_ray, ray.tmax, tq);
-            const uint32_t mf = bvh::detail::intersect_node(full[n], top_ray, ray.tmax, tf);
+            const uint32_t mf = bvh::detail::intersect_node(full[n], slab_ray, ray.tmax, tf);
             ASSERT_EQ(mq, mf) << "node " << n;
             for (int j = 0; j < instance::kTopWidth; ++j) {
                 EXPECT_EQ(full[n].child[j].bits, nodes[n].child[j]);

@@ -34,8 +34,22 @@ struct TraceFlags {
     int repeat = 1;
     int partitions = 0;
     bool flatten = false;
+    bool counters = false;
     std::string out;
 };
+
+/// Mean nodes and triangle tests per ray, from one more, counted, trace.
+Json traversal_counts(const Accel& accel, Query query, std::span<const Ray> rays, std::span<const float> times,
+                      TraceMode mode) {
+    if (!accel.counts_traversal()) throw std::invalid_argument("--counters: this structure does not count its traversal");
+    std::vector<Hit> hits(rays.size());
+    std::vector<TraversalCounters> counters(rays.size());
+    accel.trace(query, rays, times, hits, counters, mode);
+    double nodes = 0, triangles = 0;
+    for (const TraversalCounters& c : counters) nodes += double(c.nodes), triangles += double(c.triangles);
+    const double n = rays.empty() ? 1.0 : double(rays.size());
+    return {{"nodes_per_ray", rounded(nodes / n, 3)}, {"triangles_per_ray", rounded(triangles / n, 3)}};
+}
 
 bool ends_with(const std::string& s, const std::string& suffix) {
     return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -245,6 +259,7 @@ int run_trace(const TraceFlags& flags) {
                       {"mode", to_string(mode)},
                       {"repeat", flags.repeat},
                       {"figures", figures}};
+            if (flags.counters) record["counters"] = traversal_counts(*accel, query, rays, timed.times, mode);
         });
         if (!lead) return 0;
         if (!flags.out.empty()) {
@@ -281,6 +296,8 @@ void add_trace_command(CLI::App& app, Runner& run) {
         ->check(CLI::Range(1, 4096));
     add_flatten_flag(*cmd, flags->flatten);
     cmd->add_option("-o,--output", flags->out, "write the hits to this .hits file");
+    cmd->add_flag("--counters", flags->counters,
+                  "after the timed traces, one counted trace: mean nodes and triangle tests per ray (not timed)");
     cmd->callback([&run, flags] { run = [flags] { return run_trace(*flags); }; });
 }
 

@@ -70,9 +70,10 @@ inline float dequantise(float origin, int8_t e, uint8_t q) {
 std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree);
 
 /// The same nodes with float planes (bvh::WideNode, 256 bytes): each plane
-/// the dequantised one, so bvh::detail::intersect_node gives the masks and
-/// distances of intersect_top_node without the decoding; an unused slot is
-/// an empty box (+inf low, -inf high planes), which no ray meets.
+/// the dequantised one, so bvh::detail::intersect_node in Ize's form gives
+/// the masks and distances of intersect_top_node without the decoding (its
+/// fused form, with FMA, is wider and as conservative); an unused slot is an
+/// empty box (+inf low, -inf high planes), which no ray meets.
 std::vector<bvh::WideNode<kTopWidth>> widen_top(const std::vector<TopNode>& nodes);
 
 /// The per-ray part of the node test: the slab test's ray and which row is
