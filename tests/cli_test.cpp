@@ -316,6 +316,18 @@ TEST_F(Cli, TruncatedRaysFileIsOneLineNamingIt) {
                           "cut.rays");
 }
 
+TEST_F(Cli, TraceCountersAreTheMeansOfACountedTrace) {
+    ASSERT_EQ(raysift("rays builtin:cornell --res 16x12 -o '" + path("rays") + "'").code, 0);
+    const std::string rays = "'" + path("rays/primary.rays") + "'";
+    const json brute = json_lines(raysift("trace builtin:cornell " + rays + " --accel brute-force --counters")).at(0);
+    // Brute force tests every triangle once per ray: the mean is the triangle count.
+    EXPECT_DOUBLE_EQ(brute["counters"]["triangles_per_ray"].get<double>(), brute["triangles"].get<double>());
+    const json tree = json_lines(raysift("trace builtin:cornell " + rays + " --accel bvh8 --counters")).at(0);
+    EXPECT_GT(tree["counters"]["nodes_per_ray"].get<double>(), 0.0);
+    EXPECT_LT(tree["counters"]["triangles_per_ray"].get<double>(), tree["triangles"].get<double>());
+    EXPECT_FALSE(json_lines(raysift("trace builtin:cornell " + rays + " --accel bvh8")).at(0).contains("counters"));
+}
+
 TEST_F(Cli, UnknownFlagIsAUsageError) {
     Outcome r = raysift("trace builtin:cornell x.rays --accel brute-force --no-such-flag");
     expect_one_error_line(r, "trace", "--no-such-flag");
