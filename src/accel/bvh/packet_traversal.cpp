@@ -48,6 +48,8 @@ struct PacketLanes<16> {
     static V max(V a, V b) { return _mm512_maskz_max_ps(__mmask16(0xFFFF), a, b); }
     static V min(V a, V b) { return _mm512_maskz_min_ps(__mmask16(0xFFFF), a, b); }
     static V abs(V a) { return _mm512_abs_ps(a); }
+    static V fmadd(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+    static V fmsub(V a, V b, V c) { return _mm512_fmsub_ps(a, b, c); }
     /// Lanes of `m` where a <= b (false where either is NaN).
     static uint32_t le(V a, V b, uint32_t m) { return _mm512_mask_cmp_ps_mask(__mmask16(m), a, b, _CMP_LE_OQ); }
 };
@@ -65,6 +67,10 @@ struct PacketLanes<8> {
     static V max(V a, V b) { return _mm256_max_ps(a, b); }
     static V min(V a, V b) { return _mm256_min_ps(a, b); }
     static V abs(V a) { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a); }
+#if defined(__FMA__)
+    static V fmadd(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
+    static V fmsub(V a, V b, V c) { return _mm256_fmsub_ps(a, b, c); }
+#endif
     static uint32_t le(V a, V b, uint32_t m) {
         return uint32_t(_mm256_movemask_ps(_mm256_cmp_ps(a, b, _CMP_LE_OQ))) & m;
     }
@@ -88,6 +94,11 @@ struct RayPacket {
     int near_row[3] = {}, far_row[3] = {};
     bool has_bounds = false;  ///< every 1/dir is finite, so the interval cull is exact enough to use
     float org_lo[3], org_hi[3], inv_lo[3], inv_hi[3], tmin_lo = 0;
+    /// The fused child test (wide_kernels.h's, per lane): org * inv_dir per
+    /// axis, its largest magnitude per lane, and whether every lane takes it.
+    alignas(64) float org_inv[3][K];
+    alignas(64) float org_inv_max[K];
+    bool fused = false;
     float mean_dir[3] = {};  ///< the sum of the directions, which orders a node's children
 
     /// Loads rays[0 .. count) (count <= K); the lanes past count are not valid.
@@ -120,6 +131,13 @@ struct RayPacket {
     }
 
     void compute_bounds() {
+        for (int l = 0; l < K; ++l) {
+            org_inv_max[l] = 0;
+            for (int a = 0; a < 3; ++a) {
+                org_inv[a][l] = org[a][l] * inv_dir[a][l];
+                org_inv_max[l] = std::max(org_inv_max[l], std::fabs(org_inv[a][l]));
+            }
+        }
         has_bounds = true;
         tmin_lo = INFINITY;
         for (int a = 0; a < 3; ++a) org_lo[a] = inv_lo[a] = INFINITY, org_hi[a] = inv_hi[a] = -INFINITY;
@@ -133,6 +151,8 @@ struct RayPacket {
                 mean_dir[a] += dir[a][l];
             }
         }
+        fused = detail::kHaveFusedNodeTest && has_bounds;
+        for (uint32_t m = valid; m; m &= m - 1) fused = fused && std::isfinite(org_inv_max[std::countr_zero(m)]);
     }
 
     /// The largest current hit distance over `lanes`: the far limit of the interval cull.
@@ -192,6 +212,19 @@ inline uint32_t intersect_child(const WideNode<N>& node, int j, const RayPacket<
                                 uint32_t lanes, float* tnear) {
     using P = PacketLanes<K>;
     typename P::V tn = P::load(p.tmin), tf = tmax;
+#if defined(__FMA__)
+    if (p.fused) {  // the single-ray kernel's fused form and bounds, per lane (wide_kernels.h)
+        for (int a = 0; a < 3; ++a) {
+            const auto org_inv = P::load(p.org_inv[a]), inv = P::load(p.inv_dir[a]);
+            tn = P::max(P::fmsub(P::set1(node.bounds[p.near_row[a]][j]), inv, org_inv), tn);
+            tf = P::min(P::fmsub(P::set1(node.bounds[p.far_row[a]][j]), inv, org_inv), tf);
+        }
+        const auto slack = P::load(p.org_inv_max), widening = P::set1(kFarWidening);
+        tf = P::fmadd(P::add(P::abs(tf), slack), widening, tf);
+        P::store(tnear, P::fmadd(P::add(P::abs(tn), slack), P::sub(P::set1(0.0f), widening), tn));
+        return P::le(tn, tf, lanes);
+    }
+#endif
     for (int a = 0; a < 3; ++a) {
         const auto org = P::load(p.org[a]), inv = P::load(p.inv_dir[a]);
         tn = P::max(P::mul(P::sub(P::set1(node.bounds[p.near_row[a]][j]), org), inv), tn);
