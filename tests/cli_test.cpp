@@ -326,6 +326,8 @@ TEST_F(Cli, TraceCountersAreTheMeansOfACountedTrace) {
     EXPECT_GT(tree["counters"]["nodes_per_ray"].get<double>(), 0.0);
     EXPECT_LT(tree["counters"]["triangles_per_ray"].get<double>(), tree["triangles"].get<double>());
     EXPECT_FALSE(json_lines(raysift("trace builtin:cornell " + rays + " --accel bvh8")).at(0).contains("counters"));
+    expect_one_error_line(raysift("trace builtin:cornell " + rays + " --accel bvh8 --counters --partitions 2"), "trace",
+                          "--counters");
 }
 
 TEST_F(Cli, UnknownFlagIsAUsageError) {

@@ -95,8 +95,8 @@ void print_accel_tables() {
         }
         const AccelCapabilities& c = info.capabilities;
         accels.add({info.name, yes_no(info.reference), yes_no(info.watertight), yes_no(c.counts_traversal),
-                    yes_no(c.has_packets), yes_no(c.has_frustum), yes_no(c.has_stream), yes_no(c.motion), instance_motion(info), names,
-                    info.description});
+                    yes_no(c.has_packets), yes_no(c.has_frustum), yes_no(c.has_stream), yes_no(c.motion),
+                    instance_motion(info), names, info.description});
     }
     accels.print();
     std::cout << '\n';

@@ -38,10 +38,10 @@ struct TraceFlags {
     std::string out;
 };
 
-/// Mean nodes and triangle tests per ray, from one more, counted, trace.
+/// Mean nodes and triangle tests per ray, from one more, counted, trace
+/// (the structure counts its traversal: checked before the timed traces).
 Json traversal_counts(const Accel& accel, Query query, std::span<const Ray> rays, std::span<const float> times,
                       TraceMode mode) {
-    if (!accel.counts_traversal()) throw std::invalid_argument("--counters: this structure does not count its traversal");
     std::vector<Hit> hits(rays.size());
     std::vector<TraversalCounters> counters(rays.size());
     accel.trace(query, rays, times, hits, counters, mode);
@@ -158,6 +158,8 @@ int run_trace(const TraceFlags& flags) {
     const TraceMode mode = parse_trace_mode(flags.mode);
     const AccelConfig config = flags.build.config();
     find_accel(flags.accel);  // an unknown name fails before any loading
+    if (flags.counters && flags.partitions > 0)
+        throw std::invalid_argument("--counters counts one structure's traversal, without --partitions");
 
 #ifdef RAYSIFT_HAVE_MPI
     std::optional<MpiSession> mpi;
@@ -185,6 +187,8 @@ int run_trace(const TraceFlags& flags) {
 #endif
         if (two_level && (flags.partitions > 0 || distributed))
             throw std::invalid_argument("an instanced scene is traced in one process, without --partitions");
+        if (flags.counters && distributed)
+            throw std::invalid_argument("--counters counts one structure's traversal, in one process");
         std::vector<HitIds> ids;
         progress.set("reading " + rays_path);
         const TimedRays timed = read_timed_rays(rays_path);
@@ -223,6 +227,8 @@ int run_trace(const TraceFlags& flags) {
             }
             progress.set(scene.name + ": building " + flags.accel);
             auto accel = two_level ? build_instanced(*instanced, flags.accel, config) : build_accel(flags.accel, scene, config);
+            if (flags.counters && !accel->counts_traversal())
+                throw std::invalid_argument("--counters: " + flags.accel + " does not count its traversal");
             const TraceTiming timing =
                 time_trace(*accel, query, rays, timed.times, hits, mode, flags.repeat, [&](int run) {
                     progress.set(scene.name + " " + flags.accel + ": " +

@@ -219,9 +219,7 @@ inline uint32_t intersect_child(const WideNode<N>& node, int j, const RayPacket<
             tn = P::max(P::fmsub(P::set1(node.bounds[p.near_row[a]][j]), inv, org_inv), tn);
             tf = P::min(P::fmsub(P::set1(node.bounds[p.far_row[a]][j]), inv, org_inv), tf);
         }
-        const auto slack = P::load(p.org_inv_max), widening = P::set1(kFarWidening);
-        tf = P::fmadd(P::add(P::abs(tf), slack), widening, tf);
-        P::store(tnear, P::fmadd(P::add(P::abs(tn), slack), P::sub(P::set1(0.0f), widening), tn));
+        tf = detail::fused_bounds<P>(tn, tf, P::load(p.org_inv_max), tnear);
         return P::le(tn, tf, lanes);
     }
 #endif

@@ -32,8 +32,8 @@ struct Grid {
 };
 
 /// The coarsest grid plane strictly inside `box`: its axis, its position and
-/// its level (0 the scene's middle plane); false where the box lies within
-/// one cell on every axis.
+/// its level (0 the scene's middle plane); axis -1 where none is (the box
+/// lies within one cell on every axis).
 struct Cut {
     int axis = -1;
     float plane = 0;
@@ -71,15 +71,16 @@ float priority(const Grid& grid, const Triangle& t, const BBox& box) {
     return excess > 0 ? std::cbrt(std::ldexp(excess, -cut.level)) : 0.0f;
 }
 
+void append(PresplitRefs& out, const BBox& box, const Vec3& center, uint32_t id) {
+    out.boxes.push_back(box);
+    out.centers.push_back(center);
+    out.triangle.push_back(id);
+}
+
 /// Cuts triangle t's reference `box` into at most `pieces` references, appended to out.
 void cut(const Triangle& t, uint32_t id, const BBox& box, uint32_t pieces, const Grid& grid, PresplitRefs& out) {
     const Cut c = pieces > 1 ? coarsest_cut(grid, box) : Cut{};
-    if (c.axis < 0) {
-        out.boxes.push_back(box);
-        out.centers.push_back(box.center());
-        out.triangle.push_back(id);
-        return;
-    }
+    if (c.axis < 0) return append(out, box, box.center(), id);
     const auto [left, right] = split_reference(t, box, c.axis, c.plane);
     if (left.is_empty() || right.is_empty()) return cut(t, id, left.is_empty() ? right : left, pieces - 1, grid, out);
     const Vec3 dl = left.diagonal(), dr = right.diagonal();
@@ -110,10 +111,6 @@ float budget_scale(const std::vector<float>& prio, uint64_t extra) {
     }
     return lo;
 }
-
-}  // namespace
-
-namespace {
 
 /// The references without cuts: every triangle's box and centroid.
 PresplitRefs whole_triangles(const Scene& scene, std::vector<BBox> boxes) {
@@ -154,13 +151,11 @@ PresplitRefs presplit_triangles(const Scene& scene, float budget) {
             part.triangle.reserve(end - c * kChunk);
             for (size_t i = c * kChunk; i < end; ++i) {
                 const uint32_t pieces = 1 + extra_pieces(scale, prio[i]);
-                if (pieces == 1) {
-                    part.boxes.push_back(boxes[i]);
-                    part.centers.push_back(scene.triangle(i).centroid());
-                    part.triangle.push_back(uint32_t(i));
-                } else {
-                    cut(scene.triangle(i), uint32_t(i), boxes[i], pieces, grid, part);
-                }
+                const Triangle t = scene.triangle(i);
+                if (pieces == 1)
+                    append(part, boxes[i], t.centroid(), uint32_t(i));
+                else
+                    cut(t, uint32_t(i), boxes[i], pieces, grid, part);
             }
         }
     });

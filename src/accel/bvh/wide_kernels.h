@@ -102,6 +102,17 @@ inline constexpr bool kUseLanes = kSimd && (N == 4 || simd::kHave8);
 
 #if defined(__FMA__)
 inline constexpr bool kHaveFusedNodeTest = true;
+
+/// The last step of the fused node test (below), for lanes of any width (L:
+/// Lanes here, or the packets' per-lane vectors): the exit distances widened
+/// and the entry distances lowered by the bound on the fused form's rounding,
+/// 2 gamma(3) (|t| + slack), slack the largest |org * inv|. Stores the
+/// lowered entry distances to tnear and returns the widened exits.
+template <class L, class V>
+inline V fused_bounds(V tn, V tf, V slack, float* tnear) {
+    L::store(tnear, L::fmadd(L::add(L::abs(tn), slack), L::set1(-kFarWidening), tn));
+    return L::fmadd(L::add(L::abs(tf), slack), L::set1(kFarWidening), tf);
+}
 #else
 inline constexpr bool kHaveFusedNodeTest = false;
 #endif
@@ -158,11 +169,9 @@ inline uint32_t intersect_node(const WideNode<N>& node, const NodeRay<N, kSimd>&
                 tn = L::max(L::fmsub(L::load(node.bounds[r.near_row[a]]), inv, org_inv), tn);
                 tf = L::min(L::fmsub(L::load(node.bounds[r.far_row[a]]), inv, org_inv), tf);
             }
-            const auto slack = L::set1(r.org_inv_max), widening = L::set1(kFarWidening);
-            tf = L::fmadd(L::add(L::abs(tf), slack), widening, tf);
-            // The entry distance, lowered by the same bound: a child is dropped behind a hit
-            // (or ordered) only by where the ray surely enters it.
-            L::store(tnear, L::fmadd(L::add(L::abs(tn), slack), L::sub(L::set1(0.0f), widening), tn));
+            // Entry distances lowered too: a child is dropped behind a hit (or ordered)
+            // only by where the ray surely enters it.
+            tf = fused_bounds<L>(tn, tf, L::set1(r.org_inv_max), tnear);
             return L::le_mask(tn, tf);
         }
 #endif
