@@ -33,6 +33,20 @@ Hit trace_wide(const bvh::WideBvh<instance::kGateWidth>& tree, const Ray& local,
     return hit;
 }
 
+/// Ize's robust slabs for four boxes at once (as bvh::detail::intersect_node),
+/// each lane its box's near and far planes per axis and its ray's origin and
+/// 1/dir: the lanes whose box the ray meets within [tmin, tmax].
+uint32_t meets_four(const __m128 near_plane[3], const __m128 far_plane[3], const __m128 org[3], const __m128 inv[3],
+                    float tmin, float tmax) {
+    __m128 tn = _mm_set1_ps(tmin), tf = _mm_set1_ps(tmax);
+    for (int a = 0; a < 3; ++a) {
+        tn = _mm_max_ps(_mm_mul_ps(_mm_sub_ps(near_plane[a], org[a]), inv[a]), tn);  // tn when the product is NaN
+        tf = _mm_min_ps(_mm_mul_ps(_mm_sub_ps(far_plane[a], org[a]), inv[a]), tf);
+    }
+    tf = _mm_add_ps(tf, _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), tf), _mm_set1_ps(bvh::kFarWidening)));
+    return uint32_t(_mm_movemask_ps(_mm_cmple_ps(tn, tf)));
+}
+
 }  // namespace
 
 uint32_t InstancedAccel::leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const {
@@ -62,15 +76,11 @@ uint32_t InstancedAccel::leaf_candidates(const Record* records, int n, const Ray
     }
     _MM_TRANSPOSE4_PS(lo[0], lo[1], lo[2], lo[3]);
     _MM_TRANSPOSE4_PS(hi[0], hi[1], hi[2], hi[3]);
-    // Ize's robust slabs, as bvh::detail::intersect_node: the near plane by the sign of 1/dir.
-    __m128 tn = _mm_set1_ps(ray.tmin), tf = _mm_set1_ps(tmax);
-    for (int a = 0; a < 3; ++a) {
-        const __m128 near_plane = _mm_blendv_ps(lo[a], hi[a], inv[a]), far_plane = _mm_blendv_ps(hi[a], lo[a], inv[a]);
-        tn = _mm_max_ps(_mm_mul_ps(_mm_sub_ps(near_plane, org[a]), inv[a]), tn);  // tn when the product is NaN
-        tf = _mm_min_ps(_mm_mul_ps(_mm_sub_ps(far_plane, org[a]), inv[a]), tf);
-    }
-    tf = _mm_add_ps(tf, _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), tf), _mm_set1_ps(bvh::kFarWidening)));
-    const uint32_t met = uint32_t(_mm_movemask_ps(_mm_cmple_ps(tn, tf)));
+    // The near plane by the sign of each lane's 1/dir.
+    __m128 near_plane[3], far_plane[3];
+    for (int a = 0; a < 3; ++a)
+        near_plane[a] = _mm_blendv_ps(lo[a], hi[a], inv[a]), far_plane[a] = _mm_blendv_ps(hi[a], lo[a], inv[a]);
+    const uint32_t met = meets_four(near_plane, far_plane, org, inv, ray.tmin, tmax);
     return (met | forced) & ((1u << n) - 1);
 }
 
@@ -95,17 +105,14 @@ uint32_t InstancedAccel::moving_candidates(const Level& level, uint32_t first, i
     // instance::meets_box_at, lane-parallel: the box at the ray's time (the
     // same products and sums), then the robust slab test on the parent's ray.
     const __m128 s = _mm_set1_ps(1.0f - time), t = _mm_set1_ps(time);
-    __m128 tn = _mm_set1_ps(ray.tmin), tf = _mm_set1_ps(tmax);
+    __m128 near_plane[3], far_plane[3], org[3], inv[3];
     for (int a = 0; a < 3; ++a) {
         const __m128 lo = _mm_add_ps(_mm_mul_ps(lo0[a], s), _mm_mul_ps(lo1[a], t));
         const __m128 hi = _mm_add_ps(_mm_mul_ps(hi0[a], s), _mm_mul_ps(hi1[a], t));
-        const __m128 org = _mm_set1_ps(ray.org[a]), inv = _mm_set1_ps(ray.inv_dir[a]);
-        const __m128 near_plane = ray.near_hi[a] ? hi : lo, far_plane = ray.near_hi[a] ? lo : hi;
-        tn = _mm_max_ps(_mm_mul_ps(_mm_sub_ps(near_plane, org), inv), tn);  // tn when the product is NaN
-        tf = _mm_min_ps(_mm_mul_ps(_mm_sub_ps(far_plane, org), inv), tf);
+        org[a] = _mm_set1_ps(ray.org[a]), inv[a] = _mm_set1_ps(ray.inv_dir[a]);
+        near_plane[a] = ray.near_hi[a] ? hi : lo, far_plane[a] = ray.near_hi[a] ? lo : hi;
     }
-    tf = _mm_add_ps(tf, _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), tf), _mm_set1_ps(bvh::kFarWidening)));
-    const uint32_t met = uint32_t(_mm_movemask_ps(_mm_cmple_ps(tn, tf)));
+    const uint32_t met = meets_four(near_plane, far_plane, org, inv, ray.tmin, tmax);
     return (met | still) & ((1u << n) - 1);
 }
 
