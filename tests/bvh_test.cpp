@@ -331,14 +331,16 @@ TEST(WideBvh, QuantisedNodeTestHitsEveryChildTheFullTestHits) {
 
 namespace {
 
-/// The slab test in double precision: whether the ray meets the box [lo, hi] within [tmin, tmax].
-bool meets_in_double(const Ray& r, const Vec3& lo, const Vec3& hi) {
+/// The slab test in double precision: whether the ray meets the box [lo, hi]
+/// within [tmin, tmax], and where it enters it.
+bool meets_in_double(const Ray& r, const Vec3& lo, const Vec3& hi, double* entry = nullptr) {
     double tn = r.tmin, tf = r.tmax;
     for (int a = 0; a < 3; ++a) {
         const double t0 = (double(lo[a]) - r.org[a]) / r.dir[a], t1 = (double(hi[a]) - r.org[a]) / r.dir[a];
         tn = std::max(tn, std::min(t0, t1));
         tf = std::min(tf, std::max(t0, t1));
     }
+    if (entry) *entry = tn;
     return tn <= tf;
 }
 
@@ -373,16 +375,22 @@ TEST(WideBvh, FusedNodeTestKeepsEveryBoxTheRayCrosses) {
         }
         detail::NodeRay<8, true> fused(r), exact(r);
         exact.fused = false;
-        alignas(32) float tn[8];
+        alignas(32) float tn[8], te[8];
         const uint32_t f = detail::intersect_node<8, true>(node, fused, r.tmax, tn);
-        const uint32_t e = detail::intersect_node<8, true>(node, exact, r.tmax, tn);
+        const uint32_t e = detail::intersect_node<8, true>(node, exact, r.tmax, te);
         for (int j = 0; j < 8; ++j) {
             const Vec3 lo{node.bounds[0][j], node.bounds[2][j], node.bounds[4][j]};
             const Vec3 hi{node.bounds[1][j], node.bounds[3][j], node.bounds[5][j]};
-            if (!meets_in_double(r, lo, hi)) continue;
+            double entry;
+            if (!meets_in_double(r, lo, hi, &entry)) continue;
             ++hits;
             ASSERT_TRUE(f >> j & 1) << "ray " << k << " box " << j << ": the fused test loses it";
             ASSERT_TRUE(e >> j & 1) << "ray " << k << " box " << j << ": the exact test loses it";
+            // The fused form never enters a box later than the ray does (a
+            // child is ordered and dropped behind a hit by this distance).
+            if (fused.fused) {
+                ASSERT_LE(double(tn[j]), entry) << "ray " << k << " box " << j;
+            }
         }
     }
     EXPECT_GT(hits, size_t(test::scaled(20000)));

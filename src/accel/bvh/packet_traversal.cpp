@@ -49,7 +49,6 @@ struct PacketLanes<16> {
     static V min(V a, V b) { return _mm512_maskz_min_ps(__mmask16(0xFFFF), a, b); }
     static V abs(V a) { return _mm512_abs_ps(a); }
     static V fmadd(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
-    static V fmsub(V a, V b, V c) { return _mm512_fmsub_ps(a, b, c); }
     /// Lanes of `m` where a <= b (false where either is NaN).
     static uint32_t le(V a, V b, uint32_t m) { return _mm512_mask_cmp_ps_mask(__mmask16(m), a, b, _CMP_LE_OQ); }
 };
@@ -69,7 +68,6 @@ struct PacketLanes<8> {
     static V abs(V a) { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), a); }
 #if defined(__FMA__)
     static V fmadd(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
-    static V fmsub(V a, V b, V c) { return _mm256_fmsub_ps(a, b, c); }
 #endif
     static uint32_t le(V a, V b, uint32_t m) {
         return uint32_t(_mm256_movemask_ps(_mm256_cmp_ps(a, b, _CMP_LE_OQ))) & m;
@@ -94,10 +92,9 @@ struct RayPacket {
     int near_row[3] = {}, far_row[3] = {};
     bool has_bounds = false;  ///< every 1/dir is finite, so the interval cull is exact enough to use
     float org_lo[3], org_hi[3], inv_lo[3], inv_hi[3], tmin_lo = 0;
-    /// The fused child test (wide_kernels.h's, per lane): org * inv_dir per
-    /// axis, its largest magnitude per lane, and whether every lane takes it.
-    alignas(64) float org_inv[3][K];
-    alignas(64) float org_inv_max[K];
+    /// The fused child test (wide_kernels.h's, per lane): each lane's
+    /// constants per axis, and whether every lane takes it.
+    alignas(64) float near_scale[3][K], near_shift[3][K], far_scale[3][K], far_shift[3][K];
     bool fused = false;
     float mean_dir[3] = {};  ///< the sum of the directions, which orders a node's children
 
@@ -131,12 +128,12 @@ struct RayPacket {
     }
 
     void compute_bounds() {
-        for (int l = 0; l < K; ++l) {
-            org_inv_max[l] = 0;
-            for (int a = 0; a < 3; ++a) {
-                org_inv[a][l] = org[a][l] * inv_dir[a][l];
-                org_inv_max[l] = std::max(org_inv_max[l], std::fabs(org_inv[a][l]));
-            }
+        uint32_t finite = valid;
+        for (int a = 0; a < 3; ++a) {
+            const detail::FusedPlanes<K> planes(simd::load<K>(org[a]), simd::load<K>(inv_dir[a]));
+            simd::store<K>(near_scale[a], planes.near_scale), simd::store<K>(near_shift[a], planes.near_shift);
+            simd::store<K>(far_scale[a], planes.far_scale), simd::store<K>(far_shift[a], planes.far_shift);
+            finite &= planes.finite;
         }
         has_bounds = true;
         tmin_lo = INFINITY;
@@ -151,8 +148,7 @@ struct RayPacket {
                 mean_dir[a] += dir[a][l];
             }
         }
-        fused = detail::kHaveFusedNodeTest && has_bounds;
-        for (uint32_t m = valid; m; m &= m - 1) fused = fused && std::isfinite(org_inv_max[std::countr_zero(m)]);
+        fused = detail::kHaveFusedNodeTest && has_bounds && finite == valid && tmin_lo >= 0.0f;
     }
 
     /// The largest current hit distance over `lanes`: the far limit of the interval cull.
@@ -213,13 +209,12 @@ inline uint32_t intersect_child(const WideNode<N>& node, int j, const RayPacket<
     using P = PacketLanes<K>;
     typename P::V tn = P::load(p.tmin), tf = tmax;
 #if defined(__FMA__)
-    if (p.fused) {  // the single-ray kernel's fused form and bounds, per lane (wide_kernels.h)
+    if (p.fused) {  // the single-ray kernel's fused form, per lane (wide_kernels.h)
         for (int a = 0; a < 3; ++a) {
-            const auto org_inv = P::load(p.org_inv[a]), inv = P::load(p.inv_dir[a]);
-            tn = P::max(P::fmsub(P::set1(node.bounds[p.near_row[a]][j]), inv, org_inv), tn);
-            tf = P::min(P::fmsub(P::set1(node.bounds[p.far_row[a]][j]), inv, org_inv), tf);
+            tn = P::max(P::fmadd(P::set1(node.bounds[p.near_row[a]][j]), P::load(p.near_scale[a]), P::load(p.near_shift[a])), tn);
+            tf = P::min(P::fmadd(P::set1(node.bounds[p.far_row[a]][j]), P::load(p.far_scale[a]), P::load(p.far_shift[a])), tf);
         }
-        tf = detail::fused_bounds<P>(tn, tf, P::load(p.org_inv_max), tnear);
+        P::store(tnear, tn);
         return P::le(tn, tf, lanes);
     }
 #endif

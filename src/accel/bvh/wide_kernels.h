@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <type_traits>
 
 #include "accel/bvh/ray_box.h"
@@ -57,10 +58,6 @@ struct Lanes<4> {
         return _mm_add_ps(_mm_mul_ps(a, b), c);
 #endif
     }
-#if defined(__FMA__)
-    /// a * b - c, rounded once.
-    static V fmsub(V a, V b, V c) { return _mm_fmsub_ps(a, b, c); }
-#endif
 };
 
 #if defined(__AVX2__)
@@ -91,9 +88,6 @@ struct Lanes<8> {
         return _mm256_add_ps(_mm256_mul_ps(a, b), c);
 #endif
     }
-#if defined(__FMA__)
-    static V fmsub(V a, V b, V c) { return _mm256_fmsub_ps(a, b, c); }
-#endif
 };
 #endif
 
@@ -102,20 +96,41 @@ inline constexpr bool kUseLanes = kSimd && (N == 4 || simd::kHave8);
 
 #if defined(__FMA__)
 inline constexpr bool kHaveFusedNodeTest = true;
-
-/// The last step of the fused node test (below), for lanes of any width (L:
-/// Lanes here, or the packets' per-lane vectors): the exit distances widened
-/// and the entry distances lowered by the bound on the fused form's rounding,
-/// 2 gamma(3) (|t| + slack), slack the largest |org * inv|. Stores the
-/// lowered entry distances to tnear and returns the widened exits.
-template <class L, class V>
-inline V fused_bounds(V tn, V tf, V slack, float* tnear) {
-    L::store(tnear, L::fmadd(L::add(L::abs(tn), slack), L::set1(-kFarWidening), tn));
-    return L::fmadd(L::add(L::abs(tf), slack), L::set1(kFarWidening), tf);
-}
 #else
 inline constexpr bool kHaveFusedNodeTest = false;
 #endif
+
+/// The fused node test's per-ray constants (below): a plane b's distances
+/// are b * scale + shift, rounded once, for the near and the far planes.
+/// Scales 1 -+ 2^-21 times 1/dir and the shifts' absolute margins of 2^-22
+/// |org * scale| (plus 2^-120 against underflow) bound every rounding of the
+/// form: for a ray with tmin >= 0, a near distance is never later than the
+/// exact (b - org) / dir once clipped to tmin, and a far one never earlier,
+/// so no box the ray crosses is lost and no entry distance is overstated.
+inline constexpr float kFusedNearScale = 1.0f - 0x1p-21f, kFusedFarScale = 1.0f + 0x1p-21f;
+inline constexpr float kFusedShiftMargin = 0x1p-22f, kFusedTinyMargin = 0x1p-120f;
+
+/// The fused test's constants of W rays at once (one per lane: NodeRay's x,
+/// y, z lanes, or a packet's rays on one axis), from their origins and
+/// 1/dir, and the lanes where all of them are finite.
+template <int W>
+struct FusedPlanes {
+    simd::F<W> near_scale, near_shift, far_scale, far_shift;
+    uint32_t finite;
+
+    RAYSIFT_LANE_INLINE FusedPlanes(simd::F<W> org, simd::F<W> inv) {
+        using F = simd::F<W>;
+        using I = simd::I<W>;
+        const auto abs = [](F x) { return F(I(x) & 0x7FFFFFFF); };
+        near_scale = inv * kFusedNearScale;
+        far_scale = inv * kFusedFarScale;
+        const F near_org = org * near_scale, far_org = org * far_scale;
+        near_shift = -(abs(near_org) * kFusedShiftMargin + kFusedTinyMargin) - near_org;
+        far_shift = (abs(far_org) * kFusedShiftMargin + kFusedTinyMargin) - far_org;
+        const float inf = std::numeric_limits<float>::infinity();
+        finite = simd::bits<W>((abs(far_scale) < inf) & (abs(near_shift) < inf) & (abs(far_shift) < inf));
+    }
+};
 
 /// The per-ray part of the node test.
 template <int N, bool kSimd>
@@ -123,58 +138,89 @@ struct NodeRay {
     BoxRay box;
     int near_row[3], far_row[3];
     alignas(16) float org[4], inv_dir[4];  ///< x, y, z, 0: the quantised node test's per-node setup runs on them
-    /// The fused form of the full node test (below): org * inv_dir per axis, the
-    /// largest of their magnitudes, and whether the form applies to this ray.
-    float org_inv[3];
-    float org_inv_max = 0;
+    /// The fused form of the full node test (below), x, y, z (and an unused
+    /// lane), and whether it applies to this ray.
+    alignas(16) float near_scale[4], near_shift[4], far_scale[4], far_shift[4];
     bool fused = false;
 
     explicit NodeRay(const Ray& r) : box(r) {
-        bool finite = true;
         for (int a = 0; a < 3; ++a) {
             near_row[a] = 2 * a + box.near_hi[a];
             far_row[a] = 2 * a + 1 - box.near_hi[a];
-            org[a] = box.org[a];
-            inv_dir[a] = box.inv_dir[a];
-            org_inv[a] = box.org[a] * box.inv_dir[a];
-            org_inv_max = std::max(org_inv_max, std::fabs(org_inv[a]));
-            finite = finite && std::isfinite(box.inv_dir[a]);
         }
-        org[3] = inv_dir[3] = 0;
-        fused = kHaveFusedNodeTest && finite && std::isfinite(org_inv_max);
+        // x, y, z lanes at once, from box's reciprocals while they are in
+        // registers (reading its scalar stores back as one vector would stall
+        // on store forwarding).
+        const __m128 o = _mm_setr_ps(r.org.x, r.org.y, r.org.z, 0.0f);
+        const __m128 inv = _mm_setr_ps(box.inv_dir[0], box.inv_dir[1], box.inv_dir[2], 0.0f);
+        _mm_store_ps(org, o);
+        _mm_store_ps(inv_dir, inv);
+        const FusedPlanes<4> planes{simd::F<4>(o), simd::F<4>(inv)};
+        _mm_store_ps(near_scale, __m128(planes.near_scale));
+        _mm_store_ps(near_shift, __m128(planes.near_shift));
+        _mm_store_ps(far_scale, __m128(planes.far_scale));
+        _mm_store_ps(far_shift, __m128(planes.far_shift));
+        fused = kHaveFusedNodeTest && (planes.finite & 7) == 7 && box.tmin >= 0.0f;
     }
 };
+
+/// The fused node test's constants of one ray as lanes, made once per
+/// traversal so that they stay in registers.
+template <int N>
+struct FusedLanes {
+    using L = Lanes<N>;
+    typename L::V near_scale[3], near_shift[3], far_scale[3], far_shift[3], tmin;
+    int near_row[3], far_row[3];
+
+    template <bool kSimd>
+    explicit FusedLanes(const NodeRay<N, kSimd>& r) : tmin(L::set1(r.box.tmin)) {
+        for (int a = 0; a < 3; ++a) {
+            near_scale[a] = L::set1(r.near_scale[a]), near_shift[a] = L::set1(r.near_shift[a]);
+            far_scale[a] = L::set1(r.far_scale[a]), far_shift[a] = L::set1(r.far_shift[a]);
+            near_row[a] = r.near_row[a], far_row[a] = r.far_row[a];
+        }
+    }
+};
+
+/// The fused test of a full node's children (intersect_node below).
+template <int N>
+[[gnu::always_inline]] inline uint32_t intersect_node_fused(const WideNode<N>& node, const FusedLanes<N>& r, float tmax,
+                                                          float* tnear) {
+    using L = Lanes<N>;
+    typename L::V tn[3], tf[3];
+    for (int a = 0; a < 3; ++a) {
+        tn[a] = L::fmadd(L::load(node.bounds[r.near_row[a]]), r.near_scale[a], r.near_shift[a]);
+        tf[a] = L::fmadd(L::load(node.bounds[r.far_row[a]]), r.far_scale[a], r.far_shift[a]);
+    }
+    // Pairwise, so the dependent chain is two deep.
+    const auto near = L::max(L::max(tn[0], tn[1]), L::max(tn[2], r.tmin));
+    const auto far = L::min(L::min(tf[0], tf[1]), L::min(tf[2], L::set1(tmax)));
+    L::store(tnear, near);
+    return L::le_mask(near, far);
+}
 
 /// Tests the ray against every child box of `node`; returns the mask of hit
 /// children and writes their entry distances to tnear.
 ///
-/// With FMA, for a ray whose 1/dir is finite on every axis, a plane's distance
-/// is one fused b * inv - org * inv (as Embree's node test), rounded once
-/// after the product org * inv: each distance is then within u |t| + u
-/// |org * inv| of (b - org) * inv, besides the u |t| of the reciprocal (u the
-/// unit roundoff), so widening the far distance by 2 gamma(3) (|tfar| +
-/// max |org * inv|) keeps every box the ray crosses (6 u against the 4 u |t|
-/// + 2 u max |org * inv| the two distances' errors can add up to). Other rays
-/// (a zero direction component, whose slab-plane NaN rule needs the
-/// difference first) take Ize's form below.
+/// With FMA, for a ray whose 1/dir is finite on every axis and whose tmin is
+/// not negative, a plane's distance is one fused b * scale + shift (as
+/// Embree's node test, one operation per plane), the near and far planes
+/// with NodeRay's constants, whose margins make every near distance an
+/// under- and every far one an overestimate of the exact distance: in
+/// rounding terms, the reciprocal, the scaled reciprocal, org * scale, the
+/// shift and the fused result are five roundings of at most u (2^-24) each,
+/// which the scales' 8 u and the shifts' 4 u |org * scale| exceed. The
+/// widening is in the constants, so none is left on a node's dependent
+/// path. Other rays (a zero direction component, whose slab-plane NaN rule
+/// needs the difference first, or tmin < 0) take Ize's form below.
 template <int N, bool kSimd>
 inline uint32_t intersect_node(const WideNode<N>& node, const NodeRay<N, kSimd>& r, float tmax, float* tnear) {
     if constexpr (kUseLanes<N, kSimd>) {
         using L = Lanes<N>;
-        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
 #if defined(__FMA__)
-        if (r.fused) {
-            for (int a = 0; a < 3; ++a) {
-                const auto org_inv = L::set1(r.org_inv[a]), inv = L::set1(r.box.inv_dir[a]);
-                tn = L::max(L::fmsub(L::load(node.bounds[r.near_row[a]]), inv, org_inv), tn);
-                tf = L::min(L::fmsub(L::load(node.bounds[r.far_row[a]]), inv, org_inv), tf);
-            }
-            // Entry distances lowered too: a child is dropped behind a hit (or ordered)
-            // only by where the ray surely enters it.
-            tf = fused_bounds<L>(tn, tf, L::set1(r.org_inv_max), tnear);
-            return L::le_mask(tn, tf);
-        }
+        if (r.fused) return intersect_node_fused<N>(node, FusedLanes<N>(r), tmax, tnear);
 #endif
+        typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
         for (int a = 0; a < 3; ++a) {
             const auto org = L::set1(r.box.org[a]), inv = L::set1(r.box.inv_dir[a]);
             tn = L::max(L::mul(L::sub(L::load(node.bounds[r.near_row[a]]), org), inv), tn);
@@ -274,6 +320,32 @@ inline const Node* node_array(const WideBvh<N>& bvh) {
         return bvh.nodes.data();
 }
 
+/// The node test of one traversal: intersect_node, with the fused form's
+/// constants made into lanes once (full nodes, where the target has FMA).
+template <class Node, int N, bool kSimd>
+struct NodeTest {
+    static constexpr bool kFusedLanes = kHaveFusedNodeTest && kUseLanes<N, kSimd> && std::is_same_v<Node, WideNode<N>>;
+    const NodeRay<N, kSimd>& ray;
+    const bool fused;
+    const std::conditional_t<kFusedLanes, FusedLanes<N>, char> lanes;
+
+    explicit NodeTest(const NodeRay<N, kSimd>& r) : ray(r), fused(r.fused), lanes(make_lanes(r)) {}
+
+    [[gnu::always_inline]] uint32_t operator()(const Node& node, float tmax, float* tnear) const {
+        if constexpr (kFusedLanes)
+            if (fused) return intersect_node_fused<N>(node, lanes, tmax, tnear);
+        return intersect_node<N, kSimd>(node, ray, tmax, tnear);
+    }
+
+  private:
+    static auto make_lanes(const NodeRay<N, kSimd>& r) {
+        if constexpr (kFusedLanes)
+            return FusedLanes<N>(r);
+        else
+            return char{};
+    }
+};
+
 /// A single-ray stack entry. Plain words (no default member initialisers),
 /// so the stack is never cleared per ray.
 struct StackEntry {
@@ -334,6 +406,7 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
     // best.t is the current hit distance (tmax while nothing is hit).
     Hit best{tmax, hit.prim, hit.u, hit.v};
     bool found = false;
+    const NodeTest<Node, N, kSimd> test_node(node_ray);
     StackEntry stack[kStackSize];
     int sp = 0;
     ChildRef cur = start;
@@ -342,7 +415,7 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
         if (!cur.is_leaf()) {
             const Node& node = nodes[cur.node()];
             alignas(32) float tnear[N];
-            uint32_t mask = intersect_node<N, kSimd>(node, node_ray, best.t, tnear);
+            uint32_t mask = test_node(node, best.t, tnear);
             if (mask) {
                 const int first = std::countr_zero(mask);
                 mask &= mask - 1;
@@ -361,12 +434,14 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
                         continue;
                     }
                 }
+                // Any-hit neither orders nor drops entries: their distances are not kept.
+                const auto entry = [&](int j) -> float { return kQuery == Query::closest ? tnear[j] : 0.0f; };
                 const int base = sp;
-                stack[sp++] = {node.child[first].bits, tnear[first]};
+                stack[sp++] = {node.child[first].bits, entry(first)};
                 prefetch_child<Node>(bvh, node.child[first]);
                 for (; mask; mask &= mask - 1) {
                     const int j = std::countr_zero(mask);
-                    StackEntry e{node.child[j].bits, tnear[j]};
+                    StackEntry e{node.child[j].bits, entry(j)};
                     prefetch_child<Node>(bvh, node.child[j]);
                     int k = sp++;
                     if constexpr (kQuery == Query::closest)  // insertion sort: farthest deepest
@@ -380,7 +455,8 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
             found = true;
             if constexpr (kQuery == Query::any) break;
         }
-        while (sp > 0 && stack[sp - 1].tnear > best.t) --sp;
+        if constexpr (kQuery == Query::closest)
+            while (sp > 0 && stack[sp - 1].tnear > best.t) --sp;
         if (sp == 0) break;
         cur = ChildRef{stack[--sp].ref};
     }
