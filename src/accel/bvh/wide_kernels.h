@@ -363,13 +363,17 @@ struct StackEntry {
 template <class Node, int N>
 [[gnu::always_inline]] inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
     if (c.is_leaf()) {
+        // Every line of the leaf's blocks (2.5 lines a block).
         const char* p = reinterpret_cast<const char*>(&bvh.blocks[c.first_block()]);
-        for (int line = 0; line < 3; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
+        const char* end = p + c.block_count() * sizeof(TriangleBlock);
+        for (; p < end; p += 64) _mm_prefetch(p, _MM_HINT_T0);
+        _mm_prefetch(end - 1, _MM_HINT_T0);
     } else {
+        // Every line of the node, its child references included (N = 4: 112
+        // bytes at any 16-byte offset, so up to 3 lines).
         const char* p = reinterpret_cast<const char*>(&node_array<Node>(bvh)[c.node()]);
-        // A full node's first 3 lines hold its boxes (N = 4: 112 bytes at any 16-byte offset).
-        constexpr int kLines = std::is_same_v<Node, QuantNode<N>> ? int(sizeof(Node)) / 64 : 3;
-        for (int line = 0; line < kLines; ++line) _mm_prefetch(p + 64 * line, _MM_HINT_T0);
+        for (int at = 0; at < int(sizeof(Node)); at += 64) _mm_prefetch(p + at, _MM_HINT_T0);
+        _mm_prefetch(p + sizeof(Node) - 1, _MM_HINT_T0);
     }
 }
 /// The same, for a tree of either layout (packet traversal).
@@ -414,6 +418,9 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
         sink.node();
         if (!cur.is_leaf()) {
             const Node& node = nodes[cur.node()];
+            // The child references' line, loaded with the boxes rather than
+            // after their test (a node not prefetched: the nearest child).
+            _mm_prefetch(reinterpret_cast<const char*>(node.child), _MM_HINT_T0);
             alignas(32) float tnear[N];
             uint32_t mask = test_node(node, best.t, tnear);
             if (mask) {
