@@ -122,6 +122,30 @@ void BM_Scene(benchmark::State& state, std::string path, SceneAccel accel, int w
     state.SetItemsProcessed(state.iterations() * rays.size());
 }
 
+// The same workloads in cache: a sample of 256 rays spread over the
+// workload, each traced 64 times in a row, so that after its first trace
+// the nodes and triangles it visits are in L1 and its branches are learned.
+// Time per ray is then what the kernel needs when memory costs nothing: the
+// compute bound of docs/bvh.md ("Toward the physical limit").
+void BM_SceneInCache(benchmark::State& state, std::string path, SceneAccel accel, int workload) {
+    const SceneCase& c = scene_case(path);
+    const std::vector<Ray>& all = workload == 0   ? c.workloads.primary
+                                  : workload == 1 ? c.workloads.shadow
+                                                  : c.workloads.diffuse;
+    const Query query = workload == 1 ? Query::any : Query::closest;
+    constexpr size_t kSample = 256, kRepeat = 64;
+    std::vector<Ray> rays;
+    for (size_t k = 0; k < kSample && !all.empty(); ++k) rays.insert(rays.end(), kRepeat, all[k * all.size() / kSample]);
+    static std::map<std::pair<std::string, std::string>, std::unique_ptr<Accel>> built;
+    auto& a = built[{path, accel.label}];
+    AccelConfig config;
+    if (accel.nodes) config.params["nodes"] = accel.nodes;
+    if (!a) with_threads(1, [&] { a = build_accel(accel.name, c.scene, config); });
+    std::vector<Hit> hits(rays.size());
+    for (auto _ : state) with_threads(1, [&] { a->trace(query, rays, hits, {}, TraceMode::single); });
+    state.SetItemsProcessed(state.iterations() * rays.size());
+}
+
 const int kRegisterScenes = [] {
     const char* env = std::getenv("RAYSIFT_SCENES");
     const std::filesystem::path dir = env ? env : "../shared/scenes";
@@ -137,6 +161,10 @@ const int kRegisterScenes = [] {
                 const std::string name = "BM_Scene/" + path.stem().string() + "/" + workloads[w] + "/" + accel.label;
                 benchmark::RegisterBenchmark(name.c_str(), BM_Scene, path.string(), accel, w, TraceMode::single)
                     ->Unit(benchmark::kMillisecond);
+                const std::string in_cache =
+                    "BM_SceneInCache/" + path.stem().string() + "/" + workloads[w] + "/" + accel.label;
+                benchmark::RegisterBenchmark(in_cache.c_str(), BM_SceneInCache, path.string(), accel, w)
+                    ->Unit(benchmark::kMicrosecond);
                 // Packets of consecutive rays (Embree: rtcIntersect16/8), for the coherent workloads.
                 if (w == 2) continue;
                 const std::string packet =
