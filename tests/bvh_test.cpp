@@ -194,16 +194,23 @@ TEST(WideBvh, CollapsedTreeHoldsEveryTriangleOnce) {
     const Scene scene = test::random_triangles(5000, 5);
     const Inputs in = inputs_of(scene);
     const BinaryBvh binary = build_with(BuilderKind::binned, in.view());
-    const auto wide = WideBvh<8>::collapse(binary, scene);
-    std::multiset<uint32_t> prims;
-    for (const TriangleBlock& b : wide.blocks)
-        for (uint32_t p : b.prim)
-            if (p != kInvalidPrim) prims.insert(p);
-    ASSERT_EQ(prims.size(), scene.size());
-    for (uint32_t i = 0; i < scene.size(); ++i) EXPECT_EQ(prims.count(i), 1u);
-    EXPECT_EQ(wide.leaves, binary.leaf_count());
-    EXPECT_LT(wide.nodes.size(), (binary.nodes.size() - binary.leaf_count()) / 3);  // ~7 binary nodes per 8-wide node
-    EXPECT_LT(wide.sah_cost, binary.sah_cost());  // fewer, wider nodes cost less to traverse
+    for (Collapse kind : {Collapse::greedy, Collapse::sah}) {
+        SCOPED_TRACE(kind == Collapse::sah ? "sah" : "greedy");
+        const auto wide = WideBvh<8>::collapse(binary, scene, kind);
+        std::multiset<uint32_t> prims;
+        for (const TriangleBlock& b : wide.blocks)
+            for (uint32_t p : b.prim)
+                if (p != kInvalidPrim) prims.insert(p);
+        ASSERT_EQ(prims.size(), scene.size());
+        for (uint32_t i = 0; i < scene.size(); ++i) EXPECT_EQ(prims.count(i), 1u);
+        if (kind == Collapse::greedy) {
+            EXPECT_EQ(wide.leaves, binary.leaf_count());
+        } else {
+            EXPECT_LE(wide.leaves, binary.leaf_count());  // small subtrees merge into one leaf
+        }
+        EXPECT_LT(wide.nodes.size(), (binary.nodes.size() - binary.leaf_count()) / 3);  // ~7 binary nodes per 8-wide node
+        EXPECT_LT(wide.sah_cost, binary.sah_cost());  // fewer, wider nodes cost less to traverse
+    }
 }
 
 TEST(WideBvh, CollapseIsTheSameForOneAndTwoThreads) {
@@ -211,27 +218,174 @@ TEST(WideBvh, CollapseIsTheSameForOneAndTwoThreads) {
     const Scene scene = test::random_triangles(test::scaled(40000), 13);
     const Inputs in = inputs_of(scene);
     const BinaryBvh binary = build_with(BuilderKind::binned, in.view());
-    WideBvh<8> one, two;
-    with_threads(1, [&] { one = WideBvh<8>::collapse(binary, scene); });
-    with_threads(2, [&] { two = WideBvh<8>::collapse(binary, scene); });
-    ASSERT_EQ(one.nodes.size(), two.nodes.size());
-    ASSERT_EQ(one.blocks.size(), two.blocks.size());
-    for (size_t i = 0; i < one.nodes.size(); ++i) {  // field by field: a node's padding is never written
-        ASSERT_EQ(0, std::memcmp(one.nodes[i].bounds, two.nodes[i].bounds, sizeof(one.nodes[i].bounds))) << i;
-        ASSERT_EQ(0, std::memcmp(one.nodes[i].child, two.nodes[i].child, sizeof(one.nodes[i].child))) << i;
+    for (Collapse kind : {Collapse::greedy, Collapse::sah}) {
+        SCOPED_TRACE(kind == Collapse::sah ? "sah" : "greedy");
+        WideBvh<8> one, two;
+        with_threads(1, [&] { one = WideBvh<8>::collapse(binary, scene, kind); });
+        with_threads(2, [&] { two = WideBvh<8>::collapse(binary, scene, kind); });
+        ASSERT_EQ(one.nodes.size(), two.nodes.size());
+        ASSERT_EQ(one.blocks.size(), two.blocks.size());
+        for (size_t i = 0; i < one.nodes.size(); ++i) {  // field by field: a node's padding is never written
+            ASSERT_EQ(0, std::memcmp(one.nodes[i].bounds, two.nodes[i].bounds, sizeof(one.nodes[i].bounds))) << i;
+            ASSERT_EQ(0, std::memcmp(one.nodes[i].child, two.nodes[i].child, sizeof(one.nodes[i].child))) << i;
+        }
+        EXPECT_EQ(0, std::memcmp(one.blocks.data(), two.blocks.data(), one.blocks.size() * sizeof(TriangleBlock)));
+        EXPECT_EQ(one.sah_cost, two.sah_cost);
+        with_threads(1, [&] { ASSERT_TRUE(one.quantise()); });
+        with_threads(2, [&] { ASSERT_TRUE(two.quantise()); });
+        ASSERT_EQ(one.qnodes.size(), two.qnodes.size());
+        for (size_t i = 0; i < one.qnodes.size(); ++i) {
+            const QuantNode<8>&a = one.qnodes[i], &b = two.qnodes[i];
+            ASSERT_EQ(0, std::memcmp(a.origin, b.origin, sizeof(a.origin))) << i;
+            ASSERT_EQ(0, std::memcmp(a.exponent, b.exponent, sizeof(a.exponent))) << i;
+            ASSERT_EQ(0, std::memcmp(a.q, b.q, sizeof(a.q))) << i;
+            ASSERT_EQ(0, std::memcmp(a.child, b.child, sizeof(a.child))) << i;
+            ASSERT_EQ(a.valid, b.valid) << i;
+        }
     }
-    EXPECT_EQ(0, std::memcmp(one.blocks.data(), two.blocks.data(), one.blocks.size() * sizeof(TriangleBlock)));
-    EXPECT_EQ(one.sah_cost, two.sah_cost);
-    with_threads(1, [&] { ASSERT_TRUE(one.quantise()); });
-    with_threads(2, [&] { ASSERT_TRUE(two.quantise()); });
-    ASSERT_EQ(one.qnodes.size(), two.qnodes.size());
-    for (size_t i = 0; i < one.qnodes.size(); ++i) {
-        const QuantNode<8>&a = one.qnodes[i], &b = two.qnodes[i];
-        ASSERT_EQ(0, std::memcmp(a.origin, b.origin, sizeof(a.origin))) << i;
-        ASSERT_EQ(0, std::memcmp(a.exponent, b.exponent, sizeof(a.exponent))) << i;
-        ASSERT_EQ(0, std::memcmp(a.q, b.q, sizeof(a.q))) << i;
-        ASSERT_EQ(0, std::memcmp(a.child, b.child, sizeof(a.child))) << i;
-        ASSERT_EQ(a.valid, b.valid) << i;
+}
+
+namespace {
+
+template <int N>
+BBox child_box(const WideNode<N>& n, int j) {
+    BBox b;
+    for (int a = 0; a < 3; ++a) b.lo[a] = n.bounds[2 * a][j], b.hi[a] = n.bounds[2 * a + 1][j];
+    return b;
+}
+
+template <int N>
+BBox node_box(const WideNode<N>& n) {
+    BBox b;
+    for (int j = 0; j < N; ++j)
+        if (n.child[j].bits != ChildRef::kEmpty) b.extend(child_box(n, j));
+    return b;
+}
+
+/// The scene triangles of a leaf, in block order.
+template <int N>
+std::vector<uint32_t> leaf_prims(const WideBvh<N>& t, ChildRef leaf) {
+    std::vector<uint32_t> out;
+    for (uint32_t k = 0; k < leaf.block_count(); ++k)
+        for (uint32_t p : t.blocks[leaf.first_block() + k].prim)
+            if (p != kInvalidPrim) out.push_back(p);
+    return out;
+}
+
+/// A collapsed tree's structure: every node reached once from the root, each
+/// child's box within its node's (the node's box the union of its children),
+/// an inner child's box the union of its own children, every leaf at most
+/// `max_leaf` distinct triangles whose boxes lie in the leaf's (`whole`:
+/// the tree was built over whole triangles, not pre-split pieces), each
+/// block used by one leaf. Returns how often each scene triangle is referenced.
+template <int N>
+std::vector<int> expect_valid_wide_tree(const WideBvh<N>& t, const Scene& scene, uint32_t max_leaf, bool whole) {
+    std::vector<int> refs(scene.size());
+    std::vector<int> node_seen(t.nodes.size()), block_seen(t.blocks.size());
+    const std::vector<BBox> tri_boxes = scene.triangle_bounds();
+    std::vector<uint32_t> stack{0};
+    while (!stack.empty()) {
+        const WideNode<N>& n = t.nodes[stack.back()];
+        EXPECT_EQ(node_seen[stack.back()]++, 0) << "node " << stack.back();
+        stack.pop_back();
+        int used = 0;
+        for (int j = 0; j < N; ++j) {
+            const ChildRef c = n.child[j];
+            if (c.bits == ChildRef::kEmpty) continue;
+            ++used;
+            const BBox box = child_box(n, j);
+            if (!c.is_leaf()) {
+                EXPECT_TRUE(contains(box, node_box(t.nodes[c.node()])));
+                stack.push_back(c.node());
+                continue;
+            }
+            const std::vector<uint32_t> prims = leaf_prims(t, c);
+            EXPECT_GE(prims.size(), 1u);
+            EXPECT_LE(prims.size(), max_leaf);
+            EXPECT_EQ(c.block_count(), blocks_for(uint32_t(prims.size())));  // no empty block
+            EXPECT_EQ(std::set<uint32_t>(prims.begin(), prims.end()).size(), prims.size()) << "a triangle twice in a leaf";
+            for (uint32_t p : prims) {
+                ++refs[p];
+                if (whole) EXPECT_TRUE(contains(box, tri_boxes[p])) << "triangle " << p;
+            }
+            for (uint32_t k = 0; k < c.block_count(); ++k) EXPECT_EQ(block_seen[c.first_block() + k]++, 0);
+        }
+        EXPECT_GE(used, 1);
+    }
+    for (size_t i = 0; i < t.nodes.size(); ++i) EXPECT_EQ(node_seen[i], 1) << "node " << i << " unreachable";
+    return refs;
+}
+
+/// The tree's cost under the SAH collapse's own model, computed from the
+/// wide tree itself: area * node cost per wide node, area * leaf cost per leaf.
+template <int N>
+double collapse_model_cost(const WideBvh<N>& t, const CollapseCosts& costs) {
+    double sum = 0;
+    for (const WideNode<N>& n : t.nodes) {
+        sum += double(node_box(n).area()) * costs.node;
+        for (int j = 0; j < N; ++j)
+            if (n.child[j].bits != ChildRef::kEmpty && n.child[j].is_leaf())
+                sum += double(child_box(n, j).area()) *
+                       costs.leaf(uint32_t(leaf_prims(t, n.child[j]).size()));
+    }
+    return sum / double(node_box(t.nodes[0]).area());
+}
+
+template <int N>
+void check_sah_collapse(const Scene& scene, const BinaryBvh& binary, const std::string& where) {
+    SCOPED_TRACE(where + ", N = " + std::to_string(N));
+    const WideBvh<N> greedy = WideBvh<N>::collapse(binary, scene, Collapse::greedy);
+    const WideBvh<N> sah = WideBvh<N>::collapse(binary, scene, Collapse::sah);
+    for (int count : expect_valid_wide_tree(sah, scene, CollapseCosts::kMaxMergedLeaf, true)) ASSERT_EQ(count, 1);
+    const CollapseCosts costs = CollapseCosts::measured<N>();
+    const double greedy_cost = collapse_model_cost(greedy, costs), sah_cost = collapse_model_cost(sah, costs);
+    // The greedy tree is one of those the programme searches; the margin is the float sums' rounding.
+    EXPECT_LE(sah_cost, greedy_cost * (1 + 1e-5));
+    EXPECT_LE(sah.nodes.size(), greedy.nodes.size());
+}
+
+}  // namespace
+
+TEST(WideBvh, SahCollapseIsValidAndCheaperThanGreedyUnderItsCosts) {
+    struct Case {
+        Scene scene;
+        const char* name;
+    };
+    const Case cases[] = {{test::random_triangles(test::scaled(6000), 21), "small triangles"},
+                          {test::random_triangles(test::scaled(3000), 22, -1, 1, 1.5f), "large overlapping"},
+                          {test::random_triangles(test::scaled(3000), 23, -10, 10, 0.05f), "sparse"},
+                          {test::random_triangles(5, 24), "five triangles"}};
+    for (const Case& c : cases) {
+        const Inputs in = inputs_of(c.scene);
+        for (BuilderKind kind : {BuilderKind::binned, BuilderKind::morton, BuilderKind::sweep}) {
+            const BinaryBvh binary = build_with(kind, in.view());
+            const std::string where = std::string(c.name) + ", " + to_string(kind);
+            check_sah_collapse<4>(c.scene, binary, where);
+            check_sah_collapse<8>(c.scene, binary, where);
+        }
+        const BinaryBvh single = build_with(BuilderKind::binned, in.view(), 1);  // many leaves to merge
+        check_sah_collapse<8>(c.scene, single, std::string(c.name) + ", max_leaf 1");
+    }
+}
+
+TEST(WideBvh, SahCollapseTestsPresplitPiecesOnceInAMergedLeaf) {
+    // Long thin triangles: pre-splitting cuts them, and small subtrees holding
+    // two pieces of one triangle merge into one leaf, which must test it once.
+    std::mt19937 rng(31);
+    std::uniform_real_distribution<float> pos(-1, 1), off(-0.02f, 0.02f);
+    Scene scene;
+    for (int i = 0; i < 2000; ++i) {
+        const Vec3 a{pos(rng), pos(rng), pos(rng)}, b{pos(rng), pos(rng), pos(rng)};
+        scene.add_triangle(a, b, b + Vec3{off(rng), off(rng), off(rng)});
+    }
+    BvhOptions options;
+    options.presplit = 1.0f;
+    options.max_leaf = 8;
+    const BinaryBvh binary = build_binary(scene, options);
+    for (Collapse kind : {Collapse::greedy, Collapse::sah}) {
+        const WideBvh<8> wide = WideBvh<8>::collapse(binary, scene, kind);
+        const uint32_t max_leaf = kind == Collapse::sah ? CollapseCosts::kMaxMergedLeaf : options.max_leaf;
+        for (int count : expect_valid_wide_tree(wide, scene, max_leaf, false)) EXPECT_GE(count, 1);
     }
 }
 

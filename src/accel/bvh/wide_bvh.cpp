@@ -18,11 +18,141 @@
 namespace raysift::bvh {
 namespace {
 
+/// The scene triangles of binary subtree `bin` in subtree order (left
+/// first), each once (pre-split pieces of one triangle meet in a merged
+/// leaf); out has room for 32, which no leaf exceeds. Returns how many.
+uint32_t gather_leaf(const BinaryBvh& binary, uint32_t bin, uint32_t* out) {
+    uint32_t count = 0;
+    uint32_t stack[CollapseCosts::kMaxMergedLeaf * 2];  // a subtree of k leaves, at most 8 refs: depth < 8
+    int sp = 0;
+    stack[sp++] = bin;
+    while (sp > 0) {
+        const Bvh2Node& n = binary.nodes[stack[--sp]];
+        if (!n.is_leaf()) {
+            stack[sp++] = n.index + 1;
+            stack[sp++] = n.index;
+            continue;
+        }
+        for (uint32_t i = 0; i < n.count; ++i) {
+            const uint32_t prim = binary.prims[n.index + i];
+            if (std::find(out, out + count, prim) == out + count) out[count++] = prim;
+        }
+    }
+    return count;
+}
+
+/// The dynamic programme of Ylitie, Karras and Laine (HPG 2017, sec. 4.1)
+/// over the binary tree, bottom-up: cost[i - 1] is the cheapest way to
+/// represent a node's subtree with at most i roots, each a leaf (a binary
+/// leaf, or a subtree of at most kMaxMergedLeaf triangles), or a wide node
+/// (node cost plus the best distribution of N roots over its two children),
+/// or i roots shared between the two children. The choices are kept so the
+/// layout pass reads off each wide node's children.
+template <int N>
+class SahPlan {
+public:
+    SahPlan(const BinaryBvh& binary, const CollapseCosts& costs) : binary_(binary), entries_(binary.nodes.size()) {
+        const std::vector<uint32_t> order = preorder();
+        for (auto it = order.rbegin(); it != order.rend(); ++it) solve(*it, costs);  // children before parents
+    }
+
+    /// Whether binary node `bin` becomes a leaf, and of how many triangles.
+    bool leaf(uint32_t bin) const { return entries_[bin].leaf; }
+    uint32_t triangles(uint32_t bin) const { return entries_[bin].triangles; }
+
+    /// The children of the wide node over binary inner node `bin`, left to right.
+    int children(uint32_t bin, uint32_t* kids) const {
+        const uint32_t left = binary_.nodes[bin].index;
+        const int k = entries_[bin].node_split;
+        int count = 0;
+        collect(left, k, kids, count);
+        collect(left + 1, N - k, kids, count);
+        return count;
+    }
+
+private:
+    struct Entry {
+        float cost[N];
+        uint8_t split[N];  ///< for i roots: 0 the node itself, else the roots given to the left child
+        uint8_t node_split = 0;  ///< as a wide node: the left child's share of the N slots
+        bool leaf = false;      ///< as one root: a leaf (else a wide node)
+        uint8_t refs = 0;       ///< references in the subtree (255: that many or more)
+        uint8_t triangles = 0;  ///< a leaf's distinct triangles (a binary leaf: its count)
+    };
+
+    /// The binary nodes in preorder from the root.
+    std::vector<uint32_t> preorder() const {
+        std::vector<uint32_t> order, stack{0};
+        order.reserve(binary_.nodes.size());
+        while (!stack.empty()) {
+            const uint32_t i = stack.back();
+            stack.pop_back();
+            order.push_back(i);
+            const Bvh2Node& n = binary_.nodes[i];
+            if (!n.is_leaf()) stack.push_back(n.index + 1), stack.push_back(n.index);
+        }
+        return order;
+    }
+
+    void solve(uint32_t bin, const CollapseCosts& costs) {
+        const Bvh2Node& n = binary_.nodes[bin];
+        Entry& e = entries_[bin];
+        const float area = n.bbox().area();
+        if (n.is_leaf()) {
+            e.leaf = true;
+            e.refs = e.triangles = uint8_t(std::min(n.count, 255u));  // over 32 is refused by the layout pass
+            for (int i = 0; i < N; ++i) e.cost[i] = area * costs.leaf(n.count), e.split[i] = 0;
+            return;
+        }
+        const Entry &l = entries_[n.index], &r = entries_[n.index + 1];
+        e.refs = uint8_t(std::min(l.refs + r.refs, 255));
+        float split_cost[N + 1];
+        uint8_t split_at[N + 1];
+        for (int i = 2; i <= N; ++i) {  // boxes near FLT_MAX have infinite costs: any split is valid
+            split_cost[i] = l.cost[0] + r.cost[i - 2], split_at[i] = 1;
+            for (int k = 2; k < i; ++k) {
+                const float c = l.cost[k - 1] + r.cost[i - k - 1];
+                if (c < split_cost[i]) split_cost[i] = c, split_at[i] = uint8_t(k);
+            }
+        }
+        e.node_split = split_at[N];
+        const float as_node = area * costs.node + split_cost[N];
+        e.cost[0] = as_node, e.split[0] = 0;
+        if (e.refs <= CollapseCosts::kMaxMergedLeaf) {
+            uint32_t prims[CollapseCosts::kMaxMergedLeaf];
+            e.triangles = uint8_t(gather_leaf(binary_, bin, prims));
+            const float as_leaf = area * costs.leaf(e.triangles);
+            e.leaf = as_leaf <= as_node;
+            if (e.leaf) e.cost[0] = as_leaf;
+        }
+        for (int i = 2; i <= N; ++i) {
+            const bool split = split_cost[i] < e.cost[0];
+            e.cost[i - 1] = split ? split_cost[i] : e.cost[0];
+            e.split[i - 1] = split ? split_at[i] : 0;
+        }
+    }
+
+    /// The roots of bin's subtree when it has `slots` of them.
+    void collect(uint32_t bin, int slots, uint32_t* kids, int& count) const {
+        const int k = entries_[bin].split[slots - 1];
+        if (k == 0) {
+            kids[count++] = bin;
+            return;
+        }
+        const uint32_t left = binary_.nodes[bin].index;
+        collect(left, k, kids, count);
+        collect(left + 1, slots - k, kids, count);
+    }
+
+    const BinaryBvh& binary_;
+    std::vector<Entry> entries_;
+};
+
 template <int N>
 class Collapser {
 public:
-    Collapser(const BinaryBvh& binary, const Scene& scene, WideBvh<N>& out)
-        : binary_(binary), scene_(scene), out_(out) {
+    Collapser(const BinaryBvh& binary, const Scene& scene, const SahPlan<N>* plan, WideBvh<N>& out)
+        : binary_(binary), scene_(scene), plan_(plan), out_(out) {
         leaves_.reserve(binary.nodes.size() / 2 + 1);  // a binary tree of m nodes has (m + 1) / 2 leaves
     }
 
@@ -44,6 +174,12 @@ public:
     }
 
 private:
+    struct LeafBlocks {
+        uint32_t bin;     ///< the binary subtree (a binary leaf, or a merged subtree)
+        uint32_t first;   ///< its first block
+        uint32_t blocks;  ///< and how many
+    };
+
     static WideNode<N> empty_node() {
         WideNode<N> n;
         for (int a = 0; a < 3; ++a)
@@ -61,18 +197,24 @@ private:
         }
     }
 
-    /// Reserves the leaf's blocks (filled later, in parallel, by fill_blocks).
+    /// Whether binary node `bin` is a leaf of the wide tree, and its triangles.
+    bool is_leaf(uint32_t bin) const { return plan_ ? plan_->leaf(bin) : binary_.nodes[bin].is_leaf(); }
+    uint32_t leaf_triangles(uint32_t bin) const {
+        return plan_ && !binary_.nodes[bin].is_leaf() ? plan_->triangles(bin) : binary_.nodes[bin].count;
+    }
+
+    /// Reserves the blocks of the leaf over binary subtree `bin` (filled later, in parallel, by fill_blocks).
     ChildRef emit_leaf(uint32_t bin, uint32_t depth) {
-        const Bvh2Node& leaf = binary_.nodes[bin];
-        const uint32_t blocks = blocks_for(leaf.count);
+        const uint32_t triangles = leaf_triangles(bin);
+        const uint32_t blocks = blocks_for(triangles);
         if (blocks > (1u << ChildRef::kCountBits))
             throw std::invalid_argument("wide BVH: a leaf holds at most 32 triangles");
         const uint32_t first = block_count_;
         block_count_ += blocks;
-        leaves_.push_back({bin, first});
+        leaves_.push_back({bin, first, blocks});
         ++out_.leaves;
         out_.depth = std::max(out_.depth, depth);
-        sah_ += double(leaf.bbox().area()) * leaf.count;
+        sah_ += double(binary_.nodes[bin].bbox().area()) * triangles;
         return ChildRef::leaf(first, blocks);
     }
 
@@ -82,17 +224,21 @@ private:
         detail::reserve_output(out_.blocks, block_count_);
         out_.blocks.resize(block_count_);
         parallel_for(leaves_.size(), 1024, [&](size_t lo, size_t hi) {
-            for (size_t i = lo; i < hi; ++i) fill_leaf(binary_.nodes[leaves_[i].bin], &out_.blocks[leaves_[i].first]);
+            for (size_t i = lo; i < hi; ++i) fill_leaf(leaves_[i], &out_.blocks[leaves_[i].first]);
         });
     }
 
-    void fill_leaf(const Bvh2Node& leaf, TriangleBlock* blk) const {
+    void fill_leaf(const LeafBlocks& leaf, TriangleBlock* blk) const {
         constexpr uint32_t w = TriangleBlock::kWidth;
-        for (uint32_t k = 0; k < blocks_for(leaf.count); ++k) blk[k] = TriangleBlock::empty();
-        for (uint32_t i = 0; i < leaf.count; ++i) {
-            const uint32_t prim = binary_.prims[leaf.index + i];
-            blk[i / w].set(int(i % w), scene_.triangle(prim), prim);
-        }
+        uint32_t prims[w << ChildRef::kCountBits];
+        const uint32_t count = gather_leaf(binary_, leaf.bin, prims);
+        for (uint32_t k = 0; k < leaf.blocks; ++k) blk[k] = TriangleBlock::empty();
+        for (uint32_t i = 0; i < count; ++i) blk[i / w].set(int(i % w), scene_.triangle(prims[i]), prims[i]);
+    }
+
+    /// The children of the wide node over binary inner node `bin`.
+    int children(uint32_t bin, uint32_t* kids) const {
+        return plan_ ? plan_->children(bin, kids) : binary_.open_largest_children(bin, N, kids);
     }
 
     /// Fills wide node `index` standing for binary inner node `bin`: its inner
@@ -100,12 +246,11 @@ private:
     void fill_node(uint32_t index, uint32_t bin, uint32_t depth) {
         sah_ += binary_.nodes[bin].bbox().area();
         uint32_t kids[N];
-        const int count = binary_.open_largest_children(bin, N, kids);
+        const int count = children(bin, kids);
         for (int j = 0; j < count; ++j) {
-            const Bvh2Node& k = binary_.nodes[kids[j]];
-            set_child(index, j, k.bbox());
+            set_child(index, j, binary_.nodes[kids[j]].bbox());
             ChildRef ref;
-            if (k.is_leaf()) {
+            if (is_leaf(kids[j])) {
                 ref = emit_leaf(kids[j], depth + 1);
             } else {
                 ref = ChildRef::inner(static_cast<uint32_t>(out_.nodes.size()));
@@ -114,32 +259,48 @@ private:
             out_.nodes[index].child[j] = ref;
         }
         for (int j = 0; j < count; ++j)
-            if (!binary_.nodes[kids[j]].is_leaf()) fill_node(out_.nodes[index].child[j].node(), kids[j], depth + 1);
+            if (!out_.nodes[index].child[j].is_leaf()) fill_node(out_.nodes[index].child[j].node(), kids[j], depth + 1);
         out_.depth = std::max(out_.depth, depth);
     }
 
     const BinaryBvh& binary_;
     const Scene& scene_;
+    const SahPlan<N>* plan_;  ///< null: the greedy collapse
     WideBvh<N>& out_;
     double sah_ = 0;
-    struct LeafBlocks {
-        uint32_t bin;    ///< the binary leaf
-        uint32_t first;  ///< its first block
-    };
     std::vector<LeafBlocks> leaves_;
     uint32_t block_count_ = 0;
 };
 
 }  // namespace
 
+/// One ray's dependent chain of tests on this machine's kernels, in L1/L2
+/// (docs/bvh.md, "Layouts"): a node test about 10 ns for either width, one
+/// block 9.3 ns, two blocks as one 8-lane test 11.8 ns; in units of a node.
 template <int N>
-WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene) {
+CollapseCosts CollapseCosts::measured() {
+    CollapseCosts c;
+    c.node = 1.0f;
+    c.block = 0.9f;
+    c.block_pair = simd::kHave8 ? 1.15f : 2 * c.block;
+    return c;
+}
+template CollapseCosts CollapseCosts::measured<4>();
+template CollapseCosts CollapseCosts::measured<8>();
+
+template <int N>
+WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene, Collapse kind) {
     WideBvh<N> out;
     if (binary.empty()) return out;
     // A binary tree of m nodes has (m - 1) / 2 inner nodes; a wide node opens
     // N - 1 of them where the tree is deep enough, fewer near leaves.
     detail::reserve_output(out.nodes, binary.nodes.size() / (N - 2) + 1);
-    Collapser<N>(binary, scene, out).run();
+    if (kind == Collapse::sah && !binary.nodes[0].is_leaf()) {
+        const SahPlan<N> plan(binary, CollapseCosts::measured<N>());
+        Collapser<N>(binary, scene, &plan, out).run();
+    } else {
+        Collapser<N>(binary, scene, nullptr, out).run();
+    }
     return out;
 }
 

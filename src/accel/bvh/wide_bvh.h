@@ -3,11 +3,17 @@
 // whole node (AVX2: 8 lanes, SSE: 4), and triangles stored in blocks of
 // four (geometry/triangle_lanes.h's TriangleBlock) for the lane kernel.
 //
-// Collapse (as in Wald, Benthin, Boulos, "Getting rid of packets", 2008, and
-// Embree's BVH4/8): a wide node starts from a binary node's two children and
-// repeatedly opens the inner child of largest surface area until it has N
-// children: O(binary nodes). The inner children of a node are numbered
-// together, then their subtrees depth-first, so siblings share pages.
+// Two collapses. Greedy (Wald, Benthin, Boulos, "Getting rid of packets",
+// 2008, and Embree's BVH4/8): a wide node starts from a binary node's two
+// children and repeatedly opens the inner child of largest surface area
+// until it has N children; leaves are the binary leaves; O(binary nodes).
+// SAH (Ylitie, Karras, Laine, "Efficient Incoherent Ray Traversal on GPUs
+// Through Compressed Wide BVHs", HPG 2017, sec. 4.1): a dynamic programme
+// over the binary tree finds, per binary node and number of roots 1..N, the
+// cheapest representation of its subtree under CollapseCosts, where a
+// subtree of at most 8 triangles may become one leaf; O(binary nodes N^2).
+// Either way the inner children of a node are numbered together, then their
+// subtrees depth-first, so siblings share pages.
 #pragma once
 
 #include <bit>
@@ -82,6 +88,31 @@ static_assert(sizeof(QuantNode<4>) == 64 && sizeof(QuantNode<8>) == 128, "quanti
 /// Which node layout a tree stores.
 enum class NodeLayout { full, quantised };
 
+/// How a binary tree is collapsed (see the file comment).
+enum class Collapse { greedy, sah };
+
+/// The costs the SAH collapse minimises: the expected time of a ray in the
+/// tree is the sum over wide nodes of area * node and over leaves of area *
+/// leaf(triangles), over the root's area. Units: one N-wide node visit
+/// (docs/bvh.md, "Layouts", says where the figures come from).
+struct CollapseCosts {
+    /// The most triangles the SAH collapse gathers from a binary subtree into
+    /// one leaf: two blocks, one 8-lane test with AVX2.
+    static constexpr uint32_t kMaxMergedLeaf = 8;
+    float node = 1;        ///< a wide node visited: its box test, the ordering and stacking of its hit children
+    float block = 1;       ///< a leaf's 4-lane triangle test (one block)
+    float block_pair = 1;  ///< two blocks as one 8-lane test (AVX2; two 4-lane tests without it)
+
+    /// The cost of a leaf of `triangles`, tested as intersect_block_run does (pairs first).
+    float leaf(uint32_t triangles) const {
+        const uint32_t blocks = blocks_for(triangles);
+        return float(blocks / 2) * block_pair + float(blocks % 2) * block;
+    }
+    /// The costs of the N-wide kernels compiled here.
+    template <int N>
+    static CollapseCosts measured();
+};
+
 template <int N>
 struct WideBvh {
     std::vector<WideNode<N>> nodes;    ///< nodes[0] is the root (present for any non-empty scene); empty when quantised
@@ -92,7 +123,8 @@ struct WideBvh {
     double sah_cost = 0;  ///< traversal 1 per node, intersection 1 per triangle, normalised by the root's area
 
     /// Collapses `binary` (over `scene`'s triangles) into an N-wide tree.
-    static WideBvh collapse(const BinaryBvh& binary, const Scene& scene);
+    /// A leaf holds each scene triangle once, in subtree order.
+    static WideBvh collapse(const BinaryBvh& binary, const Scene& scene, Collapse kind = Collapse::sah);
 
     /// Replaces the full nodes by quantised ones; false (and the full nodes
     /// kept) where some box is too large for the grid (extents near FLT_MAX).
@@ -117,11 +149,12 @@ struct WideBvh {
 /// and triangle tests (or the scalar path, kernel=scalar), and packets of 8
 /// or 16 coherent rays (TraceMode::packet) where AVX2 or AVX-512 is compiled,
 /// and frustum traversal of whole chunks (TraceMode::frustum). Nodes full or
-/// quantised (nodes=full|quantised).
+/// quantised (nodes=full|quantised), collapsed by the SAH or greedily
+/// (collapse=sah|greedy).
 template <int N>
 class WideBvhAccel final : public Accel {
 public:
-    WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout);
+    WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout, Collapse collapse);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;

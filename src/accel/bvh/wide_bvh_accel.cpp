@@ -56,11 +56,12 @@ void trace_dispatch(const WideBvh<N>& bvh, Query query, std::span<const Ray> ray
 }  // namespace
 
 template <int N>
-WideBvhAccel<N>::WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout) : options_(options) {
+WideBvhAccel<N>::WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout, Collapse collapse)
+    : options_(options) {
     const BinaryBvh binary = build_binary(scene, options);
     binary_sah_ = binary.sah_cost();
     scene_triangles_ = scene.size();
-    bvh_ = WideBvh<N>::collapse(binary, scene);
+    bvh_ = WideBvh<N>::collapse(binary, scene, collapse);
     // A scene whose boxes span nearly the float range keeps full nodes.
     if (layout == NodeLayout::quantised) bvh_.quantise();
 }
@@ -127,11 +128,14 @@ std::unique_ptr<Accel> make_wide_bvh(const Scene& scene, const AccelConfig& conf
     BvhOptions defaults;
     defaults.max_leaf = 8;
     defaults.leaf_block = TriangleBlock::kWidth;
-    AccelConfig rest = config;  // nodes= is the wide tree's own key
+    AccelConfig rest = config;  // nodes= and collapse= are the wide tree's own keys
     const NodeLayout layout =
         config.choice("nodes", "full", {"full", "quantised"}) == "quantised" ? NodeLayout::quantised : NodeLayout::full;
+    const Collapse collapse =
+        config.choice("collapse", "sah", {"sah", "greedy"}) == "greedy" ? Collapse::greedy : Collapse::sah;
     rest.params.erase("nodes");
-    return std::make_unique<WideBvhAccel<N>>(scene, parse_options(rest, defaults), layout);
+    rest.params.erase("collapse");
+    return std::make_unique<WideBvhAccel<N>>(scene, parse_options(rest, defaults), layout, collapse);
 }
 
 void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::string description, AccelFactory factory) {
