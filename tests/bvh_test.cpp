@@ -306,7 +306,9 @@ std::vector<int> expect_valid_wide_tree(const WideBvh<N>& t, const Scene& scene,
             EXPECT_EQ(std::set<uint32_t>(prims.begin(), prims.end()).size(), prims.size()) << "a triangle twice in a leaf";
             for (uint32_t p : prims) {
                 ++refs[p];
-                if (whole) EXPECT_TRUE(contains(box, tri_boxes[p])) << "triangle " << p;
+                if (whole) {
+                    EXPECT_TRUE(contains(box, tri_boxes[p])) << "triangle " << p;
+                }
             }
             for (uint32_t k = 0; k < c.block_count(); ++k) EXPECT_EQ(block_seen[c.first_block() + k]++, 0);
         }
@@ -382,11 +384,17 @@ TEST(WideBvh, SahCollapseTestsPresplitPiecesOnceInAMergedLeaf) {
     options.presplit = 1.0f;
     options.max_leaf = 8;
     const BinaryBvh binary = build_binary(scene, options);
+    size_t references[2] = {0, 0};
     for (Collapse kind : {Collapse::greedy, Collapse::sah}) {
         const WideBvh<8> wide = WideBvh<8>::collapse(binary, scene, kind);
         const uint32_t max_leaf = kind == Collapse::sah ? CollapseCosts::kMaxMergedLeaf : options.max_leaf;
-        for (int count : expect_valid_wide_tree(wide, scene, max_leaf, false)) EXPECT_GE(count, 1);
+        for (int count : expect_valid_wide_tree(wide, scene, max_leaf, false)) {
+            EXPECT_GE(count, 1);
+            references[int(kind)] += size_t(count);
+        }
     }
+    // Merged leaves did meet pieces of one triangle (and kept one).
+    EXPECT_LT(references[int(Collapse::sah)], references[int(Collapse::greedy)]);
 }
 
 namespace {

@@ -1,7 +1,8 @@
-// Collapsing a binary BVH into an N-wide one, and filling triangle blocks:
-// one sequential pass lays out the wide nodes and numbers each leaf's
-// blocks, then the blocks are filled in parallel (the gather of the
-// triangles' vertices is most of the work). Quantising the nodes: per node
+// Collapsing a binary BVH into an N-wide one (greedily, or by the dynamic
+// programme of Ylitie, Karras and Laine, HPG 2017: see wide_bvh.h), and
+// filling triangle blocks: one sequential pass lays out the wide nodes and
+// numbers each leaf's blocks, then the blocks are filled in parallel (the
+// gather of the triangles' vertices is most of the work). Quantising the nodes: per node
 // and axis, the smallest power-of-two step that spans the children in 255
 // steps, the origin a multiple of it, every plane rounded outward onto it.
 #include "accel/bvh/wide_bvh.h"
