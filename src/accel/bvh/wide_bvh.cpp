@@ -277,7 +277,7 @@ private:
 
 /// One ray's dependent chain of tests on this machine's kernels, in L1/L2
 /// (docs/bvh.md, "Layouts"): a node test about 10 ns for either width, one
-/// block 9.3 ns, two blocks as one 8-lane test 11.8 ns; in units of a node.
+/// block 9.3 ns, two blocks as one 8-lane test 11.4 ns; in units of a node.
 template <int N>
 CollapseCosts CollapseCosts::measured() {
     CollapseCosts c;
