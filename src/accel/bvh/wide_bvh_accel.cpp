@@ -148,6 +148,7 @@ void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::strin
     scalar.capabilities.has_packets = false;
     scalar.capabilities.has_frustum = false;
     info.add_variant("quantised", {.params = {{"nodes", "quantised"}}});
+    info.add_variant("greedy-collapse", {.params = {{"collapse", "greedy"}}});
     AccelVariant& quantised_scalar =
         info.add_variant("quantised-scalar", {.params = {{"nodes", "quantised"}, {"kernel", "scalar"}}});
     quantised_scalar.capabilities.has_packets = false;
