@@ -6,9 +6,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstring>
 #include <random>
+#include <utility>
 
 #include "raysift/accel/agreement.h"
 #include "raysift/accel/brute_force.h"
@@ -165,6 +168,75 @@ TEST(KdTree, EmptyLeavesArePassedWithoutAVisit) {
             EXPECT_EQ(skipped > 0, cuts_empty_space) << kind << " " << layout;
         }
     }
+}
+
+/// The slab clip of TraversalRay::setup written one axis at a time, as the
+/// traversal first had it: the vector form must give the same bits.
+struct AxisByAxisClip {
+    bool inside = false;
+    float inv[3] = {}, t_near = 0, t_far = 0, eps = 0;
+    uint32_t signs = 0;
+
+    AxisByAxisClip(const Ray& ray, const BBox& box) {
+        float tn = ray.tmin, tf = ray.tmax;
+        for (int a = 0; a < 3; ++a) {
+            inv[a] = 1.0f / ray.dir[a];
+            signs |= (std::signbit(ray.dir[a]) ? 1u : 0u) << a;
+            if (std::isinf(inv[a])) {
+                if (ray.org[a] < box.lo[a] || ray.org[a] > box.hi[a]) return;
+                continue;
+            }
+            float t0 = (box.lo[a] - ray.org[a]) * inv[a], t1 = (box.hi[a] - ray.org[a]) * inv[a];
+            if (t0 > t1) std::swap(t0, t1);
+            tn = std::max(tn, t0);
+            tf = std::min(tf, t1);
+        }
+        eps = kdtree::kCullEpsilon * std::max(std::fabs(tn), std::fabs(tf));
+        if (!(tn <= tf + eps)) return;
+        inside = true;
+        t_near = tn;
+        t_far = std::max(tn, tf);
+    }
+};
+
+TEST(KdTree, RaySetupClipsAsTheAxisByAxisSlabTest) {
+    // Origins inside, outside and on the faces of the box; direction
+    // components of +-0, subnormal, tiny and ordinary size; finite and
+    // infinite tmax. Every field the walk reads must match bit for bit
+    // (t_near only up to the sign of a zero, which the walk only compares).
+    const BBox box{{-1, -2, -0.5f}, {3, 1, 0.5f}};
+    std::mt19937 rng(71);
+    std::uniform_real_distribution<float> u(-4, 4);
+    const float specials[] = {0.0f, -0.0f, 1e-40f, -1e-40f, 1e-30f, -3e-20f, 0.5f, -2.0f};
+    const float faces[] = {-1, 3, -2, 1, -0.5f, 0.5f};
+    size_t inside = 0, parallel = 0;
+    for (int i = 0; i < 20000; ++i) {
+        Ray ray;
+        for (int a = 0; a < 3; ++a) {
+            ray.org[a] = (rng() % 4 == 0) ? faces[2 * a + rng() % 2] : u(rng);
+            ray.dir[a] = (rng() % 3 == 0) ? specials[rng() % 8] : u(rng);
+        }
+        if (!is_traceable(ray)) continue;
+        ray.tmin = (rng() % 2) ? 0.0f : u(rng) * 0.25f + 1.0f;
+        ray.tmax = (rng() % 2) ? INFINITY : ray.tmin + std::fabs(u(rng));
+        const AxisByAxisClip want(ray, box);
+        kdtree::TraversalRay tr;
+        ASSERT_EQ(tr.setup(ray, box), want.inside) << i;
+        if (!want.inside) continue;
+        ++inside;
+        for (int a = 0; a < 3; ++a) {
+            ASSERT_EQ(std::bit_cast<uint32_t>(tr.inv_dir[a]), std::bit_cast<uint32_t>(want.inv[a])) << i;
+            ASSERT_EQ((tr.near_sides >> a) & 1u, (want.signs >> a) & 1u) << i;
+            parallel += std::isinf(want.inv[a]) ? 1 : 0;
+        }
+        ASSERT_EQ(tr.t_near, want.t_near) << i;
+        ASSERT_EQ(std::bit_cast<uint32_t>(tr.t_far) & 0x7fffffffu, std::bit_cast<uint32_t>(want.t_far) & 0x7fffffffu) << i;
+        ASSERT_EQ(std::bit_cast<uint32_t>(tr.eps), std::bit_cast<uint32_t>(want.eps)) << i;
+        // The near-side bits repeat in every four-bit group (KdNode::near_side's shift).
+        for (int k = 1; k < 8; ++k) ASSERT_EQ((tr.near_sides >> (4 * k)) & 7u, tr.near_sides & 7u) << i;
+    }
+    EXPECT_GT(inside, 2000u);
+    EXPECT_GT(parallel, 200u);
 }
 
 TEST(KdTree, RandomRaysAgreeWithBruteForce) {

@@ -40,6 +40,9 @@ public:
     int axis() const { return int(word_ & 3u); }
     float split() const { return std::bit_cast<float>(data_); }
     uint32_t left_child() const { return word_ >> 4; }
+    /// Of an inner node: bit `axis()` of a mask whose 4-bit groups all repeat
+    /// the same three bits (one shift: the count is the word's low five bits).
+    uint32_t near_side(uint32_t nibble_mask) const { return (nibble_mask >> (word_ & 31u)) & 1u; }
     /// Of an inner node: bit k set when child k (0 left, 1 right) is an empty leaf.
     uint32_t empty_children() const { return (word_ >> 2) & 3u; }
     /// This inner node with its empty-children bits set from its children.

@@ -28,6 +28,8 @@
 #include <cmath>
 #include <cstdint>
 
+#include <immintrin.h>
+
 #include "accel/kdtree/node.h"
 #include "raysift/core/bbox.h"
 #include "raysift/core/counters.h"
@@ -48,30 +50,44 @@ struct TraversalRay {
     Vec3 org;
     Vec3 inv_dir;
     /// Bit a: 0 when the left child of a split in axis a comes first along the
-    /// ray, 1 when the right one does (a register, not an array: the near
-    /// child's index is then one shift and add away from the node's word).
+    /// ray, 1 when the right one does; repeated in every 4-bit group (bit a + 4k
+    /// is bit a), so a node word's low five bits (axis, empty-children bits and
+    /// a child-index bit) select the axis's bit in one shift (KdNode::near_side).
+    /// A register, not an array: the near child's index is then one shift and
+    /// add away from the node's word.
     uint32_t near_sides;
     float t_near, t_far, eps;
 
-    /// Clips the ray to the scene box; false when it misses it.
+    /// Clips the ray to the scene box; false when it misses it. The three
+    /// axes in one SSE register: the same divisions, products and min/max as
+    /// one axis at a time (no NaN can arise: the origin and the box are
+    /// finite, and an axis the ray runs parallel to is masked out).
     bool setup(const Ray& ray, const BBox& box) {
         org = ray.org;
-        near_sides = 0;
-        float tn = ray.tmin, tf = ray.tmax;
-        for (int a = 0; a < 3; ++a) {
-            const float inv = 1.0f / ray.dir[a];
-            inv_dir[a] = inv;
-            near_sides |= (std::signbit(ray.dir[a]) ? 1u : 0u) << a;
-            if (std::isinf(inv)) {
-                // Parallel to this slab: inside it (closed) or never.
-                if (org[a] < box.lo[a] || org[a] > box.hi[a]) return false;
-                continue;
-            }
-            float t0 = (box.lo[a] - org[a]) * inv, t1 = (box.hi[a] - org[a]) * inv;
-            if (t0 > t1) std::swap(t0, t1);
-            tn = std::max(tn, t0);
-            tf = std::min(tf, t1);
-        }
+        const __m128 o = _mm_loadu_ps(&ray.org.x);  // x, y, z, tmin
+        const __m128 d = _mm_loadu_ps(&ray.dir.x);  // x, y, z, tmax
+        const __m128 inv = _mm_div_ps(_mm_set1_ps(1.0f), d);
+        alignas(16) float inv_axes[4];
+        _mm_store_ps(inv_axes, inv);
+        inv_dir = {inv_axes[0], inv_axes[1], inv_axes[2]};
+        near_sides = uint32_t(_mm_movemask_ps(d) & 7) * 0x11111111u;
+        const __m128 lo = _mm_setr_ps(box.lo.x, box.lo.y, box.lo.z, 0.0f);
+        const __m128 hi = _mm_setr_ps(box.hi.x, box.hi.y, box.hi.z, 0.0f);
+        // Parallel to a slab (infinite reciprocal): inside it (closed) or never.
+        const __m128 parallel = _mm_cmpeq_ps(_mm_andnot_ps(_mm_set1_ps(-0.0f), inv), _mm_set1_ps(INFINITY));
+        const __m128 outside = _mm_or_ps(_mm_cmplt_ps(o, lo), _mm_cmpgt_ps(o, hi));
+        if (_mm_movemask_ps(_mm_and_ps(parallel, outside)) & 7) return false;
+        const __m128 t0 = _mm_mul_ps(_mm_sub_ps(lo, o), inv), t1 = _mm_mul_ps(_mm_sub_ps(hi, o), inv);
+        // Lanes 0-2 clip unless parallel; lane 3 carries [tmin, tmax].
+        const __m128 clip = _mm_andnot_ps(parallel, _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0)));
+        __m128 enter = _mm_blendv_ps(_mm_set1_ps(-INFINITY), _mm_min_ps(t0, t1), clip);
+        __m128 leave = _mm_blendv_ps(_mm_set1_ps(INFINITY), _mm_max_ps(t0, t1), clip);
+        enter = _mm_blend_ps(enter, o, 8);
+        leave = _mm_blend_ps(leave, d, 8);
+        enter = _mm_max_ps(enter, _mm_movehl_ps(enter, enter));
+        leave = _mm_min_ps(leave, _mm_movehl_ps(leave, leave));
+        const float tn = _mm_cvtss_f32(_mm_max_ss(enter, _mm_shuffle_ps(enter, enter, 1)));
+        const float tf = _mm_cvtss_f32(_mm_min_ss(leave, _mm_shuffle_ps(leave, leave, 1)));
         eps = kCullEpsilon * std::max(std::fabs(tn), std::fabs(tf));
         if (!(tn <= tf + eps)) return false;
         t_near = tn;
@@ -103,7 +119,7 @@ struct WalkState {
     bool descend(KdNode n, const TraversalRay& r) {
         const int axis = n.axis();
         const float t = (n.split() - r.org[axis]) * r.inv_dir[axis];
-        const uint32_t near_side = (r.near_sides >> axis) & 1u;
+        const uint32_t near_side = n.near_side(r.near_sides);
         const uint32_t near = n.left_child() + near_side;
         const uint32_t far = n.left_child() + 1 - near_side;
         const uint32_t empty = n.empty_children();
