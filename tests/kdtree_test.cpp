@@ -415,6 +415,48 @@ TEST(KdTree, SahBuildOnlyCutsWhenItPays) {
     EXPECT_EQ(layout.refs.size(), 1u);
 }
 
+/// Whether the two layouts have the same nodes above depth `levels` (same
+/// leaf status, same axis and plane in the inner nodes).
+bool same_top_levels(const kdtree::KdLayout& a, const kdtree::KdLayout& b, int levels) {
+    std::vector<std::pair<std::pair<uint32_t, uint32_t>, int>> stack{{{0, 0}, 0}};
+    while (!stack.empty()) {
+        const auto [ab, depth] = stack.back();
+        stack.pop_back();
+        if (depth >= levels) continue;
+        const KdNode x = a.nodes[ab.first], y = b.nodes[ab.second];
+        if (x.is_leaf() != y.is_leaf()) return false;
+        if (x.is_leaf()) continue;
+        if (x.axis() != y.axis() || x.split() != y.split()) return false;
+        for (uint32_t k = 0; k < 2; ++k) stack.push_back({{x.left_child() + k, y.left_child() + k}, depth + 1});
+    }
+    return true;
+}
+
+TEST(KdTree, DeepTraversalCostChangesOnlyTheDeepLevels) {
+    // Above deep_depth the sweep uses K_T alone, so the nodes there are those
+    // of a tree built with one constant; below it the costlier step stops
+    // the splitting sooner: fewer nodes, and the same hits.
+    const Scene scene = test::random_triangles(test::scaled(3000), 73, -1, 1, 0.05f);
+    kdtree::SahBuildConfig uniform;
+    uniform.k_traversal_deep = uniform.k_traversal;
+    kdtree::SahBuildConfig deep = uniform;
+    deep.k_traversal_deep = 3 * uniform.k_traversal;
+    deep.deep_depth = 6;
+    const kdtree::KdLayout a = kdtree::build_sah(scene, uniform), b = kdtree::build_sah(scene, deep);
+    EXPECT_TRUE(same_top_levels(a, b, deep.deep_depth));
+    EXPECT_LT(b.nodes.size(), a.nodes.size());
+    EXPECT_FALSE(same_top_levels(a, b, kdtree::kMaxDepth + 1));
+    AccelConfig config;
+    config.params["deep_depth"] = "6";
+    auto accel = build_accel("kdtree-sah", scene, config);
+    const std::vector<Ray> rays = random_rays(test::scaled(2000), 79, 1.5f);
+    std::vector<Hit> expected(rays.size()), got(rays.size());
+    BruteForce(scene).trace(Query::closest, rays, expected);
+    accel->trace(Query::closest, rays, got);
+    const Agreement ag = compare_hits(got, expected, Query::closest);
+    EXPECT_EQ(ag.agree, ag.rays);
+}
+
 TEST(KdTree, ClippedBoundsContainTheTriangleInsideTheCell) {
     std::mt19937 rng(37);
     std::uniform_real_distribution<float> u(-1, 1), w(0, 1);

@@ -24,9 +24,12 @@ kdtree::NodeOrder node_order(const AccelConfig& config) {
 }
 
 std::unique_ptr<Accel> make_sah(const Scene& scene, const AccelConfig& config) {
-    config.require_known({"traversal_cost", "intersection_cost", "empty_bonus", "bad_refines", "max_depth", "kernel", "layout"});
+    config.require_known({"traversal_cost", "intersection_cost", "empty_bonus", "bad_refines", "max_depth", "kernel", "layout",
+                          "deep_traversal_cost", "deep_depth"});
     kdtree::SahBuildConfig c;
     c.k_traversal = float(config.number("traversal_cost", c.k_traversal, {1e-3, 1e6}));
+    c.k_traversal_deep = float(config.number("deep_traversal_cost", c.k_traversal_deep, {1e-3, 1e6}));
+    c.deep_depth = int(config.whole_number("deep_depth", c.deep_depth, {0, kdtree::kMaxDepth + 1}));
     c.k_intersect = float(config.number("intersection_cost", c.k_intersect, {1e-3, 1e6}));
     // 1 would make a split with an empty side free, and splitting would never stop.
     c.empty_bonus = float(config.number("empty_bonus", c.empty_bonus, {0, 0.99}));

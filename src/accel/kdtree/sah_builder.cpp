@@ -99,8 +99,8 @@ public:
     }
 
 private:
-    float cost(float p_left, float p_right, uint32_t n_left, uint32_t n_right) const {
-        const float c = config_.k_traversal + config_.k_intersect * (p_left * float(n_left) + p_right * float(n_right));
+    float cost(float k_t, float p_left, float p_right, uint32_t n_left, uint32_t n_right) const {
+        const float c = k_t + config_.k_intersect * (p_left * float(n_left) + p_right * float(n_right));
         return (n_left == 0 || n_right == 0) ? c * (1.0f - config_.empty_bonus) : c;
     }
 
@@ -113,6 +113,7 @@ private:
         const int a1 = (k + 1) % 3, a2 = (k + 2) % 3;
         const float cross = d[a1] * d[a2], perimeter = d[a1] + d[a2];
         const auto& events = node.events[k];
+        const float k_t = node.depth >= config_.deep_depth ? config_.k_traversal_deep : config_.k_traversal;
         uint32_t n_left = 0, n_right = node.count;
         for (size_t i = 0; i < events.size();) {
             const float p = events[i].pos;
@@ -124,8 +125,8 @@ private:
             if (p > lo && p < hi) {
                 const float p_left = 2.0f * (cross + (p - lo) * perimeter) * inv_area;
                 const float p_right = 2.0f * (cross + (hi - p) * perimeter) * inv_area;
-                const float c_left = cost(p_left, p_right, n_left + planar, n_right);
-                const float c_right = cost(p_left, p_right, n_left, n_right + planar);
+                const float c_left = cost(k_t, p_left, p_right, n_left + planar, n_right);
+                const float c_right = cost(k_t, p_left, p_right, n_left, n_right + planar);
                 const float c = std::min(c_left, c_right);
                 if (c < best.cost) best = {k, p, c_left <= c_right, c, n_left + planar + n_right};
             }

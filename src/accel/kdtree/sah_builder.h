@@ -40,6 +40,17 @@ struct SahBuildConfig {
     /// gain a little more on the meshes and lose more on Dabrovic Sponza.
     float k_traversal = 100.0f;
     float k_intersect = 20.0f;
+    /// The traversal cost of nodes at depth `deep_depth` and below (the
+    /// sweep's K_T there, and so where the tree stops splitting). Measured
+    /// (docs/kdtree.md, "Primary rays on the dense meshes, second round"):
+    /// K_T 300 everywhere traces the Bunny 11 % and the dragon 15 % faster
+    /// than 100 but Dabrovic Sponza 7-9 % slower; 300 from depth 16 down
+    /// keeps the meshes' gain (their leaves lie at depth 17-20) and leaves
+    /// the Sponzas as they were (Dabrovic's leaves lie at depth 15), with
+    /// 70 % of the memory on the meshes. The depth is a measured threshold on
+    /// these four scenes, not a derived one.
+    float k_traversal_deep = 300.0f;
+    int deep_depth = 16;
     /// Fraction of the cost taken off a split that cuts off empty space
     /// (Wald & Havran: lambda = 0.8).
     float empty_bonus = 0.2f;
