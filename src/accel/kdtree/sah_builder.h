@@ -45,10 +45,10 @@ struct SahBuildConfig {
     /// (docs/kdtree.md, "Primary rays on the dense meshes, second round"):
     /// K_T 300 everywhere traces the Bunny 11 % and the dragon 15 % faster
     /// than 100 but Dabrovic Sponza 7-9 % slower; 300 from depth 16 down
-    /// keeps the meshes' gain (their leaves lie at depth 17-20) and leaves
-    /// the Sponzas as they were (Dabrovic's leaves lie at depth 15), with
-    /// 70 % of the memory on the meshes. The depth is a measured threshold on
-    /// these four scenes, not a derived one.
+    /// keeps the meshes' gain (on the Bunny K_T decides nothing above depth
+    /// 12) and traces the Sponzas as before (Dabrovic's loss comes from the
+    /// levels above 16), with 70-75 % of the memory. The depth is a threshold
+    /// measured on these four scenes, not a derived one.
     float k_traversal_deep = 300.0f;
     int deep_depth = 16;
     /// Fraction of the cost taken off a split that cuts off empty space
@@ -71,7 +71,7 @@ struct SahBuildConfig {
     /// SAH alone keeps splitting 2,000 overlapping triangles in one plane
     /// (each split saves a quarter of the tests and copies half the
     /// triangles) down to the depth limit: 11,000 references per triangle.
-    /// The shared scenes use 2 to 4.
+    /// The shared scenes use 1.2 to 1.8 with the default costs.
     double reference_budget = 16;
 };
 
