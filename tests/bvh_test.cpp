@@ -510,17 +510,20 @@ bool meets_in_double(const Ray& r, const Vec3& lo, const Vec3& hi, double* entry
 
 TEST(WideBvh, FusedNodeTestKeepsEveryBoxTheRayCrosses) {
     // Boxes through a point of the ray (grazing: the point on a face, an edge
-    // or a corner), small boxes far from the origin, nearly axis-parallel
-    // directions: every box the double-precision slab test hits, the fused
-    // node test (and the exact one) hits.
+    // or a corner), small boxes far from the origin (2^-100 to 2^100 in
+    // size), nearly axis-parallel directions, windows [tmin, tmax] that end
+    // inside the boxes: every box the double-precision slab test hits, the
+    // fused node test (and the exact one) hits.
     std::mt19937 rng(71);
     std::uniform_real_distribution<float> unit(-1, 1), size(0, 1);
     size_t hits = 0;
     for (size_t k = 0; k < test::scaled(20000); ++k) {
-        const float scale = std::ldexp(1.0f, int(size(rng) * 40) - 20);
+        const float scale = std::ldexp(1.0f, int(size(rng) * 200) - 100);
         Ray r{{unit(rng) * scale * 1e3f, unit(rng) * scale * 1e3f, unit(rng) * scale * 1e3f}, 0,
               {unit(rng), unit(rng), unit(rng)}};
         if (k % 3 == 0) r.dir[k % 9 / 3] = std::ldexp(unit(rng), -int(size(rng) * 100));  // nearly parallel
+        if (k % 4 == 1) r.tmin = size(rng) * scale;                                        // a window that
+        if (k % 5 == 2) r.tmax = r.tmin + size(rng) * 2 * scale;                            // cuts the boxes
         if (!is_traceable(r)) continue;
         WideNode<8> node{};
         for (int j = 0; j < 8; ++j) {
