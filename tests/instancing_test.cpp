@@ -266,8 +266,9 @@ BBox check_top_subtree(const std::vector<instance::TopNode>& nodes, uint32_t ref
 TEST(InstancingTopLevel, FloatPlaneNodesTestAsTheQuantisedOnes) {
     // widen_top's nodes (levels that place groups) must give every ray the
     // quantised nodes' masks and entry distances, bit for bit, in Ize's form
-    // of the full node test (its fused form is checked against exact slabs
-    // in WideBvh.FusedNodeTestKeepsEveryBoxTheRayCrosses).
+    // of the node tests (their fused form is checked against exact slabs in
+    // WideBvh.FusedNodeTestKeepsEveryBoxTheRayCrosses); the quantised nodes'
+    // fused form, where the target has FMA, keeps every child and enters no later.
     std::mt19937 rng(23);
     std::uniform_real_distribution<float> u(0, 1);
     std::vector<BBox> boxes;
@@ -295,8 +296,8 @@ TEST(InstancingTopLevel, FloatPlaneNodesTestAsTheQuantisedOnes) {
         instance::TopRay slab_ray = top_ray;
         slab_ray.fused = false;
         for (size_t n = 0; n < nodes.size(); ++n) {
-            alignas(32) float tq[instance::kTopWidth], tf[instance::kTopWidth];
-            const uint32_t mq = instance::intersect_top_node(nodes[n], top_ray, ray.tmax, tq);
+            alignas(32) float tq[instance::kTopWidth], tf[instance::kTopWidth], tz[instance::kTopWidth];
+            const uint32_t mq = instance::intersect_top_node(nodes[n], slab_ray, ray.tmax, tq);
             const uint32_t mf = bvh::detail::intersect_node(full[n], slab_ray, ray.tmax, tf);
             ASSERT_EQ(mq, mf) << "node " << n;
             for (int j = 0; j < instance::kTopWidth; ++j) {
@@ -305,6 +306,10 @@ TEST(InstancingTopLevel, FloatPlaneNodesTestAsTheQuantisedOnes) {
                     EXPECT_EQ(std::bit_cast<uint32_t>(tq[j]), std::bit_cast<uint32_t>(tf[j]));
                 }
             }
+            // The fused form (with FMA): every child the slab test meets, entered no later.
+            const uint32_t mz = instance::intersect_top_node(nodes[n], top_ray, ray.tmax, tz);
+            ASSERT_EQ(mf & ~mz, 0u) << "node " << n << ": the fused test loses a child";
+            for (uint32_t m = mf; m; m &= m - 1) EXPECT_LE(tz[std::countr_zero(m)], tf[std::countr_zero(m)]);
             hit_slots += std::popcount(mq);
         }
     }

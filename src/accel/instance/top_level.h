@@ -5,7 +5,9 @@
 // against the node's own box and rounded outward, after Ylitie, Karras and
 // Laine, "Efficient incoherent ray traversal on GPUs through compressed wide
 // BVHs" (HPG 2017). One ray is tested against all N children at once with
-// Ize's robust slabs (accel/bvh/ray_box.h) on the dequantised planes.
+// Ize's robust slabs (accel/bvh/ray_box.h) on the dequantised planes, or,
+// where the target has FMA, in bvh8's fused form on the same planes
+// (accel/bvh/wide_kernels.h: never a later entry, never an earlier exit).
 //
 // A dequantised plane is origin + q * 2^e (a power-of-two step, as Ylitie
 // et al.'s, so the product is exact), one sum rounded in float, in the same
@@ -86,6 +88,22 @@ namespace detail {
 template <int W>
 inline uint32_t intersect_top_lanes(const TopNode& node, int first, const TopRay& r, float tmax, float* tnear) {
     using L = bvh::detail::Lanes<W>;
+#if defined(__FMA__)
+    if (r.fused) {  // bvh8's fused form on the same planes (origin + q * step is exact before its one rounding)
+        typename L::V dn[3], df[3];
+        for (int a = 0; a < 3; ++a) {
+            const auto origin = L::set1(node.origin[a]), scale = L::set1(bvh::power_of_two(node.exponent[a]));
+            const auto near_plane = L::fmadd(L::bytes_to_float(node.q[r.near_row[a]] + first), scale, origin);
+            const auto far_plane = L::fmadd(L::bytes_to_float(node.q[r.far_row[a]] + first), scale, origin);
+            dn[a] = L::fmadd(near_plane, L::set1(r.near_scale[a]), L::set1(r.near_shift[a]));
+            df[a] = L::fmadd(far_plane, L::set1(r.far_scale[a]), L::set1(r.far_shift[a]));
+        }
+        const auto tn = L::max(L::max(dn[0], dn[1]), L::max(dn[2], L::set1(r.box.tmin)));
+        const auto tf = L::min(L::min(df[0], df[1]), L::min(df[2], L::set1(tmax)));
+        L::store(tnear + first, tn);
+        return L::le_mask(tn, tf);
+    }
+#endif
     typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);
     for (int a = 0; a < 3; ++a) {
         const auto origin = L::set1(node.origin[a]), scale = L::set1(bvh::power_of_two(node.exponent[a]));
