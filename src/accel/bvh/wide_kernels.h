@@ -1,10 +1,11 @@
 // The kernels of the wide BVH: one ray against all N child boxes of a node
 // (Ize 2013's robust slabs, as in ray_box.h, lane-parallel; SSE for 4 lanes,
-// AVX for 8, or a scalar form, picked by kSimd at compile time), for full
-// nodes and for quantised ones (Embree's fused distance form with a bound on
-// its rounding, or the slab test on the exact planes), and the ordered
-// single-ray traversal. Leaf triangles go through the one lane
-// kernel of geometry/triangle_lanes.h.
+// AVX for 8, or a scalar form, picked by kSimd at compile time; with FMA,
+// full nodes take Embree's fused distance form with the rounding margins in
+// the per-ray constants), for full nodes and for quantised ones (the fused
+// form with a bound on its rounding, or the slab test on the exact planes),
+// and the ordered single-ray traversal. Leaf triangles go through the one
+// lane kernel of geometry/triangle_lanes.h.
 #pragma once
 
 #include <immintrin.h>
