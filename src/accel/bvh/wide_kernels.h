@@ -133,16 +133,33 @@ struct FusedPlanes {
     }
 };
 
-/// The per-ray part of the node test.
+/// One ray's constants of the fused form per axis (x, y, z and an unused
+/// lane), and whether the form applies to the ray: the part of the node
+/// test's per-ray data that bvh4/bvh8, the motion BVH and the instanced top
+/// level share.
+struct FusedConstants {
+    alignas(16) float near_scale[4], near_shift[4], far_scale[4], far_shift[4];
+    bool fused = false;
+
+    /// From the ray's origin and 1/dir as x, y, z, 0 lanes; the form applies
+    /// where every constant is finite and `usable` (tmin >= 0) holds.
+    void set(__m128 org, __m128 inv, bool usable) {
+        const FusedPlanes<4> planes{simd::F<4>(org), simd::F<4>(inv)};
+        _mm_store_ps(near_scale, __m128(planes.near_scale));
+        _mm_store_ps(near_shift, __m128(planes.near_shift));
+        _mm_store_ps(far_scale, __m128(planes.far_scale));
+        _mm_store_ps(far_shift, __m128(planes.far_shift));
+        fused = kHaveFusedNodeTest && (planes.finite & 7) == 7 && usable;
+    }
+};
+
+/// The per-ray part of the node test: the slab test's ray, the near and far
+/// rows per axis, and the fused form's constants.
 template <int N, bool kSimd>
-struct NodeRay {
+struct NodeRay : FusedConstants {
     BoxRay box;
     int near_row[3], far_row[3];
     alignas(16) float org[4], inv_dir[4];  ///< x, y, z, 0: the quantised node test's per-node setup runs on them
-    /// The fused form of the full node test (below), x, y, z (and an unused
-    /// lane), and whether it applies to this ray.
-    alignas(16) float near_scale[4], near_shift[4], far_scale[4], far_shift[4];
-    bool fused = false;
 
     explicit NodeRay(const Ray& r) : box(r) {
         for (int a = 0; a < 3; ++a) {
@@ -156,25 +173,22 @@ struct NodeRay {
         const __m128 inv = _mm_setr_ps(box.inv_dir[0], box.inv_dir[1], box.inv_dir[2], 0.0f);
         _mm_store_ps(org, o);
         _mm_store_ps(inv_dir, inv);
-        const FusedPlanes<4> planes{simd::F<4>(o), simd::F<4>(inv)};
-        _mm_store_ps(near_scale, __m128(planes.near_scale));
-        _mm_store_ps(near_shift, __m128(planes.near_shift));
-        _mm_store_ps(far_scale, __m128(planes.far_scale));
-        _mm_store_ps(far_shift, __m128(planes.far_shift));
-        fused = kHaveFusedNodeTest && (planes.finite & 7) == 7 && box.tmin >= 0.0f;
+        set(o, inv, box.tmin >= 0.0f);
     }
 };
 
 /// The fused node test's constants of one ray as lanes, made once per
-/// traversal so that they stay in registers.
+/// traversal so that they stay in registers. R: a ray with FusedConstants,
+/// its near and far rows and its slab test's ray (NodeRay, the motion
+/// BVH's ray).
 template <int N>
 struct FusedLanes {
     using L = Lanes<N>;
     typename L::V near_scale[3], near_shift[3], far_scale[3], far_shift[3], tmin;
     int near_row[3], far_row[3];
 
-    template <bool kSimd>
-    explicit FusedLanes(const NodeRay<N, kSimd>& r) : tmin(L::set1(r.box.tmin)) {
+    template <class R>
+    explicit FusedLanes(const R& r) : tmin(L::set1(r.box.tmin)) {
         for (int a = 0; a < 3; ++a) {
             near_scale[a] = L::set1(r.near_scale[a]), near_shift[a] = L::set1(r.near_shift[a]);
             far_scale[a] = L::set1(r.far_scale[a]), far_shift[a] = L::set1(r.far_shift[a]);
@@ -183,21 +197,35 @@ struct FusedLanes {
     }
 };
 
-/// The fused test of a full node's children (intersect_node below).
+/// The fused test on N children's near and far planes per axis, wherever
+/// they come from (a full node's rows, the motion BVH's planes at a time,
+/// the instanced top level's dequantised ones): the mask of the children
+/// met in [tmin, tmax], their entry distances written to tnear.
 template <int N>
-[[gnu::always_inline]] inline uint32_t intersect_node_fused(const WideNode<N>& node, const FusedLanes<N>& r, float tmax,
-                                                          float* tnear) {
+[[gnu::always_inline]] inline uint32_t fused_slabs(const typename Lanes<N>::V (&near_plane)[3],
+                                                 const typename Lanes<N>::V (&far_plane)[3], const FusedLanes<N>& r,
+                                                 float tmax, float* tnear) {
     using L = Lanes<N>;
     typename L::V tn[3], tf[3];
     for (int a = 0; a < 3; ++a) {
-        tn[a] = L::fmadd(L::load(node.bounds[r.near_row[a]]), r.near_scale[a], r.near_shift[a]);
-        tf[a] = L::fmadd(L::load(node.bounds[r.far_row[a]]), r.far_scale[a], r.far_shift[a]);
+        tn[a] = L::fmadd(near_plane[a], r.near_scale[a], r.near_shift[a]);
+        tf[a] = L::fmadd(far_plane[a], r.far_scale[a], r.far_shift[a]);
     }
     // Pairwise, so the dependent chain is two deep.
     const auto near = L::max(L::max(tn[0], tn[1]), L::max(tn[2], r.tmin));
     const auto far = L::min(L::min(tf[0], tf[1]), L::min(tf[2], L::set1(tmax)));
     L::store(tnear, near);
     return L::le_mask(near, far);
+}
+
+/// The fused test of a full node's children (intersect_node below).
+template <int N>
+[[gnu::always_inline]] inline uint32_t intersect_node_fused(const WideNode<N>& node, const FusedLanes<N>& r, float tmax,
+                                                          float* tnear) {
+    using L = Lanes<N>;
+    typename L::V near[3], far[3];
+    for (int a = 0; a < 3; ++a) near[a] = L::load(node.bounds[r.near_row[a]]), far[a] = L::load(node.bounds[r.far_row[a]]);
+    return fused_slabs<N>(near, far, r, tmax, tnear);
 }
 
 /// Tests the ray against every child box of `node`; returns the mask of hit

@@ -90,18 +90,13 @@ inline uint32_t intersect_top_lanes(const TopNode& node, int first, const TopRay
     using L = bvh::detail::Lanes<W>;
 #if defined(__FMA__)
     if (r.fused) {  // bvh8's fused form on the same planes (origin + q * step is exact before its one rounding)
-        typename L::V dn[3], df[3];
+        typename L::V near[3], far[3];
         for (int a = 0; a < 3; ++a) {
             const auto origin = L::set1(node.origin[a]), scale = L::set1(bvh::power_of_two(node.exponent[a]));
-            const auto near_plane = L::fmadd(L::bytes_to_float(node.q[r.near_row[a]] + first), scale, origin);
-            const auto far_plane = L::fmadd(L::bytes_to_float(node.q[r.far_row[a]] + first), scale, origin);
-            dn[a] = L::fmadd(near_plane, L::set1(r.near_scale[a]), L::set1(r.near_shift[a]));
-            df[a] = L::fmadd(far_plane, L::set1(r.far_scale[a]), L::set1(r.far_shift[a]));
+            near[a] = L::fmadd(L::bytes_to_float(node.q[r.near_row[a]] + first), scale, origin);
+            far[a] = L::fmadd(L::bytes_to_float(node.q[r.far_row[a]] + first), scale, origin);
         }
-        const auto tn = L::max(L::max(dn[0], dn[1]), L::max(dn[2], L::set1(r.box.tmin)));
-        const auto tf = L::min(L::min(df[0], df[1]), L::min(df[2], L::set1(tmax)));
-        L::store(tnear + first, tn);
-        return L::le_mask(tn, tf);
+        return bvh::detail::fused_slabs<W>(near, far, bvh::detail::FusedLanes<W>(r), tmax, tnear + first);
     }
 #endif
     typename L::V tn = L::set1(r.box.tmin), tf = L::set1(tmax);

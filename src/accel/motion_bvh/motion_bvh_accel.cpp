@@ -38,18 +38,16 @@ inline constexpr float kFarScale = 1.0f + 0x1p-20f;
 /// so no box the widened test keeps is lost, and the node test saves three
 /// dependent operations. A ray with tmin < 0 widens the far distance after
 /// the slab test, as bvh8 does.
+/// Its FusedConstants are bvh8's fused form (bvh/wide_kernels.h: a plane's
+/// distances one FMA each, with the rounding margins in the constants), for
+/// a ray whose constants are finite and whose tmin is not negative.
 template <int N>
-struct MotionRay {
+struct MotionRay : bvh::detail::FusedConstants {
     BoxRay box;
     LaneRay lane;
     int near_row[3], far_row[3];
     float inv_far[3];
     bool widen_after;
-    /// bvh8's fused form (bvh/wide_kernels.h: a plane's distances one FMA
-    /// each, with the rounding margins in these constants), for a ray whose
-    /// constants are finite and whose tmin is not negative.
-    alignas(16) float near_scale[4], near_shift[4], far_scale[4], far_shift[4];
-    bool fused = false;
     float time = 0, w = 0;
     uint32_t step = 0;
 
@@ -59,14 +57,8 @@ struct MotionRay {
             far_row[a] = 2 * a + 1 - box.near_hi[a];
             inv_far[a] = widen_after ? box.inv_dir[a] : box.inv_dir[a] * kFarScale;
         }
-        const bvh::detail::FusedPlanes<4> planes{
-            simd::F<4>(_mm_setr_ps(r.org.x, r.org.y, r.org.z, 0.0f)),
-            simd::F<4>(_mm_setr_ps(box.inv_dir[0], box.inv_dir[1], box.inv_dir[2], 0.0f))};
-        _mm_store_ps(near_scale, __m128(planes.near_scale));
-        _mm_store_ps(near_shift, __m128(planes.near_shift));
-        _mm_store_ps(far_scale, __m128(planes.far_scale));
-        _mm_store_ps(far_shift, __m128(planes.far_shift));
-        fused = bvh::detail::kHaveFusedNodeTest && (planes.finite & 7) == 7 && !widen_after;
+        set(_mm_setr_ps(r.org.x, r.org.y, r.org.z, 0.0f),
+            _mm_setr_ps(box.inv_dir[0], box.inv_dir[1], box.inv_dir[2], 0.0f), !widen_after);
         if (steps >= 2) {
             const float f = std::clamp(t, 0.0f, 1.0f) * float(steps - 1);
             step = std::min(uint32_t(f), steps - 2);
@@ -93,20 +85,15 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
             in_time = L::le_mask(L::load(times->rows[kTime0]), time) & L::le_mask(time, L::load(times->rows[kTime1]));
 #if defined(__FMA__)
         if (r.fused) {  // near distances never later, far ones never earlier than the planes' exact ones
-            typename L::V dn[3], df[3];
+            typename L::V near[3], far[3];
             for (int a = 0; a < 3; ++a) {
-                auto near = L::load(node.rows[kLo0 + r.near_row[a]]), far = L::load(node.rows[kLo0 + r.far_row[a]]);
+                near[a] = L::load(node.rows[kLo0 + r.near_row[a]]), far[a] = L::load(node.rows[kLo0 + r.far_row[a]]);
                 if constexpr (kLinear) {
-                    near = L::fmadd(L::load(node.rows[kDelta + r.near_row[a]]), time, near);
-                    far = L::fmadd(L::load(node.rows[kDelta + r.far_row[a]]), time, far);
+                    near[a] = L::fmadd(L::load(node.rows[kDelta + r.near_row[a]]), time, near[a]);
+                    far[a] = L::fmadd(L::load(node.rows[kDelta + r.far_row[a]]), time, far[a]);
                 }
-                dn[a] = L::fmadd(near, L::set1(r.near_scale[a]), L::set1(r.near_shift[a]));
-                df[a] = L::fmadd(far, L::set1(r.far_scale[a]), L::set1(r.far_shift[a]));
             }
-            const auto tn = L::max(L::max(dn[0], dn[1]), L::max(dn[2], L::set1(r.box.tmin)));
-            const auto tf = L::min(L::min(df[0], df[1]), L::min(df[2], L::set1(tmax)));
-            L::store(tnear, tn);
-            return L::le_mask(tn, tf) & in_time;
+            return bvh::detail::fused_slabs<N>(near, far, bvh::detail::FusedLanes<N>(r), tmax, tnear) & in_time;
         }
 #endif
         typename L::V tn = L::set1(r.box.tmin), tf = L::set1(r.widen_after ? tmax : bvh::widen_far(tmax));
