@@ -42,6 +42,24 @@ struct Rows {
     }
 };
 
+/// What both frustum kernels below keep of their group of one octant's
+/// rays: the rays and their hits (and counters), how many rays and
+/// packets, the octant's rows, the group's frustum and the sum of its
+/// directions.
+struct RayGroup {
+    RayGroup(const Ray* rays, Hit* hits, TraversalCounters* counters, int count, int packets)
+        : rays_(rays), hits_(hits), counters_(counters), count_(count), packets_(packets),
+          rows_(direction_octant(rays[0].dir)) {}
+
+    const Ray* rays_;
+    Hit* hits_;
+    TraversalCounters* counters_;
+    int count_, packets_;
+    Rows rows_;
+    RayInterval group_;       ///< the group's frustum
+    float mean_dir_[3] = {};  ///< the sum of the group's directions
+};
+
 /// t widened twice: above widen_far of any distance up to t, whatever the rounding of the widening itself.
 inline float widen_twice(float t) {
     return widen_far(widen_far(t));
@@ -125,7 +143,7 @@ struct OctantBox {
 /// packets holds it, and for each leaf it enters, with that leaf's triangles;
 /// its lane packet's single rays count as single rays do.
 template <int N, Query kQuery, bool kCount>
-class LargePacketTraversal {
+class LargePacketTraversal : RayGroup {
     static constexpr int K = kPacketWidth;
     static constexpr int kMaxLanePackets = int(Accel::kChunk) / K;
     using V = simd::F<K>;
@@ -146,13 +164,7 @@ class LargePacketTraversal {
 
 public:
     LargePacketTraversal(const WideBvh<N>& bvh, const Ray* rays, Hit* hits, TraversalCounters* counters, int count)
-        : bvh_(bvh),
-          rays_(rays),
-          hits_(hits),
-          counters_(counters),
-          count_(count),
-          packets_((count + K - 1) / K),
-          rows_(direction_octant(rays[0].dir)) {
+        : RayGroup(rays, hits, counters, count, (count + K - 1) / K), bvh_(bvh) {
         for (int p = 0; p < packets_; ++p) {
             load_packet(p);
             group_.merge(lane_frusta_[p]);
@@ -462,13 +474,6 @@ private:
     }
 
     const WideBvh<N>& bvh_;
-    const Ray* rays_;
-    Hit* hits_;
-    TraversalCounters* counters_;
-    int count_, packets_;
-    Rows rows_;
-    float mean_dir_[3] = {};  ///< the sum of the group's directions
-    RayInterval group_;                         ///< the group's frustum
     RayInterval lane_frusta_[kMaxLanePackets];  ///< each packet's
     LanePacket lanes_[kMaxLanePackets];
     uint32_t alive_[kMaxLanePackets];  ///< rays still looking for hits (any-hit: not yet occluded)
@@ -494,16 +499,12 @@ private:
 
 /// One octant's group of traceable rays through the tree.
 template <int N, Query kQuery, bool kCount>
-class GroupTraversal {
+class GroupTraversal : RayGroup {
 public:
     GroupTraversal(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits, TraversalCounters* counters)
-        : bvh_(bvh),
-          rays_(rays.data()),
-          hits_(hits.data()),
-          counters_(counters),
-          count_(int(rays.size())),
-          packets_((count_ + kGroupPacket - 1) / kGroupPacket),
-          rows_(direction_octant(rays[0].dir)) {
+        : RayGroup(rays.data(), hits.data(), counters, int(rays.size()),
+                   (int(rays.size()) + kGroupPacket - 1) / kGroupPacket),
+          bvh_(bvh) {
         for (int i = 0; i < count_; ++i) {
             packet_[i / kGroupPacket].add(rays_[i]);
             for (int a = 0; a < 3; ++a) mean_dir_[a] += rays_[i].dir[a];
@@ -625,15 +626,8 @@ private:
     }
 
     const WideBvh<N>& bvh_;
-    const Ray* rays_;
-    Hit* hits_;
-    TraversalCounters* counters_;
-    int count_, packets_;
-    Rows rows_;
-    RayInterval group_;
     RayInterval packet_[kMaxPackets];
     float tmax_hi_[kMaxPackets];
-    float mean_dir_[3] = {};
     uint32_t live_ = 0;  ///< packets with active rays
     bool coherent_ = true;
 };
