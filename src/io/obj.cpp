@@ -112,26 +112,51 @@ private:
         if (keyword == "t") return tag(tokens, line);
         if (attributes_ && keyword == "usemtl") return use_material(tokens);
         if (attributes_ && keyword == "mtllib") return material_libraries(tokens, line);
-        if (keyword == "vt")
-            ++texcoords_;
-        else if (keyword == "vn")
-            ++normals_;
-        else if (std::find(std::begin(kOtherStatements), std::end(kOtherStatements), keyword) ==
+        if (keyword == "vt") return attribute(tokens, line, "a texture coordinate", texcoords_);
+        if (keyword == "vn") return attribute(tokens, line, "a normal", normals_);
+        if (std::find(std::begin(kOtherStatements), std::end(kOtherStatements), keyword) ==
                  std::end(kOtherStatements))
             fail(line, "unknown OBJ statement " + quoted(keyword));
+    }
+
+    /// A number that tinyobjloader reads too. Its reader gathers an
+    /// exponent into an int and checks for overflow only before the last
+    /// digit, so an exponent past the int range overflows inside it; any
+    /// past +-99999 is refused here (every float is 0 or infinite long
+    /// before that).
+    float number(std::string_view t, size_t line, const char* in) const {
+        float value;
+        if (!parse_real(t, value)) fail(line, "bad number " + quoted(t) + " in " + in);
+        if (!exponent_in_range(t)) fail(line, "exponent out of range in " + quoted(t) + " in " + in);
+        return value;
+    }
+
+    static bool exponent_in_range(std::string_view t) {
+        size_t e = t.find_first_of("eE");
+        if (e == std::string_view::npos) return true;
+        std::string_view digits = t.substr(e + 1);
+        if (!digits.empty() && (digits[0] == '+' || digits[0] == '-')) digits.remove_prefix(1);
+        digits.remove_prefix(std::min(digits.find_first_not_of('0'), digits.size()));
+        return digits.find_first_not_of("0123456789") != std::string_view::npos || digits.size() <= 5;
     }
 
     void vertex(ObjTokens& tokens, size_t line) {
         int count = 0;
         float xyz[3] = {0, 0, 0};
         for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next(), ++count) {
-            float value;
-            if (!parse_real(t, value)) fail(line, "bad number " + quoted(t) + " in a vertex");
+            const float value = number(t, line, "a vertex");
             if (count < 3 && !std::isfinite(value)) fail(line, "non-finite vertex coordinate " + quoted(t));
             if (count < 3) xyz[count] = value;
         }
         if (count < 3) fail(line, "a vertex needs three coordinates, got " + std::to_string(count));
         outline_.positions.push_back({xyz[0], xyz[1], xyz[2]});
+    }
+
+    /// A texture coordinate or a normal: numbers, as many as given
+    /// (tinyobjloader takes 0 for those left out).
+    void attribute(ObjTokens& tokens, size_t line, const char* what, size_t& count) {
+        for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next()) number(t, line, what);
+        ++count;
     }
 
     /// tinyobjloader's skin weights, "vw vertex joint weight joint weight ...".
@@ -144,30 +169,30 @@ private:
             if (t.size() > 9 || t.find_first_not_of("0123456789") != std::string_view::npos)
                 fail(line, "bad joint id " + quoted(t) + " in a skin weight (an integer from 0 to 999999999)");
             std::string_view weight = tokens.next();
-            float value;
-            if (!parse_real(weight, value)) fail(line, "bad weight " + quoted(weight) + " in a skin weight");
+            if (weight.empty()) fail(line, "bad weight '' in a skin weight");
+            number(weight, line, "a skin weight");
         }
     }
 
     /// A tag, "t name ints/reals/strings value...". tinyobjloader sizes its
     /// arrays from the counts (up to 8192 each, whatever follows), so the
     /// counts must match the values given, or a short line could cost
-    /// hundreds of kilobytes.
+    /// hundreds of kilobytes; the reals must be numbers.
     void tag(ObjTokens& tokens, size_t line) {
         if (tokens.next().empty()) fail(line, "a tag without a name");
         std::string_view counts = tokens.next();
-        int64_t announced = 0;
+        int64_t announced = 0, size[3] = {0, 0, 0};
         for (int part = 0; !counts.empty(); ++part) {
             size_t slash = counts.find('/');
             std::string_view field = counts.substr(0, slash);
-            int64_t n;
-            if (part == 3 || !parse_integer(field, n) || n < 0 || n > 8192)
+            if (part == 3 || !parse_integer(field, size[part]) || size[part] < 0 || size[part] > 8192)
                 fail(line, "bad tag sizes (ints/reals/strings, each 0 to 8192)");
-            announced += n;
+            announced += size[part];
             counts = slash == std::string_view::npos ? std::string_view() : counts.substr(slash + 1);
         }
         int64_t values = 0;
-        while (!tokens.next().empty()) ++values;
+        for (std::string_view t = tokens.next(); !t.empty(); t = tokens.next(), ++values)
+            if (values >= size[0] && values < size[0] + size[1]) number(t, line, "a tag");
         if (values != announced)
             fail(line, "a tag announces " + std::to_string(announced) + " values, got " + std::to_string(values));
     }
