@@ -310,20 +310,23 @@ TEST(Presplit, StaysWithinTheBudgetAndCutsEachTriangleWithinItsBox) {
     const std::vector<BBox> boxes = scene.triangle_bounds();
     for (float budget : {0.0f, 0.05f, 0.3f, 2.0f}) {
         SCOPED_TRACE("budget " + std::to_string(budget));
-        const PresplitRefs refs = presplit_triangles(scene, budget);
-        ASSERT_EQ(refs.boxes.size(), refs.triangle.size());
-        ASSERT_EQ(refs.centers.size(), refs.triangle.size());
-        EXPECT_LE(double(refs.boxes.size()), std::floor(double(scene.size()) * (1.0 + budget)) + 0.5);
+        const PresplitRefs out = presplit_triangles(scene, budget);
+        const auto refs = out.refs.span();
+        EXPECT_LE(double(refs.size()), std::floor(double(scene.size()) * (1.0 + budget)) + 0.5);
         if (budget == 0.0f) {
-            EXPECT_EQ(refs.boxes.size(), scene.size());
+            EXPECT_EQ(refs.size(), scene.size());
         }
         std::vector<int> pieces(scene.size());
-        for (size_t i = 0; i < refs.boxes.size(); ++i) {
-            ++pieces[refs.triangle[i]];
-            EXPECT_TRUE(contains(boxes[refs.triangle[i]], refs.boxes[i])) << "reference " << i;
-            EXPECT_TRUE(i == 0 || refs.triangle[i - 1] <= refs.triangle[i]);  // in triangle order
+        BBox box, cbox;
+        for (size_t i = 0; i < refs.size(); ++i) {
+            ++pieces[refs[i].id];
+            EXPECT_TRUE(contains(boxes[refs[i].id], refs[i].box)) << "reference " << i;
+            EXPECT_TRUE(i == 0 || refs[i - 1].id <= refs[i].id);  // in triangle order
+            box.extend(refs[i].box), cbox.extend(refs[i].center);
         }
         for (size_t t = 0; t < scene.size(); ++t) EXPECT_GE(pieces[t], 1) << "triangle " << t;
+        EXPECT_EQ(box, out.box);
+        EXPECT_EQ(cbox, out.cbox);
     }
 }
 
@@ -342,7 +345,7 @@ TEST(Presplit, HandlesDegenerateAndCoincidentTriangles) {
     expect_valid_tree(build_binary(scene, presplit_options(0.5f, 4)), tris, 4);
     const PresplitRefs refs = presplit_triangles(scene, 4.0f);
     std::vector<int> pieces(scene.size());
-    for (uint32_t t : refs.triangle) ++pieces[t];
+    for (const auto& r : refs.refs.span()) ++pieces[r.id];
     for (size_t t = 60; t < 100; ++t) EXPECT_EQ(pieces[t], 1) << "zero-area triangle " << t << " was cut";
 }
 
@@ -351,9 +354,8 @@ TEST(Presplit, SameReferencesAndTreeForOneAndTwoThreads) {
     PresplitRefs one, two;
     with_threads(1, [&] { one = presplit_triangles(scene, 0.3f); });
     with_threads(2, [&] { two = presplit_triangles(scene, 0.3f); });
-    EXPECT_EQ(one.triangle, two.triangle);
-    ASSERT_EQ(one.boxes.size(), two.boxes.size());
-    EXPECT_EQ(0, std::memcmp(one.boxes.data(), two.boxes.data(), one.boxes.size() * sizeof(BBox)));
+    ASSERT_EQ(one.refs.size(), two.refs.size());
+    EXPECT_EQ(0, std::memcmp(one.refs.data(), two.refs.data(), one.refs.size() * sizeof(one.refs[0])));
     BinaryBvh t1, t2;
     with_threads(1, [&] { t1 = build_binary(scene, presplit_options(0.3f)); });
     with_threads(2, [&] { t2 = build_binary(scene, presplit_options(0.3f)); });

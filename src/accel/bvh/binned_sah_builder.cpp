@@ -1,10 +1,11 @@
 // Binned SAH construction (Wald 2007): bin centres, sweep the bin borders,
 // partition in place. Bin bounds are unions (min/max), exact in any order,
-// so the parallel binning of large nodes is deterministic. Boxes are handled
-// as SSE registers (one min and one max per extension), the three axes are
-// binned in one pass and swept together (lane = axis), and small nodes use
-// fewer bins, which costs them nothing in quality: with n >= bins centres the
-// borders already separate nearly every pair.
+// so the parallel binning of large nodes is deterministic. A box is one AVX
+// register, its lower corner and its negated upper one, so that one min
+// grows it; the three axes are binned in one pass and swept together (lane
+// = axis), and small nodes use fewer bins, which costs them nothing in
+// quality: with n >= bins centres the borders already separate nearly every
+// pair.
 #include "accel/bvh/binned_sah_builder.h"
 
 #include <immintrin.h>
@@ -15,6 +16,7 @@
 #include <vector>
 
 #include "raysift/core/parallel.h"
+#include "accel/bvh/presplit.h"
 #include "top_down_builder.h"
 
 namespace raysift::bvh {
@@ -41,14 +43,6 @@ inline __m128 load_center(const PrimRef& r) {
     return _mm_loadu_ps(&r.center.x);
 }
 
-/// Surface area of the box (lo, hi) in lanes 0-2; 0 for an empty box.
-inline float area(__m128 lo, __m128 hi) {
-    alignas(16) float d[4];
-    _mm_store_ps(d, _mm_sub_ps(hi, lo));
-    if (!(d[0] >= 0 && d[1] >= 0 && d[2] >= 0)) return 0.0f;
-    return 2.0f * (d[0] * d[1] + d[1] * d[2] + d[2] * d[0]);
-}
-
 /// Maps centres to bins on all three axes at once.
 struct BinMapper {
     __m128 lo, scale, top;
@@ -67,41 +61,81 @@ struct BinMapper {
     }
 };
 
-/// Per bin and axis: the bounds of the references whose centre falls in it,
-/// as min/max registers (lanes 0-2), and their number. A bin's three axes
-/// are kept together: with one array per axis the updates of one reference
-/// land 4 KB apart, and each load then waits on the store before it (4K aliasing).
+/// A reference's box as one register: lo.xyz in lanes 0-2 and -hi.xyz in
+/// lanes 4-6, so that one min grows both corners (negation is exact; lanes
+/// 3 and 7 hold neighbouring floats and are never read). Below AVX (the
+/// library's baseline copy), the same as two SSE registers.
+#if defined(__AVX__)
+using BoxReg = __m256;
+inline BoxReg load_box(const PrimRef& r) {
+    const __m256 negate_hi = _mm256_setr_ps(0, 0, 0, 0, -0.0f, -0.0f, -0.0f, -0.0f);
+    return _mm256_xor_ps(_mm256_set_m128(load_hi(r), load_lo(r)), negate_hi);
+}
+inline BoxReg empty_box() {
+    return _mm256_set1_ps(std::numeric_limits<float>::infinity());
+}
+inline BoxReg min_box(BoxReg a, BoxReg b) {
+    return _mm256_min_ps(a, b);
+}
+inline __m128 box_lo(BoxReg b) {
+    return _mm256_castps256_ps128(b);
+}
+inline __m128 box_hi(BoxReg b) {
+    return _mm_sub_ps(_mm_setzero_ps(), _mm256_extractf128_ps(b, 1));
+}
+#else
+struct BoxReg {
+    __m128 lo, neg_hi;
+};
+inline BoxReg load_box(const PrimRef& r) {
+    return {load_lo(r), _mm_sub_ps(_mm_setzero_ps(), load_hi(r))};
+}
+inline BoxReg empty_box() {
+    const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+    return {inf, inf};
+}
+inline BoxReg min_box(BoxReg a, BoxReg b) {
+    return {_mm_min_ps(a.lo, b.lo), _mm_min_ps(a.neg_hi, b.neg_hi)};
+}
+inline __m128 box_lo(BoxReg b) {
+    return b.lo;
+}
+inline __m128 box_hi(BoxReg b) {
+    return _mm_sub_ps(_mm_setzero_ps(), b.neg_hi);
+}
+#endif
+
+/// Per bin and axis: the bounds of the references whose centre falls in it
+/// (in the form of load_box) and their number. A bin's three axes are kept
+/// together: with one array per axis the updates of one reference land 4 KB
+/// apart, and each load then waits on the store before it (4K aliasing).
 struct Bins {
     struct Bin {
-        __m128 lo[3], hi[3];
+        BoxReg box[3];
         uint32_t count[4];
     };
     Bin bin[kMaxBins];
 
     explicit Bins(uint32_t n) {
-        const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
-        const __m128 ninf = _mm_sub_ps(_mm_setzero_ps(), inf);
-        for (int a = 0; a < 3; ++a)
-            for (uint32_t i = 0; i < n; ++i) bin[i].lo[a] = inf, bin[i].hi[a] = ninf, bin[i].count[a] = 0;
+        for (uint32_t i = 0; i < n; ++i)
+            for (int a = 0; a < 3; ++a) bin[i].box[a] = empty_box(), bin[i].count[a] = 0;
     }
     void add(const BinMapper& m, const PrimRef& r) {
         const __m128i b = m.bins_of(load_center(r));
-        const __m128 rlo = load_lo(r), rhi = load_hi(r);
-        add_to(0, _mm_cvtsi128_si32(b), rlo, rhi);
-        add_to(1, _mm_extract_epi32(b, 1), rlo, rhi);
-        add_to(2, _mm_extract_epi32(b, 2), rlo, rhi);
+        const BoxReg box = load_box(r);
+        add_to(0, _mm_cvtsi128_si32(b), box);
+        add_to(1, _mm_extract_epi32(b, 1), box);
+        add_to(2, _mm_extract_epi32(b, 2), box);
     }
-    void add_to(int axis, int bin, __m128 rlo, __m128 rhi) {
+    void add_to(int axis, int bin, BoxReg box) {
         Bin& b = this->bin[bin];
-        b.lo[axis] = _mm_min_ps(b.lo[axis], rlo);
-        b.hi[axis] = _mm_max_ps(b.hi[axis], rhi);
+        b.box[axis] = min_box(b.box[axis], box);
         ++b.count[axis];
     }
     void merge(const Bins& o, uint32_t n) {
         for (int a = 0; a < 3; ++a)
             for (uint32_t i = 0; i < n; ++i) {
-                bin[i].lo[a] = _mm_min_ps(bin[i].lo[a], o.bin[i].lo[a]);
-                bin[i].hi[a] = _mm_max_ps(bin[i].hi[a], o.bin[i].hi[a]);
+                bin[i].box[a] = min_box(bin[i].box[a], o.bin[i].box[a]);
                 bin[i].count[a] += o.bin[i].count[a];
             }
     }
@@ -110,18 +144,15 @@ struct Bins {
 /// The growing boxes of one sweep, one per axis, and their surface areas as
 /// one register (lane = axis).
 struct SweepBoxes {
-    __m128 lo[3], hi[3];
-    SweepBoxes() {
-        const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
-        for (int a = 0; a < 3; ++a) lo[a] = inf, hi[a] = _mm_sub_ps(_mm_setzero_ps(), inf);
-    }
+    BoxReg box[3] = {empty_box(), empty_box(), empty_box()};
     void extend(const Bins& bins, uint32_t bin) {
-        for (int a = 0; a < 3; ++a)
-            lo[a] = _mm_min_ps(lo[a], bins.bin[bin].lo[a]), hi[a] = _mm_max_ps(hi[a], bins.bin[bin].hi[a]);
+        for (int a = 0; a < 3; ++a) box[a] = min_box(box[a], bins.bin[bin].box[a]);
     }
     /// 2 (dx dy + dy dz + dz dx) per axis, in the order of the scalar area(); 0 for an empty box.
     __m128 areas() const {
-        __m128 dx = _mm_sub_ps(hi[0], lo[0]), dy = _mm_sub_ps(hi[1], lo[1]), dz = _mm_sub_ps(hi[2], lo[2]);
+        __m128 dx = _mm_sub_ps(box_hi(box[0]), box_lo(box[0]));
+        __m128 dy = _mm_sub_ps(box_hi(box[1]), box_lo(box[1]));
+        __m128 dz = _mm_sub_ps(box_hi(box[2]), box_lo(box[2]));
         __m128 dw = _mm_setzero_ps();
         _MM_TRANSPOSE4_PS(dx, dy, dz, dw);  // now dx = the x extents of the three boxes, ...
         const __m128 zero = _mm_setzero_ps();
@@ -255,12 +286,12 @@ private:
         }
     }
 
-    /// Box and centre box of one side of a partition, as min/max registers.
+    /// Box and centre box of one side of a partition.
     struct SideBounds {
-        __m128 lo = _mm_set1_ps(std::numeric_limits<float>::infinity()), hi = _mm_sub_ps(_mm_setzero_ps(), lo);
-        __m128 clo = lo, chi = hi;
+        BoxReg box = empty_box();
+        __m128 clo = _mm_set1_ps(std::numeric_limits<float>::infinity()), chi = _mm_sub_ps(_mm_setzero_ps(), clo);
         void extend(const PrimRef& r) {
-            lo = _mm_min_ps(lo, load_lo(r)), hi = _mm_max_ps(hi, load_hi(r));
+            box = min_box(box, load_box(r));
             const __m128 c = load_center(r);
             clo = _mm_min_ps(clo, c), chi = _mm_max_ps(chi, c);
         }
@@ -269,7 +300,7 @@ private:
             _mm_store_ps(l, lo), _mm_store_ps(h, hi);
             return {{l[0], l[1], l[2]}, {h[0], h[1], h[2]}};
         }
-        BBox box() const { return box_of(lo, hi); }
+        BBox bounds() const { return box_of(box_lo(box), box_hi(box)); }
         BBox centers() const { return box_of(clo, chi); }
     };
 
@@ -293,8 +324,8 @@ private:
         }
         Split s;
         s.mid = i;
-        s.left = left.box(), s.left_c = left.centers();
-        s.right = right.box(), s.right_c = right.centers();
+        s.left = left.bounds(), s.left_c = left.centers();
+        s.right = right.bounds(), s.right_c = right.centers();
         return s;
     }
 
@@ -302,15 +333,26 @@ private:
     int block_shift_ = -1;  ///< log2(leaf_block) when it is a power of two, else -1
 };
 
-}  // namespace
-
-BinaryBvh BinnedSahBuilder::build(const BuildInput& input, const Config& config) {
+void check(const BinnedSahBuilder::Config& config) {
     if (config.bins < 2 || config.bins > kMaxBins)
         throw std::invalid_argument("binned SAH: bins must be in [2, " + std::to_string(kMaxBins) + "]");
     if (config.max_leaf < 1 || config.leaf_block < 1)
         throw std::invalid_argument("binned SAH: max_leaf and leaf_block must be at least 1");
+}
+
+}  // namespace
+
+BinaryBvh BinnedSahBuilder::build(const BuildInput& input, const Config& config) {
+    check(config);
     BinnedSplitRule rule(config);
     detail::TopDownBuilder builder(input, rule);
+    return builder.build();
+}
+
+BinaryBvh BinnedSahBuilder::build(PresplitRefs&& refs, const Config& config) {
+    check(config);
+    BinnedSplitRule rule(config);
+    detail::TopDownBuilder builder(std::move(refs.refs), refs.box, refs.cbox, rule);
     return builder.build();
 }
 

@@ -10,6 +10,8 @@
 
 namespace raysift::bvh {
 
+struct PresplitRefs;
+
 class BinnedSahBuilder {
 public:
     struct Config {
@@ -24,6 +26,9 @@ public:
 
     static BinaryBvh build(const BuildInput& input, const Config& config);
     static BinaryBvh build(const BuildInput& input) { return build(input, Config{}); }
+    /// Over references already made (presplit.h), taken over as the array
+    /// the build partitions; a leaf names their ids.
+    static BinaryBvh build(PresplitRefs&& refs, const Config& config);
 };
 
 }  // namespace raysift::bvh

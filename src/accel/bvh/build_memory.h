@@ -71,6 +71,8 @@ public:
     T* data() { return data_; }
     const T* data() const { return data_; }
     size_t size() const { return size_; }
+    /// Keeps the first n elements (n <= size()); the storage stays.
+    void shrink(size_t n) { size_ = n < size_ ? n : size_; }
     std::span<T> span() { return {data_, size_}; }
     std::span<const T> span() const { return {data_, size_}; }
 

@@ -93,13 +93,11 @@ BinaryBvh build_spatial_splits(const Scene& scene, const BvhOptions& options) {
 
 /// The binned build over the references of presplit_triangles; leaves name scene triangles, each once.
 BinaryBvh build_presplit(const Scene& scene, const BvhOptions& options) {
-    const PresplitRefs refs = presplit_triangles(scene, options.presplit);
-    BinaryBvh bvh = BinnedSahBuilder::build({refs.boxes, refs.centers},
+    BinaryBvh bvh = BinnedSahBuilder::build(presplit_triangles(scene, options.presplit),
                                             {options.bins, options.max_leaf, options.leaf_block, {}});
     for (Bvh2Node& node : bvh.nodes) {
         if (!node.is_leaf()) continue;
         uint32_t* first = bvh.prims.data() + node.index;
-        for (uint32_t i = 0; i < node.count; ++i) first[i] = refs.triangle[first[i]];
         std::sort(first, first + node.count);  // two pieces of one triangle in a leaf: test it once
         node.count = uint32_t(std::unique(first, first + node.count) - first);
     }

@@ -15,21 +15,22 @@
 // triangle is cut at the coarsest grid plane crossing its box, and its pieces
 // are shared between the two halves by their extents. Cuts are conservative
 // (split_reference.h). The references come out in triangle order, the same
-// for any thread count.
+// for any thread count, written once into the array the builder partitions.
 #pragma once
 
 #include <cstdint>
-#include <vector>
 
+#include "accel/bvh/top_down_builder.h"
 #include "raysift/core/bbox.h"
 #include "raysift/geometry/scene.h"
 
 namespace raysift::bvh {
 
+/// The references as the binned builder takes them (PrimRef::id names the
+/// scene triangle), with the box and the centre box of them all.
 struct PresplitRefs {
-    std::vector<BBox> boxes;
-    std::vector<Vec3> centers;
-    std::vector<uint32_t> triangle;  ///< the scene triangle of each reference
+    detail::BuildArray<detail::PrimRef> refs;
+    BBox box, cbox;
 };
 
 /// The scene's triangles as references, with at most budget * size() extra

@@ -108,6 +108,10 @@ public:
         };
         write_and_bound_refs(input.size(), ref, box_, cbox_);
     }
+    /// Over references made by the caller (a leaf then names their ids),
+    /// with the box and the centre box of them all.
+    TopDownBuilder(BuildArray<PrimRef>&& refs, const BBox& box, const BBox& cbox, SplitRule& rule)
+        : rule_(rule), refs_(std::move(refs)), box_(box), cbox_(cbox) {}
     BinaryBvh build() {
         BinaryBvh out;
         const size_t n = refs_.size();
