@@ -2,11 +2,13 @@
 // SAH): primitive references, deterministic parallel recursion and the final
 // depth-first node order. A builder supplies only its split rule.
 //
-// Determinism for any thread count: a subtree over n primitives owns the
-// node slots a tree over n primitives can use at most (2n - 1, reserved
-// before its children are built), and its primitive range; parallel subtrees
-// therefore never share a write, and the tree does not depend on which
-// worker built which part. A final pass packs the used slots depth-first.
+// Determinism for any thread count: a subtree owns its primitive range, so
+// parallel subtrees never share a write, and each node takes the slots of
+// its two children from one atomic counter. Where a node lands in the slot
+// array depends on the workers; the tree does not, since a final pass packs
+// the nodes depth-first. The slots in use stay one dense prefix of the array
+// (2n - 1 long, the most any tree over n primitives needs), so a build
+// touches only the memory of the nodes it makes.
 //
 // Memory: the reference and slot arrays are left uninitialised and backed by
 // 2 MB pages where the system allows (as Embree's allocator does), because
@@ -117,7 +119,7 @@ public:
         const size_t n = refs_.size();
         if (n == 0) return out;
         slots_ = BuildArray<Bvh2Node>(2 * n - 1);  // only the slots the tree uses are ever written
-        build_node(0, 1, 0, n, box_, cbox_, 0);
+        build_node(0, 0, n, box_, cbox_, 0);
         reserve_output(out.prims, n);
         out.prims.resize(n);
         parallel_for(n, kRefChunk, [&](size_t lo, size_t hi) {
@@ -128,8 +130,7 @@ public:
     }
 
 private:
-    void build_node(size_t slot, size_t children, size_t begin, size_t end, const BBox& box, const BBox& cbox,
-                    int depth) {
+    void build_node(size_t slot, size_t begin, size_t end, const BBox& box, const BBox& cbox, int depth) {
         Bvh2Node& node = *new (&slots_[slot]) Bvh2Node;
         node.set_bbox(box);
         const size_t n = end - begin;
@@ -142,13 +143,11 @@ private:
             leaves_.fetch_add(1, std::memory_order_relaxed);
             return;
         }
+        const size_t children = next_slot_.fetch_add(2, std::memory_order_relaxed);
         node.index = static_cast<uint32_t>(children);
         node.count = 0;
-        const size_t left_children = children + 2, right_children = children + 2 * s.mid;
-        auto left = [&] { build_node(children, left_children, begin, begin + s.mid, s.left, s.left_c, depth + 1); };
-        auto right = [&] {
-            build_node(children + 1, right_children, begin + s.mid, end, s.right, s.right_c, depth + 1);
-        };
+        auto left = [&] { build_node(children, begin, begin + s.mid, s.left, s.left_c, depth + 1); };
+        auto right = [&] { build_node(children + 1, begin + s.mid, end, s.right, s.right_c, depth + 1); };
         if (n > kParallelSubtree) {
             tbb::parallel_invoke(left, right);
         } else {
@@ -186,6 +185,7 @@ private:
     BBox box_, cbox_;  ///< of all references
     BuildArray<Bvh2Node> slots_;
     std::atomic<size_t> leaves_{0};
+    std::atomic<size_t> next_slot_{1};  ///< the first free slot (0 is the root's)
 };
 
 }  // namespace raysift::bvh::detail
