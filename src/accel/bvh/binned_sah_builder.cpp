@@ -11,6 +11,7 @@
 #include <immintrin.h>
 
 #include <bit>
+#include <cstdint>
 #include <limits>
 #include <stdexcept>
 #include <vector>
@@ -83,6 +84,10 @@ inline __m128 box_lo(BoxReg b) {
 inline __m128 box_hi(BoxReg b) {
     return _mm_sub_ps(_mm_setzero_ps(), _mm256_extractf128_ps(b, 1));
 }
+/// lo - hi per component.
+inline __m128 negated_extent(BoxReg b) {
+    return _mm_add_ps(_mm256_castps256_ps128(b), _mm256_extractf128_ps(b, 1));
+}
 #else
 struct BoxReg {
     __m128 lo, neg_hi;
@@ -103,6 +108,9 @@ inline __m128 box_lo(BoxReg b) {
 inline __m128 box_hi(BoxReg b) {
     return _mm_sub_ps(_mm_setzero_ps(), b.neg_hi);
 }
+inline __m128 negated_extent(BoxReg b) {
+    return _mm_add_ps(b.lo, b.neg_hi);
+}
 #endif
 
 /// Per bin and axis: the bounds of the references whose centre falls in it
@@ -117,8 +125,10 @@ struct Bins {
     Bin bin[kMaxBins];
 
     explicit Bins(uint32_t n) {
-        for (uint32_t i = 0; i < n; ++i)
-            for (int a = 0; a < 3; ++a) bin[i].box[a] = empty_box(), bin[i].count[a] = 0;
+        for (uint32_t i = 0; i < n; ++i) {
+            for (BoxReg& b : bin[i].box) b = empty_box();
+            for (uint32_t& c : bin[i].count) c = 0;
+        }
     }
     void add(const BinMapper& m, const PrimRef& r) {
         const __m128i b = m.bins_of(load_center(r));
@@ -149,15 +159,14 @@ struct SweepBoxes {
         for (int a = 0; a < 3; ++a) box[a] = min_box(box[a], bins.bin[bin].box[a]);
     }
     /// 2 (dx dy + dy dz + dz dx) per axis, in the order of the scalar area(); 0 for an empty box.
+    /// With lo + (-hi), the negated extents: their products are the extents', exactly.
     __m128 areas() const {
-        __m128 dx = _mm_sub_ps(box_hi(box[0]), box_lo(box[0]));
-        __m128 dy = _mm_sub_ps(box_hi(box[1]), box_lo(box[1]));
-        __m128 dz = _mm_sub_ps(box_hi(box[2]), box_lo(box[2]));
+        __m128 dx = negated_extent(box[0]), dy = negated_extent(box[1]), dz = negated_extent(box[2]);
         __m128 dw = _mm_setzero_ps();
         _MM_TRANSPOSE4_PS(dx, dy, dz, dw);  // now dx = the x extents of the three boxes, ...
         const __m128 zero = _mm_setzero_ps();
         const __m128 valid =
-            _mm_and_ps(_mm_and_ps(_mm_cmpge_ps(dx, zero), _mm_cmpge_ps(dy, zero)), _mm_cmpge_ps(dz, zero));
+            _mm_and_ps(_mm_and_ps(_mm_cmple_ps(dx, zero), _mm_cmple_ps(dy, zero)), _mm_cmple_ps(dz, zero));
         const __m128 sum = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dx, dy), _mm_mul_ps(dy, dz)), _mm_mul_ps(dz, dx));
         return _mm_and_ps(valid, _mm_mul_ps(_mm_set1_ps(2.0f), sum));
     }
@@ -270,8 +279,7 @@ private:
     }
 
     static __m128i counts_at(const Bins& bins, uint32_t i) {
-        const uint32_t* c = bins.bin[i].count;
-        return _mm_setr_epi32(int(c[0]), int(c[1]), int(c[2]), 0);
+        return _mm_loadu_si128(reinterpret_cast<const __m128i*>(bins.bin[i].count));  // count[3] stays 0
     }
 
     /// Hoare partition by bin, gathering both sides' boxes on the way.
@@ -304,16 +312,40 @@ private:
         BBox centers() const { return box_of(clo, chi); }
     };
 
+    /// The least float whose bin on `axis` is `border` or above. Binning
+    /// only grows with the coordinate, so a centre c bins below the border
+    /// exactly when !(c >= threshold), NaN (bin 0) included: one compare
+    /// per reference in the partition instead of the binning arithmetic.
+    static float threshold(const BinMapper& m, int axis, uint32_t border) {
+        // The one-lane form of bins_of: the same operations, so the same bins.
+        const __m128 lo = _mm_set_ss(m.cbox_lo[axis]), scale = _mm_set_ss(m.scale_of[axis]);
+        const __m128 top = _mm_set_ss(float(m.bins - 1));
+        auto above = [&](int32_t key) {  // whether the float of this ordered key bins at or past the border
+            const float c = std::bit_cast<float>(key >= 0 ? key : int32_t(0x80000000u - uint32_t(key)));
+            const __m128 f = _mm_mul_ss(_mm_sub_ss(_mm_set_ss(c), lo), scale);
+            return _mm_cvttss_si32(_mm_min_ss(_mm_max_ss(f, _mm_setzero_ps()), top)) >= int(border);
+        };
+        auto key_of = [](float c) {
+            const auto k = std::bit_cast<int32_t>(c);
+            return k >= 0 ? k : int32_t(0x80000000u - uint32_t(k));
+        };
+        // A bracket of 64 units around the plane, else the whole float line; then bisection.
+        const int32_t guess = key_of(m.cbox_lo[axis] + float(border) / m.scale_of[axis]);
+        int32_t below = guess > INT32_MIN + 64 ? guess - 64 : INT32_MIN + 1;
+        int32_t at = guess < INT32_MAX - 64 ? guess + 64 : INT32_MAX;
+        const int32_t inf = key_of(std::numeric_limits<float>::infinity());
+        if (above(below) || !above(at)) below = key_of(-std::numeric_limits<float>::infinity()), at = inf;
+        while (int64_t(at) - below > 1) {
+            const auto mid = int32_t(below + (int64_t(at) - below) / 2);
+            (above(mid) ? at : below) = mid;
+        }
+        return std::bit_cast<float>(at >= 0 ? at : int32_t(0x80000000u - uint32_t(at)));
+    }
+
     template <int kAxis>
     static Split partition_on(std::span<PrimRef> refs, const BinMapper& m, uint32_t border) {
-        // The one-lane form of bins_of: the same operations, so the same bins.
-        const __m128 lo = _mm_set_ss(m.cbox_lo[kAxis]), scale = _mm_set_ss(m.scale_of[kAxis]);
-        const __m128 top = _mm_set_ss(float(m.bins - 1));
-        const int limit = int(border);
-        auto goes_left = [&](const PrimRef& r) {
-            const __m128 f = _mm_mul_ss(_mm_sub_ss(_mm_set_ss(r.center[kAxis]), lo), scale);
-            return _mm_cvttss_si32(_mm_min_ss(_mm_max_ss(f, _mm_setzero_ps()), top)) < limit;
-        };
+        const float t = threshold(m, kAxis, border);
+        auto goes_left = [t](const PrimRef& r) { return !(r.center[kAxis] >= t); };
         SideBounds left, right;
         size_t i = 0, j = refs.size();
         while (true) {
