@@ -48,6 +48,10 @@ struct alignas(16) TriangleBlock {
     float v[3][3][kWidth];
     uint32_t prim[kWidth];
 
+    /// Left uninitialised: every structure writes each block it makes (in
+    /// parallel), so a vector of them is sized without a serial pass that
+    /// zeroes its memory first.
+    TriangleBlock() {}
     /// A block of empty lanes.
     static TriangleBlock empty() {
         TriangleBlock b;
