@@ -95,12 +95,15 @@ BinaryBvh build_spatial_splits(const Scene& scene, const BvhOptions& options) {
 BinaryBvh build_presplit(const Scene& scene, const BvhOptions& options) {
     BinaryBvh bvh = BinnedSahBuilder::build(presplit_triangles(scene, options.presplit),
                                             {options.bins, options.max_leaf, options.leaf_block, {}});
-    for (Bvh2Node& node : bvh.nodes) {
-        if (!node.is_leaf()) continue;
-        uint32_t* first = bvh.prims.data() + node.index;
-        std::sort(first, first + node.count);  // two pieces of one triangle in a leaf: test it once
-        node.count = uint32_t(std::unique(first, first + node.count) - first);
-    }
+    parallel_for(bvh.nodes.size(), 4096, [&](size_t lo, size_t hi) {  // each leaf its own: any order
+        for (size_t i = lo; i < hi; ++i) {
+            Bvh2Node& node = bvh.nodes[i];
+            if (!node.is_leaf()) continue;
+            uint32_t* first = bvh.prims.data() + node.index;
+            std::sort(first, first + node.count);  // two pieces of one triangle in a leaf: test it once
+            node.count = uint32_t(std::unique(first, first + node.count) - first);
+        }
+    });
     return bvh;
 }
 

@@ -13,6 +13,8 @@
 #include <limits>
 #include <stdexcept>
 
+#include <tbb/parallel_invoke.h>
+
 #include "build_memory.h"
 #include "raysift/core/parallel.h"
 
@@ -53,8 +55,7 @@ template <int N>
 class SahPlan {
 public:
     SahPlan(const BinaryBvh& binary, const CollapseCosts& costs) : binary_(binary), entries_(binary.nodes.size()) {
-        const std::vector<uint32_t> order = preorder();
-        for (auto it = order.rbegin(); it != order.rend(); ++it) solve(*it, costs);  // children before parents
+        solve_subtree(0, 0, costs);
     }
 
     /// Whether binary node `bin` becomes a leaf, and of how many triangles.
@@ -81,19 +82,24 @@ private:
         uint8_t triangles = 0;  ///< a leaf's distinct triangles (a binary leaf: its count)
     };
 
-    /// The binary nodes in preorder from the root.
-    std::vector<uint32_t> preorder() const {
-        std::vector<uint32_t> order, stack{0};
-        order.reserve(binary_.nodes.size());
-        while (!stack.empty()) {
-            const uint32_t i = stack.back();
-            stack.pop_back();
-            order.push_back(i);
-            const Bvh2Node& n = binary_.nodes[i];
-            if (!n.is_leaf()) stack.push_back(n.index + 1), stack.push_back(n.index);
+    /// Solves the subtree of `bin`, children before their parent; the
+    /// subtrees of the top levels in parallel (an entry depends on its
+    /// children's alone, so the plan is the same for any thread count).
+    void solve_subtree(uint32_t bin, int depth, const CollapseCosts& costs) {
+        const Bvh2Node& n = binary_.nodes[bin];
+        if (!n.is_leaf()) {
+            auto left = [&] { solve_subtree(n.index, depth + 1, costs); };
+            auto right = [&] { solve_subtree(n.index + 1, depth + 1, costs); };
+            if (depth < kParallelDepth) {
+                tbb::parallel_invoke(left, right);
+            } else {
+                left();
+                right();
+            }
         }
-        return order;
+        solve(bin, costs);
     }
+    static constexpr int kParallelDepth = 8;  ///< up to 256 tasks
 
     void solve(uint32_t bin, const CollapseCosts& costs) {
         const Bvh2Node& n = binary_.nodes[bin];
