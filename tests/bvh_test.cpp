@@ -4,6 +4,8 @@
 #include "accel/bvh/bvh.h"
 
 #include <gtest/gtest.h>
+#include <tbb/parallel_invoke.h>
+#include <tbb/task_group.h>
 
 #include <cstring>
 #include <random>
@@ -347,6 +349,34 @@ void check_sah_collapse(const Scene& scene, const BinaryBvh& binary, const std::
 }
 
 }  // namespace
+
+TEST(WideBvh, BuildsTheSameTreeInsideACancelledTaskGroup) {
+    // An application's task group, or a sibling task of raysift's own that
+    // threw, cancels the group a build runs in: its parallel steps must still
+    // all run, or the collapse reads plan entries and blocks never written.
+    const Scene scene = test::random_triangles(test::scaled(20000), 29);
+    const Inputs in = inputs_of(scene);
+    const BinaryBvh expected_binary = build_with(BuilderKind::binned, in.view());
+    const WideBvh<8> expected = WideBvh<8>::collapse(expected_binary, scene, Collapse::sah);
+    BinaryBvh binary;
+    WideBvh<8> wide;
+    tbb::task_group_context group;
+    tbb::parallel_invoke(
+        [&] {
+            group.cancel_group_execution();
+            binary = build_with(BuilderKind::binned, in.view());
+            wide = WideBvh<8>::collapse(binary, scene, Collapse::sah);
+        },
+        [] {}, group);
+    ASSERT_EQ(binary.nodes.size(), expected_binary.nodes.size());
+    EXPECT_EQ(0, std::memcmp(binary.nodes.data(), expected_binary.nodes.data(), binary.nodes.size() * sizeof(Bvh2Node)));
+    EXPECT_EQ(binary.prims, expected_binary.prims);
+    ASSERT_EQ(wide.nodes.size(), expected.nodes.size());
+    for (size_t i = 0; i < wide.nodes.size(); ++i)
+        ASSERT_EQ(0, std::memcmp(wide.nodes[i].child, expected.nodes[i].child, sizeof(wide.nodes[i].child))) << i;
+    ASSERT_EQ(wide.blocks.size(), expected.blocks.size());
+    EXPECT_EQ(0, std::memcmp(wide.blocks.data(), expected.blocks.data(), wide.blocks.size() * sizeof(TriangleBlock)));
+}
 
 TEST(WideBvh, SahCollapseIsValidAndCheaperThanGreedyUnderItsCosts) {
     struct Case {

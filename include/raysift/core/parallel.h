@@ -9,7 +9,9 @@
 namespace raysift {
 
 /// Calls body(begin, end) over [0, n) in chunks of `grain` indices, in
-/// parallel. Each index belongs to exactly one chunk whatever the thread count.
+/// parallel. Each index belongs to exactly one chunk whatever the thread
+/// count, and every chunk runs, also inside a cancelled TBB task group of
+/// the caller's; an exception from the body propagates.
 void parallel_for(size_t n, size_t grain, const std::function<void(size_t, size_t)>& body);
 
 /// Runs fn with at most `threads` workers (0 = every core) for all the

@@ -10,14 +10,13 @@
 // disjoint entries, and the tree is the same for any thread count.
 #include "accel/bvh/morton_builder.h"
 
-#include <tbb/parallel_invoke.h>
-
 #include <algorithm>
 #include <bit>
 #include <stdexcept>
 #include <vector>
 
 #include "build_memory.h"
+#include "core/parallel_invoke.h"
 #include "raysift/core/parallel.h"
 #include "top_down_builder.h"
 
@@ -135,7 +134,7 @@ private:
         auto build_left = [&] { left = subtree_box(begin, mid); };
         auto build_right = [&] { right = subtree_box(mid, end); };
         if (end - begin > kParallelRange) {
-            tbb::parallel_invoke(build_left, build_right);
+            parallel_invoke(build_left, build_right);
         } else {
             build_left();
             build_right();

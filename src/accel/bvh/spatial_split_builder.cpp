@@ -14,8 +14,6 @@
 #include "accel/bvh/spatial_split_builder.h"
 #include "accel/bvh/split_reference.h"
 
-#include <tbb/parallel_invoke.h>
-
 #include <algorithm>
 #include <atomic>
 #include <bit>
@@ -27,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "core/parallel_invoke.h"
 #include "raysift/core/parallel.h"
 
 namespace raysift::bvh {
@@ -215,7 +214,7 @@ private:
                        depth + 1);
         };
         if (n > kParallelSubtree) {
-            tbb::parallel_invoke(left, right);
+            parallel_invoke(left, right);
         } else {
             left();
             right();

@@ -16,8 +16,6 @@
 // binning pass.
 #pragma once
 
-#include <tbb/parallel_invoke.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
@@ -29,6 +27,7 @@
 
 #include "build_memory.h"
 #include "accel/bvh/binary_bvh.h"
+#include "core/parallel_invoke.h"
 #include "raysift/core/parallel.h"
 
 namespace raysift::bvh::detail {
@@ -149,7 +148,7 @@ private:
         auto left = [&] { build_node(children, begin, begin + s.mid, s.left, s.left_c, depth + 1); };
         auto right = [&] { build_node(children + 1, begin + s.mid, end, s.right, s.right_c, depth + 1); };
         if (n > kParallelSubtree) {
-            tbb::parallel_invoke(left, right);
+            parallel_invoke(left, right);
         } else {
             left();
             right();

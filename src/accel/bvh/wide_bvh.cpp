@@ -13,9 +13,8 @@
 #include <limits>
 #include <stdexcept>
 
-#include <tbb/parallel_invoke.h>
-
 #include "build_memory.h"
+#include "core/parallel_invoke.h"
 #include "raysift/core/parallel.h"
 
 namespace raysift::bvh {
@@ -91,7 +90,7 @@ private:
             auto left = [&] { solve_subtree(n.index, depth + 1, costs); };
             auto right = [&] { solve_subtree(n.index + 1, depth + 1, costs); };
             if (depth < kParallelDepth) {
-                tbb::parallel_invoke(left, right);
+                parallel_invoke(left, right);
             } else {
                 left();
                 right();

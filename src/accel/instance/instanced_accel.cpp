@@ -15,13 +15,12 @@
 #include <stdexcept>
 #include <utility>
 
-#include <tbb/parallel_invoke.h>
-
 #include "raysift/accel/brute_force.h"
 #include "accel/bvh/binned_sah_builder.h"
 #include "accel/bvh/build_memory.h"
 #include "accel/bvh/morton_builder.h"
 #include "accel/instance/two_level.h"
+#include "core/parallel_invoke.h"
 #include "raysift/core/error.h"
 #include "raysift/core/parallel.h"
 #include "raysift/core/ray_time.h"
@@ -134,7 +133,7 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
     // The top levels need only the geometries' cover boxes, not their
     // structures: the two are built side by side (each build's result does
     // not depend on the threads it gets).
-    tbb::parallel_invoke(
+    parallel_invoke(
         [&] {
             for (size_t i = 0; i < geometries; ++i)
                 if (!geometry_cover_[i].empty())

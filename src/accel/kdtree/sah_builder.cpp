@@ -2,7 +2,6 @@
 #include "accel/kdtree/sah_builder.h"
 
 #include <tbb/enumerable_thread_specific.h>
-#include <tbb/parallel_invoke.h>
 #include <tbb/parallel_sort.h>
 #include <tbb/task_arena.h>
 
@@ -13,6 +12,7 @@
 #include "accel/kdtree/clip.h"
 #include "accel/kdtree/simple_builder.h"
 #include "accel/kdtree/traversal.h"
+#include "core/parallel_invoke.h"
 
 namespace raysift::kdtree {
 namespace {
@@ -146,7 +146,7 @@ private:
         auto sweep = [&](int k) { per_axis[k] = find_split_on_axis(node, k, inv_area); };
         if (node.count > kParallelTriangles) {
             tbb::this_task_arena::isolate(
-                [&] { tbb::parallel_invoke([&] { sweep(0); }, [&] { sweep(1); }, [&] { sweep(2); }); });
+                [&] { parallel_invoke([&] { sweep(0); }, [&] { sweep(1); }, [&] { sweep(2); }); });
         } else {
             for (int k = 0; k < 3; ++k) sweep(k);
         }
@@ -220,7 +220,7 @@ private:
             // Isolated: while it waits, this thread must not pick up another
             // node's split, which would overwrite its `side` marks.
             tbb::this_task_arena::isolate(
-                [&] { tbb::parallel_invoke([&] { split_axis(0); }, [&] { split_axis(1); }, [&] { split_axis(2); }); });
+                [&] { parallel_invoke([&] { split_axis(0); }, [&] { split_axis(1); }, [&] { split_axis(2); }); });
         } else {
             for (int k = 0; k < 3; ++k) split_axis(k);
         }
@@ -265,7 +265,7 @@ private:
         const uint32_t c = out.set_inner(slot, split.axis, split.pos);
         if (count > kParallelTriangles) {
             KdLayout left_tree, right_tree;
-            tbb::parallel_invoke([&] { build_node(std::move(left), left_tree, 0); },
+            parallel_invoke([&] { build_node(std::move(left), left_tree, 0); },
                                  [&] { build_node(std::move(right), right_tree, 0); });
             out.place(c, left_tree);
             out.place(c + 1, right_tree);

@@ -1,12 +1,11 @@
 // Median and middle split kd-tree builders.
 #include "accel/kdtree/simple_builder.h"
 
-#include <tbb/parallel_invoke.h>
-
 #include <algorithm>
 #include <cmath>
 
 #include "accel/kdtree/traversal.h"
+#include "core/parallel_invoke.h"
 
 namespace raysift::kdtree {
 
@@ -104,7 +103,7 @@ private:
         const uint32_t c = out.set_inner(slot, axis, split);
         if (n > kParallelTriangles) {
             KdLayout lsub, rsub;
-            tbb::parallel_invoke([&] { build_node(std::move(left), lcell, depth + 1, lshare, lsub, 0); },
+            parallel_invoke([&] { build_node(std::move(left), lcell, depth + 1, lshare, lsub, 0); },
                                  [&] { build_node(std::move(right), rcell, depth + 1, rshare, rsub, 0); });
             out.place(c, lsub);
             out.place(c + 1, rsub);
