@@ -118,12 +118,10 @@ inline __m128 negated_extent(BoxReg b) {
 /// together: with one array per axis the updates of one reference land 4 KB
 /// apart, and each load then waits on the store before it (4K aliasing).
 struct Bins {
-    /// 128 bytes, so that a bin's byte offset is its index shifted by 7.
-    struct alignas(128) Bin {
+    struct Bin {
         BoxReg box[3];
         uint32_t count[4];
     };
-    static_assert(sizeof(Bin) == 128);
     Bin bin[kMaxBins];
 
     explicit Bins(uint32_t n) {
@@ -133,14 +131,14 @@ struct Bins {
         }
     }
     void add(const BinMapper& m, const PrimRef& r) {
-        const __m128i at = _mm_slli_epi32(m.bins_of(load_center(r)), 7);  // the three bins' byte offsets
+        const __m128i b = m.bins_of(load_center(r));
         const BoxReg box = load_box(r);
-        add_to(0, uint32_t(_mm_cvtsi128_si32(at)), box);
-        add_to(1, uint32_t(_mm_extract_epi32(at, 1)), box);
-        add_to(2, uint32_t(_mm_extract_epi32(at, 2)), box);
+        add_to(0, _mm_cvtsi128_si32(b), box);
+        add_to(1, _mm_extract_epi32(b, 1), box);
+        add_to(2, _mm_extract_epi32(b, 2), box);
     }
-    void add_to(int axis, uint32_t offset, BoxReg box) {
-        Bin& b = *reinterpret_cast<Bin*>(reinterpret_cast<char*>(bin) + offset);
+    void add_to(int axis, int bin, BoxReg box) {
+        Bin& b = this->bin[bin];
         b.box[axis] = min_box(b.box[axis], box);
         ++b.count[axis];
     }
@@ -227,27 +225,23 @@ private:
         for (const PrimRef& r : refs) bins.add(m, r);
     }
 
-    /// The leaf cost factor of each lane's count, (count + block - 1) / block,
-    /// with its constants made once per sweep.
-    struct BlockCount {
-        uint32_t block;
-        int shift;  ///< log2(block) when it is a power of two, else -1
-        __m128i round = _mm_set1_epi32(int(block - 1)), shift_by = _mm_cvtsi32_si128(shift);
-        __m128 operator()(__m128i count) const {
-            if (shift >= 0) return _mm_cvtepi32_ps(_mm_srl_epi32(_mm_add_epi32(count, round), shift_by));
-            alignas(16) uint32_t c[4];
-            _mm_store_si128(reinterpret_cast<__m128i*>(c), count);
-            return _mm_setr_ps(detail::leaf_blocks(c[0], block), detail::leaf_blocks(c[1], block),
-                               detail::leaf_blocks(c[2], block), 0.0f);
+    /// The leaf cost factor of each lane's count: (count + block - 1) / block.
+    __m128 blocks_of(__m128i count) const {
+        if (block_shift_ >= 0) {
+            const __m128i round = _mm_set1_epi32(int(config_.leaf_block - 1));
+            return _mm_cvtepi32_ps(_mm_srl_epi32(_mm_add_epi32(count, round), _mm_cvtsi32_si128(block_shift_)));
         }
-    };
+        alignas(16) uint32_t c[4];
+        _mm_store_si128(reinterpret_cast<__m128i*>(c), count);
+        return _mm_setr_ps(detail::leaf_blocks(c[0], config_.leaf_block), detail::leaf_blocks(c[1], config_.leaf_block),
+                           detail::leaf_blocks(c[2], config_.leaf_block), 0.0f);
+    }
 
     /// Scans the bin borders of the three axes at once (lane = axis):
     /// cost = area_left * blocks_left + area_right * blocks_right; the first
     /// minimum by axis, then border, wins.
     void sweep(const Bins& bins, const BinMapper& m, int& best_axis, uint32_t& best_bin, float& best_cost) const {
         const uint32_t nb = m.bins;
-        const BlockCount blocks_of{config_.leaf_block, block_shift_};
         __m128 right_cost[kMaxBins];
         __m128i right_count[kMaxBins];
         SweepBoxes right;
