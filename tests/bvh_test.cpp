@@ -369,7 +369,8 @@ TEST(WideBvh, BuildsTheSameTreeInsideACancelledTaskGroup) {
         },
         [] {}, group);
     ASSERT_EQ(binary.nodes.size(), expected_binary.nodes.size());
-    EXPECT_EQ(0, std::memcmp(binary.nodes.data(), expected_binary.nodes.data(), binary.nodes.size() * sizeof(Bvh2Node)));
+    EXPECT_EQ(0,
+              std::memcmp(binary.nodes.data(), expected_binary.nodes.data(), binary.nodes.size() * sizeof(Bvh2Node)));
     EXPECT_EQ(binary.prims, expected_binary.prims);
     ASSERT_EQ(wide.nodes.size(), expected.nodes.size());
     for (size_t i = 0; i < wide.nodes.size(); ++i)

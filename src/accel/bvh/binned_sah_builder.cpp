@@ -16,8 +16,8 @@
 #include <stdexcept>
 #include <vector>
 
-#include "raysift/core/parallel.h"
 #include "accel/bvh/presplit.h"
+#include "raysift/core/parallel.h"
 #include "top_down_builder.h"
 
 namespace raysift::bvh {
@@ -320,26 +320,28 @@ private:
         // The one-lane form of bins_of: the same operations, so the same bins.
         const __m128 lo = _mm_set_ss(m.cbox_lo[axis]), scale = _mm_set_ss(m.scale_of[axis]);
         const __m128 top = _mm_set_ss(float(m.bins - 1));
-        auto above = [&](int32_t key) {  // whether the float of this ordered key bins at or past the border
-            const float c = std::bit_cast<float>(key >= 0 ? key : int32_t(0x80000000u - uint32_t(key)));
-            const __m128 f = _mm_mul_ss(_mm_sub_ss(_mm_set_ss(c), lo), scale);
+        // Floats in order as integers: a negative float's bits mirrored below
+        // zero. The map is its own inverse, so it turns keys back into bits too.
+        auto flip = [](int32_t k) { return k >= 0 ? k : int32_t(0x80000000u - uint32_t(k)); };
+        auto key_of = [&](float c) { return flip(std::bit_cast<int32_t>(c)); };
+        auto float_of = [&](int32_t key) { return std::bit_cast<float>(flip(key)); };
+        auto above = [&](int32_t key) {  // whether the float of this key bins at or past the border
+            const __m128 f = _mm_mul_ss(_mm_sub_ss(_mm_set_ss(float_of(key)), lo), scale);
             return _mm_cvttss_si32(_mm_min_ss(_mm_max_ss(f, _mm_setzero_ps()), top)) >= int(border);
-        };
-        auto key_of = [](float c) {
-            const auto k = std::bit_cast<int32_t>(c);
-            return k >= 0 ? k : int32_t(0x80000000u - uint32_t(k));
         };
         // A bracket of 64 units around the plane, else the whole float line; then bisection.
         const int32_t guess = key_of(m.cbox_lo[axis] + float(border) / m.scale_of[axis]);
         int32_t below = guess > INT32_MIN + 64 ? guess - 64 : INT32_MIN + 1;
         int32_t at = guess < INT32_MAX - 64 ? guess + 64 : INT32_MAX;
-        const int32_t inf = key_of(std::numeric_limits<float>::infinity());
-        if (above(below) || !above(at)) below = key_of(-std::numeric_limits<float>::infinity()), at = inf;
+        if (above(below) || !above(at)) {
+            below = key_of(-std::numeric_limits<float>::infinity());
+            at = key_of(std::numeric_limits<float>::infinity());
+        }
         while (int64_t(at) - below > 1) {
             const auto mid = int32_t(below + (int64_t(at) - below) / 2);
             (above(mid) ? at : below) = mid;
         }
-        return std::bit_cast<float>(at >= 0 ? at : int32_t(0x80000000u - uint32_t(at)));
+        return float_of(at);
     }
 
     template <int kAxis>

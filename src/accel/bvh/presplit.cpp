@@ -192,7 +192,8 @@ PresplitRefs write_refs(size_t n, const Pieces& pieces, const Write& write) {
     });
     size_t size = 0;
     for (size_t c = 0; c < chunks; ++c) {
-        if (part[c].at != out.refs.data() + size) std::memmove(out.refs.data() + size, part[c].at, part[c].count * sizeof(PrimRef));
+        if (part[c].at != out.refs.data() + size)
+            std::memmove(out.refs.data() + size, part[c].at, part[c].count * sizeof(PrimRef));
         size += part[c].count;
         out.box.extend(part[c].box), out.cbox.extend(part[c].cbox);
     }
@@ -227,16 +228,14 @@ PresplitRefs presplit_triangles(const Scene& scene, float budget) {
     });
     const float scale = budget_scale(prio, uint64_t(double(budget) * double(n)));
     if (scale <= 0) return whole_triangles(scene);
-    return write_refs(
-        n, [&](size_t i) { return 1 + extra_pieces(scale, prio[i]); },
-        [&](size_t i, ChunkRefs& out) {
-            const uint32_t pieces = 1 + extra_pieces(scale, prio[i]);
-            const Triangle t = scene.triangle(i);
-            if (pieces == 1)
-                out.add(t.bbox(), t.centroid(), uint32_t(i));
-            else
-                cut(t, uint32_t(i), t.bbox(), pieces, grid, out);
-        });
+    auto pieces = [&](size_t i) { return 1 + extra_pieces(scale, prio[i]); };
+    return write_refs(n, pieces, [&](size_t i, ChunkRefs& out) {
+        const Triangle t = scene.triangle(i);
+        if (pieces(i) == 1)
+            out.add(t.bbox(), t.centroid(), uint32_t(i));
+        else
+            cut(t, uint32_t(i), t.bbox(), pieces(i), grid, out);
+    });
 }
 
 }  // namespace raysift::bvh
