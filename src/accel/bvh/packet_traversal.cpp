@@ -305,7 +305,7 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
                 if (!m) continue;
                 child_lanes[hits_n] = m;
                 hit_child[hits_n] = j;
-                if constexpr (kQuery == Query::closest) key[hits_n] = order_key(node, j, p);
+                key[hits_n] = order_key(node, j, p);
                 ++hits_n;
             }
             if (hits_n > 0) {
@@ -313,8 +313,7 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
                 int order[N];
                 for (int i = 0; i < hits_n; ++i) {
                     int k = i;
-                    if constexpr (kQuery == Query::closest)
-                        for (; k > 0 && key[order[k - 1]] < key[i]; --k) order[k] = order[k - 1];
+                    for (; k > 0 && key[order[k - 1]] < key[i]; --k) order[k] = order[k - 1];
                     order[k] = i;
                 }
                 for (int i = 0; i < hits_n - 1; ++i) {
