@@ -422,8 +422,10 @@ public:
 
 private:
     /// Path i renders pixel pixel_of_[i] of the film: the region's pixels
-    /// in tiles, tiles row-major; frustum (and stream) tracing gets tiles of
-    /// kRayTile x kRayTile camera rays, one chunk each.
+    /// in tiles, tiles row-major, each tile in 4x4 blocks (so a 16-ray
+    /// packet is a square of pixels, an 8-ray one half of it); frustum (and
+    /// stream) tracing gets tiles of kRayTile x kRayTile camera rays, one
+    /// chunk each.
     void order_pixels() {
         const PixelRect& r = region_;
         const bool chunk_tiles =
@@ -432,9 +434,11 @@ private:
         pixel_of_.reserve(size_t(r.width()) * size_t(r.height()));
         for (int ty = r.y0; ty < r.y1; ty += tile)
             for (int tx = r.x0; tx < r.x1; tx += tile)
-                for (int y = ty; y < std::min(ty + tile, r.y1); ++y)
-                    for (int x = tx; x < std::min(tx + tile, r.x1); ++x)
-                        pixel_of_.push_back(uint32_t(y) * uint32_t(width_) + uint32_t(x));
+                for (int sy = ty; sy < std::min(ty + tile, r.y1); sy += 4)
+                    for (int sx = tx; sx < std::min(tx + tile, r.x1); sx += 4)
+                        for (int y = sy; y < std::min({sy + 4, ty + tile, r.y1}); ++y)
+                            for (int x = sx; x < std::min({sx + 4, tx + tile, r.x1}); ++x)
+                                pixel_of_.push_back(uint32_t(y) * uint32_t(width_) + uint32_t(x));
     }
 
     /// Where film pixel `pixel` lies in the result's image.
