@@ -268,5 +268,31 @@ TEST(RayFiles, MissingAndUnwritableFilesAreInputErrors) {
     EXPECT_NE(msg.find("/nonexistent/raysift/x.hits: cannot open"), std::string::npos) << msg;
 }
 
+// is_traceable reads the record as two vectors; it must say what its
+// definition says for every kind of float in every field.
+TEST(RayRecord, IsTraceableFollowsItsDefinitionOnEveryKindOfFloat) {
+    const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+    const float values[] = {0.0f, -0.0f, 1.0f, -2.5f, 1e-40f, -1e-40f, std::numeric_limits<float>::max(),
+                            -std::numeric_limits<float>::max(), inf, -inf, nan};
+    const auto definition = [](const Ray& r) {
+        const auto finite = [](float x) { return std::isfinite(x); };
+        return finite(r.org.x) && finite(r.org.y) && finite(r.org.z) && finite(r.dir.x) && finite(r.dir.y) &&
+               finite(r.dir.z) && (r.dir.x != 0.0f || r.dir.y != 0.0f || r.dir.z != 0.0f) && finite(r.tmin) &&
+               !std::isnan(r.tmax) && r.tmin <= r.tmax;
+    };
+    std::mt19937 rng(31);
+    std::uniform_int_distribution<int> pick(0, int(std::size(values)) - 1);
+    int traceable = 0;
+    for (int i = 0; i < 50000; ++i) {
+        Ray r;
+        float* f[8] = {&r.org.x, &r.org.y, &r.org.z, &r.tmin, &r.dir.x, &r.dir.y, &r.dir.z, &r.tmax};
+        for (float* x : f) *x = values[pick(rng)];
+        if (i % 2) r.org = {1, 2, 3}, r.tmin = 0;  // half of them with a plain origin and window start
+        ASSERT_EQ(is_traceable(r), definition(r)) << i;
+        traceable += definition(r);
+    }
+    EXPECT_GT(traceable, 1000);  // both answers were exercised
+}
+
 }  // namespace
 }  // namespace raysift

@@ -10,6 +10,10 @@
 // Every raysift structure uses this one test.
 #pragma once
 
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
+
 #include <cstdint>
 #include <utility>
 
@@ -29,9 +33,16 @@ struct WatertightRay {
         kx = kz == 2 ? 0 : kz + 1;
         ky = kx == 2 ? 0 : kx + 1;
         if (ray.dir[kz] < 0.0f) std::swap(kx, ky);  // keeps the winding, so the edge signs agree
+#if defined(__SSE2__)
+        // The three quotients in one division: the same IEEE values as three.
+        alignas(16) float q[4];
+        _mm_store_ps(q, _mm_div_ps(_mm_setr_ps(ray.dir[kx], ray.dir[ky], 1.0f, 1.0f), _mm_set1_ps(ray.dir[kz])));
+        sx = q[0], sy = q[1], sz = q[2];
+#else
         sx = ray.dir[kx] / ray.dir[kz];
         sy = ray.dir[ky] / ray.dir[kz];
         sz = 1.0f / ray.dir[kz];
+#endif
     }
 };
 

@@ -11,6 +11,8 @@
 // which leaves the closed slab unconstrained, as it should be.
 #pragma once
 
+#include <immintrin.h>
+
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -47,11 +49,22 @@ struct BoxRay {
     int near_hi[3];  ///< 1 where the near plane of that axis is the box's hi side
     float tmin, tmax;
 
-    explicit BoxRay(const Ray& r) : org(r.org), tmin(r.tmin), tmax(r.tmax) {
+    explicit BoxRay(const Ray& r) : BoxRay(r, reciprocal_dir(r)) {}
+    /// From 1/dir in the x, y, z lanes of `inv` (reciprocal_dir).
+    BoxRay(const Ray& r, __m128 inv) : org(r.org), tmin(r.tmin), tmax(r.tmax) {
+        alignas(16) float f[4];
+        _mm_store_ps(f, inv);
+        const int negative = _mm_movemask_ps(inv);  // the sign bits: +-inf for a zero component, with its sign
         for (int a = 0; a < 3; ++a) {
-            inv_dir[a] = 1.0f / r.dir[a];  // +-inf for a zero component, with the sign of the zero
-            near_hi[a] = std::signbit(inv_dir[a]) ? 1 : 0;
+            inv_dir[a] = f[a];
+            near_hi[a] = (negative >> a) & 1;
         }
+    }
+
+    /// 1/dir in the x, y, z lanes (1 in the fourth): one division for the
+    /// three, the same IEEE quotients as three scalar ones.
+    static __m128 reciprocal_dir(const Ray& r) {
+        return _mm_div_ps(_mm_set1_ps(1.0f), _mm_setr_ps(r.dir.x, r.dir.y, r.dir.z, 1.0f));
     }
 };
 

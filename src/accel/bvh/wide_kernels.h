@@ -161,16 +161,20 @@ struct NodeRay : FusedConstants {
     int near_row[3], far_row[3];
     alignas(16) float org[4], inv_dir[4];  ///< x, y, z, 0: the quantised node test's per-node setup runs on them
 
-    explicit NodeRay(const Ray& r) : box(r) {
+    explicit NodeRay(const Ray& r) : NodeRay(r, BoxRay::reciprocal_dir(r)) {}
+
+  private:
+    NodeRay(const Ray& r, __m128 reciprocal) : box(r, reciprocal) {
         for (int a = 0; a < 3; ++a) {
             near_row[a] = 2 * a + box.near_hi[a];
             far_row[a] = 2 * a + 1 - box.near_hi[a];
         }
-        // x, y, z lanes at once, from box's reciprocals while they are in
-        // registers (reading its scalar stores back as one vector would stall
-        // on store forwarding).
+        // x, y, z lanes at once, the reciprocals from the register that
+        // computed them (reading box's scalar stores back as one vector would
+        // stall on store forwarding).
+        const __m128 xyz = _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0));
         const __m128 o = _mm_setr_ps(r.org.x, r.org.y, r.org.z, 0.0f);
-        const __m128 inv = _mm_setr_ps(box.inv_dir[0], box.inv_dir[1], box.inv_dir[2], 0.0f);
+        const __m128 inv = _mm_and_ps(reciprocal, xyz);
         _mm_store_ps(org, o);
         _mm_store_ps(inv_dir, inv);
         set(o, inv, box.tmin >= 0.0f);
