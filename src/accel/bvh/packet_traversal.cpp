@@ -309,7 +309,8 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
                 ++hits_n;
             }
             if (hits_n > 0) {
-                // Push all but the nearest, farthest deepest; descend into the nearest.
+                // Push all but the nearest, farthest deepest; descend into the nearest. Any-hit
+                // too: a packet's lanes meet their occluders sooner (single any-hit rays do not sort).
                 int order[N];
                 for (int i = 0; i < hits_n; ++i) {
                     int k = i;
