@@ -231,10 +231,11 @@ PresplitRefs presplit_triangles(const Scene& scene, float budget) {
     auto pieces = [&](size_t i) { return 1 + extra_pieces(scale, prio[i]); };
     return write_refs(n, pieces, [&](size_t i, ChunkRefs& out) {
         const Triangle t = scene.triangle(i);
-        if (pieces(i) == 1)
+        const uint32_t k = pieces(i);
+        if (k == 1)
             out.add(t.bbox(), t.centroid(), uint32_t(i));
         else
-            cut(t, uint32_t(i), t.bbox(), pieces(i), grid, out);
+            cut(t, uint32_t(i), t.bbox(), k, grid, out);
     });
 }
 

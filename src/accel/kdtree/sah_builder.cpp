@@ -266,7 +266,7 @@ private:
         if (count > kParallelTriangles) {
             KdLayout left_tree, right_tree;
             parallel_invoke([&] { build_node(std::move(left), left_tree, 0); },
-                                 [&] { build_node(std::move(right), right_tree, 0); });
+                            [&] { build_node(std::move(right), right_tree, 0); });
             out.place(c, left_tree);
             out.place(c + 1, right_tree);
         } else {

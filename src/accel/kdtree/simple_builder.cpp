@@ -104,7 +104,7 @@ private:
         if (n > kParallelTriangles) {
             KdLayout lsub, rsub;
             parallel_invoke([&] { build_node(std::move(left), lcell, depth + 1, lshare, lsub, 0); },
-                                 [&] { build_node(std::move(right), rcell, depth + 1, rshare, rsub, 0); });
+                            [&] { build_node(std::move(right), rcell, depth + 1, rshare, rsub, 0); });
             out.place(c, lsub);
             out.place(c + 1, rsub);
         } else {
