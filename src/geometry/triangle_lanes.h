@@ -204,6 +204,7 @@ RAYSIFT_LANE_INLINE uint32_t bits(I<W> m) {
 /// The mask vector with the lanes of `b` set.
 template <int W>
 RAYSIFT_LANE_INLINE I<W> mask_of(uint32_t b) {
+    if constexpr (W == 16 && kHave16) return I<16>(_mm512_maskz_mov_epi32(__mmask16(b), _mm512_set1_epi32(-1)));
     I<W> lane;
     for (int l = 0; l < W; ++l) lane[l] = 1 << l;
     return (lane & int32_t(b)) != 0;

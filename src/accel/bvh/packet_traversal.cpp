@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <new>
 
 #include "packet_kernels.h"
@@ -74,6 +75,82 @@ struct PacketLanes<8> {
     }
 };
 
+/// |x| per lane.
+template <int W>
+inline simd::F<W> lane_abs(simd::F<W> x) {
+    return simd::F<W>(simd::I<W>(x) & 0x7FFFFFFF);
+}
+
+/// The least of the lanes (none NaN), halving the width down to one SSE register.
+template <int W>
+inline float lane_min(simd::F<W> x) {
+    if constexpr (W == 4) {
+        return std::min(std::min(x[0], x[1]), std::min(x[2], x[3]));
+    } else {
+        simd::F<W / 2> lo, hi;
+        std::memcpy(&lo, &x, sizeof(lo));
+        std::memcpy(&hi, reinterpret_cast<const char*>(&x) + sizeof(lo), sizeof(hi));
+        return lane_min<W / 2>(simd::select<W / 2>(lo < hi, lo, hi));
+    }
+}
+
+/// The sum of the lanes, pairwise.
+template <int W>
+inline float lane_sum(simd::F<W> x) {
+    if constexpr (W == 4) {
+        return (x[0] + x[1]) + (x[2] + x[3]);
+    } else {
+        simd::F<W / 2> lo, hi;
+        std::memcpy(&lo, &x, sizeof(lo));
+        std::memcpy(&hi, reinterpret_cast<const char*>(&x) + sizeof(lo), sizeof(hi));
+        return lane_sum<W / 2>(lo + hi);
+    }
+}
+
+/// Eight 32-byte ray records transposed: out[k] holds field k (origin x,
+/// y, z, tmin, direction x, y, z, tmax) of the records at record[0 .. 64).
+inline void transpose_8_rays(const float* record, __m256 (&out)[8]) {
+    __m256 r[8], t[8];
+    for (int i = 0; i < 8; ++i) r[i] = _mm256_loadu_ps(record + 8 * i);
+    for (int i = 0; i < 8; i += 2) t[i] = _mm256_unpacklo_ps(r[i], r[i + 1]), t[i + 1] = _mm256_unpackhi_ps(r[i], r[i + 1]);
+    for (int h = 0; h < 8; h += 4) {  // rays h .. h+3: fields 0 and 4, 1 and 5, 2 and 6, 3 and 7 in the halves
+        r[h + 0] = _mm256_shuffle_ps(t[h + 0], t[h + 2], _MM_SHUFFLE(1, 0, 1, 0));
+        r[h + 1] = _mm256_shuffle_ps(t[h + 0], t[h + 2], _MM_SHUFFLE(3, 2, 3, 2));
+        r[h + 2] = _mm256_shuffle_ps(t[h + 1], t[h + 3], _MM_SHUFFLE(1, 0, 1, 0));
+        r[h + 3] = _mm256_shuffle_ps(t[h + 1], t[h + 3], _MM_SHUFFLE(3, 2, 3, 2));
+    }
+    for (int k = 0; k < 4; ++k) {
+        out[k] = _mm256_permute2f128_ps(r[k], r[k + 4], 0x20);
+        out[k + 4] = _mm256_permute2f128_ps(r[k], r[k + 4], 0x31);
+    }
+}
+
+/// rays[0 .. count) (count <= K) as K lanes per record field; lanes past
+/// count hold zeros (a zero direction, which no lane test traces).
+template <int K>
+inline void load_ray_lanes(const Ray* rays, int count, simd::F<K> (&out)[8]) {
+    static_assert(sizeof(Ray) == 8 * sizeof(float));
+    const float* record = &rays[0].org.x;
+    alignas(32) float padded[K * 8];  // a short packet's records, zero-filled
+    if (count < K) {
+        std::memcpy(padded, rays, sizeof(Ray) * size_t(count));
+        std::memset(padded + 8 * count, 0, sizeof(Ray) * size_t(K - count));
+        record = padded;
+    }
+    __m256 half[K / 8][8];
+    for (int h = 0; h < K / 8; ++h) transpose_8_rays(record + 64 * h, half[h]);
+    for (int k = 0; k < 8; ++k) {
+        if constexpr (K == 8) {
+            out[k] = simd::F<8>(half[0][k]);
+        } else {
+            // In registers (a copy through memory would stall on store forwarding); the
+            // masked inserts, as simd::load_rows: GCC 12's plain insert warns.
+            const __m512d lo = _mm512_maskz_insertf64x4(__mmask8(0xFF), _mm512_setzero_pd(), _mm256_castps_pd(half[0][k]), 0);
+            out[k] = simd::F<16>(_mm512_castpd_ps(_mm512_mask_insertf64x4(lo, __mmask8(0xFF), lo, _mm256_castps_pd(half[1][k]), 1)));
+        }
+    }
+}
+
 /// The packet's rays as lanes, with what every node test shares: the near
 /// and far rows (one per axis, common because the direction signs agree),
 /// and the interval bounds over the lanes for the cull of a node's boxes.
@@ -86,6 +163,8 @@ struct RayPacket {
     alignas(64) float inv_dir[3][K];
     alignas(64) float tmin[K];
     alignas(64) float tmax[K];  ///< the current hit distance of each lane
+    alignas(64) uint32_t prim[K];  ///< each lane's hit so far (kInvalidPrim: none yet), with tmax as its t
+    alignas(64) float hit_u[K], hit_v[K];
     const Ray* rays;
     uint32_t valid = 0;    ///< traceable lanes
     bool coherent = true;  ///< every traceable lane has the same sign of 1/dir per axis
@@ -102,60 +181,84 @@ struct RayPacket {
     /// With `so_far`, a lane's tmax is its hit so far, and for an any-hit
     /// query (`any`) a lane that already has one is done (not valid).
     RayPacket(const Ray* packet_rays, int count, const Hit* so_far, bool any) : rays(packet_rays) {
-        for (int l = 0; l < K; ++l) {
-            const bool done = so_far && any && l < count && so_far[l].is_hit();
-            const bool ok = l < count && is_traceable(rays[l]) && !done;
-            valid |= uint32_t(ok) << l;
-            for (int a = 0; a < 3; ++a) {
-                org[a][l] = ok ? rays[l].org[a] : 0.0f;
-                dir[a][l] = ok ? rays[l].dir[a] : 1.0f;
+        using I = simd::I<K>;
+        V f[8];
+        load_ray_lanes<K>(rays, count, f);
+        // is_traceable per lane: finite origin, tmin and direction, a nonzero direction, tmin <= tmax
+        const float inf = INFINITY;
+        I ok = (f[3] <= f[7]) & ((f[4] != 0.0f) | (f[5] != 0.0f) | (f[6] != 0.0f));
+        for (int k = 0; k < 7; ++k) ok &= lane_abs<K>(f[k]) < inf;
+        valid = simd::bits<K>(ok);
+        V far = f[7];
+        simd::store<K>(hit_u, V{}), simd::store<K>(hit_v, V{});
+        for (int l = 0; l < K; ++l) prim[l] = kInvalidPrim;
+        if (so_far) {
+            for (uint32_t m = valid; m; m &= m - 1) {
+                const int l = std::countr_zero(m);
+                if (!so_far[l].is_hit()) continue;
+                far[l] = so_far[l].t;
+                prim[l] = so_far[l].prim, hit_u[l] = so_far[l].u, hit_v[l] = so_far[l].v;
+                if (any) valid &= ~(1u << l);
             }
-            tmin[l] = ok ? rays[l].tmin : 0.0f;
-            tmax[l] = !ok                            ? -INFINITY  // an invalid lane enters nothing
-                      : so_far && so_far[l].is_hit() ? so_far[l].t
-                                                     : rays[l].tmax;
+            ok = simd::mask_of<K>(valid);
         }
-        if (!valid) return;
+        if (!valid) {
+            simd::store<K>(tmax, simd::splat<K>(-INFINITY));
+            return;
+        }
+        V o[3], d[3], inv[3];
         for (int a = 0; a < 3; ++a) {
-            const V inv = 1.0f / simd::load<K>(dir[a]);  // +-inf for a zero component, as BoxRay
-            simd::store<K>(inv_dir[a], inv);
-            const uint32_t negative = simd::bits<K>(simd::I<K>(inv) < 0) & valid;
+            o[a] = simd::select<K>(ok, f[a], V{});
+            d[a] = simd::select<K>(ok, f[4 + a], simd::splat<K>(1.0f));
+            inv[a] = 1.0f / d[a];  // +-inf for a zero component, as BoxRay
+            simd::store<K>(org[a], o[a]), simd::store<K>(dir[a], d[a]), simd::store<K>(inv_dir[a], inv[a]);
+            const uint32_t negative = simd::bits<K>(I(inv[a]) < 0) & valid;
             coherent &= negative == 0 || negative == valid;
             near_row[a] = 2 * a + (negative ? 1 : 0);
             far_row[a] = 2 * a + 1 - (negative ? 1 : 0);
         }
-        if (coherent) compute_bounds();
+        const V near = simd::select<K>(ok, f[3], V{});
+        simd::store<K>(tmin, near);
+        simd::store<K>(tmax, simd::select<K>(ok, far, simd::splat<K>(-INFINITY)));  // an invalid lane enters nothing
+        if (coherent) compute_bounds(ok, o, d, inv, near);
     }
 
-    void compute_bounds() {
-        uint32_t finite = valid;
+    /// The fused test's constants, and the interval bounds over the valid lanes (`ok`).
+    void compute_bounds(simd::I<K> ok, const V (&o)[3], const V (&d)[3], const V (&inv)[3], V near) {
+        const V inf = simd::splat<K>(INFINITY);
+        uint32_t finite = valid, finite_inv = valid;
         for (int a = 0; a < 3; ++a) {
-            const detail::FusedPlanes<K> planes(simd::load<K>(org[a]), simd::load<K>(inv_dir[a]));
+            const detail::FusedPlanes<K> planes(o[a], inv[a]);
             simd::store<K>(near_scale[a], planes.near_scale), simd::store<K>(near_shift[a], planes.near_shift);
             simd::store<K>(far_scale[a], planes.far_scale), simd::store<K>(far_shift[a], planes.far_shift);
             finite &= planes.finite;
+            finite_inv &= simd::bits<K>(lane_abs<K>(inv[a]) < INFINITY);
+            org_lo[a] = lane_min<K>(simd::select<K>(ok, o[a], inf)), org_hi[a] = -lane_min<K>(simd::select<K>(ok, -o[a], inf));
+            inv_lo[a] = lane_min<K>(simd::select<K>(ok, inv[a], inf));
+            inv_hi[a] = -lane_min<K>(simd::select<K>(ok, -inv[a], inf));
+            mean_dir[a] = lane_sum<K>(simd::select<K>(ok, d[a], V{}));
         }
-        has_bounds = true;
-        tmin_lo = INFINITY;
-        for (int a = 0; a < 3; ++a) org_lo[a] = inv_lo[a] = INFINITY, org_hi[a] = inv_hi[a] = -INFINITY;
-        for (uint32_t m = valid; m; m &= m - 1) {
-            const int l = std::countr_zero(m);
-            tmin_lo = std::min(tmin_lo, tmin[l]);
-            for (int a = 0; a < 3; ++a) {
-                has_bounds &= std::isfinite(inv_dir[a][l]);
-                org_lo[a] = std::min(org_lo[a], org[a][l]), org_hi[a] = std::max(org_hi[a], org[a][l]);
-                inv_lo[a] = std::min(inv_lo[a], inv_dir[a][l]), inv_hi[a] = std::max(inv_hi[a], inv_dir[a][l]);
-                mean_dir[a] += dir[a][l];
-            }
-        }
+        tmin_lo = lane_min<K>(simd::select<K>(ok, near, inf));
+        has_bounds = finite_inv == valid;
         fused = detail::kHaveFusedNodeTest && has_bounds && finite == valid && tmin_lo >= 0.0f;
     }
 
     /// The largest current hit distance over `lanes`: the far limit of the interval cull.
     float tmax_over(uint32_t lanes) const {
-        float t = -INFINITY;
-        for (; lanes; lanes &= lanes - 1) t = std::max(t, tmax[std::countr_zero(lanes)]);
-        return t;
+        const V t = simd::load<K>(tmax);
+        return -lane_min<K>(simd::select<K>(simd::mask_of<K>(lanes), -t, simd::splat<K>(INFINITY)));
+    }
+
+    /// Lane l's hit so far, and a new one for it.
+    Hit lane_hit(int l) const { return {tmax[l], prim[l], hit_u[l], hit_v[l]}; }
+    void set_lane_hit(int l, const Hit& h) { tmax[l] = h.t, prim[l] = h.prim, hit_u[l] = h.u, hit_v[l] = h.v; }
+
+    /// The lanes' hits into hits[0 .. K): the lanes that found one (or came with one).
+    void write_hits(Hit* hits) const {
+        for (uint32_t m = valid; m; m &= m - 1) {
+            const int l = std::countr_zero(m);
+            if (prim[l] != kInvalidPrim) hits[l] = lane_hit(l);
+        }
     }
 };
 
@@ -239,12 +342,15 @@ inline float order_key(const WideNode<N>& node, int j, const RayPacket<K>& p) {
 
 /// Lane l of the packet as a single ray, from `start` to the lane's current hit distance.
 template <int N, int K, Query kQuery>
-inline bool trace_lane(const WideBvh<N>& bvh, ChildRef start, RayPacket<K>& p, LaneBlockRays& block_rays, int l,
-                       Hit& hit) {
+inline bool trace_lane(const WideBvh<N>& bvh, ChildRef start, RayPacket<K>& p, LaneBlockRays& block_rays, int l) {
     const detail::NodeRay<N, true> node_ray(p.rays[l]);
     const CounterSink<false> sink{};
-    return detail::traverse_subtree<N, true, kQuery, false>(bvh, start, node_ray, block_rays(p.rays, l), p.tmax[l], hit,
-                                                            sink);
+    Hit hit = p.lane_hit(l);
+    float tmax = p.tmax[l];
+    if (!detail::traverse_subtree<N, true, kQuery, false>(bvh, start, node_ray, block_rays(p.rays, l), tmax, hit, sink))
+        return false;
+    p.set_lane_hit(l, hit);
+    return true;
 }
 
 /// The shared stack: each entry's child, the lanes that enter it and their entry distances.
@@ -270,8 +376,9 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
     if (!p.coherent) {  // no common near planes: the rays go one by one
         for (uint32_t m = p.valid; m; m &= m - 1) {
             const int l = std::countr_zero(m);
-            trace_lane<N, K, kQuery>(bvh, start, p, block_rays, l, hits[l]);
+            trace_lane<N, K, kQuery>(bvh, start, p, block_rays, l);
         }
+        p.write_hits(hits);
         return;
     }
     const PacketLaneRays<K> tri(p.valid, p.org, p.dir);
@@ -286,7 +393,7 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
         if (std::popcount(lanes) <= kSingleRayLanes) {
             for (uint32_t m = lanes; m; m &= m - 1) {
                 const int l = std::countr_zero(m);
-                if (trace_lane<N, K, kQuery>(bvh, cur, p, block_rays, l, hits[l]) && kQuery == Query::any)
+                if (trace_lane<N, K, kQuery>(bvh, cur, p, block_rays, l) && kQuery == Query::any)
                     alive &= ~(1u << l);
             }
             tmax = P::load(p.tmax);
@@ -333,38 +440,46 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
         } else {
             uint32_t shared = lanes & tri.lanes;
             if (std::popcount(shared) < kPacketLeafLanes) shared = 0;
-            uint32_t found =
-                shared ? detail::intersect_leaf_lanes<N, K, kQuery>(bvh, cur, tri, p.tmin, p.tmax, hits, shared) : 0;
+            uint32_t found = shared ? detail::intersect_leaf_lanes<N, K, kQuery>(bvh, cur, tri, p.tmin, p.tmax, p.prim,
+                                                                                 p.hit_u, p.hit_v, shared)
+                                    : 0;
             for (uint32_t m = lanes & ~shared; m; m &= m - 1) {
                 const int l = std::countr_zero(m);
-                Hit best{p.tmax[l], hits[l].prim, hits[l].u, hits[l].v};
+                Hit best = p.lane_hit(l);
                 if (!detail::intersect_leaf<N, true, kQuery, false>(bvh, cur, block_rays(rays, l), p.tmin[l], best,
                                                                     CounterSink<false>{}))
                     continue;
-                p.tmax[l] = best.t;
-                hits[l] = best;
+                p.set_lane_hit(l, best);
                 found |= 1u << l;
             }
             if constexpr (kQuery == Query::any) alive &= ~found;
             tmax = P::load(p.tmax);
             tmax_hi = p.tmax_over(alive);
         }
-        if (kQuery == Query::any && !alive) return;
+        if (kQuery == Query::any && !alive) break;
         // Pop the next entry some live lane still enters before its hit.
         lanes = 0;
         while (stack.size > 0 && !lanes) {
             --stack.size;
             lanes = P::le(P::load(stack.tnear[stack.size]), tmax, stack.lanes[stack.size] & alive);
         }
-        if (!lanes) return;
+        if (!lanes) break;
         cur = ChildRef{stack.ref[stack.size]};
     }
+    p.write_hits(hits);
 }
 
 template <int N, int K, Query kQuery>
 void trace_all(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits) {
     for (size_t i = 0; i < rays.size(); i += K) {
         const int count = int(std::min<size_t>(K, rays.size() - i));
+        // The next packet's records (K * 32 bytes), while this one traces: the stream is
+        // read once, and the node walk between packets hides it from the hardware prefetcher.
+        if (i + K < rays.size()) {
+            const char* next = reinterpret_cast<const char*>(rays.data() + i + K);
+            const size_t bytes = std::min<size_t>(K, rays.size() - i - K) * sizeof(Ray);
+            for (size_t line = 0; line < bytes; line += 64) _mm_prefetch(next + line, _MM_HINT_T0);
+        }
         trace_packet<N, K, kQuery>(bvh, ChildRef::inner(0), rays.data() + i, count, hits.data() + i, false);
     }
 }
