@@ -1,6 +1,7 @@
 // Packet traversal of the wide BVH (see packet_traversal.h for the papers).
 // A packet keeps, per ray lane, its origin, reciprocal direction, window and
-// current hit distance as K-lane vectors; the stack holds each entry's node
+// hit so far (distance, triangle, barycentrics) as K-lane arrays, written to
+// the Hit records once the packet ends; the stack holds each entry's node
 // and its per-lane entry distances, so an entry is skipped as soon as every
 // lane's hit is nearer than where that lane enters it.
 #include "packet_traversal.h"
