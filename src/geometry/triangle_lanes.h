@@ -22,6 +22,7 @@
 
 #include <immintrin.h>
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstdint>
@@ -213,6 +214,38 @@ RAYSIFT_LANE_INLINE I<W> mask_of(uint32_t b) {
 template <int W>
 RAYSIFT_LANE_INLINE F<W> select(I<W> m, F<W> a, F<W> b) {
     return F<W>((I<W>(a) & m) | (I<W>(b) & ~m));
+}
+
+/// |x| per lane (the sign bit cleared).
+template <int W>
+RAYSIFT_LANE_INLINE F<W> abs(F<W> x) {
+    return F<W>(I<W>(x) & 0x7FFFFFFF);
+}
+
+/// The least of the lanes (none NaN), halving the width down to four.
+template <int W>
+inline float reduce_min(F<W> x) {
+    if constexpr (W == 4) {
+        return std::min(std::min(x[0], x[1]), std::min(x[2], x[3]));
+    } else {
+        F<W / 2> lo, hi;
+        std::memcpy(&lo, &x, sizeof(lo));
+        std::memcpy(&hi, reinterpret_cast<const char*>(&x) + sizeof(lo), sizeof(hi));
+        return reduce_min<W / 2>(select<W / 2>(lo < hi, lo, hi));
+    }
+}
+
+/// The sum of the lanes, pairwise.
+template <int W>
+inline float reduce_sum(F<W> x) {
+    if constexpr (W == 4) {
+        return (x[0] + x[1]) + (x[2] + x[3]);
+    } else {
+        F<W / 2> lo, hi;
+        std::memcpy(&lo, &x, sizeof(lo));
+        std::memcpy(&hi, reinterpret_cast<const char*>(&x) + sizeof(lo), sizeof(hi));
+        return reduce_sum<W / 2>(lo + hi);
+    }
 }
 
 /// W triangles' vertices relative to the ray origin(s), in the ray's

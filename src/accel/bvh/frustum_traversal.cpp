@@ -218,11 +218,11 @@ private:
             lp.tmax[l] = l < n ? r.tmax : -INFINITY;
         }
         RayInterval& f = lane_frusta_[p];
-        f.tmin_lo = reduce_min(simd::load<K>(lp.tmin));
+        f.tmin_lo = simd::reduce_min<K>(simd::load<K>(lp.tmin));
         for (int a = 0; a < 3; ++a) {
             const V o = simd::load<K>(lp.org[a]), d = simd::load<K>(lp.dir[a]);
-            f.org_lo[a] = reduce_min(o), f.org_hi[a] = -reduce_min(-o);
-            f.dir_lo[a] = reduce_min(d), f.dir_hi[a] = -reduce_min(-d);
+            f.org_lo[a] = simd::reduce_min<K>(o), f.org_hi[a] = -simd::reduce_min<K>(-o);
+            f.dir_lo[a] = simd::reduce_min<K>(d), f.dir_hi[a] = -simd::reduce_min<K>(-d);
         }
         f.finish();
         for (int a = 0; a < 3; ++a) simd::store<K>(lp.inv[a], 1.0f / simd::load<K>(lp.dir[a]));
@@ -260,7 +260,7 @@ private:
         for (int p = 0; p < packets_; ++p)
             for (int a = 0; a < 3; ++a) sum[a] += simd::load<K>(lanes_[p].dir[a]);  // past the end: the first ray again
         const float* mean = mean_dir_;
-        for (int a = 0; a < 3; ++a) mean_dir_[a] = reduce_sum(sum[a]);
+        for (int a = 0; a < 3; ++a) mean_dir_[a] = simd::reduce_sum<K>(sum[a]);
         const float bound = kMinCosine * kMinCosine * (mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]);
         for (int p = 0; p < packets_; ++p) {
             const LanePacket& lp = lanes_[p];
@@ -273,17 +273,6 @@ private:
             if (simd::bits<K>(d * d >= bound * len) != simd::kAll<K>) return false;
         }
         return true;
-    }
-
-    static float reduce_min(V v) {
-        float m = v[0];
-        for (int l = 1; l < K; ++l) m = std::min(m, v[l]);
-        return m;
-    }
-    static float reduce_sum(V v) {
-        float s = 0;
-        for (int l = 0; l < K; ++l) s += v[l];
-        return s;
     }
 
     /// maxps and minps: b where either is NaN, so a NaN distance is ignored, as in ray_box.h.

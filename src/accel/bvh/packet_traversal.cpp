@@ -76,38 +76,6 @@ struct PacketLanes<8> {
     }
 };
 
-/// |x| per lane.
-template <int W>
-inline simd::F<W> lane_abs(simd::F<W> x) {
-    return simd::F<W>(simd::I<W>(x) & 0x7FFFFFFF);
-}
-
-/// The least of the lanes (none NaN), halving the width down to one SSE register.
-template <int W>
-inline float lane_min(simd::F<W> x) {
-    if constexpr (W == 4) {
-        return std::min(std::min(x[0], x[1]), std::min(x[2], x[3]));
-    } else {
-        simd::F<W / 2> lo, hi;
-        std::memcpy(&lo, &x, sizeof(lo));
-        std::memcpy(&hi, reinterpret_cast<const char*>(&x) + sizeof(lo), sizeof(hi));
-        return lane_min<W / 2>(simd::select<W / 2>(lo < hi, lo, hi));
-    }
-}
-
-/// The sum of the lanes, pairwise.
-template <int W>
-inline float lane_sum(simd::F<W> x) {
-    if constexpr (W == 4) {
-        return (x[0] + x[1]) + (x[2] + x[3]);
-    } else {
-        simd::F<W / 2> lo, hi;
-        std::memcpy(&lo, &x, sizeof(lo));
-        std::memcpy(&hi, reinterpret_cast<const char*>(&x) + sizeof(lo), sizeof(hi));
-        return lane_sum<W / 2>(lo + hi);
-    }
-}
-
 /// Eight 32-byte ray records transposed: out[k] holds field k (origin x,
 /// y, z, tmin, direction x, y, z, tmax) of the records at record[0 .. 64).
 inline void transpose_8_rays(const float* record, __m256 (&out)[8]) {
@@ -188,7 +156,7 @@ struct RayPacket {
         // is_traceable per lane: finite origin, tmin and direction, a nonzero direction, tmin <= tmax
         const float inf = INFINITY;
         I ok = (f[3] <= f[7]) & ((f[4] != 0.0f) | (f[5] != 0.0f) | (f[6] != 0.0f));
-        for (int k = 0; k < 7; ++k) ok &= lane_abs<K>(f[k]) < inf;
+        for (int k = 0; k < 7; ++k) ok &= simd::abs<K>(f[k]) < inf;
         valid = simd::bits<K>(ok);
         V far = f[7];
         simd::store<K>(hit_u, V{}), simd::store<K>(hit_v, V{});
@@ -233,13 +201,13 @@ struct RayPacket {
             simd::store<K>(near_scale[a], planes.near_scale), simd::store<K>(near_shift[a], planes.near_shift);
             simd::store<K>(far_scale[a], planes.far_scale), simd::store<K>(far_shift[a], planes.far_shift);
             finite &= planes.finite;
-            finite_inv &= simd::bits<K>(lane_abs<K>(inv[a]) < INFINITY);
-            org_lo[a] = lane_min<K>(simd::select<K>(ok, o[a], inf)), org_hi[a] = -lane_min<K>(simd::select<K>(ok, -o[a], inf));
-            inv_lo[a] = lane_min<K>(simd::select<K>(ok, inv[a], inf));
-            inv_hi[a] = -lane_min<K>(simd::select<K>(ok, -inv[a], inf));
-            mean_dir[a] = lane_sum<K>(simd::select<K>(ok, d[a], V{}));
+            finite_inv &= simd::bits<K>(simd::abs<K>(inv[a]) < INFINITY);
+            org_lo[a] = simd::reduce_min<K>(simd::select<K>(ok, o[a], inf)), org_hi[a] = -simd::reduce_min<K>(simd::select<K>(ok, -o[a], inf));
+            inv_lo[a] = simd::reduce_min<K>(simd::select<K>(ok, inv[a], inf));
+            inv_hi[a] = -simd::reduce_min<K>(simd::select<K>(ok, -inv[a], inf));
+            mean_dir[a] = simd::reduce_sum<K>(simd::select<K>(ok, d[a], V{}));
         }
-        tmin_lo = lane_min<K>(simd::select<K>(ok, near, inf));
+        tmin_lo = simd::reduce_min<K>(simd::select<K>(ok, near, inf));
         has_bounds = finite_inv == valid;
         fused = detail::kHaveFusedNodeTest && has_bounds && finite == valid && tmin_lo >= 0.0f;
     }
@@ -247,7 +215,7 @@ struct RayPacket {
     /// The largest current hit distance over `lanes`: the far limit of the interval cull.
     float tmax_over(uint32_t lanes) const {
         const V t = simd::load<K>(tmax);
-        return -lane_min<K>(simd::select<K>(simd::mask_of<K>(lanes), -t, simd::splat<K>(INFINITY)));
+        return -simd::reduce_min<K>(simd::select<K>(simd::mask_of<K>(lanes), -t, simd::splat<K>(INFINITY)));
     }
 
     /// Lane l's hit so far, and a new one for it.
@@ -474,8 +442,8 @@ template <int N, int K, Query kQuery>
 void trace_all(const WideBvh<N>& bvh, std::span<const Ray> rays, std::span<Hit> hits) {
     for (size_t i = 0; i < rays.size(); i += K) {
         const int count = int(std::min<size_t>(K, rays.size() - i));
-        // The next packet's records (K * 32 bytes), while this one traces: the stream is
-        // read once, and the node walk between packets hides it from the hardware prefetcher.
+        // The next packet's records (K * 32 bytes), while this one traces: without it the
+        // set-up's first use of the records stalled on memory.
         if (i + K < rays.size()) {
             const char* next = reinterpret_cast<const char*>(rays.data() + i + K);
             const size_t bytes = std::min<size_t>(K, rays.size() - i - K) * sizeof(Ray);

@@ -121,8 +121,7 @@ struct FusedPlanes {
 
     RAYSIFT_LANE_INLINE FusedPlanes(simd::F<W> org, simd::F<W> inv) {
         using F = simd::F<W>;
-        using I = simd::I<W>;
-        const auto abs = [](F x) { return F(I(x) & 0x7FFFFFFF); };
+        const auto abs = [](F x) { return simd::abs<W>(x); };
         near_scale = inv * kFusedNearScale;
         far_scale = inv * kFusedFarScale;
         const F near_org = org * near_scale, far_org = org * far_scale;
