@@ -14,6 +14,7 @@
 #include <immintrin.h>
 
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <limits>
 
@@ -43,22 +44,27 @@ inline float widen_far(float t) {
     return t + std::fabs(t) * kFarWidening;
 }
 
-/// The per-ray part of the slab test.
+/// The per-ray part of the slab test. The origin and tmin, and 1/dir and
+/// tmax, lie as the ray record's halves do, so each pair is one vector.
 struct BoxRay {
-    Vec3 org, inv_dir;
+    alignas(16) Vec3 org;
+    float tmin;
+    Vec3 inv_dir;
+    float tmax;
     int near_hi[3];  ///< 1 where the near plane of that axis is the box's hi side
-    float tmin, tmax;
 
     explicit BoxRay(const Ray& r) : BoxRay(r, reciprocal_dir(r)) {}
     /// From 1/dir in the x, y, z lanes of `inv` (reciprocal_dir).
-    BoxRay(const Ray& r, __m128 inv) : org(r.org), tmin(r.tmin), tmax(r.tmax) {
-        alignas(16) float f[4];
-        _mm_store_ps(f, inv);
-        const int negative = _mm_movemask_ps(inv);  // the sign bits: +-inf for a zero component, with its sign
-        for (int a = 0; a < 3; ++a) {
-            inv_dir[a] = f[a];
-            near_hi[a] = (negative >> a) & 1;
-        }
+    BoxRay(const Ray& r, __m128 inv) {
+        const __m128 tmax_lanes =
+            _mm_shuffle_ps(inv, _mm_loadu_ps(&r.dir.x), _MM_SHUFFLE(3, 3, 2, 2));  // iz iz tmax tmax
+        _mm_store_ps(&org.x, _mm_loadu_ps(&r.org.x));
+        _mm_store_ps(&inv_dir.x, _mm_shuffle_ps(inv, tmax_lanes, _MM_SHUFFLE(2, 0, 1, 0)));
+        // The sign bits: +-inf for a zero component, with its sign.
+        const __m128i negative = _mm_srli_epi32(_mm_castps_si128(inv), 31);
+        near_hi[0] = _mm_cvtsi128_si32(negative);
+        near_hi[1] = _mm_extract_epi16(negative, 2);
+        near_hi[2] = _mm_extract_epi16(negative, 4);
     }
 
     /// 1/dir in the x, y, z lanes (1 in the fourth): one division for the
@@ -67,6 +73,8 @@ struct BoxRay {
         return _mm_div_ps(_mm_set1_ps(1.0f), _mm_setr_ps(r.dir.x, r.dir.y, r.dir.z, 1.0f));
     }
 };
+static_assert(offsetof(BoxRay, tmin) == 12 && offsetof(BoxRay, inv_dir) == 16 && offsetof(BoxRay, tmax) == 28,
+              "BoxRay's halves are vectors");
 
 /// Entry and exit distances of the ray in the box [lo, hi], clipped to [tmin, tmax]; a hit when tnear <= tfar.
 inline bool intersect_box(const BoxRay& r, const Vec3& lo, const Vec3& hi, float tmax, float& tnear) {

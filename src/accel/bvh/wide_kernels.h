@@ -157,26 +157,21 @@ struct FusedConstants {
 template <int N, bool kSimd>
 struct NodeRay : FusedConstants {
     BoxRay box;
-    int near_row[3], far_row[3];
-    alignas(16) float org[4], inv_dir[4];  ///< x, y, z, 0: the quantised node test's per-node setup runs on them
+    alignas(16) int near_row[4], far_row[4];  ///< x, y, z and an unused lane
 
     explicit NodeRay(const Ray& r) : NodeRay(r, BoxRay::reciprocal_dir(r)) {}
 
   private:
     NodeRay(const Ray& r, __m128 reciprocal) : box(r, reciprocal) {
-        for (int a = 0; a < 3; ++a) {
-            near_row[a] = 2 * a + box.near_hi[a];
-            far_row[a] = 2 * a + 1 - box.near_hi[a];
-        }
+        // Row 2a is the lo side of axis a, 2a + 1 its hi side; the near side
+        // is hi where 1/dir is negative (its sign bit).
+        const __m128i negative = _mm_srli_epi32(_mm_castps_si128(reciprocal), 31);
+        _mm_store_si128(reinterpret_cast<__m128i*>(near_row), _mm_add_epi32(_mm_setr_epi32(0, 2, 4, 6), negative));
+        _mm_store_si128(reinterpret_cast<__m128i*>(far_row), _mm_sub_epi32(_mm_setr_epi32(1, 3, 5, 7), negative));
         // x, y, z lanes at once, the reciprocals from the register that
-        // computed them (reading box's scalar stores back as one vector would
-        // stall on store forwarding).
-        const __m128 xyz = _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0));
-        const __m128 o = _mm_setr_ps(r.org.x, r.org.y, r.org.z, 0.0f);
-        const __m128 inv = _mm_and_ps(reciprocal, xyz);
-        _mm_store_ps(org, o);
-        _mm_store_ps(inv_dir, inv);
-        set(o, inv, box.tmin >= 0.0f);
+        // computed them (reading box's stores back as one vector would stall
+        // on store forwarding). The fourth lanes are not read.
+        set(_mm_loadu_ps(&r.org.x), reciprocal, r.tmin >= 0.0f);
     }
 };
 
@@ -301,9 +296,9 @@ inline uint32_t intersect_node(const QuantNode<N>& node, const NodeRay<N, kSimd>
         const __m128i biased =
             _mm_add_epi32(_mm_cvtepi8_epi32(_mm_cvtsi32_si128(int(exponent_bytes))), _mm_set1_epi32(127));
         const __m128 step = _mm_castsi128_ps(_mm_slli_epi32(biased, 23));
-        const __m128 inv = _mm_load_ps(r.inv_dir);
+        const __m128 inv = _mm_load_ps(&r.box.inv_dir.x);  // the fourth lane (tmax) is not read
         const __m128 scale = _mm_mul_ps(step, inv);                                                      // S
-        const __m128 base = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(node.origin), _mm_load_ps(r.org)), inv);  // B
+        const __m128 base = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(node.origin), _mm_load_ps(&r.box.org.x)), inv);  // B
         const __m128 sign = _mm_set1_ps(-0.0f);
         const __m128 size =
             _mm_add_ps(_mm_mul_ps(_mm_andnot_ps(sign, scale), _mm_set1_ps(255.0f)), _mm_andnot_ps(sign, base));
