@@ -126,7 +126,9 @@ private:
     /// into each one's object space meets its geometry's box within [tmin,
     /// tmax] (four placements in one SSE test), or the record moves or
     /// places a group (tested there).
-    uint32_t leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const;
+    /// `plain`: the level places no groups (and, as it is called, moves
+    /// nothing), so no record is forced.
+    uint32_t leaf_candidates(const Record* records, int n, const Ray& ray, float tmax, bool plain) const;
     /// The same for records [first, first + n) (n <= 4) of a level where
     /// placements move: the moving ones whose box at the ray's time the ray
     /// meets (the test trace_record makes, four at once), and the still ones.

@@ -11,6 +11,7 @@
 // AVX2 in a build that dispatches, as in a native one.
 #include <algorithm>
 #include <bit>
+#include <type_traits>
 
 #include "accel/instance/two_level.h"
 #include "raysift/core/parallel.h"
@@ -49,12 +50,13 @@ uint32_t meets_four(const __m128 near_plane[3], const __m128 far_plane[3], const
 
 }  // namespace
 
-uint32_t InstancedAccel::leaf_candidates(const Record* records, int n, const Ray& ray, float tmax) const {
+uint32_t InstancedAccel::leaf_candidates(const Record* records, int n, const Ray& ray, float tmax, bool plain) const {
     // Lanes past n repeat record 0 and are masked out.
     const Record* rec[4];
     for (int l = 0; l < 4; ++l) rec[l] = &records[l < n ? l : 0];
     uint32_t forced = 0;  // moving and group records: their own tests decide
-    for (int l = 0; l < n; ++l) forced |= uint32_t((rec[l]->object & (kGroupBit | kMovingBit)) != 0) << l;
+    if (!plain)
+        for (int l = 0; l < n; ++l) forced |= uint32_t((rec[l]->object & (kGroupBit | kMovingBit)) != 0) << l;
     // Column k of each map row, one record per lane; the map's arithmetic
     // as Affine::ray's (no contraction), so the carried ray is its ray.
     __m128 org[3], inv[3];
@@ -166,7 +168,11 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
             const uint32_t node = cur;
             uint32_t mask = full ? bvh::detail::intersect_node(level.full[node], top_ray, best.hit.t, tnear)
                                  : instance::intersect_top_node(level.nodes[node], top_ray, best.hit.t, tnear);
-            const auto child = [&](int j) { return full ? level.full[node].child[j].bits : level.nodes[node].child[j]; };
+            // The node's child refs, either layout (a ChildRef is its 32 bits).
+            static_assert(sizeof(bvh::ChildRef) == sizeof(uint32_t) && std::is_standard_layout_v<bvh::ChildRef>);
+            const uint32_t* refs =
+                full ? reinterpret_cast<const uint32_t*>(level.full[node].child) : level.nodes[node].child;
+            const auto child = [&](int j) { return refs[j]; };
             if (mask) {
                 const int first = std::countr_zero(mask);
                 mask &= mask - 1;
@@ -198,9 +204,8 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
             } else {
                 for (uint32_t i = first; i < end; i += 4) {
                     const int n = int(std::min(end - i, 4u));
-                    uint32_t m = level.motion.empty()
-                                     ? leaf_candidates(&level.records[i], n, ray, best.hit.t)
-                                     : moving_candidates(level, i, n, top_ray.box, time, best.hit.t);
+                    uint32_t m = level.motion.empty() ? leaf_candidates(&level.records[i], n, ray, best.hit.t, !full)
+                                                      : moving_candidates(level, i, n, top_ray.box, time, best.hit.t);
                     for (; m; m &= m - 1)
                         if (trace_record(level, i + std::countr_zero(m), query, ray, top_ray.box, time, leaf_base,
                                          best))
