@@ -170,7 +170,7 @@ struct NodeRay : FusedConstants {
         _mm_store_si128(reinterpret_cast<__m128i*>(far_row), _mm_sub_epi32(_mm_setr_epi32(1, 3, 5, 7), negative));
         // x, y, z lanes at once, the reciprocals from the register that
         // computed them (reading box's stores back as one vector would stall
-        // on store forwarding). The fourth lanes are not read.
+        // on store forwarding). The fourth lanes of the results go unused.
         set(_mm_loadu_ps(&r.org.x), reciprocal, r.tmin >= 0.0f);
     }
 };
@@ -296,7 +296,7 @@ inline uint32_t intersect_node(const QuantNode<N>& node, const NodeRay<N, kSimd>
         const __m128i biased =
             _mm_add_epi32(_mm_cvtepi8_epi32(_mm_cvtsi32_si128(int(exponent_bytes))), _mm_set1_epi32(127));
         const __m128 step = _mm_castsi128_ps(_mm_slli_epi32(biased, 23));
-        const __m128 inv = _mm_load_ps(&r.box.inv_dir.x);  // the fourth lane (tmax) is not read
+        const __m128 inv = _mm_load_ps(&r.box.inv_dir.x);  // its fourth lane (tmax) feeds only unused lanes
         const __m128 scale = _mm_mul_ps(step, inv);                                                      // S
         const __m128 base = _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(node.origin), _mm_load_ps(&r.box.org.x)), inv);  // B
         const __m128 sign = _mm_set1_ps(-0.0f);
