@@ -185,10 +185,10 @@ TEST_P(InstancingBottom, MatchesTheBruteForceWalkOverEveryPlacement) {
 }
 
 TEST(InstancingAccel, CollapsedNestingAndOtherTopLevelsGiveTheSameHits) {
-    // nesting=collapse (one level over the composed maps), the Morton top level and larger leaves.
+    // nesting=collapse (one level over the composed maps), the Morton top level, larger leaves and quantised bottoms.
     const InstancedScene scene = random_instanced(13, 20, true);
     const auto rays = rays_through(scene.bounds(), test::scaled(800), 3);
-    for (const char* param : {"nesting=collapse", "top_builder=morton", "top_leaf=16"}) {
+    for (const char* param : {"nesting=collapse", "top_builder=morton", "top_leaf=16", "nodes=quantised"}) {
         AccelConfig config;
         const std::string kv = param;
         config.params[kv.substr(0, kv.find('='))] = kv.substr(kv.find('=') + 1);

@@ -423,24 +423,59 @@ inline bool intersect_leaf(const WideBvh<N>& bvh, ChildRef leaf, const LaneRay& 
     return intersect_block_run<kSimd, kQuery>(blk, leaf.block_count(), ray, tmin, best);
 }
 
+/// Pushes the children in `mask` (hit by the node's test, entry distances
+/// tnear) and starts loading them; for closest hit the nearest last (an
+/// insertion sort). Any-hit neither orders nor drops entries: their
+/// distances are not kept.
+template <class Node, int N, Query kQuery>
+[[gnu::always_inline]] inline void push_children(const WideBvh<N>& bvh, const Node& node, uint32_t mask,
+                                                 const float* tnear, StackEntry* stack, int& sp) {
+    const int base = sp;
+    for (; mask; mask &= mask - 1) {
+        const int j = std::countr_zero(mask);
+        const StackEntry e{node.child[j].bits, kQuery == Query::closest ? tnear[j] : 0.0f};
+        prefetch_child<Node>(bvh, node.child[j]);
+        int k = sp++;
+        if constexpr (kQuery == Query::closest)
+            for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
+        stack[k] = e;
+    }
+}
+
+/// A node's test made by the caller before the walk (the instanced walk's
+/// gate on a bottom tree's root): the children it hit and their entry
+/// distances.
+template <int N>
+struct TestedNode {
+    uint32_t mask;
+    alignas(32) float tnear[N];
+};
+
 /// Ordered single-ray traversal of the subtree under `start` (the root, or a
 /// node where a packet hands its last few rays over): hit children are pushed
 /// nearest-last, so the nearest is descended first, and entries beyond the
 /// current hit distance are dropped when popped. A hit in [ray.tmin, tmax]
 /// is written to `hit` and shrinks tmax; returns whether there was one.
-template <class Node, int N, bool kSimd, Query kQuery, bool kCount>
-inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<N, kSimd>& node_ray,
-                           const LaneRay& block_ray, float& tmax, Hit& hit, const CounterSink<kCount>& sink) {
+/// With kTested, `start` is an inner node whose test by this test_node
+/// `tested` holds (mask non-zero), and the walk goes on from its result.
+template <class Node, int N, bool kSimd, Query kQuery, bool kCount, bool kTested>
+[[gnu::always_inline]] inline bool walk_nodes(const WideBvh<N>& bvh, ChildRef start,
+                                              const NodeTest<Node, N, kSimd>& test_node, const TestedNode<N>* tested,
+                                              const LaneRay& block_ray, float& tmax, Hit& hit,
+                                              const CounterSink<kCount>& sink) {
     const Node* nodes = node_array<Node>(bvh);
     // A local, not the references, inside the loop: the compiler cannot tell
     // that `hit` does not alias `tmax`, and would keep both in memory.
     // best.t is the current hit distance (tmax while nothing is hit).
     Hit best{tmax, hit.prim, hit.u, hit.v};
     bool found = false;
-    const NodeTest<Node, N, kSimd> test_node(node_ray);
     StackEntry stack[kStackSize];
     int sp = 0;
     ChildRef cur = start;
+    if constexpr (kTested) {  // the first node's test is the caller's
+        push_children<Node, N, kQuery>(bvh, nodes[start.node()], tested->mask, tested->tnear, stack, sp);
+        cur = ChildRef{stack[--sp].ref};
+    }
     while (true) {
         sink.node();
         if (!cur.is_leaf()) {
@@ -449,17 +484,17 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
             // after their test (a node not prefetched: the nearest child).
             _mm_prefetch(reinterpret_cast<const char*>(node.child), _MM_HINT_T0);
             alignas(32) float tnear[N];
-            uint32_t mask = test_node(node, best.t, tnear);
+            const uint32_t mask = test_node(node, best.t, tnear);
             if (mask) {
                 const int first = std::countr_zero(mask);
-                mask &= mask - 1;
-                if (!mask) {
+                const uint32_t rest = mask & (mask - 1);
+                if (!rest) {
                     cur = node.child[first];
                     continue;
                 }
                 if constexpr (kQuery == Query::closest) {
-                    const int second = std::countr_zero(mask);
-                    if (!(mask & (mask - 1))) {  // two children, the commonest case: no sort
+                    const int second = std::countr_zero(rest);
+                    if (!(rest & (rest - 1))) {  // two children, the commonest case: no sort
                         const bool first_nearer = tnear[first] <= tnear[second];
                         const int near = first_nearer ? first : second, far = first_nearer ? second : first;
                         stack[sp++] = {node.child[far].bits, tnear[far]};
@@ -473,8 +508,8 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
                 const int base = sp;
                 stack[sp++] = {node.child[first].bits, entry(first)};
                 prefetch_child<Node>(bvh, node.child[first]);
-                for (; mask; mask &= mask - 1) {
-                    const int j = std::countr_zero(mask);
+                for (uint32_t more = rest; more; more &= more - 1) {
+                    const int j = std::countr_zero(more);
                     StackEntry e{node.child[j].bits, entry(j)};
                     prefetch_child<Node>(bvh, node.child[j]);
                     int k = sp++;
@@ -485,7 +520,7 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
                 cur = ChildRef{stack[--sp].ref};
                 continue;
             }
-        } else if (intersect_leaf<N, kSimd, kQuery, kCount>(bvh, cur, block_ray, node_ray.box.tmin, best, sink)) {
+        } else if (intersect_leaf<N, kSimd, kQuery, kCount>(bvh, cur, block_ray, test_node.ray.box.tmin, best, sink)) {
             found = true;
             if constexpr (kQuery == Query::any) break;
         }
@@ -497,6 +532,15 @@ inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<
     tmax = best.t;
     if (found) hit = best;
     return found;
+}
+
+/// walk_nodes from an untested node.
+template <class Node, int N, bool kSimd, Query kQuery, bool kCount>
+inline bool traverse_nodes(const WideBvh<N>& bvh, ChildRef start, const NodeRay<N, kSimd>& node_ray,
+                           const LaneRay& block_ray, float& tmax, Hit& hit, const CounterSink<kCount>& sink) {
+    const NodeTest<Node, N, kSimd> test_node(node_ray);
+    return walk_nodes<Node, N, kSimd, kQuery, kCount, false>(bvh, start, test_node, nullptr, block_ray, tmax, hit,
+                                                             sink);
 }
 
 /// traverse_nodes for the tree's node layout.

@@ -6,7 +6,7 @@
 // they move), is carried into each placement that passes by its inverse
 // map (interpolated at the ray's time where it moves), gated by the
 // geometry's cover boxes and handed to the geometry's own structure (a
-// bvh8's traversal inline). Compiled at every kernel level (docs/isa.md),
+// bvh8's traversal inline, gated by its own root node). Compiled at every kernel level (docs/isa.md),
 // each level installing its copy, so the top level runs 8 lanes wide with
 // AVX2 in a build that dispatches, as in a native one.
 #include <algorithm>
@@ -21,17 +21,28 @@ namespace raysift {
 namespace {
 
 /// A bvh8 bottom's single-ray trace (its trace_serial, WideBvhAccel's
-/// trace_ray) walked inline, on the node ray the gate was tested with.
-template <Query kQuery>
-Hit trace_wide(const bvh::WideBvh<instance::kGateWidth>& tree, const Ray& local,
-               const bvh::detail::NodeRay<instance::kGateWidth, true>& node_ray) {
-    Hit hit;
-    if (!is_traceable(local)) return hit;
+/// trace_ray) walked inline, on the node ray carried into its space: its
+/// root's test is the gate (no lane ray is made for a ray it rejects), and
+/// the walk descends from that test's result.
+template <class Node, Query kQuery>
+bool trace_wide(const bvh::WideBvh<instance::kGateWidth>& tree, const Ray& local,
+                const bvh::detail::NodeRay<instance::kGateWidth, true>& node_ray, Hit& hit) {
+    constexpr int N = instance::kGateWidth;
+    const bvh::detail::NodeTest<Node, N, true> test_node(node_ray);
+    bvh::detail::TestedNode<N> root;
+    root.mask = test_node(bvh::detail::node_array<Node>(tree)[0], local.tmax, root.tnear);
+    if (!root.mask || !is_traceable(local)) return false;
     const LaneRay lane_ray(local);
     float tmax = local.tmax;
-    bvh::detail::traverse_subtree<instance::kGateWidth, true, kQuery, false>(tree, bvh::ChildRef::inner(0), node_ray,
-                                                                             lane_ray, tmax, hit, CounterSink<false>{});
-    return hit;
+    return bvh::detail::walk_nodes<Node, N, true, kQuery, false, true>(tree, bvh::ChildRef::inner(0), test_node, &root,
+                                                                       lane_ray, tmax, hit, CounterSink<false>{});
+}
+
+template <Query kQuery>
+bool trace_wide(const bvh::WideBvh<instance::kGateWidth>& tree, const Ray& local,
+                const bvh::detail::NodeRay<instance::kGateWidth, true>& node_ray, Hit& hit) {
+    return tree.quantised() ? trace_wide<bvh::QuantNode<instance::kGateWidth>, kQuery>(tree, local, node_ray, hit)
+                            : trace_wide<bvh::WideNode<instance::kGateWidth>, kQuery>(tree, local, node_ray, hit);
 }
 
 /// Ize's robust slabs for four boxes at once (as bvh::detail::intersect_node),
@@ -136,14 +147,16 @@ bool InstancedAccel::trace_record(const Level& level, uint32_t i, Query query, c
     if (rec.object & kGroupBit) return trace_level(object, query, local, time, inst, best);
     const Gate& gate = gates_[object];
     const bvh::detail::NodeRay<instance::kGateWidth, true> gate_ray(local);
-    alignas(32) float tnear[instance::kGateWidth];
-    if (!bvh::detail::intersect_node(gate.node, gate_ray, local.tmax, tnear)) return false;
     Hit h;
-    if (gate.tree)
-        h = query == Query::closest ? trace_wide<Query::closest>(*gate.tree, local, gate_ray)
-                                    : trace_wide<Query::any>(*gate.tree, local, gate_ray);
-    else
+    if (gate.tree) {
+        if (!(query == Query::closest ? trace_wide<Query::closest>(*gate.tree, local, gate_ray, h)
+                                      : trace_wide<Query::any>(*gate.tree, local, gate_ray, h)))
+            return false;
+    } else {
+        alignas(32) float tnear[instance::kGateWidth];
+        if (!bvh::detail::intersect_node(gate.node, gate_ray, local.tmax, tnear)) return false;
         bottoms_[object]->trace_serial(query, {&local, 1}, {&h, 1});
+    }
     if (!h.is_hit() || (query == Query::closest && !instance::instance_precedes(h.t, inst, h.prim, best.hit, best.ids)))
         return false;
     best = {h, {inst, object}};

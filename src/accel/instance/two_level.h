@@ -47,8 +47,9 @@ inline bool meets_box_at(const MotionMaps& m, const bvh::BoxRay& ray, float time
 
 /// The tree of `bottom` where it is a non-empty bvh8 with SIMD kernels
 /// (kernel=scalar has no frustum kernel), which the traversal then walks
-/// inline with the node ray of the gate, without the virtual call; null
-/// otherwise. Its width is the gate's: the two share one node ray. Its
+/// inline, without the virtual call, its root's test taking the gate's
+/// place; null otherwise. Its width is the gate's: either is tested with
+/// the same node ray. Its
 /// type is found by typeid, which compares by name: the kernel sets of the
 /// other levels hold copies of the class (docs/isa.md).
 inline const bvh::WideBvh<kGateWidth>* wide_bottom(const Accel* bottom) {
@@ -73,7 +74,8 @@ void install_traversal();
 /// A geometry's cover boxes in one wide node: a ray carried into the
 /// geometry's space that misses them all is not handed to its structure.
 /// Where that structure is bvh8 with its SIMD kernels, `tree` is its tree,
-/// which the traversal walks inline (instance::wide_bottom).
+/// which the traversal walks inline (instance::wide_bottom); the test of
+/// its root node is then the gate, and `node` goes unused.
 /// `lo` and `hi` (x, y, z, 0) bound the whole cover: a leaf's placements
 /// are first tested against their geometries' boxes side by side
 /// (InstancedAccel::leaf_candidates).
