@@ -233,8 +233,7 @@ bool InstancedAccel::trace_level(uint32_t group, Query query, const Ray& ray, fl
 }
 
 InstancedAccel::Best InstancedAccel::trace_ray(Query query, const Ray& ray, float time) const {
-    Best best;
-    if (!is_traceable(ray)) return best;
+    Best best;  // an untraceable ray is stopped by trace_level
     best.hit.t = ray.tmax;  // the window's end: a first hit at exactly tmax is taken (its prim beats kInvalidPrim)
     trace_level(scene_.root, query, ray, time, 0, best);
     if (!best.hit.is_hit()) best = Best{};
