@@ -1,7 +1,8 @@
 // Micro-benchmarks of the BVH family: each builder's throughput, and the
 // wide BVH's single-ray kernels (SIMD against the scalar path) on a fixed
 // random scene; on the shared scenes, single rays and packets (BM_ScenePacket)
-// next to embree, with full and quantised nodes, in one thread's CPU time.
+// next to embree, with full and quantised nodes, and kdtree-sah and
+// grid-irregular beside them, in one thread's CPU time.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
@@ -104,7 +105,9 @@ const SceneAccel kSceneAccels[] = {{"embree", "embree", nullptr},
                                    {"bvh8", "bvh8", nullptr},
                                    {"bvh8-quantised", "bvh8", "quantised"},
                                    {"bvh4", "bvh4", nullptr},
-                                   {"bvh4-quantised", "bvh4", "quantised"}};
+                                   {"bvh4-quantised", "bvh4", "quantised"},
+                                   {"kdtree-sah", "kdtree-sah", nullptr},
+                                   {"grid-irregular", "grid-irregular", nullptr}};
 
 void BM_Scene(benchmark::State& state, std::string path, SceneAccel accel, int workload, TraceMode mode) {
     const SceneCase& c = scene_case(path);
