@@ -20,10 +20,25 @@ Hit trace_ray(const WideBvh<N>& bvh, const Ray& ray, TraversalCounters* counters
     if (!is_traceable(ray) || bvh.empty()) return hit;
     const CounterSink<kCount> sink{counters};
     const detail::NodeRay<N, kSimd> node_ray(ray);
-    const LaneRay block_ray(ray);
     float tmax = ray.tmax;
-    detail::traverse_nodes<Node, N, kSimd, kQuery, kCount>(bvh, ChildRef::inner(0), node_ray, block_ray, tmax, hit,
-                                                           sink);
+    if constexpr (kQuery == Query::closest) {
+        // The root tested before the watertight ray is set up: a ray that
+        // misses every child of the root needs none (docs/bvh.md, Traversal).
+        const detail::NodeTest<Node, N, kSimd> test_node(node_ray);
+        detail::TestedNode<N> root;
+        root.mask = test_node(detail::node_array<Node>(bvh)[0], ray.tmax, root.tnear);
+        if (!root.mask) {
+            sink.node();
+            return hit;
+        }
+        const LaneRay block_ray(ray);
+        detail::walk_nodes<Node, N, kSimd, kQuery, kCount, true>(bvh, ChildRef::inner(0), test_node, &root, block_ray,
+                                                                 tmax, hit, sink);
+    } else {  // shadow rays nearly all enter the root: the early test cost them more than it saved
+        const LaneRay block_ray(ray);
+        detail::traverse_nodes<Node, N, kSimd, kQuery, kCount>(bvh, ChildRef::inner(0), node_ray, block_ray, tmax, hit,
+                                                               sink);
+    }
     return hit;
 }
 

@@ -473,6 +473,7 @@ template <class Node, int N, bool kSimd, Query kQuery, bool kCount, bool kTested
     int sp = 0;
     ChildRef cur = start;
     if constexpr (kTested) {  // the first node's test is the caller's
+        sink.node();
         push_children<Node, N, kQuery>(bvh, nodes[start.node()], tested->mask, tested->tnear, stack, sp);
         cur = ChildRef{stack[--sp].ref};
     }
