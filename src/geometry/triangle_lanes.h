@@ -124,18 +124,21 @@ struct Types<4> {
     typedef float F __attribute__((vector_size(16)));
     typedef int32_t I __attribute__((vector_size(16)));
     typedef uint32_t U __attribute__((vector_size(16)));
+    typedef double D __attribute__((vector_size(32)));
 };
 template <>
 struct Types<8> {
     typedef float F __attribute__((vector_size(32)));
     typedef int32_t I __attribute__((vector_size(32)));
     typedef uint32_t U __attribute__((vector_size(32)));
+    typedef double D __attribute__((vector_size(64)));
 };
 template <>
 struct Types<16> {
     typedef float F __attribute__((vector_size(64)));
     typedef int32_t I __attribute__((vector_size(64)));
     typedef uint32_t U __attribute__((vector_size(64)));
+    typedef double D __attribute__((vector_size(128)));
 };
 template <int W>
 using F = typename Types<W>::F;
@@ -143,13 +146,28 @@ template <int W>
 using I = typename Types<W>::I;
 template <int W>
 using U = typename Types<W>::U;
+/// W doubles, for the recomputation of edge functions that are zero in float.
+template <int W>
+using D = typename Types<W>::D;
 
 template <int W>
 inline constexpr uint32_t kAll = (1u << W) - 1;  ///< every lane of W (at most 16)
 
+/// f in every lane, one broadcast. (F<W>{} + f would also add +0.0 in every
+/// lane, which the compiler must keep, since it turns -0.0 into +0.0.)
 template <int W>
 RAYSIFT_LANE_INLINE F<W> splat(float f) {
-    return F<W>{} + f;
+    if constexpr (W == 4) {
+        return F<4>(_mm_set1_ps(f));
+    } else if constexpr (W == 8 && kHave8) {
+        return F<8>(_mm256_set1_ps(f));
+    } else if constexpr (W == 16 && kHave16) {
+        return F<16>(_mm512_set1_ps(f));
+    } else {
+        F<W> v;
+        for (int l = 0; l < W; ++l) v[l] = f;
+        return v;
+    }
 }
 
 template <int W>
@@ -269,6 +287,16 @@ struct Hits {
     F<W> t, u, v;
 };
 
+/// float(double(a) * double(b) - double(c) * double(d)) per lane: the
+/// scalar test's double recomputation of an edge function (exact products,
+/// one rounding to double, one to float), on every lane at once.
+template <int W>
+RAYSIFT_LANE_INLINE F<W> edge_in_double(F<W> a, F<W> b, F<W> c, F<W> d) {
+    const D<W> e = __builtin_convertvector(a, D<W>) * __builtin_convertvector(b, D<W>) -
+                   __builtin_convertvector(c, D<W>) * __builtin_convertvector(d, D<W>);
+    return __builtin_convertvector(e, F<W>);
+}
+
 /// The kernel: geometry/triangle.h's intersect_triangle on every lane of
 /// `active`, with tmin <= t <= tmax. Returns the mask of hitting lanes.
 template <int W>
@@ -280,19 +308,27 @@ RAYSIFT_LANE_INLINE uint32_t intersect(const Vertices<W>& d, const Shear<W>& s, 
     F<W> u = cx * by - cy * bx;  // edge function of edge v1-v2: the weight of v0
     F<W> v = ax * cy - ay * cx;  // weight of v1
     F<W> w = bx * ay - by * ax;  // weight of v2
-    if (uint32_t z = bits<W>((u == 0.0f) | (v == 0.0f) | (w == 0.0f)) & active) [[unlikely]] {
-        for (; z; z &= z - 1) {  // exactly on an edge in float: decided in double, as the scalar test does
-            const int l = std::countr_zero(z);
-            u[l] = static_cast<float>(double(cx[l]) * double(by[l]) - double(cy[l]) * double(bx[l]));
-            v[l] = static_cast<float>(double(ax[l]) * double(cy[l]) - double(ay[l]) * double(cx[l]));
-            w[l] = static_cast<float>(double(bx[l]) * double(ay[l]) - double(by[l]) * double(ax[l]));
-        }
+    uint32_t ok;
+    const I<W> zero = (u == 0.0f) | (v == 0.0f) | (w == 0.0f);
+    if (bits<W>(zero) & active) [[unlikely]] {
+        // Exactly on an edge in float: decided in double, as the scalar test
+        // does (every lane computed, the zero ones kept: no lane is read
+        // alone, so nothing is spilled on the common path).
+        u = select<W>(zero, edge_in_double<W>(cx, by, cy, bx), u);
+        v = select<W>(zero, edge_in_double<W>(ax, cy, ay, cx), v);
+        w = select<W>(zero, edge_in_double<W>(bx, ay, by, ax), w);
+        // A zero weight agrees with either sign; three zeros (det = 0) are no hit.
+        const I<W> neg = (u < 0.0f) | (v < 0.0f) | (w < 0.0f);
+        const I<W> pos = (u > 0.0f) | (v > 0.0f) | (w > 0.0f);
+        ok = bits<W>(~(neg & pos) & ~(u + v + w == 0.0f)) & active;
+    } else {
+        // No active weight is zero: the lanes whose three sign bits agree.
+        // Their sum is then nonzero (no cancellation), so det needs no test.
+        // A NaN weight may pass either way; its t is NaN and fails below.
+        ok = ~bits<W>((I<W>(u) ^ I<W>(v)) | (I<W>(u) ^ I<W>(w))) & active;
     }
-    const I<W> neg = (u < 0.0f) | (v < 0.0f) | (w < 0.0f);
-    const I<W> pos = (u > 0.0f) | (v > 0.0f) | (w > 0.0f);
-    const F<W> det = u + v + w;
-    uint32_t ok = bits<W>(~(neg & pos) & ~(det == 0.0f)) & active;
     if (!ok) return 0;
+    const F<W> det = u + v + w;
     const F<W> inv_det = 1.0f / det;
     const F<W> t = (u * (s.sz * d.z[0]) + v * (s.sz * d.z[1]) + w * (s.sz * d.z[2])) * inv_det;
     ok &= bits<W>((t >= tmin) & (t <= tmax));
