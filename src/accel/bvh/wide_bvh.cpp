@@ -307,6 +307,7 @@ WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene, Col
     } else {
         Collapser<N>(binary, scene, nullptr, out).run();
     }
+    out.set_prefetch();
     return out;
 }
 
@@ -381,6 +382,7 @@ bool WideBvh<N>::quantise() {
     qnodes = std::move(q);
     nodes.clear();
     nodes.shrink_to_fit();
+    set_prefetch();
     return true;
 }
 

@@ -121,6 +121,12 @@ struct WideBvh {
     size_t leaves = 0;
     uint32_t depth = 0;
     double sah_cost = 0;  ///< traversal 1 per node, intersection 1 per triangle, normalised by the root's area
+    /// Whether any-hit walks start loading the children they stack (closest-hit walks always do):
+    /// set by collapse and quantise, for trees larger than kAnyHitPrefetchBytes.
+    bool prefetch_any_hit = false;
+    /// Below this, a tree's any-hit walks gained by not prefetching (docs/bvh.md, "Traversal": on
+    /// this machine's 32 MB L3, trees of 0.3-15 MB 2-8 % faster without, the 49 MB Dragon 10 % slower).
+    static constexpr size_t kAnyHitPrefetchBytes = size_t(32) << 20;
 
     /// Collapses `binary` (over `scene`'s triangles) into an N-wide tree.
     /// A leaf holds each scene triangle once, in subtree order.
@@ -134,6 +140,9 @@ struct WideBvh {
     bool empty() const { return nodes.empty() && qnodes.empty(); }
     size_t node_count() const { return nodes.size() + qnodes.size(); }
     size_t node_bytes() const { return nodes.size() * sizeof(WideNode<N>) + qnodes.size() * sizeof(QuantNode<N>); }
+    void set_prefetch() {
+        prefetch_any_hit = node_bytes() + blocks.size() * sizeof(TriangleBlock) > kAnyHitPrefetchBytes;
+    }
 
     /// Node i with float boxes: a reference into `nodes`, or the quantised
     /// node's planes written into `scratch` (unused slots get empty boxes).

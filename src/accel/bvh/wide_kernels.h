@@ -403,6 +403,14 @@ template <class Node, int N>
         _mm_prefetch(p + sizeof(Node) - 1, _MM_HINT_T0);
     }
 }
+/// Whether a single-ray walk prefetches the children it stacks: always for
+/// closest hit; for any hit only in trees beyond the caches
+/// (WideBvh::prefetch_any_hit), since an any-hit walk leaves many stacked
+/// children unvisited.
+template <Query kQuery, int N>
+inline bool prefetches_stacked(const WideBvh<N>& bvh) {
+    return kQuery == Query::closest || bvh.prefetch_any_hit;
+}
 /// The same, for a tree of either layout (packet traversal).
 template <int N>
 [[gnu::always_inline]] inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
@@ -429,12 +437,12 @@ inline bool intersect_leaf(const WideBvh<N>& bvh, ChildRef leaf, const LaneRay& 
 /// distances are not kept.
 template <class Node, int N, Query kQuery>
 [[gnu::always_inline]] inline void push_children(const WideBvh<N>& bvh, const Node& node, uint32_t mask,
-                                                 const float* tnear, StackEntry* stack, int& sp) {
+                                                 const float* tnear, StackEntry* stack, int& sp, bool prefetch) {
     const int base = sp;
     for (; mask; mask &= mask - 1) {
         const int j = std::countr_zero(mask);
         const StackEntry e{node.child[j].bits, kQuery == Query::closest ? tnear[j] : 0.0f};
-        prefetch_child<Node>(bvh, node.child[j]);
+        if (prefetch) prefetch_child<Node>(bvh, node.child[j]);
         int k = sp++;
         if constexpr (kQuery == Query::closest)
             for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
@@ -471,10 +479,11 @@ template <class Node, int N, bool kSimd, Query kQuery, bool kCount, bool kTested
     bool found = false;
     StackEntry stack[kStackSize];
     int sp = 0;
+    const bool prefetch = prefetches_stacked<kQuery>(bvh);
     ChildRef cur = start;
     if constexpr (kTested) {  // the first node's test is the caller's
         sink.node();
-        push_children<Node, N, kQuery>(bvh, nodes[start.node()], tested->mask, tested->tnear, stack, sp);
+        push_children<Node, N, kQuery>(bvh, nodes[start.node()], tested->mask, tested->tnear, stack, sp, prefetch);
         cur = ChildRef{stack[--sp].ref};
     }
     while (true) {
@@ -508,11 +517,11 @@ template <class Node, int N, bool kSimd, Query kQuery, bool kCount, bool kTested
                 const auto entry = [&](int j) -> float { return kQuery == Query::closest ? tnear[j] : 0.0f; };
                 const int base = sp;
                 stack[sp++] = {node.child[first].bits, entry(first)};
-                prefetch_child<Node>(bvh, node.child[first]);
+                if (prefetch) prefetch_child<Node>(bvh, node.child[first]);
                 for (uint32_t more = rest; more; more &= more - 1) {
                     const int j = std::countr_zero(more);
                     StackEntry e{node.child[j].bits, entry(j)};
-                    prefetch_child<Node>(bvh, node.child[j]);
+                    if (prefetch) prefetch_child<Node>(bvh, node.child[j]);
                     int k = sp++;
                     if constexpr (kQuery == Query::closest)  // insertion sort: farthest deepest
                         for (; k > base && stack[k - 1].tnear < e.tnear; --k) stack[k] = stack[k - 1];
