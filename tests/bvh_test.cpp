@@ -7,6 +7,7 @@
 #include <tbb/parallel_invoke.h>
 #include <tbb/task_group.h>
 
+#include <array>
 #include <cstring>
 #include <random>
 #include <set>
@@ -213,6 +214,48 @@ TEST(WideBvh, CollapsedTreeHoldsEveryTriangleOnce) {
         EXPECT_LT(wide.nodes.size(), (binary.nodes.size() - binary.leaf_count()) / 3);  // ~7 binary nodes per 8-wide node
         EXPECT_LT(wide.sah_cost, binary.sah_cost());  // fewer, wider nodes cost less to traverse
     }
+}
+
+TEST(WideBvh, OcclusionOrderOnlyPermutesEachNodesSlots) {
+    // anyhit_order=occlusion reorders a node's children, nothing else: the
+    // same nodes, each with the same set of (box, child) slots, valid slots
+    // first, and the same blocks. On triangles of mixed sizes it changes
+    // the order of some nodes (else it would test nothing).
+    Scene scene = test::random_triangles(4000, 41);
+    const Scene big = test::random_triangles(200, 42, -1, 1, 8.0f);
+    for (uint32_t i = 0; i < big.size(); ++i) {
+        const Triangle t = big.triangle(i);
+        scene.add_triangle(t.v0, t.v1, t.v2);
+    }
+    const Inputs in = inputs_of(scene);
+    const BinaryBvh binary = build_with(BuilderKind::binned, in.view());
+    const WideBvh<8> plan = WideBvh<8>::collapse(binary, scene, Collapse::sah, SlotOrder::plan);
+    const WideBvh<8> occl = WideBvh<8>::collapse(binary, scene, Collapse::sah, SlotOrder::occlusion);
+    ASSERT_EQ(plan.nodes.size(), occl.nodes.size());
+    ASSERT_EQ(plan.blocks.size(), occl.blocks.size());
+    EXPECT_EQ(0, std::memcmp(plan.blocks.data(), occl.blocks.data(), plan.blocks.size() * sizeof(TriangleBlock)));
+    size_t reordered = 0;
+    for (size_t i = 0; i < plan.nodes.size(); ++i) {
+        auto slots = [](const WideNode<8>& n) {
+            std::vector<std::array<uint32_t, 7>> out;
+            bool empty_seen = false;
+            for (int j = 0; j < 8; ++j) {
+                if (n.child[j].bits == ChildRef::kEmpty) {
+                    empty_seen = true;
+                    continue;
+                }
+                EXPECT_FALSE(empty_seen) << "a used slot after an empty one";
+                std::array<uint32_t, 7> s{n.child[j].bits};
+                for (int row = 0; row < 6; ++row) std::memcpy(&s[1 + row], &n.bounds[row][j], 4);
+                out.push_back(s);
+            }
+            return out;
+        };
+        const auto a = slots(plan.nodes[i]), b = slots(occl.nodes[i]);
+        reordered += a != b;
+        ASSERT_EQ(std::multiset(a.begin(), a.end()), std::multiset(b.begin(), b.end())) << "node " << i;
+    }
+    EXPECT_GT(reordered, plan.nodes.size() / 10);
 }
 
 TEST(WideBvh, CollapseIsTheSameForOneAndTwoThreads) {

@@ -157,8 +157,8 @@ private:
 template <int N>
 class Collapser {
 public:
-    Collapser(const BinaryBvh& binary, const Scene& scene, const SahPlan<N>* plan, WideBvh<N>& out)
-        : binary_(binary), scene_(scene), plan_(plan), out_(out) {
+    Collapser(const BinaryBvh& binary, const Scene& scene, const SahPlan<N>* plan, SlotOrder order, WideBvh<N>& out)
+        : binary_(binary), scene_(scene), plan_(plan), occlusion_order_(order == SlotOrder::occlusion), out_(out) {
         leaves_.reserve(binary.nodes.size() / 2 + 1);  // a binary tree of m nodes has (m + 1) / 2 leaves
     }
 
@@ -177,6 +177,7 @@ public:
         const float root_area = root.bbox().area();
         out_.sah_cost = root_area > 0 ? sah_ / root_area : 0.0;
         fill_blocks();
+        if (occlusion_order_) order_for_occlusion();
     }
 
 private:
@@ -229,17 +230,80 @@ private:
     void fill_blocks() {
         detail::reserve_output(out_.blocks, block_count_);
         out_.blocks.resize(block_count_);
+        if (occlusion_order_) leaf_occlusion_.resize(block_count_);
         parallel_for(leaves_.size(), 1024, [&](size_t lo, size_t hi) {
             for (size_t i = lo; i < hi; ++i) fill_leaf(leaves_[i], &out_.blocks[leaves_[i].first]);
         });
     }
 
-    void fill_leaf(const LeafBlocks& leaf, TriangleBlock* blk) const {
+    /// With the occlusion order, also the leaf's chance of stopping a ray that enters its box.
+    void fill_leaf(const LeafBlocks& leaf, TriangleBlock* blk) {
         constexpr uint32_t w = TriangleBlock::kWidth;
         uint32_t prims[w << ChildRef::kCountBits];
         const uint32_t count = gather_leaf(binary_, leaf.bin, prims);
         for (uint32_t k = 0; k < leaf.blocks; ++k) blk[k] = TriangleBlock::empty();
         for (uint32_t i = 0; i < count; ++i) blk[i / w].set(int(i % w), scene_.triangle(prims[i]), prims[i]);
+        if (!occlusion_order_) return;
+        // A random line through a convex box meets a flat convex piece inside
+        // it with probability twice the piece's area over the box's surface
+        // area (Cauchy-Crofton); the triangles taken as independent.
+        const double box_area = std::max(double(binary_.nodes[leaf.bin].bbox().area()), 1e-30);
+        double miss = 1.0;
+        for (uint32_t i = 0; i < count; ++i) {
+            const Triangle tri = scene_.triangle(prims[i]);
+            const double area = 0.5 * double(length(cross(tri.v1 - tri.v0, tri.v2 - tri.v0)));
+            if (area == area) miss *= 1.0 - std::min(1.0, 2.0 * area / box_area);  // NaN (never hit) adds nothing
+        }
+        leaf_occlusion_[leaf.first] = float(1.0 - miss);
+    }
+
+    /// SlotOrder::occlusion: orders each wide node's children for occlusion rays, which visit the
+    /// last hit slot first (Ize and Hansen, "RTSAH Traversal Order for
+    /// Occlusion Rays", EGSR 2011): of two children a ray enters, visiting
+    /// the one of smaller cost / chance of occlusion first costs least.
+    /// Bottom-up (a node's inner children come after it): a subtree's
+    /// chance P = 1 - prod (1 - a_c P_c) and cost C = 1 + sum a_c C_c over
+    /// its children, a_c the child's share of its box's area; a leaf's cost
+    /// is its blocks. Closest-hit walks order by distance, so their hits are
+    /// unchanged (docs/bvh.md, "Traversal").
+    void order_for_occlusion() {
+        const size_t m = out_.nodes.size();
+        std::vector<float> chance(m), cost(m);
+        for (size_t i = m; i-- > 0;) {
+            WideNode<N>& node = out_.nodes[i];
+            int count = 0;
+            float area[N], p[N], c[N];
+            BBox box;
+            for (; count < N && node.child[count].bits != ChildRef::kEmpty; ++count) {
+                const int j = count;
+                const BBox b{{node.bounds[0][j], node.bounds[2][j], node.bounds[4][j]},
+                             {node.bounds[1][j], node.bounds[3][j], node.bounds[5][j]}};
+                box.extend(b);
+                area[j] = b.area();
+                const ChildRef ref = node.child[j];
+                p[j] = ref.is_leaf() ? leaf_occlusion_[ref.first_block()] : chance[ref.node()];
+                c[j] = ref.is_leaf() ? float(ref.block_count()) : cost[ref.node()];
+            }
+            const double total = std::max(double(box.area()), 1e-30);
+            double miss = 1.0, sum = 1.0;
+            float key[N];
+            int order[N];
+            for (int j = 0; j < count; ++j) {
+                const double share = std::min(1.0, double(area[j]) / total);
+                miss *= 1.0 - share * p[j];
+                sum += share * c[j];
+                key[j] = p[j] > 0 ? c[j] / p[j] : std::numeric_limits<float>::infinity();
+                order[j] = j;
+            }
+            chance[i] = float(1.0 - miss);
+            cost[i] = float(sum);
+            std::stable_sort(order, order + count, [&](int a, int b) { return key[a] > key[b]; });  // best last
+            const WideNode<N> old = node;
+            for (int j = 0; j < count; ++j) {
+                node.child[j] = old.child[order[j]];
+                for (int row = 0; row < 6; ++row) node.bounds[row][j] = old.bounds[row][order[j]];
+            }
+        }
     }
 
     /// The children of the wide node over binary inner node `bin`.
@@ -272,10 +336,12 @@ private:
     const BinaryBvh& binary_;
     const Scene& scene_;
     const SahPlan<N>* plan_;  ///< null: the greedy collapse
+    const bool occlusion_order_;
     WideBvh<N>& out_;
     double sah_ = 0;
     std::vector<LeafBlocks> leaves_;
     uint32_t block_count_ = 0;
+    std::vector<float> leaf_occlusion_;  ///< per leaf, at its first block
 };
 
 }  // namespace
@@ -295,7 +361,7 @@ template CollapseCosts CollapseCosts::measured<4>();
 template CollapseCosts CollapseCosts::measured<8>();
 
 template <int N>
-WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene, Collapse kind) {
+WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene, Collapse kind, SlotOrder order) {
     WideBvh<N> out;
     if (binary.empty()) return out;
     // A binary tree of m nodes has (m - 1) / 2 inner nodes; a wide node opens
@@ -303,9 +369,9 @@ WideBvh<N> WideBvh<N>::collapse(const BinaryBvh& binary, const Scene& scene, Col
     detail::reserve_output(out.nodes, binary.nodes.size() / (N - 2) + 1);
     if (kind == Collapse::sah && !binary.nodes[0].is_leaf()) {
         const SahPlan<N> plan(binary, CollapseCosts::measured<N>());
-        Collapser<N>(binary, scene, &plan, out).run();
+        Collapser<N>(binary, scene, &plan, order, out).run();
     } else {
-        Collapser<N>(binary, scene, nullptr, out).run();
+        Collapser<N>(binary, scene, nullptr, order, out).run();
     }
     out.set_prefetch();
     return out;

@@ -91,6 +91,13 @@ enum class NodeLayout { full, quantised };
 /// How a binary tree is collapsed (see the file comment).
 enum class Collapse { greedy, sah };
 
+/// The order of a wide node's children, which any-hit walks visit last slot
+/// first: as the collapse makes them (plan), or by the expected cost of an
+/// occlusion ray (occlusion: Ize and Hansen, EGSR 2011; docs/bvh.md,
+/// "Traversal": 6-14 % faster shadow rays on the Sponzas and the teapot,
+/// 9-15 % slower on scanned meshes). Closest hits are the same either way.
+enum class SlotOrder { plan, occlusion };
+
 /// The costs the SAH collapse minimises: the expected time of a ray in the
 /// tree is the sum over wide nodes of area * node and over leaves of area *
 /// leaf(triangles), over the root's area. Units: one N-wide node visit
@@ -130,7 +137,8 @@ struct WideBvh {
 
     /// Collapses `binary` (over `scene`'s triangles) into an N-wide tree.
     /// A leaf holds each scene triangle once, in subtree order.
-    static WideBvh collapse(const BinaryBvh& binary, const Scene& scene, Collapse kind = Collapse::sah);
+    static WideBvh collapse(const BinaryBvh& binary, const Scene& scene, Collapse kind = Collapse::sah,
+                            SlotOrder order = SlotOrder::plan);
 
     /// Replaces the full nodes by quantised ones; false (and the full nodes
     /// kept) where some box is too large for the grid (extents near FLT_MAX).
@@ -163,7 +171,8 @@ struct WideBvh {
 template <int N>
 class WideBvhAccel final : public Accel {
 public:
-    WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout, Collapse collapse);
+    WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout, Collapse collapse,
+                 SlotOrder order = SlotOrder::plan);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;

@@ -71,12 +71,13 @@ void trace_dispatch(const WideBvh<N>& bvh, Query query, std::span<const Ray> ray
 }  // namespace
 
 template <int N>
-WideBvhAccel<N>::WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout, Collapse collapse)
+WideBvhAccel<N>::WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout, Collapse collapse,
+                              SlotOrder order)
     : options_(options) {
     const BinaryBvh binary = build_binary(scene, options);
     binary_sah_ = binary.sah_cost();
     scene_triangles_ = scene.size();
-    bvh_ = WideBvh<N>::collapse(binary, scene, collapse);
+    bvh_ = WideBvh<N>::collapse(binary, scene, collapse, order);
     // A scene whose boxes span nearly the float range keeps full nodes.
     if (layout == NodeLayout::quantised) bvh_.quantise();
 }
@@ -143,14 +144,18 @@ std::unique_ptr<Accel> make_wide_bvh(const Scene& scene, const AccelConfig& conf
     BvhOptions defaults;
     defaults.max_leaf = 8;
     defaults.leaf_block = TriangleBlock::kWidth;
-    AccelConfig rest = config;  // nodes= and collapse= are the wide tree's own keys
+    AccelConfig rest = config;  // nodes=, collapse= and anyhit_order= are the wide tree's own keys
     const NodeLayout layout =
         config.choice("nodes", "full", {"full", "quantised"}) == "quantised" ? NodeLayout::quantised : NodeLayout::full;
     const Collapse collapse =
         config.choice("collapse", "sah", {"sah", "greedy"}) == "greedy" ? Collapse::greedy : Collapse::sah;
+    const SlotOrder order = config.choice("anyhit_order", "plan", {"plan", "occlusion"}) == "occlusion"
+                                ? SlotOrder::occlusion
+                                : SlotOrder::plan;
     rest.params.erase("nodes");
     rest.params.erase("collapse");
-    return std::make_unique<WideBvhAccel<N>>(scene, parse_options(rest, defaults), layout, collapse);
+    rest.params.erase("anyhit_order");
+    return std::make_unique<WideBvhAccel<N>>(scene, parse_options(rest, defaults), layout, collapse, order);
 }
 
 void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::string description, AccelFactory factory) {
@@ -164,6 +169,7 @@ void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::strin
     scalar.capabilities.has_frustum = false;
     info.add_variant("quantised", {.params = {{"nodes", "quantised"}}});
     info.add_variant("greedy-collapse", {.params = {{"collapse", "greedy"}}});
+    info.add_variant("occlusion-order", {.params = {{"anyhit_order", "occlusion"}}});
     AccelVariant& quantised_scalar =
         info.add_variant("quantised-scalar", {.params = {{"nodes", "quantised"}, {"kernel", "scalar"}}});
     quantised_scalar.capabilities.has_packets = false;
