@@ -49,6 +49,18 @@ bool bit_identical(const std::vector<Hit>& a, const std::vector<Hit>& b) {
     return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Hit)) == 0;
 }
 
+/// Whether two any-hit answers agree ray by ray: occluded or not. Which
+/// occluder is reported may differ (the query asks for any), and does: the
+/// wide BVHs collapse by the costs of each level's own kernels (pairs of
+/// blocks as one 8-lane test from v3 on), so their trees, and the first
+/// occluder a walk meets, differ between v2 and v3.
+bool same_occlusion(const std::vector<Hit>& a, const std::vector<Hit>& b) {
+    if (a.size() != b.size()) return false;
+    for (size_t i = 0; i < a.size(); ++i)
+        if (a[i].is_hit() != b[i].is_hit()) return false;
+    return true;
+}
+
 TEST(Isa, BaselineIsCompiledAndRunnable) {
     ASSERT_FALSE(isa::compiled_levels().empty());
     EXPECT_TRUE(isa::cpu_supports(isa::compiled_levels().front()));
@@ -113,7 +125,7 @@ TEST(Isa, ExceptionsThrownInAKernelSetReachTheCommonHandlers) {
     }
 }
 
-TEST(Isa, EveryConfigurationGivesBitIdenticalHitsAtEveryLevel) {
+TEST(Isa, EveryConfigurationGivesTheSameHitsAtEveryLevel) {
     const std::vector<std::string> levels = runnable_levels();
     if (levels.size() < 2) GTEST_SKIP() << "one kernel level in this build or on this CPU";
     const Scene scene = load_scene("builtin:teapot-stadium");
@@ -147,8 +159,9 @@ TEST(Isa, EveryConfigurationGivesBitIdenticalHitsAtEveryLevel) {
                     std::vector<Hit> ha(batch.rays->size()), hb(batch.rays->size());
                     a->trace(batch.query, *batch.rays, ha);
                     b->trace(batch.query, *batch.rays, hb);
-                    EXPECT_TRUE(bit_identical(ha, hb)) << base[s].name << "/" << variant.name << " " << batch.name
-                                                       << ": " << levels[l - 1] << " and " << levels[l] << " differ";
+                    EXPECT_TRUE(batch.query == Query::closest ? bit_identical(ha, hb) : same_occlusion(ha, hb))
+                        << base[s].name << "/" << variant.name << " " << batch.name << ": " << levels[l - 1] << " and "
+                        << levels[l] << " differ";
                 }
             }
         }
