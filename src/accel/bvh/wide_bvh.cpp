@@ -2,9 +2,11 @@
 // programme of Ylitie, Karras and Laine, HPG 2017: see wide_bvh.h), and
 // filling triangle blocks: one sequential pass lays out the wide nodes and
 // numbers each leaf's blocks, then the blocks are filled in parallel (the
-// gather of the triangles' vertices is most of the work). Quantising the nodes: per node
-// and axis, the smallest power-of-two step that spans the children in 255
-// steps, the origin a multiple of it, every plane rounded outward onto it.
+// gather of the triangles' vertices is most of the work); optionally each
+// node's children ordered for occlusion rays (Ize and Hansen, EGSR 2011).
+// Quantising the nodes: per node and axis, the smallest power-of-two step
+// that spans the children in 255 steps, the origin a multiple of it, every
+// plane rounded outward onto it.
 #include "accel/bvh/wide_bvh.h"
 
 #include <algorithm>
@@ -252,20 +254,20 @@ private:
         for (uint32_t i = 0; i < count; ++i) {
             const Triangle tri = scene_.triangle(prims[i]);
             const double area = 0.5 * double(length(cross(tri.v1 - tri.v0, tri.v2 - tri.v0)));
-            if (area == area) miss *= 1.0 - std::min(1.0, 2.0 * area / box_area);  // NaN (never hit) adds nothing
+            if (area == area) miss *= 1.0 - std::min(1.0, 2.0 * area / box_area);  // a NaN area adds nothing
         }
         leaf_occlusion_[leaf.first] = float(1.0 - miss);
     }
 
-    /// SlotOrder::occlusion: orders each wide node's children for occlusion rays, which visit the
-    /// last hit slot first (Ize and Hansen, "RTSAH Traversal Order for
-    /// Occlusion Rays", EGSR 2011): of two children a ray enters, visiting
-    /// the one of smaller cost / chance of occlusion first costs least.
-    /// Bottom-up (a node's inner children come after it): a subtree's
-    /// chance P = 1 - prod (1 - a_c P_c) and cost C = 1 + sum a_c C_c over
-    /// its children, a_c the child's share of its box's area; a leaf's cost
-    /// is its blocks. Closest-hit walks order by distance, so their hits are
-    /// unchanged (docs/bvh.md, "Traversal").
+    /// SlotOrder::occlusion: orders each wide node's children for occlusion
+    /// rays, which visit the last hit slot first (Ize and Hansen, "RTSAH
+    /// Traversal Order for Occlusion Rays", EGSR 2011): of two children a
+    /// ray enters, visiting the one of smaller cost / chance of occlusion
+    /// first costs least. Bottom-up (a node's inner children come after
+    /// it): a subtree's chance P = 1 - prod (1 - a_c P_c) and cost
+    /// C = 1 + sum a_c C_c over its children, a_c the child's share of its
+    /// box's area; a leaf's cost is its blocks. Closest-hit walks order by
+    /// distance, so their hits are unchanged (docs/bvh.md, "Traversal").
     void order_for_occlusion() {
         const size_t m = out_.nodes.size();
         std::vector<float> chance(m), cost(m);
