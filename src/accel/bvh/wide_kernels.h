@@ -403,6 +403,12 @@ template <class Node, int N>
         _mm_prefetch(p + sizeof(Node) - 1, _MM_HINT_T0);
     }
 }
+/// The same, for a tree of either layout (packet traversal).
+template <int N>
+[[gnu::always_inline]] inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
+    bvh.quantised() ? prefetch_child<QuantNode<N>>(bvh, c) : prefetch_child<WideNode<N>>(bvh, c);
+}
+
 /// Whether a single-ray walk prefetches the children it stacks: always for
 /// closest hit; for any hit only in trees beyond the caches
 /// (WideBvh::prefetch_any_hit), since an any-hit walk leaves many stacked
@@ -410,11 +416,6 @@ template <class Node, int N>
 template <Query kQuery, int N>
 inline bool prefetches_stacked(const WideBvh<N>& bvh) {
     return kQuery == Query::closest || bvh.prefetch_any_hit;
-}
-/// The same, for a tree of either layout (packet traversal).
-template <int N>
-[[gnu::always_inline]] inline void prefetch_child(const WideBvh<N>& bvh, ChildRef c) {
-    bvh.quantised() ? prefetch_child<QuantNode<N>>(bvh, c) : prefetch_child<WideNode<N>>(bvh, c);
 }
 
 /// One ray against the blocks of a leaf, in [tmin, best.t] (best is the hit
