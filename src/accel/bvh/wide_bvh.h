@@ -93,9 +93,10 @@ enum class Collapse { greedy, sah };
 
 /// The order of a wide node's children, which any-hit walks visit last slot
 /// first: as the collapse makes them (plan), or by the expected cost of an
-/// occlusion ray (occlusion: Ize and Hansen, EGSR 2011; docs/bvh.md,
-/// "Traversal": 6-14 % faster shadow rays on the Sponzas and the teapot,
-/// 9-15 % slower on scanned meshes). Closest hits are the same either way.
+/// occlusion ray (occlusion, the default: Ize and Hansen, EGSR 2011;
+/// docs/bvh.md, "Traversal": the plan's order favours lights on the high
+/// side of the split axes, and loses up to 41 % against it with the light
+/// below, up to 13 % with it above). Closest hits are the same either way.
 enum class SlotOrder { plan, occlusion };
 
 /// The costs the SAH collapse minimises: the expected time of a ray in the
@@ -138,7 +139,7 @@ struct WideBvh {
     /// Collapses `binary` (over `scene`'s triangles) into an N-wide tree.
     /// A leaf holds each scene triangle once, in subtree order.
     static WideBvh collapse(const BinaryBvh& binary, const Scene& scene, Collapse kind = Collapse::sah,
-                            SlotOrder order = SlotOrder::plan);
+                            SlotOrder order = SlotOrder::occlusion);
 
     /// Replaces the full nodes by quantised ones; false (and the full nodes
     /// kept) where some box is too large for the grid (extents near FLT_MAX).
@@ -172,7 +173,7 @@ template <int N>
 class WideBvhAccel final : public Accel {
 public:
     WideBvhAccel(const Scene& scene, const BvhOptions& options, NodeLayout layout, Collapse collapse,
-                 SlotOrder order = SlotOrder::plan);
+                 SlotOrder order = SlotOrder::occlusion);
 
     uint64_t memory_bytes() const override;
     AccelStats stats() const override;

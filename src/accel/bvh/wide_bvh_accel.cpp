@@ -149,9 +149,9 @@ std::unique_ptr<Accel> make_wide_bvh(const Scene& scene, const AccelConfig& conf
         config.choice("nodes", "full", {"full", "quantised"}) == "quantised" ? NodeLayout::quantised : NodeLayout::full;
     const Collapse collapse =
         config.choice("collapse", "sah", {"sah", "greedy"}) == "greedy" ? Collapse::greedy : Collapse::sah;
-    const SlotOrder order = config.choice("anyhit_order", "plan", {"plan", "occlusion"}) == "occlusion"
-                                ? SlotOrder::occlusion
-                                : SlotOrder::plan;
+    const SlotOrder order = config.choice("anyhit_order", "occlusion", {"occlusion", "plan"}) == "plan"
+                                ? SlotOrder::plan
+                                : SlotOrder::occlusion;
     rest.params.erase("nodes");
     rest.params.erase("collapse");
     rest.params.erase("anyhit_order");
@@ -169,7 +169,7 @@ void add_wide_bvh(std::vector<AccelInfo>& registry, std::string name, std::strin
     scalar.capabilities.has_frustum = false;
     info.add_variant("quantised", {.params = {{"nodes", "quantised"}}});
     info.add_variant("greedy-collapse", {.params = {{"collapse", "greedy"}}});
-    info.add_variant("occlusion-order", {.params = {{"anyhit_order", "occlusion"}}});
+    info.add_variant("plan-order", {.params = {{"anyhit_order", "plan"}}});
     AccelVariant& quantised_scalar =
         info.add_variant("quantised-scalar", {.params = {{"nodes", "quantised"}, {"kernel", "scalar"}}});
     quantised_scalar.capabilities.has_packets = false;
