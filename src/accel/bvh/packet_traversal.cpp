@@ -381,16 +381,18 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
                 if (!m) continue;
                 child_lanes[hits_n] = m;
                 hit_child[hits_n] = j;
-                key[hits_n] = order_key(node, j, p);
+                if constexpr (kQuery == Query::closest) key[hits_n] = order_key(node, j, p);
                 ++hits_n;
             }
             if (hits_n > 0) {
-                // Push all but the nearest, farthest deepest; descend into the nearest. Any-hit
-                // too: a packet's lanes meet their occluders sooner (single any-hit rays do not sort).
+                // Closest hit: push all but the nearest, farthest deepest; descend into the
+                // nearest. Any-hit: the slot order, last hit slot first, as single rays take it
+                // (the tree's occlusion order; docs/bvh.md, "Packet mode").
                 int order[N];
                 for (int i = 0; i < hits_n; ++i) {
                     int k = i;
-                    for (; k > 0 && key[order[k - 1]] < key[i]; --k) order[k] = order[k - 1];
+                    if constexpr (kQuery == Query::closest)
+                        for (; k > 0 && key[order[k - 1]] < key[i]; --k) order[k] = order[k - 1];
                     order[k] = i;
                 }
                 for (int i = 0; i < hits_n - 1; ++i) {
