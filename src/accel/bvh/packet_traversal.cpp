@@ -387,7 +387,7 @@ void trace_packet(const WideBvh<N>& bvh, ChildRef start, const Ray* rays, int co
             if (hits_n > 0) {
                 // Closest hit: push all but the nearest, farthest deepest; descend into the
                 // nearest. Any-hit: the slot order, last hit slot first, as single rays take it
-                // (the tree's occlusion order; docs/bvh.md, "Packet mode").
+                // (the tree's occlusion order; docs/bvh.md, "Traversal").
                 int order[N];
                 for (int i = 0; i < hits_n; ++i) {
                     int k = i;

@@ -168,7 +168,8 @@ struct WideBvh {
 /// or 16 coherent rays (TraceMode::packet) where AVX2 or AVX-512 is compiled,
 /// and frustum traversal of whole chunks (TraceMode::frustum). Nodes full or
 /// quantised (nodes=full|quantised), collapsed by the SAH or greedily
-/// (collapse=sah|greedy).
+/// (collapse=sah|greedy), children ordered for any-hit walks by occlusion
+/// cost or as collapsed (anyhit_order=occlusion|plan).
 template <int N>
 class WideBvhAccel final : public Accel {
 public:
