@@ -335,13 +335,56 @@ TEST(InstancingTopLevel, QuantisedChildBoxesHoldEveryPlacementBelowThem) {
             config.max_leaf = top_leaf;
             config.bins = 16;
             const bvh::BinaryBvh tree = bvh::BinnedSahBuilder::build({boxes, centres}, config);
-            const std::vector<instance::TopNode> nodes = instance::collapse_top(tree);
-            ASSERT_FALSE(nodes.empty());
-            std::vector<int> reached(n, 0);
-            check_top_subtree(nodes, 0, tree, boxes, reached);
-            for (size_t k = 0; k < n; ++k) ASSERT_EQ(reached[k], 1) << "record " << k << " of " << n;
+            // The collapse's own order, and the occlusion order over random occluding areas.
+            std::vector<float> occluding(n);
+            for (size_t k = 0; k < n; ++k) occluding[k] = boxes[tree.prims[k]].area() * u(rng);
+            for (const bool ordered : {false, true}) {
+                const std::vector<instance::TopNode> nodes = instance::collapse_top(
+                    tree, ordered ? std::span<const float>(occluding) : std::span<const float>());
+                ASSERT_FALSE(nodes.empty());
+                std::vector<int> reached(n, 0);
+                check_top_subtree(nodes, 0, tree, boxes, reached);
+                for (size_t k = 0; k < n; ++k) ASSERT_EQ(reached[k], 1) << "record " << k << " of " << n;
+            }
         }
     }
+}
+
+/// The leaves under `ref` in slot order, depth first.
+void top_leaves_in_slot_order(const std::vector<instance::TopNode>& nodes, uint32_t ref, std::vector<uint32_t>& out) {
+    if (instance::TopRef::is_leaf(ref)) {
+        out.push_back(ref);
+        return;
+    }
+    for (uint32_t child : nodes.at(ref).child)
+        if (child != instance::TopRef::kEmpty) top_leaves_in_slot_order(nodes, child, out);
+}
+
+TEST(InstancingTopLevel, OcclusionOrderOnlyReordersChildren) {
+    // The same leaves (the same record ranges) under either order, visited in
+    // another order: the occlusion order permutes children, nothing else.
+    std::mt19937 rng(23);
+    std::uniform_real_distribution<float> u(0, 1);
+    std::vector<BBox> boxes;
+    std::vector<Vec3> centres;
+    for (int i = 0; i < 3000; ++i) {
+        const Vec3 at = Vec3{u(rng), u(rng), u(rng)} * 100.0f;
+        boxes.push_back({at, at + Vec3{1, 1, 1} * (0.1f + 4.0f * u(rng))});
+        centres.push_back(boxes.back().center());
+    }
+    bvh::BinnedSahBuilder::Config config;
+    config.max_leaf = 4;
+    config.bins = 16;
+    const bvh::BinaryBvh tree = bvh::BinnedSahBuilder::build({boxes, centres}, config);
+    std::vector<float> occluding(boxes.size());
+    for (size_t k = 0; k < occluding.size(); ++k) occluding[k] = boxes[tree.prims[k]].area() * u(rng);
+    std::vector<uint32_t> plain, ordered;
+    top_leaves_in_slot_order(instance::collapse_top(tree), 0, plain);
+    top_leaves_in_slot_order(instance::collapse_top(tree, occluding), 0, ordered);
+    EXPECT_NE(plain, ordered);
+    std::sort(plain.begin(), plain.end());
+    std::sort(ordered.begin(), ordered.end());
+    EXPECT_EQ(plain, ordered);
 }
 
 TEST(InstancingAccel, TopLeafExtremesAndThreadCountsGiveTheSameHits) {

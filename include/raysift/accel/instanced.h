@@ -142,6 +142,7 @@ private:
     InstancedOptions options_;
     std::vector<std::unique_ptr<Accel>> bottoms_;     ///< per geometry (null for an empty one)
     std::vector<std::vector<BBox>> geometry_cover_;  ///< per geometry, in object space
+    std::vector<float> geometry_chance_;             ///< per geometry, for the top level's occlusion order
     std::vector<Gate> gates_;                        ///< per geometry, its cover as one wide node
     std::vector<Level> levels_;                      ///< per group
     std::vector<uint64_t> group_leaves_;             ///< leaf placements under each group

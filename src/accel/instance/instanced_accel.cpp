@@ -32,6 +32,20 @@ namespace {
 /// Depth of the BVH nodes that cover a group in its parent (up to 2^3 boxes).
 constexpr int kCoverDepth = 3;
 
+/// The chance that a line through a mesh's box meets the mesh, rated as
+/// bvh::WideBvh's occlusion order rates a leaf: 1 - prod (1 - 2 area /
+/// box area) over its triangles (a NaN area adds nothing).
+float occlusion_chance(const Scene& mesh) {
+    const double box_area = double(mesh.bounds().area());
+    if (!(box_area > 0)) return 1.0f;
+    double miss = 1.0;
+    for (uint32_t t = 0; t < mesh.size(); ++t) {
+        const double twice_area = double(length(mesh.triangle(t).normal()));
+        if (twice_area == twice_area) miss *= 1.0 - std::min(1.0, twice_area / box_area);
+    }
+    return float(1.0 - miss);
+}
+
 /// Eight boxes covering a mesh: its triangles split by the octant of their centroid in the mesh's box.
 std::vector<BBox> octant_cover(const Scene& mesh) {
     const BBox all = mesh.bounds();
@@ -110,13 +124,17 @@ InstancedAccel::InstancedAccel(const InstancedScene& scene, const InstancedOptio
     const size_t geometries = scene.geometries.size();
     bottoms_.resize(geometries);
     geometry_cover_.resize(geometries);
+    geometry_chance_.resize(geometries, 0.0f);
     // Only the geometries that something places are built.
     std::vector<uint8_t> placed(geometries, 0);
     for (const InstanceGroup& g : scene.groups)
         for (const Placement& p : g.placements)
             if (p.object.kind == ObjectRef::Kind::geometry) placed[p.object.index] = 1;
     for (size_t i = 0; i < geometries; ++i)
-        if (placed[i]) geometry_cover_[i] = octant_cover(scene.geometries[i]);  // none for an empty mesh
+        if (placed[i]) {
+            geometry_cover_[i] = octant_cover(scene.geometries[i]);  // none for an empty mesh
+            geometry_chance_[i] = occlusion_chance(scene.geometries[i]);
+        }
     gates_.resize(geometries);
     for (size_t i = 0; i < geometries; ++i) {
         bvh::WideNode<instance::kGateWidth>& node = gates_[i].node;
@@ -229,6 +247,14 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
         std::any_of(entries.begin(), entries.end(), [](const Entry& e) { return e.object & kGroupBit; });
     bvh::BinaryBvh tree = build_top(boxes.span(), centres.span(), options_.top_morton,
                                     places_groups ? 1 : options_.top_max_leaf);
+    // Each record's occluding area (its box's area times its object's chance), in leaf order, for
+    // the top level's occlusion order; a group counts as always occluding what enters its box.
+    std::vector<float> occluding(tree.prims.size());
+    for (size_t k = 0; k < occluding.size(); ++k) {
+        const uint32_t r = tree.prims[k];
+        const uint32_t object = entries[r].object;
+        occluding[k] = boxes[r].area() * (object & kGroupBit ? 1.0f : geometry_chance_[object]);
+    }
     boxes = {};
     centres = {};
     // The records in leaf order, so that a leaf indexes them directly: the
@@ -257,7 +283,7 @@ void InstancedAccel::fill_level(Level& level, std::span<const Entry> entries) {
         }
     });
     level.cover = tree_cover(tree.nodes);
-    level.nodes = instance::collapse_top(tree);
+    level.nodes = instance::collapse_top(tree, occluding);
     // Where placements are groups, each stands for many instances: float
     // planes there cost few bytes per instance and spare every node test
     // its decoding (docs/instancing.md).

@@ -42,9 +42,17 @@ uint8_t step_above(float origin, int8_t e, float hi) {
     return uint8_t(q);
 }
 
+/// A placement's cost in node tests (carrying the ray into it and its
+/// structure's walk), against 1 for a top node: what the occlusion order
+/// weighs a leaf's chance against.
+constexpr double kPlacementCost = 4.0;
+
 class TopCollapser {
 public:
-    TopCollapser(const bvh::BinaryBvh& tree, std::vector<TopNode>& out) : tree_(tree), out_(out) {}
+    TopCollapser(const bvh::BinaryBvh& tree, std::span<const float> occluding, std::vector<TopNode>& out)
+        : tree_(tree), out_(out) {
+        if (!occluding.empty()) rate_for_occlusion(occluding);
+    }
 
     void run() {
         const bvh::Bvh2Node& root = tree_.nodes[0];
@@ -71,6 +79,8 @@ private:
     void fill_from(uint32_t index, uint32_t bin) {
         uint32_t kids[kTopWidth];
         const int count = tree_.open_largest_children(bin, kTopWidth, kids);
+        if (!key_.empty())  // best last: any-hit walks take the last hit slot first
+            std::stable_sort(kids, kids + count, [&](uint32_t a, uint32_t b) { return key_[a] > key_[b]; });
         fill_node(index, kids, count);
         for (int j = 0; j < count; ++j)
             if (!tree_.nodes[kids[j]].is_leaf()) fill_from(out_[index].child[j], kids[j]);
@@ -102,18 +112,50 @@ private:
         }
     }
 
+    /// Each binary node's key for the occlusion order, cost over chance of
+    /// occlusion, bottom-up as bvh::WideBvh's order combines them: a leaf's
+    /// chance 1 - prod (1 - w_i / area) over its records' occluding areas
+    /// w_i, a subtree's 1 - prod (1 - a_c P_c) over its children's area
+    /// shares a_c, costs kPlacementCost a record and 1 + sum a_c C_c.
+    void rate_for_occlusion(std::span<const float> occluding) {
+        const size_t m = tree_.nodes.size();
+        std::vector<double> chance(m), cost(m);
+        key_.resize(m);
+        // Children come after their parent, so a reverse sweep sees them first.
+        for (size_t i = m; i-- > 0;) {
+            const bvh::Bvh2Node& n = tree_.nodes[i];
+            const double area = std::max(double(n.bbox().area()), 1e-30);
+            double miss = 1.0;
+            if (n.is_leaf()) {
+                for (uint32_t k = n.index; k < n.index + n.count; ++k)
+                    miss *= 1.0 - std::min(1.0, double(occluding[k]) / area);
+                cost[i] = kPlacementCost * n.count;
+            } else {
+                cost[i] = 1.0;
+                for (uint32_t c = n.index; c < n.index + 2; ++c) {
+                    const double share = std::min(1.0, double(tree_.nodes[c].bbox().area()) / area);
+                    miss *= 1.0 - share * chance[c];
+                    cost[i] += share * cost[c];
+                }
+            }
+            chance[i] = 1.0 - miss;
+            key_[i] = chance[i] > 0 ? cost[i] / chance[i] : std::numeric_limits<double>::infinity();
+        }
+    }
+
     const bvh::BinaryBvh& tree_;
     std::vector<TopNode>& out_;
+    std::vector<double> key_;  ///< per binary node; empty: the collapse's own order
 };
 
 }  // namespace
 
-std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree) {
+std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree, std::span<const float> occluding) {
     std::vector<TopNode> nodes;
     if (tree.empty()) return nodes;
     // A binary tree of m nodes has (m - 1) / 2 inner nodes; a wide node opens up to N - 1 of them.
     nodes.reserve(tree.nodes.size() / 2 / (kTopWidth - 1) + 2);
-    TopCollapser(tree, nodes).run();
+    TopCollapser(tree, occluding, nodes).run();
     return nodes;
 }
 

@@ -23,6 +23,7 @@
 #include <immintrin.h>
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "accel/bvh/binary_bvh.h"
@@ -68,8 +69,14 @@ inline float dequantise(float origin, int8_t e, uint8_t q) {
 
 /// Collapses `tree` (a leaf's range indexes the records directly) into wide
 /// nodes, nodes[0] the root (a lone leaf gets a root of one child).
+/// With `occluding` (per record, in leaf order: its box's area times the
+/// chance that a line through that box meets its object), each node's
+/// children are ordered for occlusion rays as bvh::SlotOrder::occlusion
+/// orders a triangle tree's (Ize and Hansen, EGSR 2011): any-hit walks
+/// visit the last hit slot first, so the child of least expected cost over
+/// chance of occlusion goes last. Closest-hit walks order by distance.
 /// std::length_error beyond TopRef::kMaxRecords records.
-std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree);
+std::vector<TopNode> collapse_top(const bvh::BinaryBvh& tree, std::span<const float> occluding = {});
 
 /// The same nodes with float planes (bvh::WideNode, 256 bytes): each plane
 /// the dequantised one, so bvh::detail::intersect_node in Ize's form gives
