@@ -2,7 +2,9 @@
 // (top_level.h): Wald, Benthin and Boulos's collapse (IRT 2008), each node
 // opening its inner child of largest area until it has N children, and the
 // children's boxes put on an 8-bit grid over the node's box, rounded outward
-// (Ylitie, Karras and Laine, HPG 2017).
+// (Ylitie, Karras and Laine, HPG 2017), and, given the records' occluding
+// areas, ordered for occlusion rays (Ize and Hansen, "RTSAH Traversal Order
+// for Occlusion Rays", EGSR 2011).
 #include "accel/instance/top_level.h"
 
 #include <algorithm>
