@@ -244,19 +244,13 @@ private:
         uint32_t prims[w << ChildRef::kCountBits];
         const uint32_t count = gather_leaf(binary_, leaf.bin, prims);
         for (uint32_t k = 0; k < leaf.blocks; ++k) blk[k] = TriangleBlock::empty();
-        // With the occlusion order: a random line through a convex box meets
-        // a flat convex piece inside it with probability twice the piece's
-        // area over the box's surface area (Cauchy-Crofton), |normal| over
-        // it for a triangle; the triangles taken as independent.
+        // With the occlusion order, the chance that a line through the leaf's box meets a triangle.
         const double box_area = std::max(double(binary_.nodes[leaf.bin].bbox().area()), 1e-30);
         double miss = 1.0;
         for (uint32_t i = 0; i < count; ++i) {
             const Triangle tri = scene_.triangle(prims[i]);
             blk[i / w].set(int(i % w), tri, prims[i]);
-            if (!occlusion_order_) continue;
-            const double twice_area = double(length(tri.normal()));
-            if (twice_area == twice_area)
-                miss *= 1.0 - std::min(1.0, twice_area / box_area);  // a NaN area adds nothing
+            if (occlusion_order_) miss *= line_misses(tri, box_area);
         }
         if (occlusion_order_) leaf_occlusion_[leaf.first] = float(1.0 - miss);
     }

@@ -16,6 +16,7 @@
 // subtrees depth-first, so siblings share pages.
 #pragma once
 
+#include <algorithm>
 #include <bit>
 #include <cstdint>
 #include <vector>
@@ -98,6 +99,17 @@ enum class Collapse { greedy, sah };
 /// side of the split axes, and loses up to 41 % against it with the light
 /// below, up to 13 % with it above). Closest hits are the same either way.
 enum class SlotOrder { plan, occlusion };
+
+/// The occlusion order's rule for one triangle: the chance that a random
+/// line through a convex box of surface area `box_area` misses the triangle
+/// inside it, 1 - 2 area / box area (Cauchy-Crofton: a flat convex piece is
+/// met with probability twice its area over the box's), 1 for a NaN area.
+/// A leaf's or a mesh's chance of stopping the line is 1 - the product
+/// over its triangles (taken as independent).
+inline double line_misses(const Triangle& t, double box_area) {
+    const double twice_area = double(length(t.normal()));
+    return twice_area == twice_area ? 1.0 - std::min(1.0, twice_area / box_area) : 1.0;
+}
 
 /// The costs the SAH collapse minimises: the expected time of a ray in the
 /// tree is the sum over wide nodes of area * node and over leaves of area *

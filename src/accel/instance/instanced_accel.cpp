@@ -33,16 +33,12 @@ namespace {
 constexpr int kCoverDepth = 3;
 
 /// The chance that a line through a mesh's box meets the mesh, rated as
-/// bvh::WideBvh's occlusion order rates a leaf: 1 - prod (1 - 2 area /
-/// box area) over its triangles (a NaN area adds nothing).
+/// bvh::WideBvh's occlusion order rates a leaf (bvh::line_misses).
 float occlusion_chance(const Scene& mesh) {
     const double box_area = double(mesh.bounds().area());
     if (!(box_area > 0)) return 1.0f;
     double miss = 1.0;
-    for (uint32_t t = 0; t < mesh.size(); ++t) {
-        const double twice_area = double(length(mesh.triangle(t).normal()));
-        if (twice_area == twice_area) miss *= 1.0 - std::min(1.0, twice_area / box_area);
-    }
+    for (uint32_t t = 0; t < mesh.size(); ++t) miss *= bvh::line_misses(mesh.triangle(t), box_area);
     return float(1.0 - miss);
 }
 
