@@ -236,6 +236,18 @@ INSTANTIATE_TEST_SUITE_P(Bottoms, InstancingBottom,
                              return n;
                          });
 
+/// The binned SAH tree a top level is collapsed from, over `boxes` with
+/// their centres, leaves of at most `max_leaf` records (16 bins).
+bvh::BinaryBvh top_tree(const std::vector<BBox>& boxes, uint32_t max_leaf) {
+    std::vector<Vec3> centres;
+    centres.reserve(boxes.size());
+    for (const BBox& b : boxes) centres.push_back(b.center());
+    bvh::BinnedSahBuilder::Config config;
+    config.max_leaf = max_leaf;
+    config.bins = 16;
+    return bvh::BinnedSahBuilder::build({boxes, centres}, config);
+}
+
 /// The union of the input boxes under `ref`, checking on the way that every
 /// slot's dequantised box holds the boxes below it and counting each record reached.
 BBox check_top_subtree(const std::vector<instance::TopNode>& nodes, uint32_t ref, const bvh::BinaryBvh& tree,
@@ -272,17 +284,12 @@ TEST(InstancingTopLevel, FloatPlaneNodesTestAsTheQuantisedOnes) {
     std::mt19937 rng(23);
     std::uniform_real_distribution<float> u(0, 1);
     std::vector<BBox> boxes;
-    std::vector<Vec3> centres;
     for (int i = 0; i < 500; ++i) {
         const Vec3 at = Vec3{-300.0f, 2e4f, 5.0f} + Vec3{u(rng), u(rng), u(rng)} * 100.0f;
         const Vec3 d = Vec3{u(rng), u(rng), i % 4 == 0 ? 0.0f : u(rng)} * 3.0f;
         boxes.push_back({at, at + d});
-        centres.push_back(boxes.back().center());
     }
-    bvh::BinnedSahBuilder::Config config;
-    config.max_leaf = 1;
-    config.bins = 16;
-    const std::vector<instance::TopNode> nodes = instance::collapse_top(bvh::BinnedSahBuilder::build({boxes, centres}, config));
+    const std::vector<instance::TopNode> nodes = instance::collapse_top(top_tree(boxes, 1));
     const std::vector<bvh::WideNode<instance::kTopWidth>> full = instance::widen_top(nodes);
     ASSERT_EQ(full.size(), nodes.size());
     BBox all;
@@ -323,18 +330,13 @@ TEST(InstancingTopLevel, QuantisedChildBoxesHoldEveryPlacementBelowThem) {
     for (size_t n : {size_t(1), size_t(3), size_t(2000)}) {
         for (uint32_t top_leaf : {1u, 4u, 16u}) {
             std::vector<BBox> boxes;
-            std::vector<Vec3> centres;
             for (size_t i = 0; i < n; ++i) {
                 const Vec3 at = Vec3{1e5f, -3e4f, 7.0f} + Vec3{u(rng), u(rng), 0.0f} * 400.0f;
                 const float size = std::pow(10.0f, u(rng) * 6.0f - 4.0f);
                 const Vec3 d{size * u(rng), size * u(rng), i % 3 == 0 ? 0.0f : size * u(rng)};
                 boxes.push_back({at, at + d});
-                centres.push_back(boxes.back().center());
             }
-            bvh::BinnedSahBuilder::Config config;
-            config.max_leaf = top_leaf;
-            config.bins = 16;
-            const bvh::BinaryBvh tree = bvh::BinnedSahBuilder::build({boxes, centres}, config);
+            const bvh::BinaryBvh tree = top_tree(boxes, top_leaf);
             // The collapse's own order, and the occlusion order over random occluding areas.
             std::vector<float> occluding(n);
             for (size_t k = 0; k < n; ++k) occluding[k] = boxes[tree.prims[k]].area() * u(rng);
@@ -366,16 +368,11 @@ TEST(InstancingTopLevel, OcclusionOrderOnlyReordersChildren) {
     std::mt19937 rng(23);
     std::uniform_real_distribution<float> u(0, 1);
     std::vector<BBox> boxes;
-    std::vector<Vec3> centres;
     for (int i = 0; i < 3000; ++i) {
         const Vec3 at = Vec3{u(rng), u(rng), u(rng)} * 100.0f;
         boxes.push_back({at, at + Vec3{1, 1, 1} * (0.1f + 4.0f * u(rng))});
-        centres.push_back(boxes.back().center());
     }
-    bvh::BinnedSahBuilder::Config config;
-    config.max_leaf = 4;
-    config.bins = 16;
-    const bvh::BinaryBvh tree = bvh::BinnedSahBuilder::build({boxes, centres}, config);
+    const bvh::BinaryBvh tree = top_tree(boxes, 4);
     std::vector<float> occluding(boxes.size());
     for (size_t k = 0; k < occluding.size(); ++k) occluding[k] = boxes[tree.prims[k]].area() * u(rng);
     std::vector<uint32_t> plain, ordered;
