@@ -659,10 +659,13 @@ public:
         for (int a = 0; a < 3; ++a) {
             const double lo = double(grid_lo[a]), org = double(r.org[a]), size = double(voxel[a]), dir = double(r.dir[a]);
             // In voxel units: the ray's origin and direction; and its t per voxel and at plane 0.
-            org_voxels_[a] = (org - lo) / size;
-            dir_voxels_[a] = dir / size;
-            t_per_voxel_[a] = r.dir[a] != 0.0f ? size / dir : 0.0;
-            t_at_zero_[a] = r.dir[a] != 0.0f ? (lo - org) / dir : 0.0;
+            // Products of reciprocals (two divisions an axis, not four): each value is off by
+            // an ulp or two of double, far below the float geometry the cells bound.
+            const double per_size = 1.0 / size, per_dir = r.dir[a] != 0.0f ? 1.0 / dir : 0.0;
+            org_voxels_[a] = (org - lo) * per_size;
+            dir_voxels_[a] = dir * per_size;
+            t_per_voxel_[a] = size * per_dir;
+            t_at_zero_[a] = (lo - org) * per_dir;
             positive_[a] = r.dir[a] > 0.0f ? -1 : 0;
             moving_[a] = r.dir[a] != 0.0f ? -1 : 0;
             moving_wide_[a] = moving_[a];
@@ -684,22 +687,36 @@ public:
 
     /// The t at which the ray leaves the box, and the axis of the face it leaves by (the first of equal ones).
     double leave(const IrregularGrid::Cell& cell, int& axis) const {
-        alignas(32) double t[4];
+        double t[3];
 #ifdef RAYSIFT_GRID_EXIT_LANES
         const __m128i lo = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.lo.data()));
         const __m128i hi = _mm_loadu_si128(reinterpret_cast<const __m128i*>(cell.hi.data()));
         const __m256d plane = _mm256_cvtepi32_pd(_mm_blendv_epi8(lo, hi, load_mask(positive_)));
         const __m256d tp = _mm256_fmadd_pd(plane, _mm256_load_pd(t_per_voxel_), _mm256_load_pd(t_at_zero_));
-        _mm256_store_pd(t, _mm256_blendv_pd(_mm256_set1_pd(kInf), tp, load_wide_mask(moving_wide_)));
+        const __m256d ts = _mm256_blendv_pd(_mm256_set1_pd(kInf), tp, load_wide_mask(moving_wide_));
+        const __m128d xy = _mm256_castpd256_pd128(ts);
+        t[0] = _mm_cvtsd_f64(xy);
+        t[1] = _mm_cvtsd_f64(_mm_unpackhi_pd(xy, xy));
+        t[2] = _mm_cvtsd_f64(_mm256_extractf128_pd(ts, 1));
 #else
         for (int a = 0; a < 3; ++a) {
             const int32_t plane = positive_[a] ? cell.hi[a] : cell.lo[a];
             t[a] = moving_[a] ? mul_add(double(plane), t_per_voxel_[a], t_at_zero_[a]) : kInf;
         }
 #endif
+        // Selects, not an indexed load: the smallest in registers.
         axis = t[1] < t[0] ? 1 : 0;
-        if (t[2] < t[axis]) axis = 2;
-        return t[axis];
+        double t_exit = t[1] < t[0] ? t[1] : t[0];
+        if (t[2] < t_exit) {
+            axis = 2;
+            t_exit = t[2];
+        }
+        return t_exit;
+    }
+
+    /// Whether the ray runs towards the upper planes on `axis`.
+    bool positive(int axis) const {
+        return positive_[axis] != 0;
     }
 
     /// The voxel beyond the exit face: across it on the exit axis (next), and
@@ -761,19 +778,25 @@ struct IrregularGrid::RayWalk {
     Voxel v;
     LookupPath path;
 
-    RayWalk(const IrregularGrid& grid, const Ray& ray, float t0, TraversalCounters* counters)
-        : g(grid), r(ray), s(ray, grid.config_.simd), sink{counters}, exit(r, grid.top_.lo, grid.voxel_),
+    RayWalk(const IrregularGrid& grid, const Ray& ray, const DdaRay& dda, float t0, TraversalCounters* counters)
+        : g(grid),
+          r(dda),
+          s(ray, grid.config_.simd),
+          sink{counters},
+          exit(r, grid.top_.lo, grid.voxel_),
           v(exit.voxel_at(double(t0), grid.vres_)) {}
 
     /// Visits the current cell and moves to the next. Returns true when the ray is done.
-    bool step() {
+    /// Inlined into the walks' loop; a cell's triangles are tested out of line,
+    /// so that an empty cell's step (most steps) stays in registers.
+    [[gnu::always_inline]] bool step() {
         const uint32_t slot = g.slot_near(v, path);
         const Cell& cell = g.cells_[slot];
         sink.node();
-        if (test_triangles(cell, slot)) return true;
+        if (cell.begin != cell.end && test_triangles(cell, slot)) return true;
         int axis;
         const double t_exit = exit.leave(cell, axis);
-        const int32_t next = r.dir[axis] > 0.0f ? cell.hi[axis] : cell.lo[axis] - 1;
+        const int32_t next = exit.positive(axis) ? cell.hi[axis] : cell.lo[axis] - 1;
         const bool last = next < 0 || next >= g.vres_[axis] || t_exit >= double(r.tmax);
         if (last || (s.best.is_hit() && double(s.best.t) <= t_exit)) return true;
         exit.step(cell, t_exit, axis, next, v);
@@ -793,8 +816,8 @@ struct IrregularGrid::RayWalk {
     }
 
     /// The cell's triangles: its blocks, or its references (with the mailbox). True when an any query is done.
-    bool test_triangles(const Cell& cell, uint32_t slot) {
-        if (g.blocks_.empty() || cell.begin == cell.end)
+    [[gnu::noinline]] bool test_triangles(const Cell& cell, uint32_t slot) {
+        if (g.blocks_.empty())
             return test_cell_triangles<kQuery, kCount>(g.refs_.data() + cell.begin, cell.end - cell.begin,
                                                        g.triangles_.data(), s, sink);
         sink.triangle(cell.end - cell.begin);
@@ -820,7 +843,7 @@ void IrregularGrid::trace_rays(std::span<const Ray> rays, std::span<Hit> hits, T
         float t0, t1, g0, g1;
         if (!clip_to_box(r, scene_box_.lo, scene_box_.hi, t0, t1)) return false;
         const bool in_grid = clip_to_box(r, top_.lo, top_.hi(), g0, g1);
-        walk.emplace(*this, ray, in_grid ? g0 : t0, kCount ? counters + i : nullptr);
+        walk.emplace(*this, ray, r, in_grid ? g0 : t0, kCount ? counters + i : nullptr);
         return !walk->test_large() && in_grid;
     });
 }
