@@ -306,10 +306,10 @@ Hit cell_hit(const std::vector<uint32_t>& refs, const Scene& scene, const std::v
     // Two runs, as from two cells: the second sees the first's mailbox and closest hit.
     const size_t half = refs.size() / 2;
     for (auto [first, count] : {std::pair{size_t(0), half}, std::pair{half, refs.size() - half}}) {
-        const bool stop = lanes ? test_cell_triangles<kQuery, true>(refs.data() + first, uint32_t(count),
-                                                                     tris.data(), s, sink)
-                                : test_cell_triangles_scalar<kQuery, true>(refs.data() + first, uint32_t(count),
-                                                                           tris.data(), s, sink);
+        const bool stop =
+            lanes ? test_cell_triangles<kQuery, true>(refs.data() + first, uint32_t(count), tris.data(), s, sink)
+                  : test_cell_triangles_scalar<kQuery, true>(refs.data() + first, uint32_t(count), tris.data(), s, sink,
+                                                             nullptr);
         if (stop) break;
     }
     return s.best;
@@ -435,6 +435,27 @@ TEST(IrregularGrid, CellBlocksGiveTheHitsOfTheReferences) {
         blocks.occluded(rays, b);
         for (size_t i = 0; i < rays.size(); ++i) ASSERT_EQ(a[i].is_hit(), b[i].is_hit()) << "ray " << i;
     }
+}
+
+TEST(IrregularGrid, TrianglesAreNumberedInTheOrderTheCellsNameThem) {
+    // The grid's own numbering is a permutation of the scene's, in which
+    // every triangle's number is below that of any triangle first named by a
+    // later cell; the hits still name scene triangles (the conformance suites).
+    Scene scene = test::random_triangles(test::scaled(3000), 21, -1, 1, 0.1f);
+    const IrregularGrid grid(scene, {});
+    std::vector<bool> taken(scene.size(), false);
+    for (uint32_t i = 0; i < scene.size(); ++i) {
+        const uint32_t id = grid.scene_id(i);
+        ASSERT_LT(id, scene.size());
+        ASSERT_FALSE(taken[id]) << "scene triangle " << id << " numbered twice";
+        taken[id] = true;
+    }
+    uint32_t next = 0;  // the first number no cell has named yet
+    for (const auto& cell : grid.cells())
+        for (uint32_t k = cell.begin; k < cell.end; ++k) {
+            ASSERT_LE(grid.refs()[k], next) << "cell names triangle " << grid.refs()[k] << " before " << next;
+            if (grid.refs()[k] == next) ++next;
+        }
 }
 
 TEST(IrregularGrid, ResumedLookupsGiveTheFullLookup) {

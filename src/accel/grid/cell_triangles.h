@@ -55,15 +55,16 @@ struct CellRayState {
 /// The scalar loop: refs[0, count) of `tris`, in order. Returns true when an any-hit query found one.
 template <Query kQuery, bool kCount, class Box>
 inline bool test_cell_triangles_scalar(const uint32_t* refs, uint32_t count, const Triangle* tris, CellRayState<Box>& s,
-                                       CounterSink<kCount> sink) {
+                                       CounterSink<kCount> sink, const uint32_t* scene_ids) {
     for (uint32_t i = 0; i < count; ++i) {
-        const uint32_t prim = refs[i];
-        if (s.mailbox.seen(prim)) continue;
+        const uint32_t ref = refs[i];
+        if (s.mailbox.seen(ref)) continue;
         sink.triangle();
-        const Triangle& tri = tris[prim];
+        const Triangle& tri = tris[ref];
         TriangleHit th;
-        if (intersect_triangle(s.ray.w, tri.v0, tri.v1, tri.v2, s.tmin, s.best.t, th) &&
-            (kQuery == Query::any || precedes(th.t, prim, s.best.t, s.best.prim))) {
+        if (!intersect_triangle(s.ray.w, tri.v0, tri.v1, tri.v2, s.tmin, s.best.t, th)) continue;
+        const uint32_t prim = scene_ids ? scene_ids[ref] : ref;
+        if (kQuery == Query::any || precedes(th.t, prim, s.best.t, s.best.prim)) {
             s.best = {th.t, prim, th.u, th.v};
             if constexpr (kQuery == Query::any) return true;
         }
@@ -75,13 +76,15 @@ inline bool test_cell_triangles_scalar(const uint32_t* refs, uint32_t count, con
 /// s.best. Returns whether it changed. Kept out of line: inlined, it makes the
 /// traversal loops too large for GCC to inline their own small helpers.
 template <Query kQuery, class Box>
-__attribute__((noinline)) bool test_cell_lanes(const uint32_t* ids, unsigned n, const Triangle* tris, CellRayState<Box>& s) {
+__attribute__((noinline)) bool test_cell_lanes(const uint32_t* ids, unsigned n, const Triangle* tris,
+                                               CellRayState<Box>& s, const uint32_t* scene_ids) {
 #if defined(__AVX2__)
     simd::Hits<8> h;
     if (!simd::intersect<8>(gather_triangles(tris, ids, n, s.ray), s.ray.template shear<8>(), simd::splat<8>(s.tmin),
                             simd::splat<8>(s.best.t), (1u << n) - 1, h))
         return false;
-    return take_hit<kQuery, 8>(h, [ids](int l) { return ids[l]; }, s.best);
+    return take_hit<kQuery, 8>(
+        h, [ids, scene_ids](int l) { return scene_ids ? scene_ids[ids[l]] : ids[l]; }, s.best);
 #else
     return false;
 #endif
@@ -90,10 +93,12 @@ __attribute__((noinline)) bool test_cell_lanes(const uint32_t* ids, unsigned n, 
 /// Tests refs[0, count) of `tris`. Returns true when an any-hit query found one.
 /// Runs of several triangles go through the lanes, which find the scalar
 /// loop's hit: the closest under the tie rule, or for an any query the first
-/// in list order.
+/// in list order. A structure that keeps its triangles in an order of its own
+/// passes scene_ids (its triangle i is scene triangle scene_ids[i]): the hits
+/// and the tie rule speak of scene ids; the mailbox of the structure's.
 template <Query kQuery, bool kCount, class Box>
 inline bool test_cell_triangles(const uint32_t* refs, uint32_t count, const Triangle* tris, CellRayState<Box>& s,
-                                CounterSink<kCount> sink) {
+                                CounterSink<kCount> sink, const uint32_t* scene_ids = nullptr) {
     if constexpr (simd::kHave8) {
         if (count >= kCellLanesMin && s.lanes) {
             constexpr bool kAny = kQuery == Query::any;
@@ -105,18 +110,18 @@ inline bool test_cell_triangles(const uint32_t* refs, uint32_t count, const Tria
                 batch[n++] = prim;
                 if (n == kCellLaneWidth) {
                     sink.triangle(n);
-                    if (test_cell_lanes<kQuery>(batch, n, tris, s) && kAny) return true;
+                    if (test_cell_lanes<kQuery>(batch, n, tris, s, scene_ids) && kAny) return true;
                     n = 0;
                 }
             }
             if (n) {
                 sink.triangle(n);
-                if (test_cell_lanes<kQuery>(batch, n, tris, s) && kAny) return true;
+                if (test_cell_lanes<kQuery>(batch, n, tris, s, scene_ids) && kAny) return true;
             }
             return false;
         }
     }
-    return test_cell_triangles_scalar<kQuery, kCount>(refs, count, tris, s, sink);
+    return test_cell_triangles_scalar<kQuery, kCount>(refs, count, tris, s, sink, scene_ids);
 }
 
 /// The options every grid and the octree read alike: mailbox=on|off and kernel=simd|scalar.

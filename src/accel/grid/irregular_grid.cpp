@@ -332,6 +332,40 @@ IrregularGrid::IrregularGrid(const Scene& scene, const Config& config) : config_
     fill_blocks(large, triangles_, large_.data());
     large_count_ = uint32_t(large.size());
     if (config_.blocks) build_blocks();
+    renumber_triangles();
+}
+
+void IrregularGrid::renumber_triangles() {
+    // Each triangle takes the next number where a cell first names it, cells
+    // in their order, so the triangles a ray gathers from neighbouring cells
+    // lie near each other in memory (the scene's order may be any: the
+    // Bunny's faces are shuffled). Triangles no cell names keep their order, last.
+    const uint32_t n = uint32_t(triangles_.size());
+    std::vector<uint32_t> new_id(n, kNone);
+    scene_ids_.clear();
+    scene_ids_.reserve(n);
+    for (uint32_t id : refs_)
+        if (new_id[id] == kNone) {
+            new_id[id] = uint32_t(scene_ids_.size());
+            scene_ids_.push_back(id);
+        }
+    for (uint32_t id = 0; id < n; ++id)
+        if (new_id[id] == kNone) {
+            new_id[id] = uint32_t(scene_ids_.size());
+            scene_ids_.push_back(id);
+        }
+    std::vector<Triangle> renumbered(n);
+    parallel_for(n, 1 << 14, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) renumbered[i] = triangles_[scene_ids_[i]];
+    });
+    triangles_ = std::move(renumbered);
+    parallel_for(cells_.size(), 1024, [&](size_t lo, size_t hi) {
+        for (size_t i = lo; i < hi; ++i) {
+            const auto first = refs_.begin() + cells_[i].begin, last = refs_.begin() + cells_[i].end;
+            for (auto r = first; r != last; ++r) *r = new_id[*r];
+            std::sort(first, last);
+        }
+    });
 }
 
 // The triangles large in the scene's bounds (spanning them on two axes: a
@@ -611,7 +645,7 @@ uint64_t IrregularGrid::memory_bytes() const {
     return triangles_.size() * sizeof(Triangle) + top_map_.size() * sizeof(TopEntry) +
            slots_.size() * sizeof(uint32_t) + cells_.size() * sizeof(Cell) + refs_.size() * sizeof(uint32_t) +
            block_first_.size() * sizeof(uint32_t) + blocks_.size() * sizeof(TriangleBlock) +
-           large_.size() * sizeof(TriangleBlock);
+           large_.size() * sizeof(TriangleBlock) + scene_ids_.size() * sizeof(uint32_t);
 }
 
 AccelStats IrregularGrid::stats() const {
@@ -819,7 +853,7 @@ struct IrregularGrid::RayWalk {
     [[gnu::noinline]] bool test_triangles(const Cell& cell, uint32_t slot) {
         if (g.blocks_.empty())
             return test_cell_triangles<kQuery, kCount>(g.refs_.data() + cell.begin, cell.end - cell.begin,
-                                                       g.triangles_.data(), s, sink);
+                                                       g.triangles_.data(), s, sink, g.scene_ids_.data());
         sink.triangle(cell.end - cell.begin);
         const TriangleBlock* b = g.blocks_.data() + g.block_first_[slot];
         const uint32_t n = g.block_first_[slot + 1] - g.block_first_[slot];

@@ -97,8 +97,10 @@ public:
     AccelStats stats() const override;
 
     const std::vector<Cell>& cells() const { return cells_; }
-    /// Cell c's triangles are refs()[c.begin, c.end), ascending.
+    /// Cell c's triangles are refs()[c.begin, c.end), ascending, in the grid's
+    /// own numbering: its triangle i is scene triangle scene_id(i).
     const std::vector<uint32_t>& refs() const { return refs_; }
+    uint32_t scene_id(uint32_t i) const { return scene_ids_[i]; }
     /// The cell holding voxel v.
     uint32_t lookup(const std::array<int32_t, 3>& v) const { return slot_at(v); }
     /// What a ray's last lookup went through: its voxel, the shift of the
@@ -195,6 +197,8 @@ private:
     void build_cells(Build& b);
     /// triangles=blocks: each cell's triangles copied into its blocks, in refs_' order.
     void build_blocks();
+    /// The triangles renumbered in the order the cells first name them (refs_ and triangles_ after it).
+    void renumber_triangles();
     void split_large(const BBox& scene, std::vector<uint32_t>& large, std::vector<uint32_t>& small) const;
     template <Query kQuery, bool kCount, class Box>
     struct RayWalk;
@@ -206,7 +210,8 @@ private:
     int depth_ = 0;                  ///< finest level below the top cells
     std::array<int32_t, 3> vres_{};  ///< voxels per axis
     Vec3 voxel_;                     ///< voxel size
-    std::vector<Triangle> triangles_;
+    std::vector<Triangle> triangles_;  ///< in the grid's numbering (renumber_triangles)
+    std::vector<uint32_t> scene_ids_;  ///< triangles_[i] is scene triangle scene_ids_[i]
     std::vector<TopEntry> top_map_;  ///< voxel map, first level: per top cell
     /// voxel map, further levels: per uniform base cell, then per octant, its merged cell or kOctants | its octants
     std::vector<uint32_t> slots_;
