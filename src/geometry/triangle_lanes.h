@@ -379,22 +379,32 @@ RAYSIFT_LANE_INLINE simd::Vertices<W> load_blocks(const TriangleBlock* b, const 
 }
 
 /// Loader: triangles ids[0, n) of `tris` (n <= 8) gathered into 8 lanes;
-/// lanes past n repeat ids[0] and must be left out of `active`.
+/// lanes past n repeat ids[0] and must be left out of `active`. Per vertex,
+/// four floats from each triangle (triangles l and l + 4 in one register)
+/// and a 4x4 transpose in each half give its three rows: v0 from float 0
+/// (x0 y0 z0 x1), v1 from 3 (x1 y1 z1 x2), v2 from 5 (z1 x2 y2 z2), so no load
+/// leaves the triangle. Eight hardware gathers of the same floats cost more.
 #if defined(__AVX2__)
 RAYSIFT_LANE_INLINE simd::Vertices<8> gather_triangles(const Triangle* tris, const uint32_t* ids, unsigned n, const LaneRay& r) {
     static_assert(sizeof(Triangle) == 9 * sizeof(float), "Triangle must be nine packed floats");
-    alignas(32) int32_t idx[8];
-    for (unsigned l = 0; l < 8; ++l) idx[l] = int32_t(ids[l < n ? l : 0]);
-    const __m256i idx9 =
-        _mm256_mullo_epi32(_mm256_load_si256(reinterpret_cast<const __m256i*>(idx)), _mm256_set1_epi32(9));
-    const float* base = reinterpret_cast<const float*>(tris);
+    const float* tri[8];
+    for (unsigned l = 0; l < 8; ++l) tri[l] = reinterpret_cast<const float*>(tris + ids[l < n ? l : 0]);
     const int axis[3] = {r.w.kx, r.w.ky, r.w.kz};
     const float org[3] = {r.ox, r.oy, r.oz};
+    constexpr int kOffset[3] = {0, 3, 5}, kFirstRow[3] = {0, 0, 1};
     simd::Vertices<8> d;
     simd::F<8>* out[3] = {d.x, d.y, d.z};
-    for (int i = 0; i < 3; ++i)
-        for (int k = 0; k < 3; ++k)
-            out[k][i] = simd::F<8>(_mm256_i32gather_ps(base + 3 * i + axis[k], idx9, 4)) - org[k];
+    for (int i = 0; i < 3; ++i) {
+        __m256 q[4];
+        for (int j = 0; j < 4; ++j)
+            q[j] = _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_loadu_ps(tri[j] + kOffset[i])),
+                                        _mm_loadu_ps(tri[j + 4] + kOffset[i]), 1);
+        const __m256 t0 = _mm256_unpacklo_ps(q[0], q[1]), t1 = _mm256_unpackhi_ps(q[0], q[1]);
+        const __m256 t2 = _mm256_unpacklo_ps(q[2], q[3]), t3 = _mm256_unpackhi_ps(q[2], q[3]);
+        const __m256 row[4] = {_mm256_shuffle_ps(t0, t2, 0x44), _mm256_shuffle_ps(t0, t2, 0xEE),
+                               _mm256_shuffle_ps(t1, t3, 0x44), _mm256_shuffle_ps(t1, t3, 0xEE)};
+        for (int k = 0; k < 3; ++k) out[k][i] = simd::F<8>(row[kFirstRow[i] + axis[k]]) - org[k];
+    }
     return d;
 }
 #endif
