@@ -267,8 +267,14 @@ struct NestedGrid::RayWalk {
         l.t_last = t_last;
     }
 
-    /// Visits one cell. Returns true when the ray is done.
-    bool step() {
+    /// refs_[first, first + count) of the ray's triangles, out of line (most cells
+    /// a walk visits are empty, and their step stays in the walks' loop).
+    [[gnu::noinline]] bool test_refs(uint32_t first, uint32_t count) {
+        return test_cell_triangles<kQuery, kCount>(g.refs_.data() + first, count, g.triangles_.data(), s, sink);
+    }
+
+    /// Visits one cell. Returns true when the ray is done. Inlined into the walks' loop.
+    [[gnu::always_inline]] bool step() {
         Level& l = levels[depth];
         l.dda.pick(r.tmax);
         l.t_accept = l.dda.last ? l.t_last : l.dda.t_exit;
@@ -276,9 +282,7 @@ struct NestedGrid::RayWalk {
         const Cell c = l.cells[l.dda.cell];
         if (c.is_grid()) {
             const Grid& child = g.grids_[c.first];
-            if (test_cell_triangles<kQuery, kCount>(g.refs_.data() + child.large_first, child.large_count,
-                                                    g.triangles_.data(), s, sink))
-                return true;
+            if (child.large_count && test_refs(child.large_first, child.large_count)) return true;
             float l0, l1;
             if (clip_to_box(r, child.frame.lo, child.frame.hi(), l0, l1, /*parallel_axes_reject=*/false) &&
                 l1 >= l.dda.t_enter && l0 <= l.dda.t_exit) {
@@ -286,8 +290,7 @@ struct NestedGrid::RayWalk {
                 enter(child, std::max(l0, l.dda.t_enter), l.t_accept);
                 return false;
             }
-        } else if (test_cell_triangles<kQuery, kCount>(g.refs_.data() + c.first, c.count, g.triangles_.data(), s,
-                                                       sink)) {
+        } else if (c.count && test_refs(c.first, c.count)) {
             return true;
         }
         return finish();
