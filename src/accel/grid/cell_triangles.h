@@ -124,6 +124,17 @@ inline bool test_cell_triangles(const uint32_t* refs, uint32_t count, const Tria
     return test_cell_triangles_scalar<kQuery, kCount>(refs, count, tris, s, sink, scene_ids);
 }
 
+/// test_cell_triangles out of line, for a walk that calls it only on cells
+/// with triangles: most cells a ray crosses are empty, and their step then
+/// stays in registers in the walk's loop (the inlined triangle loop made GCC
+/// spill the walk's state around it).
+template <Query kQuery, bool kCount, class Box>
+[[gnu::noinline]] bool test_cell_triangles_apart(const uint32_t* refs, uint32_t count, const Triangle* tris,
+                                                 CellRayState<Box>& s, CounterSink<kCount> sink,
+                                                 const uint32_t* scene_ids = nullptr) {
+    return test_cell_triangles<kQuery, kCount>(refs, count, tris, s, sink, scene_ids);
+}
+
 /// The options every grid and the octree read alike: mailbox=on|off and kernel=simd|scalar.
 template <class Config>
 void read_cell_options(const AccelConfig& config, Config& c) {

@@ -267,10 +267,9 @@ struct NestedGrid::RayWalk {
         l.t_last = t_last;
     }
 
-    /// refs_[first, first + count) of the ray's triangles, out of line (most cells
-    /// a walk visits are empty, and their step stays in the walks' loop).
-    [[gnu::noinline]] bool test_refs(uint32_t first, uint32_t count) {
-        return test_cell_triangles<kQuery, kCount>(g.refs_.data() + first, count, g.triangles_.data(), s, sink);
+    /// refs_[first, first + count), out of line (test_cell_triangles_apart).
+    bool test_refs(uint32_t first, uint32_t count) {
+        return test_cell_triangles_apart<kQuery, kCount>(g.refs_.data() + first, count, g.triangles_.data(), s, sink);
     }
 
     /// Visits one cell. Returns true when the ray is done. Inlined into the walks' loop.

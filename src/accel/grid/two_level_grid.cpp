@@ -121,7 +121,8 @@ Hit TwoLevelGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
                 sink.node();
                 const size_t leaf = tc.leaf_begin + l;
                 const uint32_t begin = offsets[leaf], end = offsets[leaf + 1];
-                if (test_cell_triangles<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink))
+                if (end != begin &&
+                    test_cell_triangles_apart<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink))
                     return true;
                 return s.best.is_hit() && s.best.t <= t_accept;
             });

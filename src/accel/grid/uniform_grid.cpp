@@ -57,7 +57,9 @@ Hit UniformGrid::trace_ray(const Ray& ray, TraversalCounters* counters) const {
     walk_grid(frame_, dray, t0, ray.tmax, [&](size_t c, float, float, float t_accept) {
         sink.node();
         const uint32_t begin = offsets[c], end = offsets[c + 1];
-        if (test_cell_triangles<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink)) return true;
+        if (end != begin &&
+            test_cell_triangles_apart<kQuery, kCount>(refs + begin, end - begin, triangles_.data(), s, sink))
+            return true;
         return s.best.is_hit() && s.best.t <= t_accept;
     });
     return s.best.is_hit() ? s.best : Hit::miss();

@@ -19,7 +19,7 @@ using grid::add_cell_variants;
 using grid::CellRayState;
 using grid::grid_bounds;
 using grid::read_cell_options;
-using grid::test_cell_triangles;
+using grid::test_cell_triangles_apart;
 using grid::trace_cells_chunk;
 
 namespace {
@@ -217,8 +217,8 @@ Hit Octree::trace_ray(const Ray& ray, TraversalCounters* counters) const {
         CellRayState<Box>* s;
         const CounterSink<kCount>* sink;
         bool operator()(uint32_t first, uint32_t count, float t_exit) const {
-            if (test_cell_triangles<kQuery, kCount>(tree->refs_.data() + first, count, tree->triangles_.data(), *s,
-                                                    *sink))
+            if (count && test_cell_triangles_apart<kQuery, kCount>(tree->refs_.data() + first, count,
+                                                                   tree->triangles_.data(), *s, *sink))
                 return true;
             return s->best.is_hit() && s->best.t <= t_exit;
         }
