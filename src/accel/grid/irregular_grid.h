@@ -27,11 +27,13 @@
 //     grown box has met no triangle the cell did not test, and steps further;
 //  4. the voxel map: per top cell its level d and first base cell, and per
 //     base cell its merged cell or its octants: a lookup is two loads, and
-//     one more per octant level where the base was refined.
+//     one more per octant level where the base was refined;
+//  then the triangles are renumbered in the order the cells first name them
+//  (hits still name scene triangles), so neighbouring cells gather nearby ones.
 // O(n + references + base cells x rounds). Traversal: look the current voxel
 // up (from the deepest octant node it shares with the ray's last voxel),
-// test the cell's triangles (its own TriangleBlocks by default, or its
-// references, gathered), accept a hit up to where the ray leaves the
+// test the cell's triangles (its references, gathered, by default; or its
+// own TriangleBlocks, triangles=blocks), accept a hit up to where the ray leaves the
 // cell's grown box, and step to the voxel beyond that exit point (both in
 // double, where the lattice's planes are exact at any distance from the
 // grid's corner); a chunk's rays walk four at a time, a cell of each in turn.
