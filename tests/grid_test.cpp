@@ -307,9 +307,9 @@ Hit cell_hit(const std::vector<uint32_t>& refs, const Scene& scene, const std::v
     const size_t half = refs.size() / 2;
     for (auto [first, count] : {std::pair{size_t(0), half}, std::pair{half, refs.size() - half}}) {
         const bool stop =
-            lanes ? test_cell_triangles<kQuery, true>(refs.data() + first, uint32_t(count), tris.data(), s, sink)
-                  : test_cell_triangles_scalar<kQuery, true>(refs.data() + first, uint32_t(count), tris.data(), s, sink,
-                                                             nullptr);
+            lanes
+                ? test_cell_triangles<kQuery, true>(refs.data() + first, uint32_t(count), tris.data(), s, sink)
+                : test_cell_triangles_scalar<kQuery, true>(refs.data() + first, uint32_t(count), tris.data(), s, sink);
         if (stop) break;
     }
     return s.best;

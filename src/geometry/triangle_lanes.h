@@ -383,7 +383,7 @@ RAYSIFT_LANE_INLINE simd::Vertices<W> load_blocks(const TriangleBlock* b, const 
 /// four floats from each triangle (triangles l and l + 4 in one register)
 /// and a 4x4 transpose in each half give its three rows: v0 from float 0
 /// (x0 y0 z0 x1), v1 from 3 (x1 y1 z1 x2), v2 from 5 (z1 x2 y2 z2), so no load
-/// leaves the triangle. Eight hardware gathers of the same floats cost more.
+/// leaves the triangle. Nine hardware gathers of the same floats cost more.
 #if defined(__AVX2__)
 RAYSIFT_LANE_INLINE simd::Vertices<8> gather_triangles(const Triangle* tris, const uint32_t* ids, unsigned n, const LaneRay& r) {
     static_assert(sizeof(Triangle) == 9 * sizeof(float), "Triangle must be nine packed floats");

@@ -55,7 +55,7 @@ struct CellRayState {
 /// The scalar loop: refs[0, count) of `tris`, in order. Returns true when an any-hit query found one.
 template <Query kQuery, bool kCount, class Box>
 inline bool test_cell_triangles_scalar(const uint32_t* refs, uint32_t count, const Triangle* tris, CellRayState<Box>& s,
-                                       CounterSink<kCount> sink, const uint32_t* scene_ids) {
+                                       CounterSink<kCount> sink, const uint32_t* scene_ids = nullptr) {
     for (uint32_t i = 0; i < count; ++i) {
         const uint32_t ref = refs[i];
         if (s.mailbox.seen(ref)) continue;

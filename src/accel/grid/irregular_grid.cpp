@@ -344,16 +344,13 @@ void IrregularGrid::renumber_triangles() {
     std::vector<uint32_t> new_id(n, kNone);
     scene_ids_.clear();
     scene_ids_.reserve(n);
-    for (uint32_t id : refs_)
-        if (new_id[id] == kNone) {
-            new_id[id] = uint32_t(scene_ids_.size());
-            scene_ids_.push_back(id);
-        }
-    for (uint32_t id = 0; id < n; ++id)
-        if (new_id[id] == kNone) {
-            new_id[id] = uint32_t(scene_ids_.size());
-            scene_ids_.push_back(id);
-        }
+    const auto number = [&](uint32_t id) {
+        if (new_id[id] != kNone) return;
+        new_id[id] = uint32_t(scene_ids_.size());
+        scene_ids_.push_back(id);
+    };
+    for (uint32_t id : refs_) number(id);
+    for (uint32_t id = 0; id < n; ++id) number(id);
     std::vector<Triangle> renumbered(n);
     parallel_for(n, 1 << 14, [&](size_t lo, size_t hi) {
         for (size_t i = lo; i < hi; ++i) renumbered[i] = triangles_[scene_ids_[i]];
