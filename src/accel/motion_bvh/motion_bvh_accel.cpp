@@ -10,13 +10,13 @@
 // (hit children pushed nearest-last, two of them ordered by one comparison,
 // entries behind the current hit dropped when popped; any-hit rays keep
 // child order).
-#include "accel/motion_bvh/motion_bvh.h"
-#include "geometry/watertight.h"
-
 #include <algorithm>
 #include <bit>
+#include <type_traits>
 
 #include "../bvh/wide_kernels.h"
+#include "accel/motion_bvh/motion_bvh.h"
+#include "geometry/watertight.h"
 #include "raysift/core/ray_time.h"
 
 namespace raysift::motion {
@@ -42,23 +42,16 @@ inline constexpr float kFarScale = 1.0f + 0x1p-20f;
 /// distances one FMA each, with the rounding margins in the constants), for
 /// a ray whose constants are finite and whose tmin is not negative.
 template <int N>
-struct MotionRay : bvh::detail::FusedConstants {
-    BoxRay box;
+struct MotionRay : bvh::detail::NodeRay<N, true> {
     LaneRay lane;
-    int near_row[3], far_row[3];
     float inv_far[3];
     bool widen_after;
     float time = 0, w = 0;
     uint32_t step = 0;
 
-    MotionRay(const Ray& r, float t, uint32_t steps) : box(r), lane(r), widen_after(!(r.tmin >= 0)), time(t) {
-        for (int a = 0; a < 3; ++a) {
-            near_row[a] = 2 * a + box.near_hi[a];
-            far_row[a] = 2 * a + 1 - box.near_hi[a];
-            inv_far[a] = widen_after ? box.inv_dir[a] : box.inv_dir[a] * kFarScale;
-        }
-        set(_mm_setr_ps(r.org.x, r.org.y, r.org.z, 0.0f),
-            _mm_setr_ps(box.inv_dir[0], box.inv_dir[1], box.inv_dir[2], 0.0f), !widen_after);
+    MotionRay(const Ray& r, float t, uint32_t steps)
+        : bvh::detail::NodeRay<N, true>(r), lane(r), widen_after(!(r.tmin >= 0)), time(t) {
+        for (int a = 0; a < 3; ++a) inv_far[a] = widen_after ? this->box.inv_dir[a] : this->box.inv_dir[a] * kFarScale;
         if (steps >= 2) {
             const float f = std::clamp(t, 0.0f, 1.0f) * float(steps - 1);
             step = std::min(uint32_t(f), steps - 2);
@@ -70,12 +63,25 @@ struct MotionRay : bvh::detail::FusedConstants {
 template <int N>
 inline constexpr bool kLanes = N == 4 || simd::kHave8;
 
+/// The fused test's constants as lanes, made once per ray so that they stay
+/// in registers (or one load each) across its node tests.
+template <int N>
+using FusedLanes = std::conditional_t<kLanes<N> && bvh::detail::kHaveFusedNodeTest, bvh::detail::FusedLanes<N>, char>;
+
+template <int N>
+FusedLanes<N> fused_lanes(const MotionRay<N>& r) {
+    if constexpr (std::is_same_v<FusedLanes<N>, char>)
+        return char{};
+    else
+        return FusedLanes<N>(r);
+}
+
 /// The ray against every child of `node` at its time (kLinear) or against
 /// the start boxes (static boxes); returns the mask of hit children and
 /// writes their entry distances to tnear.
 template <int N, bool kLinear>
-inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& node, const MotionRay<N>& r, float tmax,
-                               float* tnear) {
+inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& node, const MotionRay<N>& r,
+                               const FusedLanes<N>& lanes, float tmax, float* tnear) {
     const TimeRows<N>* times = kLinear && node.times != MotionNode<N>::kShared ? &bvh.node_times[node.times] : nullptr;
     if constexpr (kLanes<N>) {
         using L = bvh::detail::Lanes<N>;
@@ -93,7 +99,7 @@ inline uint32_t intersect_node(const MotionBvh<N>& bvh, const MotionNode<N>& nod
                     far[a] = L::fmadd(L::load(node.rows[kDelta + r.far_row[a]]), time, far[a]);
                 }
             }
-            return bvh::detail::fused_slabs<N>(near, far, bvh::detail::FusedLanes<N>(r), tmax, tnear) & in_time;
+            return bvh::detail::fused_slabs<N>(near, far, lanes, tmax, tnear) & in_time;
         }
 #endif
         typename L::V tn = L::set1(r.box.tmin), tf = L::set1(r.widen_after ? tmax : bvh::widen_far(tmax));
@@ -325,6 +331,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
     best.t = ray.tmax;
     const CounterSink<kCount> sink{counters};
     const MotionRay<N> r(ray, time, bvh.time_steps);
+    const FusedLanes<N> lanes = fused_lanes(r);
     bool found = false;
     StackEntry stack[kStackSize];
     int sp = 0;
@@ -336,7 +343,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
         if (!cur.is_leaf()) {
             const MotionNode<N>& node = bvh.nodes[cur.index()];
             alignas(32) float tnear[N];
-            uint32_t mask = intersect_node<N, kLinear>(bvh, node, r, best.t, tnear);
+            uint32_t mask = intersect_node<N, kLinear>(bvh, node, r, lanes, best.t, tnear);
             if (mask) {
                 const int first = std::countr_zero(mask);
                 mask &= mask - 1;
