@@ -381,7 +381,8 @@ const std::map<std::string, double>& not_watertight_minimum() {
         {"random-300", 0.995},      // 100 %
         {"random-3000", 0.995},     // 100 %
         {"clustered", 0.99},        // 99.8 %; 99.4 % on the sanitizer build's quarter sample
-        {"surface-origins", 0.77},  // 77.6 %: origins on surfaces re-hit their own triangle
+        {"surface-origins", 0.75},  // 77.1 %, 76.4 % at half the rays: origins on surfaces re-hit their own triangle or
+                                    // not by a rounding of t
         {"axis-rays", 0.995},       // 99.9 %
         {"box-faces", 0.965},       // 97.0 %
         {"windows", 0.80},          // 80.8 %: windows ending at a hit

@@ -6,12 +6,13 @@
 // distance the lowest id wins, as in brute force.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <random>
 
+#include "geometry/triangle_lanes.h"
 #include "raysift/accel/accel.h"
 #include "raysift/accel/brute_force.h"
-#include "geometry/triangle_lanes.h"
 #include "test_support.h"
 
 using namespace raysift;
@@ -74,11 +75,16 @@ std::vector<TriangleBlock> blocks_of(const std::vector<Triangle>& tris) {
 
 /// Each lane of W / 4 blocks against the scalar test of the lane's original
 /// triangle: the same hit mask, t and barycentrics, bit for bit.
+/// At `scale` the triangles and the ray origins are multiplied by it (a
+/// power of two): far enough, t's numerator overflows the float range and
+/// both tests take t from double.
 template <int W>
-void expect_block_lanes_match_scalar() {
-    const auto tris = stress_triangles(7 + W);
+void expect_block_lanes_match_scalar(float scale = 1.0f) {
+    auto tris = stress_triangles(7 + W);
+    for (Triangle& t : tris) t = {t.v0 * scale, t.v1 * scale, t.v2 * scale};
     const auto blocks = blocks_of(tris);
-    const auto rays = stress_rays(test::scaled(4000), 11 + W);
+    auto rays = stress_rays(test::scaled(4000), 11 + W);
+    for (Ray& r : rays) r.org = r.org * scale, r.tmax *= scale;
     size_t hits = 0, degenerate_hits = 0;
     for (const Ray& ray : rays) {
         const LaneRay lr(ray);
@@ -97,6 +103,7 @@ void expect_block_lanes_match_scalar() {
                     degenerate_hits += lane;
                 if (!lane) continue;
                 ++hits;
+                EXPECT_TRUE(std::isfinite(th.t)) << W << " lanes, triangle " << prim << ", " << test::describe(ray);
                 EXPECT_TRUE(same_bits(h.t[l], th.t) && same_bits(h.u[l], th.u) && same_bits(h.v[l], th.v))
                     << W << " lanes, triangle " << prim << ": t " << h.t[l] << " vs " << th.t;
             }
@@ -113,6 +120,11 @@ TEST(LaneKernel, FourLanesGiveTheScalarTestsHits) {
 TEST(LaneKernel, EightLanesGiveTheScalarTestsHits) {
     if (!simd::kHave8) GTEST_SKIP() << "no 8-lane SIMD path in this build (no AVX2)";
     expect_block_lanes_match_scalar<8>();
+}
+
+TEST(LaneKernel, FarTrianglesGiveTheScalarTestsHits) {
+    expect_block_lanes_match_scalar<4>(std::ldexp(1.0f, 50));
+    if (simd::kHave8) expect_block_lanes_match_scalar<8>(std::ldexp(1.0f, 50));
 }
 
 TEST(LaneKernel, SixteenLanesGiveTheScalarTestsHits) {

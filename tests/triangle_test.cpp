@@ -284,6 +284,51 @@ TEST(Triangle, RayInTheTrianglesPlaneMisses) {
     EXPECT_TRUE(hit({{0.25f, 0.25f, 1}, 0, {1e-3f, 0, -1}}, kUnit));
 }
 
+// Far from the ray origin a product of three coordinates leaves the float
+// range (from about 1e12): t is taken from the barycentrics, which stay in
+// [0, 1], times the vertices' distances, so a triangle is hit as far away
+// as products of two coordinates stay finite. Scaling a closed mesh and the
+// ray origins by 2^k scales every float operation of the test exactly, so
+// the same triangles must be hit at exactly 2^k times the distance, by the
+// scalar test and by brute force's lane kernel alike.
+TEST(Triangle, FarTrianglesAreHitAsNearOnes) {
+    const Scene near = icosphere(2, {0.1f, -0.2f, 0.3f}, 1.5f);
+    const Vec3 dirs[] = {{0, 0, 1}, {0.3f, 0.5f, 1}, {-1, 0.7f, -0.2f}};
+    std::vector<Ray> rays;
+    for (const Vec3& d : dirs)
+        for (int i = 0; i < 24; ++i)
+            for (int j = 0; j < 24; ++j) {
+                const auto [e1, e2] = basis(d);
+                const float x = -1.6f + 3.2f * (float(i) + 0.37f) / 24.0f,
+                            y = -1.6f + 3.2f * (float(j) + 0.61f) / 24.0f;
+                rays.push_back({e1 * x + e2 * y - d * 4.5f, 0, d});
+            }
+    const BruteForce near_bf(near);
+    std::vector<Hit> want(rays.size());
+    near_bf.intersect(rays, want);
+    size_t hits = 0;
+    for (const Hit& h : want) hits += h.is_hit();
+    ASSERT_GT(hits, rays.size() / 4);
+    for (int k : {30, 44, 52, 60}) {
+        const float scale = std::ldexp(1.0f, k);
+        Scene far = near;
+        for (Vec3& p : far.positions) p = p * scale;
+        std::vector<Ray> far_rays = rays;
+        for (Ray& r : far_rays) r.org = r.org * scale;
+        const BruteForce far_bf(far);
+        std::vector<Hit> got(rays.size());
+        far_bf.intersect(far_rays, got);
+        for (size_t i = 0; i < rays.size(); ++i) {
+            ASSERT_EQ(got[i].prim, want[i].prim) << "2^" << k << ": " << describe(far_rays[i]);
+            const auto scalar = all_hits(far, far_rays[i]);
+            ASSERT_EQ(scalar.empty() ? kInvalidPrim : scalar[0].prim, want[i].prim) << "2^" << k;
+            if (!want[i].is_hit()) continue;
+            EXPECT_EQ(got[i].t, want[i].t * scale) << "2^" << k << ": " << describe(far_rays[i]);
+            EXPECT_EQ(got[i].u, want[i].u) << "2^" << k;
+        }
+    }
+}
+
 TEST(Triangle, UntraceableRaysAreRecognisedAndMissInBruteForce) {
     const float nan = std::numeric_limits<float>::quiet_NaN(), inf = INFINITY;
     const Ray bad[] = {{{nan, 0, 0}, 0, {0, 0, 1}},

@@ -330,13 +330,17 @@ RAYSIFT_LANE_INLINE uint32_t intersect(const Vertices<W>& d, const Shear<W>& s, 
     if (!ok) return 0;
     const F<W> det = u + v + w;
     const F<W> inv_det = 1.0f / det;
-    const F<W> t = (u * (s.sz * d.z[0]) + v * (s.sz * d.z[1]) + w * (s.sz * d.z[2])) * inv_det;
+    // t from the barycentrics (each in [0, 1] for a hit), not from a sum of
+    // products of three coordinates, which leaves the float range from about
+    // 1e12 away from the ray origin.
+    const F<W> b0 = u * inv_det, b1 = v * inv_det, b2 = w * inv_det;
+    const F<W> t = b0 * (s.sz * d.z[0]) + b1 * (s.sz * d.z[1]) + b2 * (s.sz * d.z[2]);
     ok &= bits<W>((t >= tmin) & (t <= tmax));
     out.mask = ok;
     if (ok) {
         out.t = t;
-        out.u = v * inv_det;
-        out.v = w * inv_det;
+        out.u = b1;
+        out.v = b2;
     }
     return ok;
 }

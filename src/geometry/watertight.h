@@ -82,12 +82,16 @@ inline bool intersect_triangle(const WatertightRay& ray, const Vec3& v0, const V
     if (det == 0.0f) return false;  // zero-area triangle, or the ray lies in its plane
     const float az = ray.sz * a[ray.kz], bz = ray.sz * b[ray.kz], cz = ray.sz * c[ray.kz];
     const float inv_det = 1.0f / det;
-    const float t = (u * az + v * bz + w * cz) * inv_det;
+    // t from the barycentrics (each in [0, 1] for a hit), not from a sum of
+    // products of three coordinates, which leaves the float range from about
+    // 1e12 away from the ray origin.
+    const float b0 = u * inv_det, b1 = v * inv_det, b2 = w * inv_det;
+    const float t = b0 * az + b1 * bz + b2 * cz;
     if (!(t >= tmin && t <= tmax)) return false;
     // Checked last, so it costs only accepted hits: collinear vertices can pass
     // the float edge tests once the shear has rounded them off their line.
     if (is_degenerate(v0, v1, v2)) return false;
-    out = {t, v * inv_det, w * inv_det};
+    out = {t, b1, b2};
     return true;
 }
 
