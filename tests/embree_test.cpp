@@ -211,10 +211,14 @@ TEST(Embree, UntraceableRaysMissInEveryMode) {
         {o, kNaN, d, kInf},
         {o, -kInf, d, kInf},
         {o, 0, {0, kNaN, 1}, kInf},
+        // Beyond Embree's own coordinate range (1.844e18), where it would abort:
+        {{0, 0, -2e18f}, 0, d, kInf},
+        {o, 0, {0, 0, 3e18f}, kInf},
+        {{0, 0, -1e18f}, -1e18f, d, kInf},  // starts at -2e18 once tmin is moved into the origin
     };
     const size_t bad = rays.size();
     rays.push_back({o, 0, d, kInf});  // one good ray in the same packet, to show the packet still runs
-    for (TraceMode mode : {TraceMode::single, TraceMode::packet}) {
+    for (TraceMode mode : {TraceMode::single, TraceMode::packet, TraceMode::stream}) {
         for (Query q : {Query::closest, Query::any}) {
             const auto h = trace(*accel, q, rays, mode);
             for (size_t i = 0; i < bad; ++i) EXPECT_FALSE(h[i].is_hit()) << "ray " << i;

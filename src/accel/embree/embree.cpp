@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
@@ -117,6 +118,18 @@ struct EmbreeRay {
         }
     }
 };
+
+/// Whether Embree takes the ray: traceable, and its origin (as EmbreeRay
+/// moves it) and direction within Embree's coordinate range (its ray
+/// check's FLT_LARGE, 1.844e18, beyond which Embree aborts). Other rays miss.
+bool embree_traceable(const Ray& r) {
+    if (!is_traceable(r)) return false;
+    const EmbreeRay er(r);
+    constexpr float kEmbreeLarge = 1.844e18f;
+    for (int a = 0; a < 3; ++a)
+        if (!(std::fabs(er.org[a]) <= kEmbreeLarge && std::fabs(er.dir[a]) <= kEmbreeLarge)) return false;
+    return true;
+}
 
 /// Occluded rays have no known occluder: any valid prim will do (spec), so prim 0 at the ray's tmin.
 Hit occluded_hit(const Ray& r) {
@@ -425,7 +438,7 @@ void EmbreeAccel::trace_single(Query query, std::span<const Ray> rays, std::span
     rtcInitIntersectContext(&context);
     for (size_t i = 0; i < rays.size(); ++i) {
         const Ray& r = rays[i];
-        if (!is_traceable(r)) {
+        if (!embree_traceable(r)) {
             hits[i] = Hit::miss();
             continue;
         }
@@ -449,7 +462,7 @@ void EmbreeAccel::trace_stream(Query query, std::span<const Ray> rays, std::span
     unsigned n = 0;
     for (size_t i = 0; i < rays.size(); ++i) {
         hits[i] = Hit::miss();
-        if (!is_traceable(rays[i])) continue;
+        if (!embree_traceable(rays[i])) continue;
         index[n] = uint16_t(i);
         stream[n++] = single_ray(EmbreeRay(rays[i]), ray_time(times, i));
     }
@@ -485,7 +498,7 @@ void EmbreeAccel::trace_packet(Query query, std::span<const Ray> rays, std::span
     float shift[W];
     bool any_valid = false;
     for (int lane = 0; lane < W; ++lane) {
-        const bool ok = size_t(lane) < rays.size() && is_traceable(rays[lane]);
+        const bool ok = size_t(lane) < rays.size() && embree_traceable(rays[lane]);
         valid[lane] = ok ? -1 : 0;
         any_valid |= ok;
         // Masked lanes still get a harmless ray: Embree may read every lane.
