@@ -10,13 +10,14 @@
 // (hit children pushed nearest-last, two of them ordered by one comparison,
 // entries behind the current hit dropped when popped; any-hit rays keep
 // child order).
+#include "accel/motion_bvh/motion_bvh.h"
+#include "geometry/watertight.h"
+
 #include <algorithm>
 #include <bit>
 #include <type_traits>
 
 #include "../bvh/wide_kernels.h"
-#include "accel/motion_bvh/motion_bvh.h"
-#include "geometry/watertight.h"
 #include "raysift/core/ray_time.h"
 
 namespace raysift::motion {
