@@ -56,21 +56,26 @@ inline bool precedes(float t, uint32_t prim, float best_t, uint32_t best_prim) {
 
 /// A ray that every structure answers with a miss without traversing:
 /// a non-finite origin or direction, a zero direction, or a NaN/empty
-/// [tmin, tmax] window. tmax may be +inf.
-inline bool is_traceable(const Ray& r) {
+/// [tmin, tmax] window. tmax may be +inf. A tracer with a narrower
+/// coordinate range (the Embree backend) passes it as `range`: origin and
+/// direction components must then be below it in magnitude.
+inline bool is_traceable(const Ray& r, float range = std::numeric_limits<float>::infinity()) {
 #if defined(__SSE2__)
     // The record's two halves as vectors, (org, tmin) and (dir, tmax): a
     // few compares where the scalar form branches on every component.
     const __m128 o = _mm_loadu_ps(&r.org.x), d = _mm_loadu_ps(&r.dir.x);
     const __m128 magnitude = _mm_castsi128_ps(_mm_set1_epi32(0x7FFFFFFF));
-    const __m128 inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
-    const int finite_o = _mm_movemask_ps(_mm_cmplt_ps(_mm_and_ps(o, magnitude), inf));  // NaN is not below
-    const int finite_d = _mm_movemask_ps(_mm_cmplt_ps(_mm_and_ps(d, magnitude), inf));
+    const __m128 bound = _mm_setr_ps(range, range, range, std::numeric_limits<float>::infinity());
+    const int finite_o = _mm_movemask_ps(_mm_cmplt_ps(_mm_and_ps(o, magnitude), bound));  // NaN is not below
+    const int finite_d = _mm_movemask_ps(_mm_cmplt_ps(_mm_and_ps(d, magnitude), bound));
     const int nonzero_d = _mm_movemask_ps(_mm_cmpneq_ps(d, _mm_setzero_ps()));
     const int window = _mm_movemask_ps(_mm_cmple_ps(o, _mm_shuffle_ps(d, d, _MM_SHUFFLE(3, 3, 3, 3))));  // tmin <= tmax
     return finite_o == 0xF && (finite_d & 7) == 7 && (nonzero_d & 7) != 0 && (window & 8) != 0;
 #else
-    return is_finite(r.org) && is_finite(r.dir) && (r.dir.x != 0.0f || r.dir.y != 0.0f || r.dir.z != 0.0f) &&
+    const auto in_range = [range](const Vec3& v) {
+        return std::fabs(v.x) < range && std::fabs(v.y) < range && std::fabs(v.z) < range;
+    };
+    return in_range(r.org) && in_range(r.dir) && (r.dir.x != 0.0f || r.dir.y != 0.0f || r.dir.z != 0.0f) &&
            std::isfinite(r.tmin) && !std::isnan(r.tmax) && r.tmin <= r.tmax;
 #endif
 }

@@ -119,16 +119,17 @@ struct EmbreeRay {
     }
 };
 
-/// Whether Embree takes the ray: traceable, and its origin (as EmbreeRay
-/// moves it) and direction within Embree's coordinate range (its ray
-/// check's FLT_LARGE, 1.844e18, beyond which Embree aborts). Other rays miss.
-bool embree_traceable(const Ray& r) {
-    if (!is_traceable(r)) return false;
-    const EmbreeRay er(r);
-    constexpr float kEmbreeLarge = 1.844e18f;
-    for (int a = 0; a < 3; ++a)
-        if (!(std::fabs(er.org[a]) <= kEmbreeLarge && std::fabs(er.dir[a]) <= kEmbreeLarge)) return false;
-    return true;
+/// Embree's coordinate range (its ray check's FLT_LARGE): Embree aborts on a
+/// ray with an origin or direction component beyond it.
+constexpr float kEmbreeLarge = 1.844e18f;
+
+/// Whether Embree takes the ray: traceable within Embree's range, the origin
+/// as EmbreeRay moves it to a negative tmin included. Other rays miss.
+[[gnu::always_inline]] inline bool embree_traceable(const Ray& r) {
+    if (!is_traceable(r, kEmbreeLarge)) return false;
+    if (r.tmin >= 0.0f) return true;
+    const Vec3 start = EmbreeRay(r).org;
+    return std::fabs(start.x) < kEmbreeLarge && std::fabs(start.y) < kEmbreeLarge && std::fabs(start.z) < kEmbreeLarge;
 }
 
 /// Occluded rays have no known occluder: any valid prim will do (spec), so prim 0 at the ray's tmin.
