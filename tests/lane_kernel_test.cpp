@@ -76,8 +76,8 @@ std::vector<TriangleBlock> blocks_of(const std::vector<Triangle>& tris) {
 /// Each lane of W / 4 blocks against the scalar test of the lane's original
 /// triangle: the same hit mask, t and barycentrics, bit for bit.
 /// At `scale` the triangles and the ray origins are multiplied by it (a
-/// power of two): far enough, t's numerator overflows the float range and
-/// both tests take t from double.
+/// power of two): far enough, a product of three coordinates leaves the
+/// float range, and every t must stay finite.
 template <int W>
 void expect_block_lanes_match_scalar(float scale = 1.0f) {
     auto tris = stress_triangles(7 + W);

@@ -195,6 +195,20 @@ struct FusedLanes {
     }
 };
 
+/// FusedLanes<N> of a ray where the traversal tests nodes in the fused form
+/// with lanes (kUse), and an empty placeholder otherwise (no lanes of width
+/// N in this build, or no FMA): the lanes of one traversal, made once.
+template <bool kUse, int N>
+using FusedLanesIf = std::conditional_t<kUse, FusedLanes<N>, char>;
+
+template <bool kUse, int N, class R>
+FusedLanesIf<kUse, N> fused_lanes_if(const R& r) {
+    if constexpr (kUse)
+        return FusedLanes<N>(r);
+    else
+        return char{};
+}
+
 /// The fused test on N children's near and far planes per axis, wherever
 /// they come from (a full node's rows, the motion BVH's planes at a time,
 /// the instanced top level's dequantised ones): the mask of the children
@@ -354,22 +368,14 @@ struct NodeTest {
     static constexpr bool kFusedLanes = kHaveFusedNodeTest && kUseLanes<N, kSimd> && std::is_same_v<Node, WideNode<N>>;
     const NodeRay<N, kSimd>& ray;
     const bool fused;
-    const std::conditional_t<kFusedLanes, FusedLanes<N>, char> lanes;
+    const FusedLanesIf<kFusedLanes, N> lanes;
 
-    explicit NodeTest(const NodeRay<N, kSimd>& r) : ray(r), fused(r.fused), lanes(make_lanes(r)) {}
+    explicit NodeTest(const NodeRay<N, kSimd>& r) : ray(r), fused(r.fused), lanes(fused_lanes_if<kFusedLanes, N>(r)) {}
 
     [[gnu::always_inline]] uint32_t operator()(const Node& node, float tmax, float* tnear) const {
         if constexpr (kFusedLanes)
             if (fused) return intersect_node_fused<N>(node, lanes, tmax, tnear);
         return intersect_node<N, kSimd>(node, ray, tmax, tnear);
-    }
-
-  private:
-    static auto make_lanes(const NodeRay<N, kSimd>& r) {
-        if constexpr (kFusedLanes)
-            return FusedLanes<N>(r);
-        else
-            return char{};
     }
 };
 

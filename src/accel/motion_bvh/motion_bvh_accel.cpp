@@ -10,14 +10,12 @@
 // (hit children pushed nearest-last, two of them ordered by one comparison,
 // entries behind the current hit dropped when popped; any-hit rays keep
 // child order).
-#include "accel/motion_bvh/motion_bvh.h"
-#include "geometry/watertight.h"
-
 #include <algorithm>
 #include <bit>
-#include <type_traits>
 
 #include "../bvh/wide_kernels.h"
+#include "accel/motion_bvh/motion_bvh.h"
+#include "geometry/watertight.h"
 #include "raysift/core/ray_time.h"
 
 namespace raysift::motion {
@@ -67,15 +65,9 @@ inline constexpr bool kLanes = N == 4 || simd::kHave8;
 /// The fused test's constants as lanes, made once per ray so that they stay
 /// in registers (or one load each) across its node tests.
 template <int N>
-using FusedLanes = std::conditional_t<kLanes<N> && bvh::detail::kHaveFusedNodeTest, bvh::detail::FusedLanes<N>, char>;
-
+inline constexpr bool kFusedLanes = kLanes<N>&& bvh::detail::kHaveFusedNodeTest;
 template <int N>
-FusedLanes<N> fused_lanes(const MotionRay<N>& r) {
-    if constexpr (std::is_same_v<FusedLanes<N>, char>)
-        return char{};
-    else
-        return FusedLanes<N>(r);
-}
+using FusedLanes = bvh::detail::FusedLanesIf<kFusedLanes<N>, N>;
 
 /// The ray against every child of `node` at its time (kLinear) or against
 /// the start boxes (static boxes); returns the mask of hit children and
@@ -332,7 +324,7 @@ Hit trace_ray(const MotionBvh<N>& bvh, const Ray& ray, float time, TraversalCoun
     best.t = ray.tmax;
     const CounterSink<kCount> sink{counters};
     const MotionRay<N> r(ray, time, bvh.time_steps);
-    const FusedLanes<N> lanes = fused_lanes(r);
+    const FusedLanes<N> lanes = bvh::detail::fused_lanes_if<kFusedLanes<N>, N>(r);
     bool found = false;
     StackEntry stack[kStackSize];
     int sp = 0;
